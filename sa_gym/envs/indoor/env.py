@@ -1,0 +1,540 @@
+"""`IndoorTeleopEnv`: a holonomic robot with a 2D laser, driven by a joystick (Gao et al. 2016)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from sa_gym.envs.indoor.geometry import clearance, segment_clearance
+from sa_gym.envs.indoor.model import build_model, laser_geomgroup
+from sa_gym.envs.indoor.scenario import ROBOT_RADIUS, Scenario, load_scenario
+from sa_gym.envs.indoor.semantics import Component, SemanticMap, to_robot_frame
+from sa_gym.envs.indoor.tasks import (
+    TASK_CODES,
+    TASK_TARGET_TYPE,
+    TaskParams,
+    init_task,
+    task_code,
+    update_task,
+)
+
+REWARD_TERMS = ("progress", "collision", "time", "success")
+
+
+class IndoorTeleopEnv(gym.Env):
+    """Joystick teleoperation of a holonomic indoor robot among doorways, objects, walls, a
+    docking table and gaps, perceived with a 2D laser range finder.
+
+    ## Description
+    The robot of Gao et al. (ICINCO 2016) — a holonomic base (x/y slides and a yaw hinge,
+    velocity-servoed by MuJoCo ``velocity`` actuators with limited force, so it really stops
+    against walls and objects) carrying a planar laser at 0.2 m. Each episode draws one of
+    seven contextual task types and a target semantic component (or takes them from
+    ``reset(options=...)``); the task and target are the operator's hidden intent, given in
+    ``info["intent"]``, never in the observation.
+
+    ## Action space
+    ``Box(-1, 1, (3,), float32)``: the joystick ``u = (v_x, v_y, v_omega)`` in the robot frame.
+
+    | index | meaning                          | scaled to               |
+    |-------|----------------------------------|-------------------------|
+    | 0     | forward velocity v_x             | ``max_linear_speed`` m/s  |
+    | 1     | leftward velocity v_y            | ``max_linear_speed`` m/s  |
+    | 2     | yaw rate v_omega (counter-clockwise) | ``max_angular_speed`` rad/s |
+
+    Finite values outside ``[-1, 1]`` are clipped; a wrong shape or NaN/inf raises ``ValueError``.
+
+    ## Observation space
+    A flat ``Dict`` (keys sorted by gymnasium):
+
+    | key            | shape          | meaning                                                |
+    |----------------|----------------|--------------------------------------------------------|
+    | ``laser``        | (laser_beams,) | ranges in m, ``[0, laser_range]``; no return = range   |
+    | ``last_command`` | (3,)           | the (clipped) joystick command of the previous step    |
+    | ``pose``         | (3,)           | (x, y, yaw) in the map frame (the paper's SLAM pose)   |
+    | ``velocity``     | (3,)           | (v_x, v_y, v_omega) in the robot frame, clipped to 2x max |
+
+    Beam ``k`` points at angle ``-fov/2 + k * fov / laser_beams`` from the robot's heading
+    (counter-clockwise positive); Gaussian range noise of std ``laser_noise_std``.
+
+    ## Info
+    ``intent`` (task code, target id, target type, target point in robot and map frame),
+    ``candidates`` (every semantic component: ``ids``, ``types``, ``points`` (M, 2) in the
+    robot frame, ``distances`` (M,)), ``collision``, ``success``, ``reward_terms``,
+    ``task_progress``, ``physics_error`` (only when the physics failed).
+
+    ## Rewards
+    ``reward == sum(info["reward_terms"].values())`` with terms
+    ``progress = clip(progress_scale * (phi_t - phi_{t-1}), -1, 1)`` (phi: the task's
+    potential in metres, see :mod:`sa_gym.envs.indoor.tasks`), ``collision =
+    -collision_penalty`` while touching anything, ``time = -time_penalty``,
+    ``success = success_bonus`` on the step the task succeeds. Every term is bounded.
+
+    ## Starting state
+    A seeded random pose with at least 0.2 m of clearance, between ``spawn_distance`` of the
+    target, with a clear line of sight to it (to its pre-docking point for docking); the yaw
+    is uniform. ``options={"start_pose": (x, y, yaw)}`` overrides it.
+
+    ## Episode end
+    Terminates on task success. Truncates on a physics failure (``info["physics_error"]``) and
+    at ``max_episode_steps`` of the registration (600 steps = 60 s).
+
+    ## Arguments
+    ``scenario`` (bundled name, JSON path or :class:`Scenario`; default ``"office"``),
+    ``task`` (code such as ``"DC"``, name, or ``None`` for a random task per episode),
+    ``max_linear_speed=0.5``, ``max_angular_speed=1.0``, ``control_hz=10.0``,
+    ``laser_beams=180``, ``laser_fov=2*pi``, ``laser_range=10.0``, ``laser_noise_std=0.01``,
+    ``spawn_distance=(1.2, 4.0)``, ``task_params=TaskParams()``, ``progress_scale=10.0``,
+    ``collision_penalty=0.5``, ``time_penalty=0.01``, ``success_bonus=10.0``,
+    ``render_mode`` (``None`` or ``"rgb_array"``), ``width=480``, ``height=480``,
+    ``camera="overview"`` (top-down) or ``"chase"``.
+
+    ## Version history
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        scenario: str | Scenario = "office",
+        task: str | None = None,
+        *,
+        max_linear_speed: float = 0.5,
+        max_angular_speed: float = 1.0,
+        control_hz: float = 10.0,
+        laser_beams: int = 180,
+        laser_fov: float = 2.0 * math.pi,
+        laser_range: float = 10.0,
+        laser_noise_std: float = 0.01,
+        spawn_distance: tuple[float, float] = (1.2, 4.0),
+        task_params: TaskParams | None = None,
+        progress_scale: float = 10.0,
+        collision_penalty: float = 0.5,
+        time_penalty: float = 0.01,
+        success_bonus: float = 10.0,
+        render_mode: str | None = None,
+        width: int = 480,
+        height: int = 480,
+        camera: str = "overview",
+    ):
+        _positive("max_linear_speed", max_linear_speed)
+        _positive("max_angular_speed", max_angular_speed)
+        _positive("control_hz", control_hz)
+        _positive("laser_range", laser_range)
+        if int(laser_beams) != laser_beams or laser_beams < 1:
+            raise ValueError(f"laser_beams={laser_beams!r} must be a positive integer")
+        if not 0.0 < laser_fov <= 2.0 * math.pi:
+            raise ValueError(f"laser_fov={laser_fov!r} must be in (0, 2*pi] radians")
+        if laser_noise_std < 0:
+            raise ValueError(f"laser_noise_std={laser_noise_std!r} must be >= 0")
+        if not (len(spawn_distance) == 2 and 0.0 <= spawn_distance[0] < spawn_distance[1]):
+            raise ValueError(f"spawn_distance={spawn_distance!r} must be (min, max) with 0 <= min < max")
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode={render_mode!r} is not supported; use None or 'rgb_array'")
+
+        self.scenario = load_scenario(scenario)
+        self.task = None if task is None else task_code(task)
+        self.max_linear_speed = float(max_linear_speed)
+        self.max_angular_speed = float(max_angular_speed)
+        self.control_hz = float(control_hz)
+        self.laser_range = float(laser_range)
+        self.laser_noise_std = float(laser_noise_std)
+        self.spawn_distance = (float(spawn_distance[0]), float(spawn_distance[1]))
+        self.task_params = task_params or TaskParams()
+        self.progress_scale = float(progress_scale)
+        self.collision_penalty = float(collision_penalty)
+        self.time_penalty = float(time_penalty)
+        self.success_bonus = float(success_bonus)
+        self.render_mode = render_mode
+        self.width, self.height, self.camera = int(width), int(height), camera
+
+        # -- physics ---------------------------------------------------------------------
+        self.model = build_model(self.scenario)
+        self.data = mujoco.MjData(self.model)
+        dt = self.model.opt.timestep
+        self.n_substeps = max(1, int(round(1.0 / (self.control_hz * dt))))
+        self.dt = self.n_substeps * dt
+        self._robot_body = self.model.body("robot").id
+        self._qadr = np.array([self.model.joint(n).qposadr[0] for n in ("robot_x", "robot_y", "robot_yaw")])
+        self._vadr = np.array([self.model.joint(n).dofadr[0] for n in ("robot_x", "robot_y", "robot_yaw")])
+        self._laser_site = self.model.site("laser").id
+        self._laser_z = float(self.model.site_pos[self._laser_site][2])
+        n_beams = int(laser_beams)
+        step = laser_fov / n_beams
+        self.beam_angles = -laser_fov / 2.0 + step * np.arange(n_beams) if laser_fov < 2 * math.pi else (
+            -math.pi + step * np.arange(n_beams)
+        )
+        self._beam_cos, self._beam_sin = np.cos(self.beam_angles), np.sin(self.beam_angles)
+        self._ray_vec = np.zeros((n_beams, 3))
+        self._ray_flat = self._ray_vec.reshape(-1)  # a view: filled in place every step
+        self._ray_dist = np.zeros(n_beams)
+        self._ray_geom = np.zeros(n_beams, dtype=np.int32)
+        self._geomgroup = laser_geomgroup()
+        if camera not in ("overview", "chase"):
+            raise ValueError(f"camera={camera!r} is not a camera of the scene; use 'overview' or 'chase'")
+
+        # -- semantics and tasks ---------------------------------------------------------
+        self.semantic_map = SemanticMap(self.scenario)
+        self._obstacles = self.scenario.obstacles()
+        self._obstacle_owner = self._owners()
+        self.suitable_targets = self._suitable_targets()
+        self.available_tasks = tuple(t for t in TASK_CODES if self.suitable_targets[t])
+        if self.task is not None and not self.suitable_targets[self.task]:
+            raise ValueError(
+                f"task={self.task!r} needs a {TASK_TARGET_TYPE[self.task]} component, but scenario "
+                f"{self.scenario.name!r} has none suitable; tasks available: {list(self.available_tasks)}"
+            )
+        self._cand_ids = tuple(self.semantic_map.ids)
+        self._cand_types = tuple(self.semantic_map.types)
+
+        # -- spaces ----------------------------------------------------------------------
+        xmin, ymin, xmax, ymax = self.scenario.bounds
+        vmax, wmax = 2.0 * self.max_linear_speed, 2.0 * self.max_angular_speed
+        self.action_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
+        self.observation_space = spaces.Dict(
+            {
+                "laser": spaces.Box(0.0, self.laser_range, (n_beams,), np.float32),
+                "velocity": spaces.Box(np.array([-vmax, -vmax, -wmax], np.float32),
+                                       np.array([vmax, vmax, wmax], np.float32)),
+                "pose": spaces.Box(np.array([xmin - 1.0, ymin - 1.0, -math.pi], np.float32),
+                                   np.array([xmax + 1.0, ymax + 1.0, math.pi], np.float32)),
+                "last_command": spaces.Box(-1.0, 1.0, (3,), np.float32),
+            }
+        )
+        self._vel_bound = np.array([vmax, vmax, wmax])
+        self._pose_low = self.observation_space["pose"].low.astype(np.float64)
+        self._pose_high = self.observation_space["pose"].high.astype(np.float64)
+
+        self._renderer: mujoco.Renderer | None = None
+        self._last_cmd = np.zeros(3)
+        self._last_obs: dict[str, np.ndarray] | None = None
+        self._task_state = None
+        self._target: Component | None = None
+        self._phi = 0.0
+        self._success = False
+        self._warnings = 0
+
+    # ------------------------------------------------------------------------------------
+    # geometry helpers (resolved once)
+    def _owners(self) -> list[str]:
+        """Which component id owns each obstacle footprint (for line-of-sight checks)."""
+        owners = [w.id for w in self.scenario.wall_pieces()] + [o.id for o in self.scenario.objects]
+        for t in self.scenario.docking_tables:
+            owners += [t.id] * 4
+        return owners
+
+    def _obstacles_except(self, component_id: str) -> list:
+        return [s for s, o in zip(self._obstacles, self._obstacle_owner) if o != component_id]
+
+    def _suitable_targets(self) -> dict[str, list[str]]:
+        """Components each task can be done on: objects with room to circle them (and not part
+        of a gap), walls with a free strip of ``follow_distance`` + 0.5 m along one side."""
+        gap_objects = {o for g in self.scenario.gaps for o in g.objects}
+        params = self.task_params
+        out: dict[str, list[str]] = {t: [] for t in TASK_CODES}
+        self._wall_runs: dict[str, list[np.ndarray]] = {}
+        angles = np.linspace(0.0, 2 * math.pi, 48, endpoint=False)
+        for c in self.semantic_map.components:
+            others = self._obstacles_except(c.id)
+            if c.type == "object":
+                if c.id in gap_objects:
+                    continue
+                ring = c.shape.radius + sum(params.inspect_band) / 2.0
+                pts = np.asarray(c.shape.center) + ring * np.stack([np.cos(angles), np.sin(angles)], 1)
+                if np.min(clearance(others, pts)) >= ROBOT_RADIUS + 0.05:
+                    out["OI"].append(c.id)
+                    out["OB"].append(c.id)
+            elif c.type == "wall":
+                runs = self._wall_free_runs(c, others)
+                self._wall_runs[c.id] = runs
+                need = params.follow_distance + 0.5
+                if c.length >= need and any(_longest_run(r) * 0.1 >= need for r in runs):
+                    out["WF"].append(c.id)
+                    out["WI"].append(c.id)
+            else:
+                task = {"doorway": "DC", "docking": "RD", "gap": "GC"}[c.type]
+                out[task].append(c.id)
+        return out
+
+    def _wall_free_runs(self, c: Component, others: list) -> list[np.ndarray]:
+        """For each side of wall ``c``, which points of the band strip (every 0.1 m) are free."""
+        s = np.arange(-c.length / 2.0, c.length / 2.0 + 1e-9, 0.1)
+        axis, normal = np.asarray(c.axis), np.asarray(c.normal)
+        off = c.shape.half[1] + sum(self.task_params.follow_band) / 2.0
+        runs = []
+        for side in (1.0, -1.0):
+            pts = np.asarray(c.shape.center) + s[:, None] * axis + side * off * normal
+            runs.append(clearance(others, pts) >= ROBOT_RADIUS + 0.1)
+        return runs
+
+    # ------------------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - {"task", "target", "start_pose"}
+        if unknown:
+            raise ValueError(f"reset options {sorted(unknown)} are unknown; use 'task', 'target', 'start_pose'")
+        task = options.get("task", self.task)
+        if task is None:
+            task = self.available_tasks[int(self.np_random.integers(len(self.available_tasks)))]
+        task = task_code(task)
+        choices = self.suitable_targets[task]
+        if not choices:
+            raise ValueError(f"options['task']={task!r}: scenario {self.scenario.name!r} has no suitable "
+                             f"{TASK_TARGET_TYPE[task]}; tasks available: {list(self.available_tasks)}")
+        target = options.get("target")
+        if target is None:
+            target = choices[int(self.np_random.integers(len(choices)))]
+        elif target not in choices:
+            raise ValueError(f"options['target']={target!r} is not a suitable {TASK_TARGET_TYPE[task]} for "
+                             f"task {task!r} in scenario {self.scenario.name!r}; choose one of {choices}")
+        comp = self.semantic_map.components[self.semantic_map.index[target]]
+        if "start_pose" in options:
+            pose = np.asarray(options["start_pose"], dtype=float)
+            if pose.shape != (3,) or not np.all(np.isfinite(pose)):
+                raise ValueError(f"options['start_pose']={options['start_pose']!r} must be three finite numbers (x, y, yaw)")
+        else:
+            pose = self._sample_start(task, comp)
+
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[self._qadr] = pose
+        mujoco.mj_forward(self.model, self.data)
+        self._warnings = 0
+        self._success = False
+        self._last_cmd = np.zeros(3)
+        self._target = comp
+        self._task_state = init_task(task, comp, pose, self.task_params)
+        self._task_state, self._phi, _ = update_task(self._task_state, comp, pose, 0.0, self.task_params)
+        pose = self._pose()
+        obs = self._observe(pose)
+        info = self._info(pose, collision=False, success=False, terms={k: 0.0 for k in REWARD_TERMS})
+        return obs, info
+
+    def _sample_start(self, task: str, comp: Component) -> np.ndarray:
+        xmin, ymin, xmax, ymax = self.scenario.bounds
+        dmin, dmax = self.spawn_distance
+        others = self._obstacles_except(comp.id)
+        for _ in range(40):
+            pts = self.np_random.uniform((xmin, ymin), (xmax, ymax), size=(256, 2))
+            free = clearance(self._obstacles, pts) >= ROBOT_RADIUS + 0.2
+            for p in pts[free]:
+                target_pt = self.semantic_map.target_point_map(comp.id, p)
+                d = float(np.linalg.norm(target_pt - p))
+                if not dmin <= d <= dmax:
+                    continue
+                if self._start_ok(task, comp, p, target_pt, others):
+                    yaw = float(self.np_random.uniform(-math.pi, math.pi))
+                    return np.array([p[0], p[1], yaw])
+        raise RuntimeError(
+            f"could not find a start pose for task {task!r} on {comp.id!r} in scenario "
+            f"{self.scenario.name!r} with spawn_distance={self.spawn_distance}; widen spawn_distance"
+        )
+
+    def _start_ok(self, task: str, comp: Component, p, target_pt, others) -> bool:
+        need = ROBOT_RADIUS + 0.05
+        if task in ("DC", "GC"):
+            c, n = np.asarray(comp.point), np.asarray(comp.normal)
+            if abs(float(n @ (p - c))) < 0.8:
+                return False
+            # aligned approach: straight to a point 0.6 m before the opening, then through
+            side = 1.0 if float(n @ (p - c)) >= 0 else -1.0
+            pre = c + side * 0.6 * n
+            return (segment_clearance(self._obstacles, p, pre) >= need
+                    and segment_clearance(self._obstacles, pre, c - side * 0.8 * n) >= need)
+        if task == "RD":
+            c, a = np.asarray(comp.point), np.asarray(comp.axis)
+            pre = min((c + a, c - a), key=lambda q: float(np.linalg.norm(q - p)))
+            return (segment_clearance(self._obstacles, p, pre) >= need
+                    and bool(clearance(self._obstacles, pre) >= need + 0.1))
+        if task in ("WF", "WI"):
+            s = float(np.asarray(comp.axis) @ (p - np.asarray(comp.shape.center)))
+            side = 0 if float(np.asarray(comp.normal) @ (p - np.asarray(comp.shape.center))) >= 0 else 1
+            runs = self._wall_runs[comp.id][side]
+            k = int(round((s + comp.length / 2.0) / 0.1))
+            if not 0 <= k < len(runs) or not runs[k]:
+                return False
+            need_k = int(math.ceil((self.task_params.follow_distance + 0.3) / 0.1))
+            fwd = k + need_k < len(runs) and bool(runs[k:k + need_k + 1].all())
+            bwd = k - need_k >= 0 and bool(runs[k - need_k:k + 1].all())
+            if not (fwd or bwd):
+                return False
+        # objects and walls: a clear straight approach to the target point
+        u = target_pt - p
+        dist = float(np.linalg.norm(u))
+        end = p + u * max(0.0, (dist - 0.6) / max(dist, 1e-9))
+        return segment_clearance(others, p, end) >= need and segment_clearance(self._obstacles, p, end) >= need
+
+    # ------------------------------------------------------------------------------------
+    def step(self, action):
+        if self._task_state is None:
+            raise RuntimeError("call reset() before step()")
+        u = np.asarray(action, dtype=np.float64)
+        if u.shape != (3,):
+            raise ValueError(f"Action dimension mismatch. Expected (3,), found {u.shape}")
+        if not np.all(np.isfinite(u)):
+            raise ValueError(f"action {u.tolist()} contains NaN or inf; pass finite joystick values in [-1, 1]")
+        u = np.minimum(np.maximum(u, -1.0), 1.0)
+        vx, vy = u[0] * self.max_linear_speed, u[1] * self.max_linear_speed
+        wz = u[2] * self.max_angular_speed
+
+        m, d = self.model, self.data
+        qx, qy, qyaw = self._qadr
+        collided = False
+        for _ in range(self.n_substeps):
+            yaw = d.qpos[qyaw]
+            c, s = math.cos(yaw), math.sin(yaw)
+            d.ctrl[0] = c * vx - s * vy
+            d.ctrl[1] = s * vx + c * vy
+            d.ctrl[2] = wz
+            mujoco.mj_step(m, d)
+            if d.ncon:
+                collided = collided or bool(np.any(d.contact.dist[: d.ncon] < 1e-4))
+        self._last_cmd = u
+
+        physics_error = self._physics_error()
+        if physics_error:
+            obs = self._last_obs
+            terms = {k: 0.0 for k in REWARD_TERMS}
+            info = self._info(self._pose(), collision=collided, success=False, terms=terms)
+            info["physics_error"] = physics_error
+            return obs, 0.0, False, True, info
+
+        pose = self._pose()
+        speed = float(np.hypot(d.qvel[self._vadr[0]], d.qvel[self._vadr[1]]))
+        self._task_state, phi, success = update_task(self._task_state, self._target, pose, speed, self.task_params)
+        newly = success and not self._success
+        self._success = success
+        terms = {
+            "progress": min(max(self.progress_scale * (phi - self._phi), -1.0), 1.0),
+            "collision": -self.collision_penalty if collided else 0.0,
+            "time": -self.time_penalty,
+            "success": self.success_bonus if newly else 0.0,
+        }
+        self._phi = phi
+        reward = float(sum(terms.values()))
+        obs = self._observe(pose)
+        info = self._info(pose, collision=collided, success=success, terms=terms)
+        return obs, reward, bool(success), False, info
+
+    def _physics_error(self) -> str:
+        d = self.data
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            return "non-finite state"
+        counts = d.warning.number
+        n = int(counts.sum())
+        if n > self._warnings:
+            self._warnings = n
+            bad = [mujoco.mjtWarning(i).name for i in np.flatnonzero(counts)]
+            return f"MuJoCo warning(s) {bad}"
+        return ""
+
+    # ------------------------------------------------------------------------------------
+    def _pose(self) -> np.ndarray:
+        q = self.data.qpos
+        qx, qy, qyaw = self._qadr
+        return np.array([q[qx], q[qy], (q[qyaw] + math.pi) % (2.0 * math.pi) - math.pi])
+
+    def _observe(self, pose: np.ndarray) -> dict[str, np.ndarray]:
+        # The laser origin follows from the joint positions (the robot is the only moving
+        # body), so the lagging xpos after mj_step does not matter: no mj_kinematics needed.
+        pnt = np.array([pose[0], pose[1], self._laser_z])
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        bc, bs = self._beam_cos, self._beam_sin
+        self._ray_vec[:, 0] = bc * c - bs * s  # beam directions rotated by the heading
+        self._ray_vec[:, 1] = bs * c + bc * s
+        mujoco.mj_multiRay(self.model, self.data, pnt, self._ray_flat, self._geomgroup, 1,
+                           self._robot_body, self._ray_geom, self._ray_dist, None, len(bc), self.laser_range)
+        ranges = self._ray_dist
+        ranges[ranges < 0.0] = self.laser_range  # no return within range
+        if self.laser_noise_std > 0:
+            ranges = ranges + self.np_random.normal(0.0, self.laser_noise_std, ranges.shape)
+        laser = np.empty(ranges.shape, np.float32)
+        np.minimum(np.maximum(ranges, 0.0, out=ranges), self.laser_range, out=laser, casting="same_kind")
+        v = self.data.qvel[self._vadr]
+        vel = np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]])
+        obs = {
+            "laser": laser,
+            "velocity": np.minimum(np.maximum(vel, -self._vel_bound), self._vel_bound).astype(np.float32),
+            "pose": np.minimum(np.maximum(pose, self._pose_low), self._pose_high).astype(np.float32),
+            "last_command": self._last_cmd.astype(np.float32),
+        }
+        self._last_obs = obs
+        return obs
+
+    def candidates(self, pose: np.ndarray | None = None, points_map: np.ndarray | None = None) -> dict[str, Any]:
+        """Every semantic component's target point in the robot frame and its distance."""
+        pose = self._pose() if pose is None else pose
+        if points_map is None:
+            points_map = self.semantic_map.target_points_map(pose[:2])
+        pts = to_robot_frame(points_map, pose)
+        return {
+            "ids": self._cand_ids,
+            "types": self._cand_types,
+            "points": pts,
+            "distances": np.hypot(pts[:, 0], pts[:, 1]),
+        }
+
+    def _info(self, pose: np.ndarray, *, collision: bool, success: bool, terms: dict) -> dict[str, Any]:
+        comp = self._target
+        points_map = self.semantic_map.target_points_map(pose[:2])
+        candidates = self.candidates(pose, points_map)
+        k = self.semantic_map.index[comp.id]
+        st = self._task_state
+        return {
+            "intent": {
+                "task": st.task,
+                "target": comp.id,
+                "target_type": comp.type,
+                "target_point": candidates["points"][k].copy(),
+                "target_point_map": points_map[k].copy(),
+            },
+            "candidates": candidates,
+            "collision": bool(collision),
+            "success": bool(success),
+            "reward_terms": terms,
+            "task_progress": float(st.progress),
+        }
+
+    # ------------------------------------------------------------------------------------
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            try:
+                self._renderer = mujoco.Renderer(self.model, self.height, self.width)
+            except Exception as exc:  # no OpenGL platform
+                raise RuntimeError(
+                    f"offscreen rendering failed ({exc}); on a headless machine set MUJOCO_GL=egl "
+                    "(or osmesa after `apt-get install libosmesa6`) before importing mujoco"
+                ) from exc
+        mujoco.mj_kinematics(self.model, self.data)  # poses lag one substep after mj_step
+        self._renderer.update_scene(self.data, camera=self.camera)
+        return self._renderer.render()
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        super().close()
+
+
+def _positive(name: str, value: float) -> None:
+    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+        raise ValueError(f"{name}={value!r} must be a positive finite number")
+
+
+def _longest_run(mask: np.ndarray) -> int:
+    best = cur = 0
+    for v in mask:
+        cur = cur + 1 if v else 0
+        best = max(best, cur)
+    return best
+
+
+__all__ = ["IndoorTeleopEnv", "REWARD_TERMS"]
