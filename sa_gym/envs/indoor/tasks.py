@@ -171,7 +171,7 @@ def update_task(
         dist, qx, qy = comp.shape.query(x, y)
         engaged = _band_violation(dist, params.inspect_band) == 0.0 and _facing(qx, qy, pose, params.facing_tolerance)
         progress = state.progress + (_angle_diff(ang, state.ref) if engaged else 0.0)
-        success = state.success or abs(progress) >= params.inspect_angle
+        success = state.success or abs(progress) >= params.inspect_angle - 1e-9
         ring = comp.shape.radius + sum(params.inspect_band) / 2.0
         phi = -_band_violation(dist, params.inspect_band) + ring * abs(progress)
         return state._replace(ref=ang, progress=progress, success=success), phi, success
@@ -182,7 +182,7 @@ def update_task(
         if task == "WI":
             engaged = engaged and _facing(qx, qy, pose, params.facing_tolerance)
         progress = state.progress + ((s - state.ref) if engaged else 0.0)
-        success = state.success or abs(progress) >= params.follow_distance
+        success = state.success or abs(progress) >= params.follow_distance - 1e-9
         phi = -_band_violation(dist, params.follow_band) + abs(progress)
         return state._replace(ref=s, progress=progress, success=success), phi, success
     if task == "OB":
