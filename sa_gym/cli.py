@@ -1,0 +1,114 @@
+"""The ``sa-gym`` command line: thin wrappers around library functions.
+
+    sa-gym envs                              list the registered environment ids
+    sa-gym rollout ID [--episodes N] ...     run random or scripted rollouts, print a summary
+    sa-gym bench [--seconds S]               steps/s of every id against reference envs
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+
+def _cmd_envs(args: argparse.Namespace) -> int:
+    import gymnasium as gym
+
+    import sa_gym
+
+    rows = []
+    for env_id in sa_gym.ENV_IDS:
+        spec = gym.spec(env_id)
+        kwargs = ", ".join(f"{k}={v!r}" for k, v in spec.kwargs.items())
+        rows.append((env_id, str(spec.max_episode_steps), kwargs))
+    print(format_table(("id", "max steps", "arguments"), rows))
+    return 0
+
+
+def _cmd_rollout(args: argparse.Namespace) -> int:
+    from sa_gym.rollout import rollout_summary, run_rollouts
+
+    env_kwargs = {}
+    if args.scenario:
+        env_kwargs["scenario"] = args.scenario
+    if args.task:
+        env_kwargs["task"] = args.task
+    results = run_rollouts(
+        args.env_id,
+        episodes=args.episodes,
+        seed=args.seed,
+        policy=args.policy,
+        profile=args.profile,
+        max_steps=args.max_steps,
+        env_kwargs=env_kwargs,
+        progress=not args.no_progress,
+        save_frame=args.save_frame,
+    )
+    header, rows, totals = rollout_summary(results)
+    print(format_table(header, rows))
+    print(totals)
+    if args.save_frame:
+        print(f"last frame written to {args.save_frame}")
+    return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from sa_gym.bench import bench_envs, format_bench
+
+    print(format_bench(bench_envs(seconds=args.seconds, include_references=not args.no_references)))
+    return 0
+
+
+def format_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """A Markdown table (readable in a terminal, pasteable into a report)."""
+    widths = [max(len(str(h)), *(len(str(r[i])) for r in rows)) if rows else len(str(h))
+              for i, h in enumerate(header)]
+    line = lambda cells: "| " + " | ".join(str(c).ljust(w) for c, w in zip(cells, widths)) + " |"  # noqa: E731
+    sep = "|" + "|".join("-" * (w + 2) for w in widths) + "|"
+    return "\n".join([line(header), sep, *(line(r) for r in rows)])
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="sa-gym", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("envs", help="list the registered environment ids")
+    p.set_defaults(func=_cmd_envs)
+
+    p = sub.add_parser("rollout", help="run rollouts of an environment and print a summary")
+    p.add_argument("env_id", help="a registered id, e.g. sa_gym/IndoorTeleop-v0 (see `sa-gym envs`)")
+    p.add_argument("--episodes", type=int, default=3, help="number of episodes (default 3)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first episode (default 0)")
+    p.add_argument("--policy", choices=("random", "scripted"), default="scripted",
+                   help="random actions or the scripted simulated operator (default scripted)")
+    p.add_argument("--profile", default="expert", help="operator profile for --policy scripted (default expert)")
+    p.add_argument("--max-steps", type=int, default=None, help="cap on steps per episode")
+    p.add_argument("--scenario", default=None, help="override the scenario (bundled name or JSON path)")
+    p.add_argument("--task", default=None, help="override the task type (e.g. DC, OI, WF)")
+    p.add_argument("--save-frame", default=None, metavar="PNG", help="write the last frame to this PNG")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_rollout)
+
+    p = sub.add_parser("bench", help="single-env steps/s of every id against reference envs")
+    p.add_argument("--seconds", type=float, default=3.0, help="measuring time per env (default 3)")
+    p.add_argument("--no-references", action="store_true", help="skip the gymnasium reference envs")
+    p.set_defaults(func=_cmd_bench)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (ValueError, FileNotFoundError, ImportError) as exc:
+        print(f"sa-gym {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,124 @@
+"""Run episodes of any registered env with random actions or a scripted simulated operator."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import sa_gym  # noqa: F401  (registers the ids)
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """Summary of one episode."""
+
+    seed: int
+    task: str
+    steps: int
+    ret: float
+    success: bool
+    collisions: int
+    physics_error: bool
+
+
+def run_rollouts(
+    env_id: str,
+    episodes: int = 3,
+    seed: int = 0,
+    policy: str = "scripted",
+    profile: str = "expert",
+    max_steps: int | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    progress: bool = True,
+    save_frame: str | Path | None = None,
+) -> list[EpisodeResult]:
+    """Run ``episodes`` episodes with seeds ``seed, seed+1, ...``; one seed drives env and operator.
+
+    ``policy="scripted"`` uses :func:`sa_gym.operators.make_operator` with ``profile``;
+    ``"random"`` samples the action space (seeded).
+    """
+    if episodes < 1:
+        raise ValueError(f"episodes={episodes!r} must be >= 1")
+    if policy not in ("random", "scripted"):
+        raise ValueError(f"policy={policy!r} must be 'random' or 'scripted'")
+    if env_id not in gym.registry:
+        raise ValueError(f"env_id={env_id!r} is not registered; see `sa-gym envs` for the ids")
+    kwargs = dict(env_kwargs or {})
+    if save_frame:
+        kwargs["render_mode"] = "rgb_array"
+    env = gym.make(env_id, **kwargs)
+    operator = None
+    if policy == "scripted":
+        from sa_gym.operators import make_operator
+
+        operator = make_operator(env, profile=profile)
+    limit = max_steps or env.spec.max_episode_steps or 1000
+    results: list[EpisodeResult] = []
+    bar = _progress(total=episodes, enabled=progress, desc=f"{env_id} ({policy})")
+    try:
+        for k in range(episodes):
+            s = seed + k
+            obs, info = env.reset(seed=s)
+            env.action_space.seed(s)
+            if operator is not None:
+                operator.reset(seed=s)
+            ret, collisions, steps, success, perr = 0.0, 0, 0, False, False
+            for steps in range(1, limit + 1):
+                action = env.action_space.sample() if operator is None else operator.act(obs, info)
+                obs, r, term, trunc, info = env.step(action)
+                ret += float(r)
+                collisions += int(bool(info.get("collision", False)))
+                success = success or bool(info.get("success", False))
+                perr = perr or bool(info.get("physics_error"))
+                if term or trunc:
+                    break
+            task = str(info.get("intent", {}).get("task", info.get("phase", "-")))
+            results.append(EpisodeResult(s, task, steps, ret, success, collisions, perr))
+            bar.update(1)
+            bar.set_postfix(success=f"{np.mean([r.success for r in results]):.0%}")
+        if save_frame:
+            _write_png(Path(save_frame), env.render())
+    finally:
+        bar.close()
+        env.close()
+    return results
+
+
+def rollout_summary(results: list[EpisodeResult]) -> tuple[tuple[str, ...], list[tuple[str, ...]], str]:
+    """Table header, one row per episode, and a totals line."""
+    header = ("seed", "task", "steps", "return", "success", "collision steps")
+    rows = [(str(r.seed), r.task, str(r.steps), f"{r.ret:.2f}", "yes" if r.success else "no",
+             str(r.collisions)) for r in results]
+    n = len(results)
+    totals = (f"{n} episodes: success rate {np.mean([r.success for r in results]):.0%}, "
+              f"mean return {np.mean([r.ret for r in results]):.2f}, "
+              f"mean length {np.mean([r.steps for r in results]):.0f} steps, "
+              f"physics errors {sum(r.physics_error for r in results)}")
+    return header, rows, totals
+
+
+def _progress(total: int, enabled: bool, desc: str):
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, disable=not enabled, desc=desc, unit="ep", leave=False)
+
+
+def _write_png(path: Path, frame: np.ndarray) -> None:
+    """Write an RGB frame as PNG (atomically), with matplotlib or imageio if present."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp.png")
+    try:
+        import imageio.v3 as iio
+
+        iio.imwrite(tmp, frame)
+    except ImportError:
+        try:
+            import matplotlib.image as mpimg
+        except ImportError as exc:
+            raise ImportError('writing a PNG needs matplotlib: pip install "sa_gym[plots]"') from exc
+        mpimg.imsave(tmp, frame)
+    tmp.replace(path)

@@ -1,0 +1,21 @@
+"""Single-env steps/s of every sa_gym id and of reference envs, measured in the same run.
+
+    python scripts/bench_envs.py [--seconds 3] [--ids sa_gym/IndoorTeleop-v0 ...]
+
+Prints the ratio of each id to its reference (indoor: gymnasium-robotics PointMaze_UMaze-v3,
+target >= 0.5x; excavator: gymnasium Reacher-v5, target >= 0.5x). Needs
+``pip install "sa_gym[bench]"`` for PointMaze.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from sa_gym.bench import bench_envs, format_bench
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seconds", type=float, default=3.0, help="measuring time per env")
+    parser.add_argument("--ids", nargs="*", default=None, help="ids to measure (default: all)")
+    args = parser.parse_args()
+    print(format_bench(bench_envs(tuple(args.ids) if args.ids else None, seconds=args.seconds)))
