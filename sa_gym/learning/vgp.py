@@ -316,6 +316,23 @@ class VectorGP(BaseEstimator):
             C = C + np.eye(n)[None]
         return mu, C
 
+    def log_evidence(self, X, Y, kind: str = "scalar"):
+        """Log marginal likelihood of ``(X, Y)`` under the *prior* ``GP(μ₀, k·B) + Σ_n``.
+
+        Uses this model's ``μ₀``, ``B`` and ``Σ_n`` but not its training data:
+        ``log N(vec(Y); vec(μ₀), kron(B, k(X, X)) + kron(Σ_n, I))``; ``kind`` as in
+        :meth:`log_likelihood` (``"scalar"`` or ``"matrix"``).
+        """
+        check_is_fitted(self, "B_")
+        X, Y, _ = check_xy(X, Y, n_features=self.n_features_in_, n_outputs=self.n_outputs_)
+        if kind not in ("scalar", "matrix"):
+            raise ValueError(f"kind must be 'scalar' or 'matrix', got {kind!r}.")
+        n = X.shape[0]
+        Kss = self._kernel()(X)
+        C = self._lam[:, None, None] * Kss[None] + np.eye(n)[None]
+        mu = np.broadcast_to(self.mean_, Y.shape)
+        return self._set_loglik(mu, C, Y, kind)
+
     def log_likelihood(self, X, Y, kind: str = "scalar"):
         """Eq. 3: log-likelihood of the set ``(X*, Y*)`` under the predictive model + noise.
 
