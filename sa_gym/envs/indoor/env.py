@@ -160,6 +160,7 @@ class IndoorTeleopEnv(gym.Env):
         dt = self.model.opt.timestep
         self.n_substeps = max(1, int(round(1.0 / (self.control_hz * dt))))
         self.dt = self.n_substeps * dt
+        self._qpos_view, self._ctrl_view = self.data.qpos, self.data.ctrl  # views, valid for data's life
         self._robot_body = self.model.body("robot").id
         self._qadr = np.array([self.model.joint(n).qposadr[0] for n in ("robot_x", "robot_y", "robot_yaw")])
         self._vadr = np.array([self.model.joint(n).dofadr[0] for n in ("robot_x", "robot_y", "robot_yaw")])
@@ -384,17 +385,17 @@ class IndoorTeleopEnv(gym.Env):
         wz = u[2] * self.max_angular_speed
 
         m, d = self.model, self.data
-        qx, qy, qyaw = self._qadr
+        qpos, ctrl, qyaw = self._qpos_view, self._ctrl_view, int(self._qadr[2])
         collided = False
         for _ in range(self.n_substeps):
-            yaw = d.qpos[qyaw]
+            yaw = qpos[qyaw]
             c, s = math.cos(yaw), math.sin(yaw)
-            d.ctrl[0] = c * vx - s * vy
-            d.ctrl[1] = s * vx + c * vy
-            d.ctrl[2] = wz
+            ctrl[0] = c * vx - s * vy
+            ctrl[1] = s * vx + c * vy
+            ctrl[2] = wz
             mujoco.mj_step(m, d)
-            if d.ncon:
-                collided = collided or bool(np.any(d.contact.dist[: d.ncon] < 1e-4))
+            if d.ncon and not collided:
+                collided = bool((d.contact.dist[: d.ncon] < 1e-4).any())
         self._last_cmd = u
 
         physics_error = self._physics_error()

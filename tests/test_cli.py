@@ -1,0 +1,44 @@
+"""The `sa-gym` command line."""
+
+from __future__ import annotations
+
+import pytest
+
+from sa_gym.cli import format_table, main
+
+
+def test_envs_lists_every_registered_id(capsys):
+    import sa_gym
+
+    assert main(["envs"]) == 0
+    out = capsys.readouterr().out
+    for env_id in sa_gym.ENV_IDS:
+        assert env_id in out
+
+
+def test_random_rollout_prints_summary(capsys, tmp_path):
+    frame = tmp_path / "f.png"
+    rc = main(["rollout", "sa_gym/GapCrossing-v0", "--policy", "random", "--episodes", "2",
+               "--max-steps", "20", "--no-progress", "--save-frame", str(frame)])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "2 episodes: success rate" in out and "| seed |" in out
+    assert frame.stat().st_size > 1000
+
+
+def test_rollout_errors_are_clear(capsys):
+    assert main(["rollout", "sa_gym/Nope-v0", "--policy", "random"]) == 2
+    assert "not registered" in capsys.readouterr().err
+    assert main(["rollout", "sa_gym/IndoorTeleop-v0", "--policy", "random", "--episodes", "0"]) == 2
+    assert "episodes=0" in capsys.readouterr().err
+
+
+def test_unknown_subcommand_exits_with_usage():
+    with pytest.raises(SystemExit) as exc:
+        main(["fly"])
+    assert exc.value.code == 2
+
+
+def test_format_table():
+    t = format_table(("a", "bb"), [("1", "2"), ("333", "4")])
+    assert t.splitlines()[0] == "| a   | bb |" and t.splitlines()[3] == "| 333 | 4  |"
