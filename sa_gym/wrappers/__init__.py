@@ -1,0 +1,12 @@
+"""Gymnasium wrappers: teleoperation channel, recording, assistance, hints (one job each)."""
+
+from sa_gym.wrappers.latency import CommandLatency, ObservationDelay
+from sa_gym.wrappers.recorder import TELEMETRY_KEYS, DemonstrationRecorder, bench_recording
+
+__all__ = [
+    "CommandLatency",
+    "DemonstrationRecorder",
+    "ObservationDelay",
+    "TELEMETRY_KEYS",
+    "bench_recording",
+]
