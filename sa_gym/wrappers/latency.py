@@ -21,7 +21,7 @@ from gymnasium import spaces
 _LATENCY_TAG = 0x5A_C0DE_01
 
 
-class CommandLatency(gym.Wrapper):
+class CommandLatency(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Delay, jitter and drop the operator's commands on their way to the robot.
 
     Each command ``u_t`` the operator sends at step ``t`` is a packet that arrives at step
@@ -59,6 +59,8 @@ class CommandLatency(gym.Wrapper):
         drop_prob: float = 0.0,
         seed: int | None = None,
     ):
+        gym.utils.RecordConstructorArgs.__init__(self, delay=delay, delay_s=delay_s, jitter=jitter,
+                                                 jitter_s=jitter_s, drop_prob=drop_prob, seed=seed)
         super().__init__(env)
         if not isinstance(env.action_space, spaces.Box):
             raise TypeError(f"CommandLatency needs a Box action space, got {env.action_space}")
@@ -119,7 +121,7 @@ class CommandLatency(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
-class ObservationDelay(gym.Wrapper):
+class ObservationDelay(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """The operator sees observations (and perception in ``info``) ``delay`` steps old.
 
     The observation returned at step ``t`` is the one of step ``t - delay`` (the reset
@@ -139,6 +141,8 @@ class ObservationDelay(gym.Wrapper):
 
     def __init__(self, env: gym.Env, delay: int = 0, *, delay_s: float | None = None,
                  delayed_info_keys: tuple[str, ...] = ("candidates", "intent")):
+        gym.utils.RecordConstructorArgs.__init__(self, delay=delay, delay_s=delay_s,
+                                                 delayed_info_keys=delayed_info_keys)
         super().__init__(env)
         self.delay = _steps("delay", delay, delay_s, "delay_s", env)
         if isinstance(delayed_info_keys, str) or not all(isinstance(k, str) for k in delayed_info_keys):
@@ -147,7 +151,8 @@ class ObservationDelay(gym.Wrapper):
         self._buffer: deque = deque(maxlen=self.delay + 1)
 
     def _snapshot(self, obs, info) -> tuple[Any, dict]:
-        return obs, {k: copy.deepcopy(info[k]) for k in self.delayed_info_keys if k in info}
+        # copies in and out: the caller owns what it is given (gymnasium's env checker)
+        return copy.deepcopy(obs), {k: copy.deepcopy(info[k]) for k in self.delayed_info_keys if k in info}
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
@@ -161,7 +166,7 @@ class ObservationDelay(gym.Wrapper):
             raise RuntimeError("call reset() before step()")
         obs, reward, terminated, truncated, info = self.env.step(action)
         self._buffer.append(self._snapshot(obs, info))
-        old_obs, old_info = self._buffer[0]
+        old_obs, old_info = copy.deepcopy(self._buffer[0])
         info.update(old_info)
         return old_obs, reward, terminated, truncated, info
 

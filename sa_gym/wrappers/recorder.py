@@ -21,7 +21,7 @@ DEFAULT_EXTRA_INFO_KEYS: tuple[str, ...] = ("success", "collision", "task_progre
 StepCallback = Callable[..., Mapping[str, Any] | None]
 
 
-class DemonstrationRecorder(gym.Wrapper):
+class DemonstrationRecorder(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Record every episode as a frozen :class:`~sa_gym.data.Episode`; observe, never modify.
 
     ``reset`` and ``step`` return exactly what the wrapped env returned (the same objects):
@@ -67,6 +67,9 @@ class DemonstrationRecorder(gym.Wrapper):
         ground_truth_keys: tuple[str, ...] = ("intent",),
         scenario: str | None = None,
     ):
+        gym.utils.RecordConstructorArgs.__init__(
+            self, operator_profile=operator_profile, extra_info_keys=extra_info_keys, step_callback=step_callback,
+            candidates_key=candidates_key, ground_truth_keys=ground_truth_keys, scenario=scenario)
         super().__init__(env)
         _check_space(env.observation_space, "observation_space")
         for name, keys in (("extra_info_keys", extra_info_keys), ("ground_truth_keys", ground_truth_keys)):
