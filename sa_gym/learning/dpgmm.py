@@ -476,8 +476,14 @@ class MotionClusterer(ClusterMixin, BaseEstimator):
     min_cluster_mass : float
         A component is effective when its total responsibility exceeds this (and it wins the
         argmax for at least one training point).
-    max_iter, tol, reg_covar, init_params :
-        Passed to ``BayesianGaussianMixture`` (``tol`` on its lower bound per iteration).
+    max_iter, reg_covar, init_params :
+        Passed to ``BayesianGaussianMixture``.
+    tol : float
+        Convergence threshold on the change of scikit-learn's lower bound *per sample*
+        between iterations (passed as ``tol * n_samples``; scikit-learn's own ``tol`` is on the
+        total). ``1e-4`` keeps the default grid on ~14.5k 6-D points well under a minute on
+        2 cores; ``1e-5`` fits tighter (higher ELBOs, empty components pruned further) at
+        about 1.5x the time.
     random_state : int, RandomState or None
         Seeds every (K, restart) fit through one ``SeedSequence``; results do not depend on
         ``n_jobs``.
@@ -498,6 +504,8 @@ class MotionClusterer(ClusterMixin, BaseEstimator):
         ``seconds``.
     best_index_ : int, row of ``selection_`` that was kept.
     n_iter_ : int, variational iterations of the kept fit.
+    saturated_ : bool, the kept fit is at the largest truncation and uses all its components
+        (the grid may be too small: add larger truncations; a ``UserWarning`` says so).
     weights_ : (n_clusters_,) ``E[pi_k]`` of the effective clusters, renormalised to sum to 1.
     means_ : (n_clusters_, n_features) posterior means ``m_k`` in original units.
     covariances_ : (n_clusters_, n_features, n_features) ``E[Lambda_k]^{-1} = W_k^{-1}/nu_k``
@@ -521,7 +529,7 @@ class MotionClusterer(ClusterMixin, BaseEstimator):
         stick_truncation="variational",
         min_cluster_mass=1.0,
         max_iter=200,
-        tol=1e-3,
+        tol=1e-4,
         reg_covar=1e-6,
         init_params="kmeans",
         random_state=None,
@@ -710,6 +718,19 @@ class MotionClusterer(ClusterMixin, BaseEstimator):
         self.means_ = post.means[c] * s + self.scale_mean_
         cov_std = post.W_inv[c] / post.nu[c, None, None]
         self.covariances_ = cov_std * s[None, :, None] * s[None, None, :]
+
+        K_best = int(self.selection_["truncation"][self.best_index_])
+        self.saturated_ = bool(
+            K_best == max(params["truncations"]) and self.n_clusters_ >= K_best and K_best < n
+        )
+        if self.saturated_:
+            warnings.warn(
+                f"MotionClusterer: the best fit uses all {K_best} components of the largest "
+                f"truncation in truncations={tuple(params['truncations'])}; the data may "
+                "support more clusters. Add larger truncations.",
+                UserWarning,
+                stacklevel=2,
+            )
         return self
 
     # ---------------------------------------------------------------- predict
@@ -766,9 +787,11 @@ def _expected_weights(post: DPGMMPosterior, stick_truncation: str) -> np.ndarray
 
 
 def bench_model_selection(X, repeats: int = 1, **kwargs) -> float:
-    """Seconds for one full default model selection ``MotionClusterer(**kwargs).fit(X)``
-    (best of ``repeats``), for ``scripts/bench_learning.py``."""
+    """Seconds for one full model selection ``MotionClusterer(**kwargs).fit(X)`` (best of
+    ``repeats``), for ``scripts/bench_learning.py``. Defaults: the default grid,
+    ``n_jobs=2``, ``random_state=0``."""
     kwargs.setdefault("random_state", 0)
+    kwargs.setdefault("n_jobs", 2)
     best = math.inf
     for _ in range(repeats):
         t0 = time.perf_counter()

@@ -288,6 +288,16 @@ def test_deterministic_and_independent_of_n_jobs(two_blobs):
         np.testing.assert_array_equal(a.means_, other.means_)
 
 
+def test_saturated_grid_warns(eight_clusters):
+    X, _ = eight_clusters
+    with pytest.warns(UserWarning, match="Add larger truncations"):
+        m = MotionClusterer(truncations=(1, 4), n_restarts=1, random_state=0).fit(X)
+    assert m.saturated_ and m.n_clusters_ == 4
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)
+        assert not MotionClusterer(**SMALL).fit(X).saturated_
+
+
 def test_truncations_clipped_to_n_samples():
     X = np.random.default_rng(0).normal(size=(6, 2))
     m = MotionClusterer(truncations=(1, 3, 40), n_restarts=1, random_state=0).fit(X)
@@ -302,12 +312,12 @@ def test_pickle_round_trip(two_blobs):
 
 
 def test_progress_bar(two_blobs, capsys):
-    MotionClusterer(truncations=(1, 2), n_restarts=1, progress=True, random_state=0).fit(two_blobs)
+    MotionClusterer(truncations=(1, 4), n_restarts=1, progress=True, random_state=0).fit(two_blobs)
     assert "DP-GMM" in capsys.readouterr().err
 
 
 def test_bench_model_selection_returns_seconds(two_blobs):
-    sec = bench_model_selection(two_blobs, truncations=(1, 2), n_restarts=1)
+    sec = bench_model_selection(two_blobs, truncations=(1, 4), n_restarts=1, n_jobs=1)
     assert isinstance(sec, float) and sec > 0
 
 
@@ -318,7 +328,7 @@ def test_predict_before_fit():
 
 
 def test_bad_data(two_blobs):
-    m = MotionClusterer(truncations=(1, 2), n_restarts=1, random_state=0)
+    m = MotionClusterer(truncations=(1, 4), n_restarts=1, random_state=0)
     with pytest.raises(ValueError, match="NaN"):
         m.fit(np.array([[0.0, np.nan], [1.0, 2.0], [3.0, 4.0]]))
     with pytest.raises(ValueError, match="minimum of 2"):
@@ -357,7 +367,7 @@ def _expected_failed_checks(estimator):
 
 
 @parametrize_with_checks(
-    [MotionClusterer(truncations=(1, 3), n_restarts=1, max_iter=30, random_state=0)],
+    [MotionClusterer(truncations=(1, 3, 8), n_restarts=1, max_iter=30, random_state=0)],
     expected_failed_checks=_expected_failed_checks,
 )
 def test_sklearn_estimator_checks(estimator, check):
