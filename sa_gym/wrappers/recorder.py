@@ -171,7 +171,7 @@ class DemonstrationRecorder(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def _record_perception(self, buf: _EpisodeBuffer, info: Mapping[str, Any]) -> None:
         cand = info.get(self.candidates_key) if self.candidates_key else None
         row: dict[str, Any] = {}
-        if isinstance(cand, Mapping):
+        if cand is not None:
             for key in ("points", "distances"):
                 if key in cand:
                     row[key] = np.array(cand[key], dtype=np.float64, copy=True)
@@ -310,15 +310,24 @@ def _check_space(space: spaces.Space, name: str) -> None:
 
 def _flatten_obs(obs: Any) -> Any:
     if isinstance(obs, Mapping):
-        out: dict[str, np.ndarray] = {}
+        out: dict[str, Any] = {}
         for k, v in obs.items():
             _flatten_into(out, str(k), v)
         return out
     return np.array(obs, copy=True)
 
 
+_SCALARS = (bool, int, float, str, np.generic)
+
+
 def _flatten_into(out: dict[str, Any], key: str, value: Any) -> None:
-    if isinstance(value, Mapping):
+    """Copy ``value`` into ``out[key]`` (nested mappings -> ``key/sub`` entries). Fast paths
+    first: this runs for every recorded entry of every step."""
+    if isinstance(value, np.ndarray):
+        out[key] = value.copy()
+    elif isinstance(value, _SCALARS):
+        out[key] = value  # immutable
+    elif isinstance(value, Mapping):
         for k, v in value.items():
             _flatten_into(out, f"{key}/{k}", v)
     elif value is not None:
@@ -350,7 +359,7 @@ def _columns(rows: list[dict], n: int, what: str) -> dict[str, np.ndarray]:
     out: dict[str, np.ndarray] = {}
     for key in keys:
         present = [key in r for r in rows]
-        template = next(r[key] for r in rows if key in r)
+        template = np.asarray(next(r[key] for r in rows if key in r))
         values = [r[key] if key in r else _fill_value(template) for r in rows]
         out[key] = _stack(values, f"{what} {key!r}")
         if not all(present):
