@@ -257,44 +257,42 @@ class RecordingBench(NamedTuple):
         return self.recorded_steps_per_s / self.bare_steps_per_s
 
 
-def bench_recording(env_id: str, steps: int = 2000, *, seed: int = 0, repeats: int = 3,
+def bench_recording(env_id: str, steps: int = 2000, *, seed: int = 0, repeats: int = 3, chunk: int = 100,
                     **env_kwargs: Any) -> RecordingBench:
     """Measure the recording overhead: steps/s of ``gym.make(env_id)`` bare and wrapped in a
     :class:`DemonstrationRecorder`, driven by the same seeded random actions.
 
-    Each configuration runs ``steps`` steps (resetting at episode ends) ``repeats`` times,
-    alternating bare and recorded runs; the best run of each is reported (the least
-    disturbed by other load).
+    The two environments run side by side in the same process, alternating chunks of
+    ``chunk`` steps, so that a change of machine load hits both alike (the machine may be
+    shared); each rate is total steps over the summed time of its chunks. The whole run is
+    repeated ``repeats`` times and the best rate of each configuration is reported.
     """
-    if int(steps) != steps or steps < 1:
-        raise ValueError(f"steps={steps!r} must be a positive integer")
-    if int(repeats) != repeats or repeats < 1:
-        raise ValueError(f"repeats={repeats!r} must be a positive integer")
-    env = gym.make(env_id, **env_kwargs)
-    space = env.action_space
+    for name, value in (("steps", steps), ("repeats", repeats), ("chunk", chunk)):
+        if isinstance(value, bool) or int(value) != value or value < 1:
+            raise ValueError(f"{name}={value!r} must be a positive integer")
+    envs = [gym.make(env_id, **env_kwargs) for _ in range(2)]
+    envs[1] = DemonstrationRecorder(envs[1])
+    space = envs[0].action_space
     space.seed(seed)
     actions = [space.sample() for _ in range(int(steps))]
-    env.close()
-
-    def run(recorded: bool) -> float:
-        e = gym.make(env_id, **env_kwargs)
-        if recorded:
-            e = DemonstrationRecorder(e)
-        e.reset(seed=seed)
-        t0 = time.perf_counter()
-        for a in actions:
-            _, _, terminated, truncated, _ = e.step(a)
-            if terminated or truncated:
-                e.reset()
-        rate = len(actions) / (time.perf_counter() - t0)
-        e.close()
-        return rate
-
-    bare, rec = [], []
+    best = [0.0, 0.0]
     for _ in range(int(repeats)):
-        bare.append(run(False))
-        rec.append(run(True))
-    return RecordingBench(max(bare), max(rec))
+        elapsed = [0.0, 0.0]
+        for e in envs:
+            e.reset(seed=seed)
+        for start in range(0, len(actions), int(chunk)):
+            block = actions[start:start + int(chunk)]
+            for i, e in enumerate(envs):
+                t0 = time.perf_counter()
+                for a in block:
+                    _, _, terminated, truncated, _ = e.step(a)
+                    if terminated or truncated:
+                        e.reset()
+                elapsed[i] += time.perf_counter() - t0
+        best = [max(b, len(actions) / t) for b, t in zip(best, elapsed)]
+    for e in envs:
+        e.close()
+    return RecordingBench(best[0], best[1])
 
 
 # ----------------------------------------------------------------------------------------
