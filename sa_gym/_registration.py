@@ -22,6 +22,10 @@ _SPECS: dict[str, tuple[str, int, dict]] = {
     "sa_gym/RobotDocking-v0": (_INDOOR, 600, {"scenario": "cluttered", "task": "RD"}),
     "sa_gym/GapCrossing-v0": (_INDOOR, 600, {"scenario": "cluttered", "task": "GC"}),
     # --- excavator (VGP-NBC paper) ---
+    # Truck loading with a 1/14-scale excavator. 3000 steps = 300 s at the default 10 Hz.
+    "sa_gym/ExcavatorTruckLoading-v0": (
+        "sa_gym.envs.excavator.env:ExcavatorTruckLoadingEnv", 3000, {"n_cycles": 2},
+    ),
     # --- end excavator ---
 }
 
