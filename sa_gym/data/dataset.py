@@ -101,10 +101,10 @@ class Episode:
             obs = _frozen(self.observations)
             lengths = {"observations": len(obs) if obs.ndim else 0}
         setf(self, "observations", obs)
-        for name in ("actions", "executed", "rewards", "terminations", "truncations"):
+        for name in ("actions", "executed", "rewards"):
             setf(self, name, _frozen(getattr(self, name)))
-        setf(self, "terminations", self.terminations.astype(bool, copy=False))
-        setf(self, "truncations", self.truncations.astype(bool, copy=False))
+        for name in ("terminations", "truncations"):
+            setf(self, name, _frozen(np.asarray(getattr(self, name)).astype(bool)))
         for name in ("infos", "candidates", "ground_truth"):
             value = getattr(self, name)
             if not isinstance(value, Mapping):
@@ -364,7 +364,7 @@ class DemoDataset(Sequence):
         except (zipfile.BadZipFile, zlib.error) as exc:
             raise ValueError(f"{str(path)!r} is not an sa_gym demonstration file: the archive is truncated "
                              f"or corrupt ({exc}); re-create it with DemoDataset.save") from exc
-        except (EOFError, OSError, KeyError) as exc:
+        except (EOFError, OSError, KeyError, TypeError) as exc:
             if isinstance(exc, FileNotFoundError):
                 raise
             raise ValueError(f"{str(path)!r} is not a readable sa_gym demonstration file: the archive is "

@@ -58,6 +58,7 @@ def test_round_trip_equality(tmp_path):
     assert syn.options == {"start_pose": [1, 2, 3.5]}
     assert syn.infos["component"].tolist() == ["a", "bb", "", "a"]
     assert np.isnan(syn.rewards[1]) and syn.observations.dtype == np.float32
+    assert syn.terminations.dtype == bool and not syn.terminations.flags.writeable
     # a different dataset is not equal
     assert DemoDataset.load(path)[1:] != ds
     assert load_dataset(path) == ds
