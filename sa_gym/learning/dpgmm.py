@@ -61,6 +61,7 @@ __all__ = [
     "dpgmm_e_step",
     "dpgmm_elbo",
     "elbo_sklearn_offset",
+    "normal_wishart_log_evidence",
     "posterior_from_sklearn",
 ]
 
@@ -614,7 +615,11 @@ class MotionClusterer(ClusterMixin, BaseEstimator):
             raise ValueError("covariance_prior must be positive definite.") from exc
         if not isinstance(self.min_cluster_mass, Real) or self.min_cluster_mass < 0:
             raise ValueError(f"min_cluster_mass must be >= 0, got {self.min_cluster_mass!r}.")
-        if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, Integral) or self.max_iter < 1:
+        if (
+            isinstance(self.max_iter, bool)
+            or not isinstance(self.max_iter, Integral)
+            or self.max_iter < 1
+        ):
             raise ValueError(f"max_iter must be an int >= 1, got {self.max_iter!r}.")
         return {
             "truncations": trunc,

@@ -193,7 +193,8 @@ class GaussianMixtureRegressor:
                 P = np.broadcast_to(P, (n, P.shape[0]))
             if P.shape != (n, K):
                 raise ValueError(
-                    f"cluster_proba must have shape ({n}, {K}) or ({K},), got {np.shape(cluster_proba)}."
+                    f"cluster_proba must have shape ({n}, {K}) or ({K},), got "
+                    f"{np.shape(cluster_proba)}."
                 )
             if not np.all(np.isfinite(P)) or np.any(P < 0):
                 raise ValueError("cluster_proba must be finite and nonnegative.")

@@ -151,7 +151,8 @@ def test_model_truncation_empty_components_cost_beta_term(two_blobs):
     big = post.append_prior_components(prior, 2)
     padded = np.hstack([resp, np.zeros((X.shape[0], 2))])
     got = dpgmm_elbo(X, prior, big, resp=padded, stick_truncation="model")
-    assert got - base == pytest.approx(betaln(1 + nk[-1], prior.alpha) - betaln(1, prior.alpha), rel=1e-8)
+    expected = betaln(1 + nk[-1], prior.alpha) - betaln(1, prior.alpha)
+    assert got - base == pytest.approx(expected, rel=1e-8)
 
 
 def test_elbo_offset_to_sklearn_lower_bound_and_monotone_cavi(two_blobs):
@@ -241,8 +242,9 @@ def test_single_gaussian_gives_one_cluster():
     np.testing.assert_array_equal(m.labels_, 0)
     assert m.weights_ == pytest.approx([1.0])
     # one cluster with a weak prior: the posterior Gaussian is the sample Gaussian
-    np.testing.assert_allclose(m.means_[0], X.mean(axis=0), rtol=0, atol=1e-2 * X.std(axis=0).max())
-    np.testing.assert_allclose(m.covariances_[0], np.cov(X.T, bias=True), rtol=0.05, atol=1e-2 * np.abs(np.cov(X.T)).max())
+    np.testing.assert_allclose(m.means_[0], X.mean(axis=0), atol=1e-2 * X.std(axis=0).max())
+    C = np.cov(X.T, bias=True)
+    np.testing.assert_allclose(m.covariances_[0], C, rtol=0.05, atol=1e-2 * np.abs(C).max())
 
 
 def test_api_relabelling_and_predictions(eight_clusters):
@@ -372,3 +374,19 @@ def _expected_failed_checks(estimator):
 )
 def test_sklearn_estimator_checks(estimator, check):
     check(estimator)
+
+
+# ------------------------------------------------------------------ paper size (slow)
+@pytest.mark.slow
+def test_default_grid_at_paper_size_recovers_clusters():
+    """~14.5k 6-D points, the default grid: 10 clusters recovered, and the full ELBO ranks
+    truncations where scikit-learn's lower_bound_ would pick the largest."""
+    rng = np.random.default_rng(1)
+    centres = rng.normal(scale=3.0, size=(10, 6))
+    X, y = make_blobs(rng, 1450, centres, 0.4, np.ones(6))
+    m = MotionClusterer(random_state=0, n_jobs=2).fit(X)
+    assert m.n_clusters_ == 10
+    assert adjusted_rand_score(y, m.labels_) >= 0.95
+    sel = m.selection_
+    assert sel["truncation"][np.argmax(sel["lower_bound"])] == max(sel["truncation"])
+    assert sel["truncation"][m.best_index_] < max(sel["truncation"])

@@ -66,10 +66,14 @@ def test_responsibilities_match_scipy(two_components):
     rng = np.random.default_rng(2)
     X = rng.normal(size=(6, 2)) * 20 + 20
     dens = np.stack(
-        [w[k] * multivariate_normal(means[k, IX], covs[k][np.ix_(IX, IX)]).pdf(X) for k in range(2)],
+        [
+            w[k] * multivariate_normal(means[k, IX], covs[k][np.ix_(IX, IX)]).pdf(X)
+            for k in range(2)
+        ],
         axis=1,
     )
-    np.testing.assert_allclose(g.responsibilities(X), dens / dens.sum(axis=1, keepdims=True), rtol=1e-8, atol=1e-300)
+    ref = dens / dens.sum(axis=1, keepdims=True)
+    np.testing.assert_allclose(g.responsibilities(X), ref, rtol=1e-8, atol=1e-300)
 
 
 def test_mixture_near_each_component_equals_it(two_components):
@@ -161,7 +165,8 @@ def test_pickle_round_trip(two_components):
     g = GaussianMixtureRegressor(*two_components, IX, IY)
     g2 = pickle.loads(pickle.dumps(g))
     X = np.array([[1.0, 2.0], [39.0, 41.0]])
-    np.testing.assert_array_equal(g2.predict(X, return_cov=True)[1], g.predict(X, return_cov=True)[1])
+    for a, b in zip(g2.predict(X, return_cov=True), g.predict(X, return_cov=True)):
+        np.testing.assert_array_equal(a, b)
 
 
 @pytest.mark.parametrize(
