@@ -167,3 +167,18 @@ def test_observation_delay_shows_k_step_old_perception():
         assert i["task_progress"] == true_info[t]["task_progress"]  # not delayed
     with pytest.raises(ValueError, match="delay=-1"):
         ObservationDelay(gym.make(ENV_ID), delay=-1)
+
+
+def test_wrappers_pickle_with_their_channel_state():
+    import pickle
+
+    cmds = _commands(30, seed=5)
+    env = ObservationDelay(CommandLatency(gym.make(ENV_ID), delay=2, jitter=2, drop_prob=0.2), delay=1)
+    env.reset(seed=1)
+    for u in cmds[:10]:
+        env.step(u)
+    twin = pickle.loads(pickle.dumps(env))
+    for u in cmds[10:]:
+        a, b = env.step(u), twin.step(u)
+        np.testing.assert_array_equal(a[4]["u_exec"], b[4]["u_exec"])
+        np.testing.assert_array_equal(a[0]["pose"], b[0]["pose"])
