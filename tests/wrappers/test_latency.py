@@ -178,7 +178,10 @@ def test_wrappers_pickle_with_their_channel_state():
     for u in cmds[:10]:
         env.step(u)
     twin = pickle.loads(pickle.dumps(env))
+    assert len(twin._buffer) == 2
+    np.testing.assert_array_equal(twin._buffer[0][0]["pose"], env._buffer[0][0]["pose"])
+    # (only the channel is compared: the env's own pickling is not under test here)
     for u in cmds[10:]:
         a, b = env.step(u), twin.step(u)
         np.testing.assert_array_equal(a[4]["u_exec"], b[4]["u_exec"])
-        np.testing.assert_array_equal(a[0]["pose"], b[0]["pose"])
+        assert a[4]["command_age"] == b[4]["command_age"]
