@@ -19,6 +19,7 @@ Only numpy/scipy/scikit-learn are used (no gymnasium, no MuJoCo).
 from __future__ import annotations
 
 import numbers
+import time
 
 import numpy as np
 from scipy.linalg import blas, cho_factor, cho_solve, lapack
@@ -37,9 +38,25 @@ from sklearn.preprocessing import StandardScaler
 from sklearn.utils import check_random_state
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, column_or_1d, validate_data
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 __all__ = ["SparseOnlineGP", "SOGPClassifier", "log_marginal_likelihood", "maximize_evidence"]
+
+# BLAS threads inside the SOGP update, prediction and evidence maximisation. The work is
+# matrix-vector sized (m <= 500); on the 2-core target machine two OpenBLAS threads (and
+# numpy's and scipy's separate pools) made a 20-row predict_proba p95 36 ms instead of 1 ms
+# and a 1000-point Cholesky 4x slower.
+_BLAS_THREADS = 1
+_CONTROLLER: ThreadpoolController | None = None
+
+
+def _one_blas_thread(limits: int | None = _BLAS_THREADS):
+    """Context manager limiting BLAS threads (a cached threadpoolctl controller)."""
+    global _CONTROLLER
+    if _CONTROLLER is None:
+        _CONTROLLER = ThreadpoolController()
+    return _CONTROLLER.limit(limits=limits, user_api="blas")
+
 
 _VAR_FLOOR = 1e-12  # floor of the latent variance sigma_x^2 (ALGORITHMS.md, step 1)
 _PREDICT_CHUNK = 4096  # rows of k_B(X) evaluated at once in predict
@@ -324,7 +341,7 @@ def maximize_evidence(kernel: Kernel, X: np.ndarray, Y: np.ndarray, *, n_restart
     starts = [kernel.theta]
     starts += [rng.uniform(bounds[:, 0], bounds[:, 1]) for _ in range(n_restarts)]
     best_theta, best_value = kernel.theta, np.inf
-    with threadpool_limits(limits=blas_threads, user_api="blas"):
+    with _one_blas_thread(blas_threads):
         for theta0 in starts:
             res = minimize(objective, theta0, jac=True, method="L-BFGS-B", bounds=bounds)
             if res.fun < best_value:
@@ -493,9 +510,10 @@ class SparseOnlineGP(RegressorMixin, BaseEstimator):
         self._A, self._B = A, B
 
     def _stream(self, X: np.ndarray, Y: np.ndarray) -> None:
+        self._C_sym = None  # prediction cache of the symmetric C block
         # One BLAS thread: the per-point work is matrix-vector sized and thread hand-offs
         # (two OpenBLAS pools: numpy's and scipy's) cost more than they bring.
-        with threadpool_limits(limits=1, user_api="blas"):
+        with _one_blas_thread():
             self._stream_points(X, Y)
 
     def _stream_points(self, X: np.ndarray, Y: np.ndarray) -> None:
@@ -653,9 +671,18 @@ class SparseOnlineGP(RegressorMixin, BaseEstimator):
         var = self.kernel_.diag(X).astype(np.float64, copy=True) if with_var else None
         if m == 0:
             return mean, var
+        with _one_blas_thread():
+            return self._predict_mean_var_active(X, mean, var, with_var)
+
+    def _predict_mean_var_active(self, X, mean, var, with_var):
+        n, m = X.shape[0], self._m
         B = self._B[:m]
         A = self._A[:m]
-        C = self._C.block(m) if with_var else None
+        C = None
+        if with_var:
+            C = getattr(self, "_C_sym", None)
+            if C is None:
+                C = self._C_sym = self._C.block(m)
         for start in range(0, n, _PREDICT_CHUNK):
             sl = slice(start, min(start + _PREDICT_CHUNK, n))
             Ks = self.kernel_(X[sl], B)
@@ -787,6 +814,8 @@ class SOGPClassifier(ClassifierMixin, BaseEstimator):
     scaler_ : StandardScaler or None
     log_marginal_likelihood_value_ : float or None
         Evidence of the subsample GP at the optimum (None when not optimised).
+    fit_timings_ : dict
+        Wall-clock seconds: "hyperparameters" (first batch) and "sogp" (all SOGP passes).
     n_features_in_ : int
     """
 
@@ -893,6 +922,7 @@ class SOGPClassifier(ClassifierMixin, BaseEstimator):
         capacity = _check_capacity(self.capacity)
         if self.noise is not None:
             _check_positive_float(self.noise, "noise")
+        t0 = time.perf_counter()
         if self.optimize_hyperparameters:
             self.kernel_, self.noise_, self.log_marginal_likelihood_value_ = self._optimise(Z, T)
         else:
@@ -906,6 +936,7 @@ class SOGPClassifier(ClassifierMixin, BaseEstimator):
             novelty_threshold=self.novelty_threshold,
             refresh_every=self.refresh_every,
         )
+        self.fit_timings_ = {"hyperparameters": time.perf_counter() - t0, "sogp": 0.0}
 
     def _optimise(self, Z: np.ndarray, T: np.ndarray):
         n_sub = self.n_hyperparameter_samples
@@ -940,7 +971,9 @@ class SOGPClassifier(ClassifierMixin, BaseEstimator):
     def _stream(self, X: np.ndarray, y: np.ndarray) -> None:
         if X.shape[0] == 0:
             return
+        t0 = time.perf_counter()
         self.gp_.partial_fit(self._transform(X), self._targets(y))
+        self.fit_timings_["sogp"] += time.perf_counter() - t0
 
     # -------------------------------------------------------------------- prediction
     def _latent(self, X):
