@@ -240,6 +240,7 @@ class ExcavatorTruckLoadingEnv(gym.Env):
         self._bucket_soil_geom = m.geom("bucket_soil").id
         self._truck_soil_geom = m.geom("truck_soil").id
         self._warn_idx = [(name, int(w)) for name, w in _BAD_PHYSICS]
+        self._warn_structs = [self.data.warning[w] for _, w in self._warn_idx]  # live views
 
         # spaces
         g, hy = self.geometry, self.hydraulics
@@ -348,8 +349,11 @@ class ExcavatorTruckLoadingEnv(gym.Env):
         t_expected = d.time + self._n_sub * m.opt.timestep
         d.ctrl[:] = u
         mujoco.mj_step(m, d, self._n_sub)
-        # MuJoCo resets the data (time -> 0) when it meets a bad qpos/qvel/qacc
-        if d.time < t_expected - 1e-6:
+        # MuJoCo resets the data when it meets a bad qpos/qvel/qacc, and counts a warning
+        w0, w1, w2 = self._warn_structs
+        c0, c1, c2 = self._warn_count
+        if (w0.number != c0 or w1.number != c1 or w2.number != c2
+                or d.time < t_expected - 1e-6):
             return self._physics_failure(self._physics_warning(), u)
         q = d.qpos.tolist()
         qd = d.qvel.tolist()

@@ -1,0 +1,241 @@
+"""ExcavatorTruckLoadingEnv: API contracts, determinism, bad input, physics errors, rendering."""
+
+from __future__ import annotations
+
+import inspect
+import math
+import re
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import sa_gym  # noqa: F401  (registers the ids)
+from sa_gym.envs.excavator.env import ExcavatorTruckLoadingEnv
+from sa_gym.envs.excavator.phases import KEY_POSE_NAMES, PHASES
+
+ENV_ID = "sa_gym/ExcavatorTruckLoading-v0"
+
+
+def _rollout(env, seed, n, action_seed=0, scale=1.0):
+    rng = np.random.default_rng(action_seed)
+    obs, info = env.reset(seed=seed)
+    out = [(obs, 0.0, info)]
+    for _ in range(n):
+        obs, r, term, trunc, info = env.step(scale * rng.uniform(-1, 1, 4))
+        out.append((obs, r, info))
+        if term or trunc:
+            break
+    return out
+
+
+def test_registered_with_time_limit():
+    env = gym.make(ENV_ID)
+    assert env.spec.max_episode_steps == 3000
+    assert isinstance(env.unwrapped, ExcavatorTruckLoadingEnv)
+    assert env.unwrapped.n_cycles == 2
+    env.close()
+
+
+def test_gymnasium_check_env_passes_without_warnings():
+    env = gym.make(ENV_ID)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped, skip_render_check=True)
+    assert [str(w.message) for w in caught] == []
+    env.close()
+
+
+def test_sb3_check_env_passes_without_warnings():
+    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    env = gym.make(ENV_ID)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sb3_checker.check_env(env)
+    assert [str(w.message) for w in caught] == []
+    env.close()
+
+
+def test_spaces_are_a_flat_dict_of_float32_boxes():
+    env = ExcavatorTruckLoadingEnv()
+    space = env.observation_space
+    assert isinstance(space, gym.spaces.Dict)
+    assert list(space.spaces) == sorted(["actuator_pos", "bucket_angle", "bucket_fill",
+                                         "end_effector", "joint_pos", "joint_vel", "truck_load"])
+    for key, box in space.spaces.items():
+        assert isinstance(box, gym.spaces.Box) and box.dtype == np.float32, key
+        assert np.all(np.isfinite(box.low)) and np.all(np.isfinite(box.high)), key
+    assert env.action_space == gym.spaces.Box(-1.0, 1.0, (4,), np.float32)
+
+
+def test_observations_stay_in_their_space_under_full_lever_random_control():
+    env = ExcavatorTruckLoadingEnv()
+    for obs, _, _ in _rollout(env, seed=3, n=600, scale=3.0):  # out-of-range levers are clipped
+        assert env.observation_space.contains(obs), {k: v for k, v in obs.items()}
+
+
+def test_reward_equals_the_sum_of_its_terms():
+    env = ExcavatorTruckLoadingEnv()
+    for _, r, info in _rollout(env, seed=1, n=300)[1:]:
+        assert r == sum(info["reward_terms"].values())
+        assert list(info["reward_terms"]) == ["dig", "load", "spill", "collision", "control",
+                                              "success"]
+
+
+def test_info_carries_the_ground_truth_and_counters():
+    env = ExcavatorTruckLoadingEnv()
+    _, info = env.reset(seed=0)
+    assert info["phase"] == "lower" and info["phase"] in PHASES and info["cycle"] == 0
+    assert info["key_poses"].shape == (6, 4) and info["key_pose_names"] == KEY_POSE_NAMES
+    np.testing.assert_array_equal(info["target_joint_pos"], info["key_poses"][PHASES.index("lower")])
+    for key in ("completion_time", "actions", "erroneous_actions", "cycle_times",
+                "cycle_actions", "cycle_erroneous"):
+        assert key in info["counters"]
+    assert info["collision"] == {"ground": False, "truck": False} and not info["success"]
+
+
+def test_two_envs_with_the_same_seed_roll_out_identically():
+    a = _rollout(ExcavatorTruckLoadingEnv(), seed=7, n=250)
+    b = _rollout(ExcavatorTruckLoadingEnv(), seed=7, n=250)
+    assert len(a) == len(b)
+    for (oa, ra, ia), (ob, rb, ib) in zip(a, b):
+        for k in oa:
+            np.testing.assert_array_equal(oa[k], ob[k])
+        assert ra == rb
+        assert gym.utils.env_checker.data_equivalence(ia, ib)
+
+
+def test_the_seed_varies_the_scene():
+    env = ExcavatorTruckLoadingEnv()
+    _, i1 = env.reset(seed=1)
+    _, i2 = env.reset(seed=2)
+    assert not np.allclose(i1["key_poses"], i2["key_poses"])
+    fixed = ExcavatorTruckLoadingEnv(randomize_scene=False, start_noise=0.0)
+    o1, _ = fixed.reset(seed=1)
+    o2, _ = fixed.reset(seed=2)
+    np.testing.assert_array_equal(o1["joint_pos"], o2["joint_pos"])
+
+
+@pytest.mark.parametrize("action, match", [
+    (np.zeros(3), r"Expected \(4,\), found \(3,\)"),
+    (np.zeros((2, 4)), r"Expected \(4,\), found \(2, 4\)"),
+    (np.array([0.0, np.nan, 0.0, 0.0]), "NaN or inf"),
+    (np.array([0.0, 0.0, np.inf, 0.0]), "NaN or inf"),
+    ("up", "action must be"),
+])
+def test_bad_actions_raise(action, match):
+    env = ExcavatorTruckLoadingEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=match):
+        env.step(action)
+
+
+def test_out_of_range_actions_are_clipped():
+    a, b = ExcavatorTruckLoadingEnv(), ExcavatorTruckLoadingEnv()
+    a.reset(seed=4)
+    b.reset(seed=4)
+    for _ in range(20):
+        oa, ra, *_ = a.step(np.array([5.0, -3.0, 1.5, -1.2]))
+        ob, rb, *_ = b.step(np.array([1.0, -1.0, 1.0, -1.0]))
+    for k in oa:
+        np.testing.assert_array_equal(oa[k], ob[k])
+    assert ra == rb
+
+
+def test_a_physics_blow_up_truncates_with_a_valid_observation():
+    env = gym.make(ENV_ID)
+    env.reset(seed=0)
+    for _ in range(5):
+        env.step(env.action_space.sample())
+    env.unwrapped.data.qvel[:] = np.nan
+    obs, r, term, trunc, info = env.step(np.zeros(4, dtype=np.float32))
+    assert trunc and not term
+    assert "physics_error" in info and "non-finite" in info["physics_error"]
+    assert all(np.all(np.isfinite(v)) for v in obs.values())
+    assert env.observation_space.contains(obs)
+    assert math.isfinite(r) and r == sum(info["reward_terms"].values())
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(4, dtype=np.float32))
+    obs, info = env.reset(seed=1)
+    assert "physics_error" not in info
+
+
+def test_mujoco_reset_inside_the_step_is_reported():
+    """NaN in ``qacc`` makes MuJoCo reset the data in ``mj_step``: still a physics error."""
+    env = ExcavatorTruckLoadingEnv()
+    env.reset(seed=0)
+    env.data.qfrc_applied[1] = 1e30  # explodes the acceleration inside the step
+    obs, _, _, trunc, info = env.step(np.zeros(4))
+    assert trunc and "physics_error" in info
+    assert env.observation_space.contains(obs)
+
+
+def test_driving_the_bucket_into_the_ground_is_a_collision_and_an_error():
+    env = ExcavatorTruckLoadingEnv(randomize_scene=False)
+    env.reset(seed=0)
+    touched = False
+    for _ in range(60):  # boom down, stick in: through the pile into the ground
+        _, r, _, _, info = env.step(np.array([0.0, -1.0, -0.3, 0.0]))
+        if info["collision"]["ground"]:
+            touched = True
+            assert info["reward_terms"]["collision"] < 0
+            break
+    assert touched
+    assert info["counters"]["collisions"] == 1 and info["counters"]["erroneous_actions"] >= 1
+
+
+def test_opening_a_loaded_bucket_away_from_the_truck_spills():
+    env = ExcavatorTruckLoadingEnv(randomize_scene=False)
+    env.reset(seed=0)
+    for _ in range(25):  # swing right, away from pile and truck, and raise the boom
+        env.step(np.array([-1.0, 0.5, 0.0, -1.0]))
+    env.soil.fill = 1.0
+    spills = 0
+    for _ in range(30):
+        _, r, _, _, info = env.step(np.array([0.0, 0.0, 0.0, 1.0]))
+        spills += info["spill"]
+    assert spills == 1 and info["counters"]["spills"] == 1
+    assert info["spilled"] > 0.5 and info["truck_load"] == 0.0
+
+
+def test_render_rgb_array_and_close():
+    env = gym.make(ENV_ID, render_mode="rgb_array", width=160, height=120)
+    env.reset(seed=0)
+    img = env.render()
+    assert img.shape == (120, 160, 3) and img.dtype == np.uint8 and img.std() > 0
+    assert env.unwrapped._renderer is not None
+    env.close()
+    assert env.unwrapped._renderer is None
+    assert ExcavatorTruckLoadingEnv().render() is None
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"n_cycles": 0}, "n_cycles"),
+    ({"load_per_cycle": 2.0}, "load_per_cycle"),
+    ({"control_dt": 0.1, "timestep": 0.03}, "multiple of timestep"),
+    ({"render_mode": "human"}, "render_mode"),
+    ({"camera": "top"}, "camera"),
+])
+def test_bad_constructor_arguments_raise(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        ExcavatorTruckLoadingEnv(**kwargs)
+
+
+def test_docstring_argument_table_matches_the_signature():
+    doc = ExcavatorTruckLoadingEnv.__doc__
+    sig = inspect.signature(ExcavatorTruckLoadingEnv.__init__).parameters
+    rows = re.findall(r"^\s*\| `(\w+)`\s*\|[^|]*\|\s*`([^`]*)`\s*\|", doc, flags=re.M)
+    assert len(rows) >= 9
+    assert sig["width"].default == sig["height"].default == 480
+    assert "| `width`, `height`      | int         | `480`" in doc
+    # the reward defaults quoted in the Rewards section
+    for name, text in (("w_dig", "(default 1)"), ("w_load", "(default 10)"),
+                       ("w_spill", "(default 5)"), ("w_collision", "(0.1)"),
+                       ("w_control", "(0.001)"), ("success_bonus", "(10)")):
+        assert text in doc and float(text.strip("()").split()[-1]) == sig[name].default, name
+    for name, default in rows:
+        assert name in sig, name
+        value = sig[name].default
+        assert default in (repr(value), str(value), f'"{value}"'), (name, default, value)
