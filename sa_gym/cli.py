@@ -2,6 +2,7 @@
 
     sa-gym envs                              list the registered environment ids
     sa-gym rollout ID [--episodes N] ...     run random or scripted rollouts, print a summary
+    sa-gym collect [--scenario S --tasks ...] record demonstrations of simulated operators
     sa-gym bench [--seconds S]               steps/s of every id against reference envs
 """
 
@@ -53,6 +54,29 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_collect(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from sa_gym.data import format_summary
+    from sa_gym.data.collect import collect_demonstrations, collect_paper_dataset
+
+    out = Path(args.out)
+    if out.suffix != ".npz":
+        raise ValueError(f"--out {args.out!r} must end in .npz (a compressed demonstration file)")
+    if args.scenario is None and args.tasks is None:
+        # the paper's collection: DC/OI/WF/OB on office, WI/RD/GC on cluttered
+        ds = collect_paper_dataset(seed=args.seed, episodes_per_task=args.episodes, profile=args.profile,
+                                   progress=not args.no_progress)
+    else:
+        tasks = args.tasks or ("DC,OI,WF,OB" if (args.scenario or "office") == "office" else "WI,RD,GC")
+        ds = collect_demonstrations(args.scenario or "office", tasks, args.episodes, args.profile, args.seed,
+                                    progress=not args.no_progress)
+    ds.save(out)
+    print(format_summary(ds.summary()))
+    print(f"{len(ds)} episodes, {ds.total_steps} way points written to {out}")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from sa_gym.bench import bench_envs, format_bench
 
@@ -89,6 +113,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--save-frame", default=None, metavar="PNG", help="write the last frame to this PNG")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_rollout)
+
+    p = sub.add_parser("collect", help="record demonstrations of simulated operators to a .npz dataset")
+    p.add_argument("--scenario", default=None,
+                   help="office, cluttered or a scenario JSON (default: the paper's collection on both)")
+    p.add_argument("--tasks", default=None, help="comma-separated task codes, e.g. DC,OI,WF,OB")
+    p.add_argument("--episodes", type=int, default=12, help="episodes per task type (default 12, as the paper)")
+    p.add_argument("--profile", default="expert", help="operator profile (default expert)")
+    p.add_argument("--seed", type=int, default=0, help="collection seed (default 0)")
+    p.add_argument("--out", default="demos/paper.npz", help="output file (default demos/paper.npz)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_collect)
 
     p = sub.add_parser("bench", help="single-env steps/s of every id against reference envs")
     p.add_argument("--seconds", type=float, default=3.0, help="measuring time per env (default 3)")

@@ -3,7 +3,8 @@
     python scripts/bench_envs.py [--seconds 3] [--ids sa_gym/IndoorTeleop-v0 ...]
 
 Prints the ratio of each id to its reference (indoor: gymnasium-robotics PointMaze_UMaze-v3,
-target >= 0.5x; excavator: gymnasium Reacher-v5, target >= 0.5x). Needs
+target >= 0.5x; excavator: gymnasium Reacher-v5, target >= 0.5x), then the recording overhead
+(``DemonstrationRecorder``-wrapped vs bare steps/s, alternating chunks in one run). Needs
 ``pip install "sa_gym[bench]"`` for PointMaze.
 """
 
@@ -17,5 +18,14 @@ if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=3.0, help="measuring time per env")
     parser.add_argument("--ids", nargs="*", default=None, help="ids to measure (default: all)")
+    parser.add_argument("--recording-steps", type=int, default=3000, help="steps per recording benchmark")
     args = parser.parse_args()
     print(format_bench(bench_envs(tuple(args.ids) if args.ids else None, seconds=args.seconds)))
+
+    from sa_gym.wrappers import bench_recording
+
+    print("\nrecording overhead (DemonstrationRecorder vs bare, same run):")
+    for env_id in ("sa_gym/IndoorTeleop-v0", "sa_gym/RobotDocking-v0"):
+        r = bench_recording(env_id, steps=args.recording_steps)
+        print(f"  {env_id}: bare {r.bare_steps_per_s:,.0f} steps/s, recorded {r.recorded_steps_per_s:,.0f} "
+              f"steps/s, ratio {r.ratio:.2f}")

@@ -42,3 +42,14 @@ def test_unknown_subcommand_exits_with_usage():
 def test_format_table():
     t = format_table(("a", "bb"), [("1", "2"), ("333", "4")])
     assert t.splitlines()[0] == "| a   | bb |" and t.splitlines()[3] == "| 333 | 4  |"
+
+
+def test_collect_writes_a_dataset(capsys, tmp_path):
+    pytest.importorskip("sa_gym.operators")
+    out = tmp_path / "d.npz"
+    rc = main(["collect", "--scenario", "cluttered", "--tasks", "GC", "--episodes", "1", "--out", str(out),
+               "--no-progress"])
+    assert rc == 0 and out.is_file()
+    assert "1 episodes" in capsys.readouterr().out
+    assert main(["collect", "--out", str(tmp_path / "d.txt")]) == 2
+    assert "must end in .npz" in capsys.readouterr().err

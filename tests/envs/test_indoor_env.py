@@ -219,3 +219,20 @@ def test_observations_stay_in_space_under_random_control():
         assert space.contains(obs)
         if term or trunc:
             env.reset()
+
+
+def test_pickled_env_continues_identically():
+    import pickle
+
+    env = IndoorTeleopEnv(scenario="office", task="OI")
+    env.reset(seed=4)
+    for _ in range(5):
+        env.step(np.array([0.5, 0.2, 0.3]))
+    clone = pickle.loads(pickle.dumps(env))
+    for _ in range(20):
+        a = env.step(np.array([0.6, -0.3, 0.4]))
+        b = clone.step(np.array([0.6, -0.3, 0.4]))
+        for k in a[0]:
+            np.testing.assert_array_equal(a[0][k], b[0][k])
+        assert a[1] == b[1]
+    assert np.abs(clone.data.ctrl).sum() > 0

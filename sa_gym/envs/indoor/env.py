@@ -160,7 +160,6 @@ class IndoorTeleopEnv(gym.Env):
         dt = self.model.opt.timestep
         self.n_substeps = max(1, int(round(1.0 / (self.control_hz * dt))))
         self.dt = self.n_substeps * dt
-        self._qpos_view, self._ctrl_view = self.data.qpos, self.data.ctrl  # views, valid for data's life
         self._robot_body = self.model.body("robot").id
         self._qadr = np.array([self.model.joint(n).qposadr[0] for n in ("robot_x", "robot_y", "robot_yaw")])
         self._vadr = np.array([self.model.joint(n).dofadr[0] for n in ("robot_x", "robot_y", "robot_yaw")])
@@ -173,7 +172,6 @@ class IndoorTeleopEnv(gym.Env):
         )
         self._beam_cos, self._beam_sin = np.cos(self.beam_angles), np.sin(self.beam_angles)
         self._ray_vec = np.zeros((n_beams, 3))
-        self._ray_flat = self._ray_vec.reshape(-1)  # a view: filled in place every step
         self._ray_dist = np.zeros(n_beams)
         self._ray_geom = np.zeros(n_beams, dtype=np.int32)
         self._geomgroup = laser_geomgroup()
@@ -213,6 +211,7 @@ class IndoorTeleopEnv(gym.Env):
         self._pose_high = self.observation_space["pose"].high.astype(np.float64)
 
         self._renderer: mujoco.Renderer | None = None
+        self._bind_views()
         self._last_cmd = np.zeros(3)
         self._last_obs: dict[str, np.ndarray] | None = None
         self._task_state = None
@@ -220,6 +219,23 @@ class IndoorTeleopEnv(gym.Env):
         self._phi = 0.0
         self._success = False
         self._warnings = 0
+
+    def _bind_views(self) -> None:
+        """Views into MjData and the ray buffer used on the hot path (rebuilt after unpickling,
+        where a pickled view would come back as an independent copy)."""
+        self._qpos_view, self._ctrl_view = self.data.qpos, self.data.ctrl
+        self._ray_flat = self._ray_vec.reshape(-1)
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        for key in ("_renderer", "_qpos_view", "_ctrl_view", "_ray_flat"):
+            state.pop(key, None)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._renderer = None
+        self._bind_views()
 
     # ------------------------------------------------------------------------------------
     # geometry helpers (resolved once)
