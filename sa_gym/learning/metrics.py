@@ -12,7 +12,7 @@ Plain numpy / scipy / scikit-learn.
 
 from __future__ import annotations
 
-from typing import NamedTuple, Sequence
+from typing import NamedTuple
 
 import numpy as np
 from scipy.spatial.distance import cdist

@@ -195,3 +195,24 @@ def test_evidence_matches_sklearn_and_its_optimum():
     fitted, lml = maximize_evidence(kernel, X, Y)
     gpr = GaussianProcessRegressor(kernel, alpha=1e-10, random_state=0).fit(X, Y)
     np.testing.assert_allclose(lml, gpr.log_marginal_likelihood_value_, rtol=1e-6)
+
+
+def test_lookahead_deletion_equals_the_literal_full_update_then_delete():
+    """The O(m k) pre-update KL scores pick the same victim as scoring after the update,
+    and projecting instead of adding-then-deleting the new point changes nothing."""
+    rng = np.random.default_rng(11)
+    X = rng.uniform(-3, 3, (3000, 3))
+    Y = np.sign(rng.standard_normal((3000, 4)))
+    kernel = ConstantKernel(1.0) * RBF([1.0, 1.5, 0.8])
+    fast = SparseOnlineGP(kernel, noise=0.05, capacity=30).fit(X, Y)
+    literal = SparseOnlineGP(kernel, noise=0.05, capacity=30)
+    literal._lookahead = False
+    literal.fit(X, Y)
+    assert fast.n_deleted_ == literal.n_deleted_ > 0
+    np.testing.assert_allclose(np.sort(fast.basis_vectors_, axis=0),
+                               np.sort(literal.basis_vectors_, axis=0), atol=0)
+    Xt = rng.uniform(-3, 3, (200, 3))
+    m1, s1 = fast.predict(Xt, return_std=True)
+    m2, s2 = literal.predict(Xt, return_std=True)
+    np.testing.assert_allclose(m1, m2, atol=1e-8)
+    np.testing.assert_allclose(s1, s2, atol=1e-8)
