@@ -3,6 +3,7 @@
     sa-gym envs                              list the registered environment ids
     sa-gym rollout ID [--episodes N] ...     run random or scripted rollouts, print a summary
     sa-gym collect [--scenario S --tasks ...] record demonstrations of simulated operators
+    sa-gym map SCENARIO --out PNG            draw a scenario with its semantic components
     sa-gym bench [--seconds S]               steps/s of every id against reference envs
 """
 
@@ -77,6 +78,13 @@ def _cmd_collect(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_map(args: argparse.Namespace) -> int:
+    from sa_gym.envs.indoor.mapview import save_scenario_figure
+
+    print(f"map written to {save_scenario_figure(args.scenario, args.out, labels=not args.no_labels)}")
+    return 0
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from sa_gym.bench import bench_envs, format_bench
 
@@ -125,6 +133,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_collect)
 
+    p = sub.add_parser("map", help="draw a scenario's map with its semantic components (PNG)")
+    p.add_argument("scenario", help="office, cluttered or a scenario JSON path")
+    p.add_argument("--out", default=None, help="output PNG (default <scenario>.png)")
+    p.add_argument("--no-labels", action="store_true", help="no component labels")
+    p.set_defaults(func=_cmd_map)
+
     p = sub.add_parser("bench", help="single-env steps/s of every id against reference envs")
     p.add_argument("--seconds", type=float, default=3.0, help="measuring time per env (default 3)")
     p.add_argument("--no-references", action="store_true", help="skip the gymnasium reference envs")
@@ -135,6 +149,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if getattr(args, "command", None) == "map" and args.out is None:
+        from pathlib import Path
+
+        args.out = f"{Path(args.scenario).stem}.png"
     try:
         return int(args.func(args) or 0)
     except (ValueError, FileNotFoundError, ImportError) as exc:

@@ -53,3 +53,10 @@ def test_collect_writes_a_dataset(capsys, tmp_path):
     assert "1 episodes" in capsys.readouterr().out
     assert main(["collect", "--out", str(tmp_path / "d.txt")]) == 2
     assert "must end in .npz" in capsys.readouterr().err
+
+
+def test_map_draws_a_png(capsys, tmp_path):
+    pytest.importorskip("matplotlib")
+    out = tmp_path / "office.png"
+    assert main(["map", "office", "--out", str(out)]) == 0
+    assert out.stat().st_size > 10_000 and out.read_bytes()[:4] == b"\x89PNG"
