@@ -16,8 +16,10 @@ from sa_gym.envs.excavator.counters import (
     onset_is_erroneous,
 )
 from sa_gym.envs.excavator.model import (
+    ARM_COLLISION_GEOMS,
     CYLINDER_NAMES,
     JOINT_NAMES,
+    TRUCK_COLLISION_GEOMS,
     ExcavatorGeometry,
     HydraulicsParams,
     ModelParams,
@@ -98,14 +100,16 @@ def test_every_element_is_named(name):
 
 def test_visual_and_collision_classes():
     m = build_model()
+    world = {"ground", *TRUCK_COLLISION_GEOMS}
     for i in range(m.ngeom):
         name = mujoco.mj_id2name(m, OBJ.mjOBJ_GEOM, i)
-        if m.geom_group[i] == 2:  # visual
-            assert m.geom_contype[i] == 0 and m.geom_conaffinity[i] == 0, name
-        elif m.geom_group[i] == 3:  # arm collision: collides only with the world
-            assert (m.geom_contype[i], m.geom_conaffinity[i]) == (1, 2), name
-        else:
-            assert m.geom_group[i] == 1 and (m.geom_contype[i], m.geom_conaffinity[i]) == (2, 1), name
+        pair = (m.geom_contype[i], m.geom_conaffinity[i])
+        if name in ARM_COLLISION_GEOMS:  # collide only with the world, never with each other
+            assert pair == (1, 2) and m.geom_group[i] == 3, name
+        elif name in world:
+            assert pair == (2, 1), name
+        else:  # visual only
+            assert pair == (0, 0) and m.geom_group[i] == 2, name
 
 
 def test_default_parameters_reproduce_the_raw_scene_file():

@@ -73,6 +73,7 @@ TRUCK_COLLISION_GEOMS: tuple[str, ...] = (
     "truck_wall_front",
     "truck_tailgate",
     "truck_cab",
+    "truck_chassis_collision",
 )
 
 
@@ -372,6 +373,10 @@ def build_spec(params: ModelParams | None = None) -> mujoco.MjSpec:
         spec.geom(name).pos = [x, 0, wall_z]
         spec.geom(name).size = [0.005, hw, wall_h]
     spec.geom("truck_cab").pos = [-hl - 0.08, 0, 0.1]
+    # solid from the ground to just under the bed floor, bed and cab (hidden, group 3)
+    under = fl - 0.02
+    spec.geom("truck_chassis_collision").pos = [-0.065, 0, under / 2]  # x: -(hl + 0.14)..hl + 0.01
+    spec.geom("truck_chassis_collision").size = [hl + 0.075, hw + 0.01, under / 2]
     spec.geom("truck_soil").pos = [0, 0, fl + 0.001]
     spec.geom("truck_soil").size = [hl, hw - 0.005, 0.001]
     spec.site("truck_bed_center").pos = [0, 0, fl]
