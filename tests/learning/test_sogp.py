@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, ConstantKernel, Matern, WhiteKernel
+from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from sa_gym.learning.sogp import SparseOnlineGP, log_marginal_likelihood, maximize_evidence
 
@@ -216,3 +217,8 @@ def test_lookahead_deletion_equals_the_literal_full_update_then_delete():
     m2, s2 = literal.predict(Xt, return_std=True)
     np.testing.assert_allclose(m1, m2, atol=1e-8)
     np.testing.assert_allclose(s1, s2, atol=1e-8)
+
+
+@parametrize_with_checks([SparseOnlineGP(capacity=30)])
+def test_sklearn_estimator_checks(estimator, check):
+    check(estimator)

@@ -1,0 +1,29 @@
+"""The learning benchmark's library functions (data generator, split, one small run)."""
+
+import numpy as np
+
+from sa_gym.learning.bench import (
+    make_synthetic_task_features,
+    run_learning_benchmark,
+    split_by_trajectory,
+)
+
+
+def test_synthetic_features_are_seeded_and_grouped():
+    X, y, g = make_synthetic_task_features(1000, 5, seed=3, waypoints_per_trajectory=50)
+    X2, y2, g2 = make_synthetic_task_features(1000, 5, seed=3, waypoints_per_trajectory=50)
+    np.testing.assert_array_equal(X, X2)
+    assert X.shape == (1000, 6) and set(np.unique(y)) <= set(range(5))
+    assert np.bincount(g).tolist() == [50] * 20
+    train = split_by_trajectory(g, 0.25, seed=0)
+    assert not set(g[train]) & set(g[~train])  # whole trajectories are held out
+    assert len(set(g[~train])) == 5
+
+
+def test_small_benchmark_run_reports_every_figure():
+    r = run_learning_benchmark(n=600, n_clusters=4, seed=0, latency_repeats=5)
+    for key in ("sogp_fit_s", "svm_grid_search_s", "svm_refit_s", "ratio_sogp_over_svm_refit",
+                "sogp_accuracy", "svm_accuracy", "latency_sogp", "latency_svm", "clustering"):
+        assert key in r
+    assert r["sogp_accuracy"] > 0.7 and r["svm_accuracy"] > 0.7
+    assert r["latency_sogp"]["median_ms"] > 0
