@@ -47,12 +47,12 @@
 
     <!-- bed centre at the body origin, bed length along x, cab at -x -->
     <body name="truck" pos="0 0.5 0" childclass="scene">
-      <geom name="truck_bed_floor" class="world_collision" type="box" pos="0 0 0.11" size="0.18 0.1 0.01" material="truck_bed"/>
-      <geom name="truck_wall_left" class="world_collision" type="box" pos="0 0.095 0.165" size="0.18 0.005 0.045" material="truck_bed"/>
-      <geom name="truck_wall_right" class="world_collision" type="box" pos="0 -0.095 0.165" size="0.18 0.005 0.045" material="truck_bed"/>
-      <geom name="truck_wall_front" class="world_collision" type="box" pos="-0.175 0 0.165" size="0.005 0.09 0.045" material="truck_bed"/>
-      <geom name="truck_tailgate" class="world_collision" type="box" pos="0.175 0 0.165" size="0.005 0.09 0.045" material="truck_bed"/>
-      <geom name="truck_chassis_collision" class="world_collision" type="box" pos="-0.065 0 0.05" size="0.245 0.1 0.05" group="3" rgba="0.8 0.3 0.3 0.4"/>
+      <geom name="truck_bed_floor" class="world_collision" type="box" pos="0 0 0.11" size="0.19 0.11 0.01" material="truck_bed"/>
+      <geom name="truck_wall_left" class="world_collision" type="box" pos="0 0.1 0.165" size="0.19 0.01 0.045" material="truck_bed"/>
+      <geom name="truck_wall_right" class="world_collision" type="box" pos="0 -0.1 0.165" size="0.19 0.01 0.045" material="truck_bed"/>
+      <geom name="truck_wall_front" class="world_collision" type="box" pos="-0.18 0 0.165" size="0.01 0.09 0.045" material="truck_bed"/>
+      <geom name="truck_tailgate" class="world_collision" type="box" pos="0.18 0 0.165" size="0.01 0.09 0.045" material="truck_bed"/>
+      <geom name="truck_chassis_collision" class="world_collision" type="box" pos="-0.065 0 0.05" size="0.245 0.11 0.05" group="3" rgba="0.8 0.3 0.3 0.4"/>
       <geom name="truck_cab" class="world_collision" type="box" pos="-0.25 0 0.1" size="0.06 0.09 0.07" material="truck_body"/>
       <geom name="truck_chassis" class="scene_visual" type="box" pos="-0.05 0 0.06" size="0.26 0.06 0.03" material="truck_body"/>
       <geom name="truck_wheel_front" class="scene_visual" type="cylinder" pos="-0.24 0 0.035" quat="0.7071068 0.7071068 0 0" size="0.035 0.095" material="truck_tyre"/>

@@ -364,19 +364,20 @@ def build_spec(params: ModelParams | None = None) -> mujoco.MjSpec:
     truck.quat = [math.cos(lay.truck_yaw / 2), 0.0, 0.0, math.sin(lay.truck_yaw / 2)]
     hl, hw, fl, top = lay.bed_half_length, lay.bed_half_width, lay.bed_floor, lay.bed_top
     wall_h, wall_z = (top - fl) / 2, (top + fl) / 2
+    t = 0.01  # wall half thickness (thick enough for the soft contacts at timestep 0.02)
     spec.geom("truck_bed_floor").pos = [0, 0, fl - 0.01]
-    spec.geom("truck_bed_floor").size = [hl + 0.01, hw + 0.01, 0.01]
-    for name, y in (("truck_wall_left", hw + 0.005), ("truck_wall_right", -hw - 0.005)):
+    spec.geom("truck_bed_floor").size = [hl + 2 * t, hw + 2 * t, 0.01]
+    for name, y in (("truck_wall_left", hw + t), ("truck_wall_right", -hw - t)):
         spec.geom(name).pos = [0, y, wall_z]
-        spec.geom(name).size = [hl + 0.01, 0.005, wall_h]
-    for name, x in (("truck_wall_front", -hl - 0.005), ("truck_tailgate", hl + 0.005)):
+        spec.geom(name).size = [hl + 2 * t, t, wall_h]
+    for name, x in (("truck_wall_front", -hl - t), ("truck_tailgate", hl + t)):
         spec.geom(name).pos = [x, 0, wall_z]
-        spec.geom(name).size = [0.005, hw, wall_h]
+        spec.geom(name).size = [t, hw, wall_h]
     spec.geom("truck_cab").pos = [-hl - 0.08, 0, 0.1]
     # solid from the ground to just under the bed floor, bed and cab (hidden, group 3)
     under = fl - 0.02
     spec.geom("truck_chassis_collision").pos = [-0.065, 0, under / 2]  # x: -(hl + 0.14)..hl + 0.01
-    spec.geom("truck_chassis_collision").size = [hl + 0.075, hw + 0.01, under / 2]
+    spec.geom("truck_chassis_collision").size = [hl + 0.075, hw + 2 * t, under / 2]
     spec.geom("truck_soil").pos = [0, 0, fl + 0.001]
     spec.geom("truck_soil").size = [hl, hw - 0.005, 0.001]
     spec.site("truck_bed_center").pos = [0, 0, fl]
