@@ -136,8 +136,8 @@ class IndoorGains:
     bypass_distance: float = 0.75
     #: wall following / inspection: distance from the wall's surface (m; band 0.35-1.1)
     wall_distance: float = 0.7
-    #: stop this far before a wall's end (m)
-    wall_end_margin: float = 0.3
+    #: wall runs plan this much more free wall than ``follow_distance`` (m)
+    wall_end_margin: float = 0.15
     #: doorway / gap: the pre-crossing point's distance from the opening (m)
     pre_crossing_distance: float = 0.6
     #: doorway / gap: the goal's distance beyond the opening (m)
@@ -195,13 +195,47 @@ class _Drive:
 HeadingFn = Callable[[_Ctx], float]
 
 
-def _face_point(q) -> HeadingFn:
-    q = np.asarray(q, dtype=float)
-    return lambda c: math.atan2(q[1] - c.p[1], q[0] - c.p[0])
+class _FacePoint:
+    """Heading towards a fixed map point."""
+
+    def __init__(self, q):
+        self.q = np.asarray(q, dtype=float)
+
+    def __call__(self, c: _Ctx) -> float:
+        return math.atan2(self.q[1] - c.p[1], self.q[0] - c.p[0])
 
 
-def _const(h: float) -> HeadingFn:
-    return lambda c: h
+class _Const:
+    """A fixed heading."""
+
+    def __init__(self, h: float):
+        self.h = float(h)
+
+    def __call__(self, c: _Ctx) -> float:
+        return self.h
+
+
+class _FaceNearest:
+    """Heading towards the nearest surface point of a component."""
+
+    def __init__(self, comp: Component):
+        self.shape = comp.shape
+
+    def __call__(self, c: _Ctx) -> float:
+        _, qx, qy = self.shape.query(float(c.p[0]), float(c.p[1]))
+        return math.atan2(qy - c.p[1], qx - c.p[0])
+
+
+class _Tangent:
+    """Heading along the iso-distance contour of a shape (``direction`` +1 = counter-clockwise)."""
+
+    def __init__(self, shape, direction: int):
+        self.shape, self.dir = shape, direction
+
+    def __call__(self, c: _Ctx) -> float:
+        _, qx, qy = self.shape.query(float(c.p[0]), float(c.p[1]))
+        t = self.dir * _rot90(_unit(c.p - np.array([qx, qy])))
+        return math.atan2(t[1], t[0])
 
 
 class _Leg:
@@ -353,22 +387,23 @@ class _Line(_Leg):
 
 class _WallRun(_Leg):
     """Move along a wall at ``distance`` from its surface, facing the travel direction (WF) or
-    the wall (WI); at the wall's end, turn back."""
+    the wall (WI); at the end of the free stretch ``interval`` (positions along the axis), turn
+    back."""
 
     def __init__(self, drive: _Drive, comp: Component, side: float, direction: int, distance: float,
-                 face_wall: bool, name: str):
+                 interval: tuple[float, float], face_wall: bool, name: str):
         self.d, self.comp, self.side, self.dir, self.face_wall, self.name = drive, comp, side, direction, face_wall, name
         self.center = np.asarray(comp.shape.center, dtype=float)
         self.a, self.n = np.asarray(comp.axis, dtype=float), np.asarray(comp.normal, dtype=float)
         self.offset = comp.shape.half[1] + distance
-        self.limit = comp.length / 2.0 - drive.g.wall_end_margin
+        self.lo, self.hi = interval
 
     def command(self, c):
         g = self.d.g
         rel = c.p - self.center
         s = float(self.a @ rel)
-        if s * self.dir > self.limit:
-            self.dir = -self.dir  # end of the wall: come back
+        if (self.dir > 0 and s >= self.hi) or (self.dir < 0 and s <= self.lo):
+            self.dir = -self.dir  # end of the free stretch: come back
         off = float(self.n @ rel) * self.side
         travel = self.dir * self.a
         v = self.d.speed * travel + g.lateral_gain * (self.offset - off) * self.side * self.n
@@ -392,9 +427,9 @@ def _plan_crossing(op: "IndoorOperator", comp: Component, c: _Ctx) -> tuple[list
     goal = ctr - side * g.crossing_overshoot * n
     h = math.atan2(-side * n[1], -side * n[0])
     legs = [
-        _Turn(d, _face_point(pre), skip_within=pre),
+        _Turn(d, _FacePoint(pre), skip_within=pre),
         _GoTo(d, pre),
-        _Turn(d, _const(h)),
+        _Turn(d, _Const(h)),
         _Line(d, ctr, -side * n, goal, h, d.speed * g.crossing_speed, stop=False, name="cross"),
     ]
     return legs, "default"
@@ -405,7 +440,7 @@ def _plan_inspection(op: "IndoorOperator", comp: Component, c: _Ctx) -> tuple[li
     direction = 1 if op.rng.random() < 0.5 else -1
     sd, qx, qy = comp.shape.query(float(c.p[0]), float(c.p[1]))
     legs = [
-        _Turn(d, lambda ctx: _face_nearest(comp, ctx)),
+        _Turn(d, _FaceNearest(comp)),
         _Approach(d, comp.shape, g.inspect_distance),
         _Contour(d, comp.shape, g.inspect_distance, direction, face="object", name="inspect"),
     ]
@@ -416,36 +451,34 @@ def _plan_bypass(op: "IndoorOperator", comp: Component, c: _Ctx) -> tuple[list[_
     g, d = op.gains, op._drive
     direction = 1 if op.rng.random() < 0.5 else -1  # +1: counter-clockwise, the object on the left
 
-    def tangent(ctx: _Ctx) -> float:
-        _, qx, qy = comp.shape.query(float(ctx.p[0]), float(ctx.p[1]))
-        t = direction * _rot90(_unit(ctx.p - np.array([qx, qy])))
-        return math.atan2(t[1], t[0])
-
     legs = [
-        _Turn(d, lambda ctx: _face_nearest(comp, ctx)),
+        _Turn(d, _FaceNearest(comp)),
         _Approach(d, comp.shape, g.bypass_distance),
-        _Turn(d, tangent),
+        _Turn(d, _Tangent(comp.shape, direction)),
         _Contour(d, comp.shape, g.bypass_distance, direction, face="travel", name="bypass"),
     ]
     return legs, "left" if direction > 0 else "right"
 
 
-def _face_nearest(comp: Component, ctx: _Ctx) -> float:
-    _, qx, qy = comp.shape.query(float(ctx.p[0]), float(ctx.p[1]))
-    return math.atan2(qy - ctx.p[1], qx - ctx.p[0])
-
-
-def _wall_free_length(op: "IndoorOperator", comp: Component, side: float, s0: float, direction: int,
-                      offset: float) -> float:
-    """How far (m) the strip at ``offset`` from the wall's centre line is free from ``s0``."""
+def _wall_free_interval(op: "IndoorOperator", comp: Component, side: float, s0: float,
+                        offset: float) -> tuple[float, float]:
+    """The free stretch ``[lo, hi]`` (positions along the wall axis) of the strip at ``offset``
+    from the wall's centre line on ``side``, around ``s0``: within the wall's extent and at
+    least ``robot_radius + 0.1`` from every other mapped surface."""
     center, a, n = np.asarray(comp.shape.center), np.asarray(comp.axis), np.asarray(comp.normal)
-    need = op.knowledge.task_params.follow_distance + 0.6
-    s = s0 + direction * np.arange(0.0, need + 1e-9, 0.1)
-    inside = np.abs(s) <= comp.length / 2.0 - 0.05
+    half = comp.length / 2.0 - 0.02
+    s = np.linspace(-half, half, max(2, int(math.ceil(2 * half / 0.05)) + 1))
     pts = center + s[:, None] * a + side * offset * n
-    ok = inside & (clearance(op.knowledge.shapes_except(comp.id), pts) >= op.gains.robot_radius + 0.1)
-    bad = np.flatnonzero(~ok)
-    return float(need if bad.size == 0 else 0.1 * bad[0])
+    ok = clearance(op.knowledge.shapes_except(comp.id), pts) >= op.gains.robot_radius + 0.1
+    if not ok.any():
+        return s0, s0
+    k = int(np.argmin(np.where(ok, np.abs(s - s0), np.inf)))  # nearest free sample to s0
+    lo = hi = k
+    while lo > 0 and ok[lo - 1]:
+        lo -= 1
+    while hi < len(s) - 1 and ok[hi + 1]:
+        hi += 1
+    return float(s[lo]), float(s[hi])
 
 
 def _plan_wall(op: "IndoorOperator", comp: Component, c: _Ctx, inspect: bool) -> tuple[list[_Leg], str]:
@@ -453,28 +486,33 @@ def _plan_wall(op: "IndoorOperator", comp: Component, c: _Ctx, inspect: bool) ->
     center, a, n = np.asarray(comp.shape.center), np.asarray(comp.axis), np.asarray(comp.normal)
     rel = c.p - center
     side = 1.0 if float(n @ rel) >= 0.0 else -1.0
-    limit = comp.length / 2.0 - g.wall_end_margin
-    s0 = float(np.clip(a @ rel, -limit, limit))
     offset = comp.shape.half[1] + g.wall_distance
+    lo, hi = _wall_free_interval(op, comp, side, float(a @ rel), offset)
+    s0 = float(np.clip(a @ rel, lo, hi))
     want_left = op.rng.random() < 0.5
     # travel direction along +axis (+1) or -axis (-1) that keeps the wall on that side
     if inspect:  # facing the wall, the robot's left is +side * axis
         direction = int(side) if want_left else -int(side)
     else:  # driving along the wall, it is on the left when travelling along -side * axis
         direction = -int(side) if want_left else int(side)
-    need = op.knowledge.task_params.follow_distance + 0.3
-    if _wall_free_length(op, comp, side, s0, direction, offset) < need:
-        if _wall_free_length(op, comp, side, s0, -direction, offset) >= need:
-            direction, want_left = -direction, not want_left
+
+    def room(dr: int) -> float:
+        return hi - s0 if dr > 0 else s0 - lo
+
+    need = op.knowledge.task_params.follow_distance + g.wall_end_margin
+    if room(direction) < need and room(-direction) >= need:
+        direction, want_left = -direction, not want_left
+    if room(direction) < need:  # start further back so the run fits (a short wall)
+        s0 = max(lo, hi - need) if direction > 0 else min(hi, lo + need)
     strip = center + s0 * a + side * offset * n
     name = "inspect" if inspect else "follow"
-    legs: list[_Leg] = [_Turn(d, lambda ctx: _face_nearest(comp, ctx)), _GoTo(d, strip, tolerance=0.1)]
+    legs: list[_Leg] = [_Turn(d, _FaceNearest(comp)), _GoTo(d, strip, tolerance=0.1)]
     if inspect:
         h = math.atan2(-side * n[1], -side * n[0])
     else:
         h = math.atan2(direction * a[1], direction * a[0])
-    legs.append(_Turn(d, _const(h)))
-    legs.append(_WallRun(d, comp, side, direction, g.wall_distance, face_wall=inspect, name=name))
+    legs.append(_Turn(d, _Const(h)))
+    legs.append(_WallRun(d, comp, side, direction, g.wall_distance, (lo, hi), face_wall=inspect, name=name))
     return legs, "left" if want_left else "right"
 
 
@@ -486,9 +524,9 @@ def _plan_docking(op: "IndoorOperator", comp: Component, c: _Ctx) -> tuple[list[
     u = _unit(ctr - pre)
     h = math.atan2(u[1], u[0])
     legs = [
-        _Turn(d, _face_point(pre), skip_within=pre),
+        _Turn(d, _FacePoint(pre), skip_within=pre),
         _GoTo(d, pre, tolerance=0.03),
-        _Turn(d, _const(h)),
+        _Turn(d, _Const(h)),
         _Line(d, ctr, u, ctr, h, d.speed * g.dock_speed, stop=True, name="dock", tolerance=g.dock_tolerance),
     ]
     return legs, "default"
@@ -585,7 +623,7 @@ class IndoorOperator(ScriptedOperator):
     def _to_stick(self, v_map: np.ndarray, w: float, c: _Ctx) -> np.ndarray:
         cy, sy = math.cos(c.yaw), math.sin(c.yaw)
         v = np.array([cy * v_map[0] + sy * v_map[1], -sy * v_map[0] + cy * v_map[1]])
-        v = self._brake(v, c.laser)
+        v = self.brake(v, c.laser)
         k = self.knowledge
         stick = np.array([v[0] / k.max_linear_speed, v[1] / k.max_linear_speed, w / k.max_angular_speed])
         lin = float(np.hypot(stick[0], stick[1]))
@@ -593,7 +631,7 @@ class IndoorOperator(ScriptedOperator):
             stick[:2] /= lin
         return np.clip(stick, -1.0, 1.0)
 
-    def _brake(self, v: np.ndarray, laser: np.ndarray) -> np.ndarray:
+    def brake(self, v: np.ndarray, laser: np.ndarray) -> np.ndarray:
         """The laser braking filter of the module docstring (robot frame, m/s)."""
         g = self.gains
         angles = self.knowledge.beam_angles

@@ -15,21 +15,20 @@
 
 from __future__ import annotations
 
-import io
 import json
-import math
 import zipfile
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import scipy.sparse
 from sklearn.base import BaseEstimator, RegressorMixin, clone
 from sklearn.neighbors import KNeighborsRegressor
 from sklearn.neural_network import MLPRegressor
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
-from sklearn.utils.validation import check_is_fitted
+from sklearn.utils.validation import check_array, check_is_fitted, check_X_y, validate_data
 
 from sa_gym.envs.indoor.tasks import TASK_CODES
 from sa_gym.operators.profile import HumanChannel, HumanProfile
@@ -209,6 +208,11 @@ def indoor_features(laser, velocity, target_point, task=None, *, laser_sectors: 
 _REGRESSORS = ("knn", "mlp")
 
 
+def _is_obs_dict(X) -> bool:
+    """A dict of observation arrays (a scipy ``dok`` sparse matrix is a dict too: not one)."""
+    return isinstance(X, Mapping) and not scipy.sparse.issparse(X)
+
+
 class BehaviourCloningOperator(RegressorMixin, BaseEstimator):
     """A simulated human cloned from demonstrations: features -> joystick command.
 
@@ -225,10 +229,10 @@ class BehaviourCloningOperator(RegressorMixin, BaseEstimator):
             (the demonstrations already carry the person's habits).
         random_state: seeds the MLP and the channel.
 
-    ``fit(observations, commands)``: ``observations`` is either a dict of arrays with
+    ``fit(X, y)``: the observations ``X`` are either a dict of arrays with
     ``laser`` (N, beams), ``velocity`` (N, 3) and ``target_point`` (N, 2) -- plus ``task``
     (N,) codes -- (keyword arguments ``target_points``/``tasks`` supply or override those two)
-    or a ready feature matrix (N, d). ``commands`` is (N, 3) (or (N,) for one output).
+    or a ready feature matrix (N, d); the commands ``y`` are (N, 3) (or (N,) for one output).
     In :meth:`act` the target point and task come from ``info["intent"]``.
     """
 
@@ -252,7 +256,7 @@ class BehaviourCloningOperator(RegressorMixin, BaseEstimator):
             if r == "knn":
                 if not (isinstance(self.n_neighbors, (int, np.integer)) and self.n_neighbors >= 1):
                     raise ValueError(f"n_neighbors={self.n_neighbors!r} must be a positive integer")
-                return KNeighborsRegressor(n_neighbors=int(self.n_neighbors), weights="distance")
+                return KNeighborsRegressor(n_neighbors=int(self.n_neighbors), weights="distance", algorithm="kd_tree")
             if r == "mlp":
                 return MLPRegressor(hidden_layer_sizes=tuple(self.hidden_layer_sizes), max_iter=int(self.max_iter),
                                     early_stopping=False, random_state=self.random_state)
@@ -261,46 +265,50 @@ class BehaviourCloningOperator(RegressorMixin, BaseEstimator):
             return clone(r)
         raise TypeError(f"regressor={r!r} must be 'knn', 'mlp' or a scikit-learn regressor with fit/predict")
 
-    def _features(self, observations, target_points=None, tasks=None, *, fitting: bool) -> np.ndarray:
-        if isinstance(observations, Mapping):
-            missing = [k for k in ("laser", "velocity") if k not in observations]
-            tp = target_points if target_points is not None else observations.get("target_point")
-            if tp is None:
-                missing.append("target_point (or target_points=...)")
-            if missing:
-                raise ValueError(f"observations is missing {missing}; give a dict with laser, velocity and "
-                                 f"target_point arrays, or a feature matrix")
-            task = tasks if tasks is not None else observations.get("task")
-            if fitting:
-                self.uses_task_ = bool(self.use_task and task is not None)
-            elif self.uses_task_ and task is None:
-                raise ValueError("the model was fitted with task codes; pass tasks=... (or observations['task'])")
-            return indoor_features(observations["laser"], observations["velocity"], tp,
-                                   task if self.uses_task_ else None,
-                                   laser_sectors=self.laser_sectors, laser_clip=self.laser_clip)
-        x = np.asarray(observations, dtype=float)
-        if x.ndim != 2:
-            raise ValueError(f"observations must be a dict of arrays or a (N, d) feature matrix, got shape {x.shape}")
-        if fitting:
-            self.uses_task_ = False
-        return x
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.target_tags.multi_output = True
+        tags.target_tags.single_output = True
+        return tags
 
-    def fit(self, observations, commands, target_points=None, tasks=None) -> "BehaviourCloningOperator":
-        """Fit the regressor on (observation features, command) pairs; returns ``self``."""
-        x = self._features(observations, target_points, tasks, fitting=True)
-        y = np.asarray(commands, dtype=float)
-        if y.shape[0] != x.shape[0]:
-            raise ValueError(f"commands has {y.shape[0]} rows but observations {x.shape[0]}; one command per observation")
-        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
-            raise ValueError("observations and commands must be finite (no NaN or inf)")
-        if x.shape[0] < 1:
-            raise ValueError("fit needs at least one (observation, command) pair")
+    def _dict_features(self, observations: Mapping, target_points, tasks, *, fitting: bool) -> np.ndarray:
+        missing = [k for k in ("laser", "velocity") if k not in observations]
+        tp = target_points if target_points is not None else observations.get("target_point")
+        if tp is None:
+            missing.append("target_point (or target_points=...)")
+        if missing:
+            raise ValueError(f"observations is missing {missing}; give a dict with laser, velocity and "
+                             f"target_point arrays, or a feature matrix")
+        task = tasks if tasks is not None else observations.get("task")
+        if fitting:
+            self.uses_task_ = bool(self.use_task and task is not None)
+        elif self.uses_task_ and task is None:
+            raise ValueError("the model was fitted with task codes; pass tasks=... (or observations['task'])")
+        return indoor_features(observations["laser"], observations["velocity"], tp,
+                               task if self.uses_task_ else None,
+                               laser_sectors=self.laser_sectors, laser_clip=self.laser_clip)
+
+    def fit(self, X, y, target_points=None, tasks=None) -> "BehaviourCloningOperator":
+        """Fit on (observation, command) pairs; returns ``self``.
+
+        ``X``: the observations -- a dict of arrays (``laser``, ``velocity``, ``target_point``,
+        optional ``task``) or a feature matrix ``(N, d)``; ``y``: the commands ``(N, 3)``.
+        """
+        if _is_obs_dict(X):
+            x = self._dict_features(X, target_points, tasks, fitting=True)
+            x, y = check_X_y(x, y, multi_output=True, y_numeric=True)
+            self.input_ = "observations"
+            self.n_features_in_ = x.shape[1]
+        else:
+            x, y = validate_data(self, X, y, multi_output=True, y_numeric=True)
+            self.uses_task_ = False
+            self.input_ = "features"
         model = self._make_regressor()
         if isinstance(model, KNeighborsRegressor) and model.n_neighbors > x.shape[0]:
             model.set_params(n_neighbors=x.shape[0])
         self.model_ = make_pipeline(StandardScaler(), model).fit(x, y)
-        self.n_features_in_ = x.shape[1]
-        self.n_outputs_ = 1 if y.ndim == 1 else y.shape[1]
+        self.n_iter_ = int(getattr(self.model_[-1], "n_iter_", 1))
+        self.n_outputs_ = 1 if np.ndim(y) == 1 else int(np.shape(y)[1])
         self.reset(self.random_state)
         return self
 
@@ -328,12 +336,18 @@ class BehaviourCloningOperator(RegressorMixin, BaseEstimator):
         obs = {k: np.concatenate(v) for k, v in obs_parts.items()}
         return self.fit(obs, np.concatenate(cmds))
 
-    def predict(self, observations, target_points=None, tasks=None) -> np.ndarray:
-        """Commands for a batch of observations (clipped to [-1, 1])."""
+    def predict(self, X, target_points=None, tasks=None) -> np.ndarray:
+        """Commands for a batch of observations (dict of arrays or feature matrix), clipped to [-1, 1]."""
         check_is_fitted(self, "model_")
-        x = self._features(observations, target_points, tasks, fitting=False)
-        if x.shape[1] != self.n_features_in_:
-            raise ValueError(f"observations give {x.shape[1]} features, the model was fitted on {self.n_features_in_}")
+        if _is_obs_dict(X):
+            if self.input_ != "observations":
+                raise ValueError("the model was fitted on a feature matrix; pass a feature matrix, not observations")
+            x = check_array(self._dict_features(X, target_points, tasks, fitting=False))
+            if x.shape[1] != self.n_features_in_:
+                raise ValueError(f"X has {x.shape[1]} features, but {type(self).__name__} is expecting "
+                                 f"{self.n_features_in_} features as input")
+        else:
+            x = validate_data(self, X, reset=False)
         return np.clip(self.model_.predict(x), -1.0, 1.0)
 
     # --------------------------------------------------------------------------------
