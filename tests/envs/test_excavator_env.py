@@ -239,3 +239,21 @@ def test_docstring_argument_table_matches_the_signature():
         assert name in sig, name
         value = sig[name].default
         assert default in (repr(value), str(value), f'"{value}"'), (name, default, value)
+
+
+def test_pickled_env_continues_identically():
+    import pickle
+
+    env = ExcavatorTruckLoadingEnv()
+    env.reset(seed=4)
+    for _ in range(5):
+        env.step(np.array([0.5, 0.2, -0.3, 0.4]))
+    clone = pickle.loads(pickle.dumps(env))
+    for _ in range(30):
+        a = env.step(np.array([0.6, -0.3, 0.4, -0.5]))
+        b = clone.step(np.array([0.6, -0.3, 0.4, -0.5]))
+        for k in a[0]:
+            np.testing.assert_array_equal(a[0][k], b[0][k])
+        assert a[1] == b[1] and gym.utils.env_checker.data_equivalence(a[4], b[4])
+    clone.data.qfrc_applied[1] = 1e30  # the rebuilt warning views still catch a MuJoCo reset
+    assert "MuJoCo warning" in clone.step(np.zeros(4))[4]["physics_error"]

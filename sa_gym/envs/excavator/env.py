@@ -438,6 +438,17 @@ class ExcavatorTruckLoadingEnv(gym.Env):
             self._renderer = None
         super().close()
 
+    def __getstate__(self) -> dict:
+        """Pickle support (vector envs, recorders): live MuJoCo views are rebuilt on load."""
+        state = self.__dict__.copy()
+        state.pop("_warn_structs", None)
+        state["_renderer"] = None
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._warn_structs = [self.data.warning[w] for _, w in self._warn_idx]
+
     # ------------------------------------------------------------------ helpers
 
     @property
