@@ -1,11 +1,13 @@
 """Gymnasium wrappers: teleoperation channel, recording, assistance, hints (one job each)."""
 
+from sa_gym.wrappers.intent import IntentObservation
 from sa_gym.wrappers.latency import CommandLatency, ObservationDelay
 from sa_gym.wrappers.recorder import TELEMETRY_KEYS, DemonstrationRecorder, bench_recording
 
 __all__ = [
     "CommandLatency",
     "DemonstrationRecorder",
+    "IntentObservation",
     "ObservationDelay",
     "TELEMETRY_KEYS",
     "bench_recording",

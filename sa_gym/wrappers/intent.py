@@ -1,0 +1,100 @@
+"""`IntentObservation`: put the operator's hidden intent into the observation.
+
+Environments keep the ground-truth intent in ``info`` only (operators read it there; learners
+must not). An RL agent that *plays the human* needs it as input: this wrapper adds it.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from sa_gym.envs.indoor.tasks import TASK_CODES
+
+
+class IntentObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
+    """Add the hidden intent of ``info`` to a flat ``Dict`` observation (or wrap a ``Box``).
+
+    Indoor envs (``info["intent"]``): ``intent_task`` (one-hot over the seven task types,
+    order :data:`~sa_gym.envs.indoor.tasks.TASK_CODES`) and ``intent_target`` (the target
+    point in the robot frame, m, clipped to ``[-target_range, target_range]``).
+    Excavator envs (``info["target_pose"]`` and ``info["phase_index"]``): ``intent_phase``
+    (one-hot over the six phases) and ``intent_target`` (the key pose the phase heads for).
+
+    A ``Box`` observation becomes ``{"observation": box, ...}``. A key that already exists
+    raises ``ValueError`` naming it. The observation is updated from the ``info`` of the same
+    ``reset``/``step`` call.
+    """
+
+    def __init__(self, env: gym.Env, target_range: float = 20.0):
+        gym.utils.RecordConstructorArgs.__init__(self, target_range=target_range)
+        gym.ObservationWrapper.__init__(self, env)
+        if not target_range > 0:
+            raise ValueError(f"target_range={target_range!r} must be > 0 (metres)")
+        self.target_range = float(target_range)
+        base = env.observation_space
+        if isinstance(base, spaces.Dict):
+            entries = dict(base.spaces)
+            self._wrap_box = False
+        elif isinstance(base, spaces.Box):
+            entries = {"observation": base}
+            self._wrap_box = True
+        else:
+            raise TypeError(f"IntentObservation needs a Dict or Box observation space, got {type(base).__name__}")
+        from sa_gym.envs.excavator.env import ExcavatorTruckLoadingEnv
+        from sa_gym.envs.indoor.env import IndoorTeleopEnv
+
+        if isinstance(env.unwrapped, IndoorTeleopEnv):
+            self._kind = "indoor"
+            extra = {
+                "intent_task": spaces.Box(0.0, 1.0, (len(TASK_CODES),), np.float32),
+                "intent_target": spaces.Box(-self.target_range, self.target_range, (2,), np.float32),
+            }
+        elif isinstance(env.unwrapped, ExcavatorTruckLoadingEnv):
+            self._kind = "excavator"
+            n = 4  # (h, r, theta, bucket angle) of the next key pose
+            extra = {
+                "intent_phase": spaces.Box(0.0, 1.0, (6,), np.float32),
+                "intent_target": spaces.Box(-self.target_range, self.target_range, (n,), np.float32),
+            }
+        else:
+            raise TypeError(f"IntentObservation knows the intent of the indoor and excavator envs, not of "
+                            f"{type(env.unwrapped).__name__}")
+        for key in extra:
+            if key in entries:
+                raise ValueError(f"observation key {key!r} already exists; IntentObservation would overwrite it")
+        entries.update(extra)
+        self.observation_space = spaces.Dict(entries)
+        self._intent: dict[str, np.ndarray] = {k: np.zeros(s.shape, np.float32) for k, s in extra.items()}
+
+    def _encode(self, info: dict) -> None:
+        if self._kind == "indoor":
+            intent = info["intent"]
+            onehot = np.zeros(len(TASK_CODES), np.float32)
+            onehot[TASK_CODES.index(intent["task"])] = 1.0
+            self._intent = {"intent_task": onehot,
+                            "intent_target": np.clip(intent["target_point"], -self.target_range,
+                                                     self.target_range).astype(np.float32)}
+        else:
+            onehot = np.zeros(6, np.float32)
+            onehot[int(info["phase_index"])] = 1.0
+            self._intent = {"intent_phase": onehot,
+                            "intent_target": np.clip(np.asarray(info["target_pose"], float), -self.target_range,
+                                                     self.target_range).astype(np.float32)}
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._encode(info)
+        return self.observation(obs), info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self._encode(info)
+        return self.observation(obs), reward, terminated, truncated, info
+
+    def observation(self, observation):
+        out = {"observation": observation} if self._wrap_box else dict(observation)
+        out.update(self._intent)
+        return out
+
