@@ -16,9 +16,11 @@ from sa_gym.wrappers import IntentObservation
 
 @pytest.mark.parametrize("env_id", ["sa_gym/IndoorTeleop-v0", "sa_gym/ExcavatorTruckLoading-v0"])
 def test_check_env_and_contents(env_id):
-    env = IntentObservation(gym.make(env_id).unwrapped)  # the checker wants no other wrapper
+    env = IntentObservation(gym.make(env_id).unwrapped)
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        # the one accepted warning: the checker notes that it is checking a wrapper
+        warnings.filterwarnings("ignore", message=".*is different from the unwrapped version")
         check_env(env, skip_render_check=True)
     obs, info = env.reset(seed=3)
     assert env.observation_space.contains(obs)
