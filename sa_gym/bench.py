@@ -28,26 +28,39 @@ class BenchRow:
     ratio: float | None = None
 
 
+class _Stepper:
+    """Steps one env with pre-sampled random actions (resets included)."""
+
+    def __init__(self, env_id: str, seed: int = 0, make_kwargs: dict | None = None):
+        self.env = gym.make(env_id, **(make_kwargs or {}))
+        self.env.reset(seed=seed)
+        self.env.action_space.seed(seed)
+        self.actions = [self.env.action_space.sample() for _ in range(256)]
+        self.k = 0
+        self.run_for(0.05)  # warm-up
+
+    def run_for(self, seconds: float) -> tuple[int, float]:
+        n, t0 = 0, time.perf_counter()
+        env, actions = self.env, self.actions
+        while time.perf_counter() - t0 < seconds:
+            for _ in range(50):
+                _, _, term, trunc, _ = env.step(actions[self.k % 256])
+                self.k += 1
+                n += 1
+                if term or trunc:
+                    env.reset()
+        return n, time.perf_counter() - t0
+
+    def close(self) -> None:
+        self.env.close()
+
+
 def steps_per_second(env_id: str, seconds: float = 3.0, seed: int = 0, make_kwargs: dict | None = None) -> float:
     """Random-action steps/s of one env (resets included), after a short warm-up."""
-    env = gym.make(env_id, **(make_kwargs or {}))
-    env.reset(seed=seed)
-    env.action_space.seed(seed)
-    actions = [env.action_space.sample() for _ in range(1024)]
-    for a in actions[:50]:  # warm-up
-        _, _, term, trunc, _ = env.step(a)
-        if term or trunc:
-            env.reset()
-    n, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
-        for a in actions[:100]:
-            _, _, term, trunc, _ = env.step(a)
-            n += 1
-            if term or trunc:
-                env.reset()
-    rate = n / (time.perf_counter() - t0)
-    env.close()
-    return rate
+    stepper = _Stepper(env_id, seed, make_kwargs)
+    n, t = stepper.run_for(seconds)
+    stepper.close()
+    return n / t
 
 
 def _reference_available(env_id: str) -> bool:
@@ -61,18 +74,38 @@ def _reference_available(env_id: str) -> bool:
     return env_id in gym.registry
 
 
-def bench_envs(ids: tuple[str, ...] | None = None, seconds: float = 3.0, include_references: bool = True) -> list[BenchRow]:
-    """Measure every id (default: all of ours) and the references, interleaved in one run."""
+def bench_envs(ids: tuple[str, ...] | None = None, seconds: float = 3.0, include_references: bool = True,
+               rounds: int = 10) -> list[BenchRow]:
+    """Measure every id (default: all of ours) against its reference.
+
+    Each id and its reference run in alternating short chunks (``rounds`` each, ``seconds``
+    in total per env), so that the ratio compares the two under the same machine load.
+    """
     ids = tuple(ids or sa_gym.ENV_IDS)
-    rates: dict[str, float] = {}
     refs = [r for r in REFERENCES if include_references and _reference_available(r)]
-    for env_id in (*refs, *ids):
-        rates[env_id] = steps_per_second(env_id, seconds)
+    steppers = {env_id: _Stepper(env_id) for env_id in (*refs, *ids)}
+    totals = {env_id: [0, 0.0] for env_id in steppers}
+    chunk = seconds / rounds
+    for _ in range(rounds):
+        for env_id in ids:
+            pair = [env_id] + ([reference_for(env_id)] if reference_for(env_id) in steppers else [])
+            for e in pair:
+                n, t = steppers[e].run_for(chunk / len(pair) * 2 if e != env_id else chunk)
+                totals[e][0] += n
+                totals[e][1] += t
+        for r in refs:
+            if not any(reference_for(i) == r for i in ids):
+                n, t = steppers[r].run_for(chunk)
+                totals[r][0] += n
+                totals[r][1] += t
+    for s in steppers.values():
+        s.close()
+    rates = {e: n / t for e, (n, t) in totals.items() if t > 0}
     rows = []
     for env_id in ids:
         ref = reference_for(env_id) if reference_for(env_id) in rates else None
         rows.append(BenchRow(env_id, rates[env_id], ref, rates[env_id] / rates[ref] if ref else None))
-    rows += [BenchRow(r, rates[r]) for r in refs]
+    rows += [BenchRow(r, rates[r]) for r in refs if r in rates]
     return rows
 
 
