@@ -789,7 +789,8 @@ class SOGPClassifier(ClassifierMixin, BaseEstimator):
     faster for many outputs) on a seeded random subsample of ``n_hyperparameter_samples``
     rows of the (standardised) features against the ±1 target matrix; the evidence is
     summed over the outputs, i.e. the shared-hyperparameter evidence. Bounds: sigma_f^2 in
-    [1e-3, 1e3], lengthscales in [1e-2, 1e3] (standardised units), sigma_n^2 in [1e-6, 10].
+    [1e-3, 1e3], lengthscales in [1e-2, 1e3] (standardised units), sigma_n^2 in
+    ``noise_bounds`` (default [1e-3, 10]).
     The fitted ConstantKernel * RBF becomes the SOGP kernel and the WhiteKernel noise level
     its ``noise`` (sigma_n^2). ``kernel`` / ``noise``, if given, are the starting point of
     that optimisation (kept fixed when ``optimize_hyperparameters=False``; defaults then
@@ -824,6 +825,13 @@ class SOGPClassifier(ClassifierMixin, BaseEstimator):
         Size of the seeded subsample for the evidence maximisation (all rows if fewer).
     anisotropic : bool, default=True
         One RBF lengthscale per feature (True) or a single one (False) in the optimisation.
+    noise_bounds : (float, float), default=(1e-3, 10.0)
+        Bounds of sigma_n^2 in the evidence maximisation. Cluster labels from a clustering
+        are an almost noiseless function of the features, so the full-GP evidence drives
+        sigma_n^2 to its lower bound; on ~8k real task features (trajectories of highly
+        correlated way points, capacity 500) the sparse online updates overflowed to NaN at
+        sigma_n^2 = 1e-6 and lost training accuracy at 1e-5, and were stable from 1e-4 on;
+        the default floor 1e-3 keeps a margin.
     n_restarts_optimizer : int, default=0
         Extra random restarts of the evidence maximisation.
     standardize : bool, default=True
@@ -863,6 +871,7 @@ class SOGPClassifier(ClassifierMixin, BaseEstimator):
         optimize_hyperparameters=True,
         n_hyperparameter_samples=1000,
         anisotropic=True,
+        noise_bounds=(1e-3, 10.0),
         n_restarts_optimizer=0,
         standardize=True,
         shuffle=False,
@@ -876,6 +885,7 @@ class SOGPClassifier(ClassifierMixin, BaseEstimator):
         self.optimize_hyperparameters = optimize_hyperparameters
         self.n_hyperparameter_samples = n_hyperparameter_samples
         self.anisotropic = anisotropic
+        self.noise_bounds = noise_bounds
         self.n_restarts_optimizer = n_restarts_optimizer
         self.standardize = standardize
         self.shuffle = shuffle
@@ -994,10 +1004,29 @@ class SOGPClassifier(ClassifierMixin, BaseEstimator):
             base = _check_kernel(self.kernel)
         noise0 = 0.1 if self.noise is None else float(self.noise)
         fitted, lml = maximize_evidence(
-            base + WhiteKernel(noise0, (1e-6, 1e1)), Z, T,
+            base + WhiteKernel(noise0, self._noise_bounds(noise0)), Z, T,
             n_restarts=int(n_restarts), random_state=rng,
         )
         return clone(fitted.k1), float(fitted.k2.noise_level), lml
+
+    def _noise_bounds(self, noise0: float) -> tuple[float, float]:
+        try:
+            lo, hi = (float(b) for b in self.noise_bounds)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(
+                f"noise_bounds must be a pair (low, high) of positive floats, got "
+                f"{self.noise_bounds!r}."
+            ) from exc
+        if not (0.0 < lo < hi and np.isfinite(hi)):
+            raise ValueError(
+                f"noise_bounds must satisfy 0 < low < high < inf, got {self.noise_bounds!r}."
+            )
+        if not lo <= noise0 <= hi:
+            raise ValueError(
+                f"the starting noise {noise0!r} is outside noise_bounds {self.noise_bounds!r}; "
+                "pass a noise within the bounds."
+            )
+        return lo, hi
 
     def _transform(self, X: np.ndarray) -> np.ndarray:
         return X if self.scaler_ is None else self.scaler_.transform(X)
