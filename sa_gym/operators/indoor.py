@@ -51,7 +51,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from sa_gym.envs.indoor.geometry import Box2D, Disc2D, clearance
+from sa_gym.envs.indoor.geometry import Disc2D, clearance
 from sa_gym.envs.indoor.semantics import Component
 from sa_gym.envs.indoor.tasks import TASK_CODES, TaskParams
 from sa_gym.operators.base import ScriptedOperator
@@ -438,7 +438,6 @@ def _plan_crossing(op: "IndoorOperator", comp: Component, c: _Ctx) -> tuple[list
 def _plan_inspection(op: "IndoorOperator", comp: Component, c: _Ctx) -> tuple[list[_Leg], str]:
     g, d = op.gains, op._drive
     direction = 1 if op.rng.random() < 0.5 else -1
-    sd, qx, qy = comp.shape.query(float(c.p[0]), float(c.p[1]))
     legs = [
         _Turn(d, _FaceNearest(comp)),
         _Approach(d, comp.shape, g.inspect_distance),

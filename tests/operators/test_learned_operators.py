@@ -83,6 +83,12 @@ def test_infer_algorithm_of_other_saved_models(tmp_path, algo):
     assert op.algorithm == algo
     obs = np.zeros(3, dtype=np.float32)
     np.testing.assert_allclose(op.act(obs, {}), model.predict(obs, deterministic=True)[0], atol=1e-6)
+    # observation_fn builds the policy's input from (obs, info)
+    seen = []
+    op = PolicyOperator(model, observation_fn=lambda o, i: seen.append(i) or np.asarray(i["x"], np.float32))
+    x = np.array([1.0, 0.0, 0.5], np.float32)
+    np.testing.assert_allclose(op.act(obs, {"x": x}), model.predict(x, deterministic=True)[0], atol=1e-6)
+    assert seen == [{"x": x}]
 
 
 def test_policy_operator_errors(tmp_path):
