@@ -206,4 +206,177 @@ def _check_eps(eps: float) -> float:
     return float(eps)
 
 
-__all__ = ["TASK_FEATURE_NAMES", "TaskFeatureSet", "input_angle", "task_feature", "task_features"]
+
+# ========================================================================================
+# Excavator feature maps (VGP-NBC paper, Sec. 4.1) -- separate from the indoor features above
+#
+# The paper's map: input x = (h, r, theta, bucket angle) (end-effector pin height, radius,
+# swing angle, bucket angle; ``obs["end_effector"]`` + ``obs["bucket_angle"]``), observation
+# y = the four actuator positions (``obs["actuator_pos"]``: swing motor angle and the boom,
+# stick and bucket cylinder lengths). Note that y is a fixed kinematic function of x (the same
+# in every phase), so a segmenter can only separate phases by the *region* of input space
+# they visit. The alternative map: x = the same state, y = the operator's lever commands
+# (swing, boom, stick, bucket), by default as a *direction* ``u / max(|u|, lever_floor)``,
+# which is piecewise constant over a skilled operator's phases and independent of the pace.
+
+#: the two excavator feature maps (``feature_map`` argument)
+EXCAVATOR_FEATURE_MAPS: tuple[str, ...] = ("paper", "levers")
+#: column names of the excavator input x (both maps)
+EXCAVATOR_INPUT_NAMES: tuple[str, ...] = ("h", "r", "theta", "beta")
+#: column names of the excavator observation y per map
+EXCAVATOR_OUTPUT_NAMES: dict[str, tuple[str, ...]] = {
+    "paper": ("swing_motor", "boom_cylinder", "stick_cylinder", "bucket_cylinder"),
+    "levers": ("swing", "boom", "stick", "bucket"),
+}
+#: default scale of x (m, m, rad, rad): x is divided by it, so a kernel length scale of 1 is
+#: 10 cm of pin motion or 0.5 rad of swing / bucket angle (a fixed choice, not fitted to data)
+EXCAVATOR_INPUT_SCALE: tuple[float, ...] = (0.1, 0.1, 0.5, 0.5)
+#: default scale of y per map (the cylinders move a few cm; levers are already in [-1, 1])
+EXCAVATOR_OUTPUT_SCALE: dict[str, tuple[float, ...]] = {
+    "paper": (0.5, 0.01, 0.01, 0.01),
+    "levers": (1.0, 1.0, 1.0, 1.0),
+}
+
+
+class ExcavatorFeatureSet(NamedTuple):
+    """What :func:`excavator_feature_set` returns (one row per step of every episode).
+
+    Attributes:
+        X: ``(n, 4)`` scaled inputs; Y: ``(n, 4)`` scaled observations (see the map).
+        pose: ``(n, 4)`` task-space pose ``(h, r, theta, beta)`` in SI units (unscaled).
+        joint_pos: ``(n, 4)`` joint angles (rad).
+        episode, step: ``(n,)`` episode index and step index of each row.
+        labels: HIDDEN ground truth for evaluation only (``phase`` index and ``cycle`` per row,
+            when the episodes were recorded with those ground-truth keys); never feed it to
+            the learner.
+    """
+
+    X: np.ndarray
+    Y: np.ndarray
+    pose: np.ndarray
+    joint_pos: np.ndarray
+    episode: np.ndarray
+    step: np.ndarray
+    labels: dict[str, np.ndarray]
+
+
+def excavator_pose(obs: Any) -> np.ndarray:
+    """Task-space pose ``(h, r, theta, beta)`` from an observation dict (one step ``(4,)`` or
+    recorded arrays ``(n, 4)``): ``end_effector`` followed by ``bucket_angle``."""
+    try:
+        ee = np.asarray(obs["end_effector"], dtype=np.float64)
+        ba = np.asarray(obs["bucket_angle"], dtype=np.float64)
+    except (KeyError, TypeError, IndexError) as exc:
+        raise ValueError("obs must be an excavator observation dict with 'end_effector' and "
+                         "'bucket_angle' (ExcavatorTruckLoadingEnv, or a recorded episode's "
+                         "observations)") from exc
+    if ee.shape[-1] != 3 or ba.shape[-1] != 1 or ee.shape[:-1] != ba.shape[:-1]:
+        raise ValueError(f"end_effector must be (..., 3) and bucket_angle (..., 1) with the same leading "
+                         f"shape, got {ee.shape} and {ba.shape}")
+    return np.concatenate([ee, ba], axis=-1)
+
+
+def excavator_features(
+    obs: Any,
+    action: Any = None,
+    *,
+    feature_map: str = "paper",
+    input_scale: Any = EXCAVATOR_INPUT_SCALE,
+    output_scale: Any = None,
+    lever_normalize: str = "direction",
+    lever_floor: float = 0.05,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The excavator input ``x`` and observation ``y`` of one step or of recorded arrays.
+
+    Args:
+        obs: an excavator observation dict, per step (``(4,)``-style entries) or recorded
+            (``(n, k)`` arrays; a recorded episode has ``n_steps + 1`` observations: pass
+            the first ``n_steps`` rows to pair them with the actions).
+        action: the levers issued at ``obs`` (``(4,)`` or ``(n, 4)``); needed for
+            ``feature_map="levers"``, ignored for ``"paper"``.
+        feature_map: ``"paper"`` (x = pose, y = actuator positions) or ``"levers"``
+            (x = pose, y = levers).
+        input_scale: x is divided by it (``None``: SI units).
+        output_scale: y is divided by it (``None``: :data:`EXCAVATOR_OUTPUT_SCALE` of the map).
+        lever_normalize: ``"direction"`` (``u / max(|u|, lever_floor)``: unit direction of
+            the lever vector, shrunk to zero below ``lever_floor``) or ``"none"`` (raw levers).
+        lever_floor: see ``lever_normalize`` (> 0).
+
+    Returns:
+        ``(X, Y)`` float64 arrays of the same leading shape, last dimension 4.
+    """
+    if feature_map not in EXCAVATOR_FEATURE_MAPS:
+        raise ValueError(f"feature_map={feature_map!r} is not supported; use one of {EXCAVATOR_FEATURE_MAPS}")
+    if lever_normalize not in ("direction", "none"):
+        raise ValueError(f"lever_normalize={lever_normalize!r} must be 'direction' or 'none'")
+    if not (isinstance(lever_floor, (int, float)) and np.isfinite(lever_floor) and lever_floor > 0):
+        raise ValueError(f"lever_floor={lever_floor!r} must be a positive number (lever units)")
+    X = excavator_pose(obs)
+    if feature_map == "paper":
+        try:
+            Y = np.asarray(obs["actuator_pos"], dtype=np.float64)
+        except (KeyError, TypeError) as exc:
+            raise ValueError("feature_map='paper' needs obs['actuator_pos']") from exc
+    else:
+        if action is None:
+            raise ValueError("feature_map='levers' needs the action (the four levers issued at obs)")
+        Y = np.asarray(action, dtype=np.float64)
+        if Y.shape != X.shape:
+            raise ValueError(f"action shape {Y.shape} does not match the observation rows {X.shape}; "
+                             "pass one (4,) lever vector per observation row")
+        if lever_normalize == "direction":
+            norm = np.linalg.norm(Y, axis=-1, keepdims=True)
+            Y = Y / np.maximum(norm, float(lever_floor))
+    if Y.shape != X.shape:
+        raise ValueError(f"actuator_pos shape {Y.shape} does not match the pose rows {X.shape}")
+    if input_scale is not None:
+        X = X / _positive_scale(input_scale, "input_scale")
+    scale = EXCAVATOR_OUTPUT_SCALE[feature_map] if output_scale is None else output_scale
+    return X, Y / _positive_scale(scale, "output_scale")
+
+
+def excavator_feature_set(dataset: Iterable[Any], feature_map: str = "paper", **kwargs: Any) -> ExcavatorFeatureSet:
+    """Features of every step of recorded excavator episodes (observation ``t`` with action ``t``).
+
+    Args:
+        dataset: a :class:`~sa_gym.data.DemoDataset` (or any iterable of episodes) recorded
+            on ``sa_gym/ExcavatorTruckLoading-v0``; hidden labels are read from
+            ``ground_truth["phase_index"]`` / ``["cycle"]`` when present (else ``infos``).
+        feature_map, **kwargs: see :func:`excavator_features`.
+    """
+    Xs, Ys, P, Q, E, S = [], [], [], [], [], []
+    labels: dict[str, list[np.ndarray]] = {"phase": [], "cycle": []}
+    for i, ep in enumerate(dataset):
+        n = ep.n_steps
+        obs = {k: np.asarray(v)[:n] for k, v in ep.observations.items()}
+        X, Y = excavator_features(obs, np.asarray(ep.actions)[:n], feature_map=feature_map, **kwargs)
+        Xs.append(X)
+        Ys.append(Y)
+        P.append(excavator_pose(obs))
+        Q.append(np.asarray(obs.get("joint_pos", np.full((n, 4), np.nan)), dtype=np.float64))
+        E.append(np.full(n, i, dtype=np.int64))
+        S.append(np.arange(n, dtype=np.int64))
+        for key, src in (("phase", "phase_index"), ("cycle", "cycle")):
+            v = ep.ground_truth.get(src, ep.infos.get(src))
+            labels[key].append(np.full(n, -1, np.int64) if v is None else np.asarray(v[:n], dtype=np.int64))
+
+    def cat(parts, shape):
+        return np.concatenate(parts) if parts else np.zeros(shape)
+
+    return ExcavatorFeatureSet(
+        X=cat(Xs, (0, 4)), Y=cat(Ys, (0, 4)), pose=cat(P, (0, 4)), joint_pos=cat(Q, (0, 4)),
+        episode=cat(E, (0,)).astype(np.int64), step=cat(S, (0,)).astype(np.int64),
+        labels={k: cat(v, (0,)).astype(np.int64) for k, v in labels.items()},
+    )
+
+
+def _positive_scale(scale: Any, name: str) -> np.ndarray:
+    a = np.asarray(scale, dtype=np.float64)
+    if a.shape not in ((), (4,)) or not np.all(np.isfinite(a)) or np.any(a <= 0):
+        raise ValueError(f"{name}={scale!r} must be a positive number or 4 positive numbers")
+    return a
+
+__all__ = ["TASK_FEATURE_NAMES", "TaskFeatureSet", "input_angle", "task_feature", "task_features",
+           "EXCAVATOR_FEATURE_MAPS", "EXCAVATOR_INPUT_NAMES", "EXCAVATOR_INPUT_SCALE", "EXCAVATOR_OUTPUT_NAMES",
+           "EXCAVATOR_OUTPUT_SCALE", "ExcavatorFeatureSet", "excavator_features", "excavator_feature_set",
+           "excavator_pose"]
