@@ -71,12 +71,12 @@ def run_rollouts(
                 action = env.action_space.sample() if operator is None else operator.act(obs, info)
                 obs, r, term, trunc, info = env.step(action)
                 ret += float(r)
-                collisions += int(bool(info.get("collision", False)))
+                collisions += int(_collided(info.get("collision", False)))
                 success = success or bool(info.get("success", False))
                 perr = perr or bool(info.get("physics_error"))
                 if term or trunc:
                     break
-            task = str(info.get("intent", {}).get("task", info.get("phase", "-")))
+            task = str(info["intent"]["task"]) if "intent" in info else f"{info.get('cycle', '-')} cycles"
             results.append(EpisodeResult(s, task, steps, ret, success, collisions, perr))
             bar.update(1)
             bar.set_postfix(success=f"{np.mean([r.success for r in results]):.0%}")
@@ -99,6 +99,11 @@ def rollout_summary(results: list[EpisodeResult]) -> tuple[tuple[str, ...], list
               f"mean length {np.mean([r.steps for r in results]):.0f} steps, "
               f"physics errors {sum(r.physics_error for r in results)}")
     return header, rows, totals
+
+
+def _collided(flag) -> bool:
+    """``info["collision"]`` is a bool (indoor) or a dict of bools per body (excavator)."""
+    return any(flag.values()) if isinstance(flag, dict) else bool(flag)
 
 
 def _progress(total: int, enabled: bool, desc: str):

@@ -60,3 +60,11 @@ def test_map_draws_a_png(capsys, tmp_path):
     out = tmp_path / "office.png"
     assert main(["map", "office", "--out", str(out)]) == 0
     assert out.stat().st_size > 10_000 and out.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_scripted_rollouts_succeed_on_both_envs():
+    from sa_gym.rollout import run_rollouts
+
+    for env_id in ("sa_gym/DoorwayCrossing-v0", "sa_gym/ExcavatorTruckLoading-v0"):
+        results = run_rollouts(env_id, episodes=1, seed=0, policy="scripted", progress=False)
+        assert results[0].success and results[0].collisions == 0 and not results[0].physics_error
