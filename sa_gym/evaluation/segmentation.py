@@ -1,0 +1,593 @@
+"""Segmentation evaluation of VGP-NBC on expert truck-loading demonstrations (excavator paper
+Sec. 4.1, Fig. 5 and Fig. 7).
+
+Protocol (:func:`evaluate_segmentation`):
+
+1. Expert demonstrations (:class:`~sa_gym.operators.excavator.ExcavatorExpert`) of the three
+   Fig. 7 variants (:data:`~sa_gym.operators.excavator.FIG7_VARIANTS`: two cycles in 50 s,
+   two in 30 s, one in 30 s), recorded with :func:`~sa_gym.data.collect.collect_demonstrations`
+   (the ground-truth phase is kept apart, for evaluation only). Two disjoint master seeds:
+   ``tuning_seed`` (segmenter settings are chosen there) and ``eval_seed`` (everything
+   reported).
+2. Per feature map (:data:`~sa_gym.features.EXCAVATOR_FEATURE_MAPS`: the paper's
+   pose -> actuator positions, and pose -> lever directions) and per variant, one
+   :class:`~sa_gym.learning.VGPNBC` runs online over the variant's demonstrations one after
+   the other (one stream; models persist across demonstrations, as in the paper: "across
+   multiple demonstrations, sequence of these clusters is identified").
+3. Metrics against the hidden phases (:func:`segmentation_metrics`): change-point precision /
+   recall / F1 with a tolerance (default 10 samples = 1 s; one-to-one matching by the
+   Hungarian algorithm on the distances), adjusted Rand index of the labels vs the phases,
+   number of models, re-identification rate (:func:`reidentification_rate`), and the key
+   poses found (cluster end poses of a :class:`~sa_gym.assist.TaskStructure` vs the
+   environment's key poses, Fig. 7's claim).
+4. Fig. 5 (input and observation series of one demonstration with the cluster boundaries)
+   and Fig. 7 (the three variants, and their cluster end poses overlaid on the key poses) as
+   PNG; ``segmentation.json`` and ``segmentation.md`` (atomic writes).
+
+The segmenter settings of each map are chosen by :func:`tune_segmenter` on the tuning seed
+(a small grid, objective documented there); ``quick`` runs skip the search and use
+:data:`DEFAULT_SEGMENTERS` (the result of the same search, see its comment).
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import json
+import os
+import tempfile
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+from sklearn.gaussian_process.kernels import RBF
+from sklearn.metrics import adjusted_rand_score
+
+from sa_gym.features import EXCAVATOR_FEATURE_MAPS, EXCAVATOR_INPUT_SCALE, excavator_feature_set
+
+__all__ = [
+    "DEFAULT_SEGMENTERS",
+    "TUNING_GRIDS",
+    "add_segmentation_parser",
+    "change_point_f1",
+    "format_markdown",
+    "key_poses_found",
+    "collect_expert_demos",
+    "evaluate_segmentation",
+    "make_segmenter",
+    "reidentification_rate",
+    "run_segmentation_cli",
+    "run_segmentation_from_evaluate",
+    "segment_demos",
+    "segmentation_metrics",
+    "tune_segmenter",
+]
+
+EXCAVATOR_ID = "sa_gym/ExcavatorTruckLoading-v0"
+#: ground truth recorded with every demonstration (hidden from the learner)
+GROUND_TRUTH_KEYS: tuple[str, ...] = ("phase_index", "cycle", "target_pose")
+
+#: Segmenter settings per feature map: ``features`` go to
+#: :func:`~sa_gym.features.excavator_features`, ``vgpnbc`` to :class:`~sa_gym.learning.VGPNBC`
+#: (``length_scale`` becomes ``kernel=RBF(length_scale)`` on the scaled inputs). These are
+#: the winners of :func:`tune_segmenter` over :data:`TUNING_GRIDS` on ``tuning_seed=0``
+#: (4 demonstrations per variant); the evaluation seeds were not used to choose them.
+DEFAULT_SEGMENTERS: dict[str, dict[str, Any]] = {
+    "paper": {
+        "features": {"feature_map": "paper"},
+        "vgpnbc": {"length_scale": 2.0, "noise": 1e-3, "eta": 0.5, "min_segment": 0,
+                   "set_size": 10, "max_dictionary": 50},
+    },
+    "levers": {
+        "features": {"feature_map": "levers", "lever_normalize": "direction", "lever_floor": 0.05},
+        "vgpnbc": {"length_scale": 16.0, "noise": 0.05, "eta": 1.0, "min_segment": 5,
+                   "set_size": 10, "max_dictionary": 50},
+    },
+}
+
+#: The search grids of :func:`tune_segmenter` (the same size for both maps).
+TUNING_GRIDS: dict[str, dict[str, Sequence[Any]]] = {
+    "paper": {"length_scale": (1.0, 2.0, 4.0), "noise": (1e-3, 1e-2), "eta": (0.5, 2.0),
+              "min_segment": (0, 5)},
+    "levers": {"length_scale": (8.0, 16.0, 32.0), "noise": (0.02, 0.05), "eta": (1.0, 2.0),
+               "min_segment": (0, 5)},
+}
+
+
+# ------------------------------------------------------------------------------------ data
+def collect_expert_demos(variant: str, n_episodes: int, seed: int, *, lever_noise: float = 0.0,
+                         progress: bool = False):
+    """Expert demonstrations of one Fig. 7 variant, with the phases as hidden ground truth."""
+    from sa_gym.data.collect import collect_demonstrations
+    from sa_gym.operators.excavator import FIG7_VARIANTS, ExcavatorExpert
+
+    if variant not in FIG7_VARIANTS:
+        raise ValueError(f"variant={variant!r} is not a Fig. 7 variant; choose one of {sorted(FIG7_VARIANTS)}")
+    v = FIG7_VARIANTS[variant]
+
+    def factory(env, profile, seed):
+        return ExcavatorExpert(cycle_time=v["cycle_time"], lever_noise=lever_noise, seed=seed)
+
+    return collect_demonstrations(
+        EXCAVATOR_ID, tasks=None, episodes_per_task=int(n_episodes), profile="expert", seed=int(seed),
+        progress=progress, operator_factory=factory, env_kwargs=dict(v["env_kwargs"]),
+        recorder_kwargs={"ground_truth_keys": GROUND_TRUTH_KEYS, "extra_info_keys": ("success",)},
+    )
+
+
+# ------------------------------------------------------------------------------------ segmenting
+def make_segmenter(config: Mapping[str, Any]):
+    """A fresh :class:`~sa_gym.learning.VGPNBC` from a ``config["vgpnbc"]`` dict."""
+    from sa_gym.learning import VGPNBC
+
+    params = dict(config["vgpnbc"])
+    ls = params.pop("length_scale", 1.0)
+    return VGPNBC(kernel=RBF(float(ls)), **params)
+
+
+def segment_demos(dataset, config: Mapping[str, Any]):
+    """Run one segmenter online over the demonstrations of ``dataset``, one after the other.
+
+    Returns ``(segmenter, feature_set, labels)``: ``labels`` is the segmenter's final
+    ``labels_`` over the whole stream (rows as in ``feature_set``).
+    """
+    fs = excavator_feature_set(dataset, **config["features"])
+    seg = make_segmenter(config)
+    for e in np.unique(fs.episode):
+        rows = fs.episode == e
+        seg.partial_fit(fs.X[rows], fs.Y[rows])
+    return seg, fs, seg.labels_
+
+
+# ------------------------------------------------------------------------------------ metrics
+def change_point_f1(predicted, true, tolerance: int = 10) -> dict[str, float]:
+    """Change-point precision, recall and F1 with a tolerance, one-to-one matching.
+
+    A predicted change point can match at most one true change point within ``tolerance``
+    samples and vice versa; the matching maximises the number of matches (then minimises the
+    total distance) by the Hungarian algorithm.
+    """
+    p = np.asarray(predicted, dtype=np.int64).reshape(-1)
+    t = np.asarray(true, dtype=np.int64).reshape(-1)
+    if isinstance(tolerance, bool) or int(tolerance) != tolerance or tolerance < 0:
+        raise ValueError(f"tolerance={tolerance!r} must be a non-negative integer (samples)")
+    tp = 0
+    if p.size and t.size:
+        dist = np.abs(p[:, None] - t[None, :]).astype(np.float64)
+        big = 1e6
+        cost = np.where(dist <= tolerance, dist, big)
+        r, c = linear_sum_assignment(cost)
+        tp = int(np.sum(cost[r, c] < big))
+    precision = tp / p.size if p.size else (1.0 if not t.size else 0.0)
+    recall = tp / t.size if t.size else 1.0
+    f1 = 0.0 if precision + recall == 0 else 2 * precision * recall / (precision + recall)
+    return {"precision": float(precision), "recall": float(recall), "f1": float(f1), "tp": tp,
+            "n_predicted": int(p.size), "n_true": int(t.size)}
+
+
+def _runs(lab: np.ndarray) -> list[tuple[int, int, int]]:
+    b = np.r_[0, np.flatnonzero(lab[1:] != lab[:-1]) + 1, lab.shape[0]]
+    return [(int(lab[a]), int(a), int(e)) for a, e in zip(b[:-1], b[1:])]
+
+
+def reidentification_rate(labels, phases) -> float:
+    """Share of repeated phase occurrences assigned to the same cluster as the first one.
+
+    An occurrence is a maximal run of one ground-truth phase; its cluster is the majority
+    label over the run. For every phase, each occurrence after the first counts as
+    re-identified when its cluster equals the first occurrence's. Returns ``nan`` when no
+    phase repeats.
+    """
+    lab = np.asarray(labels, dtype=np.int64)
+    ph = np.asarray(phases, dtype=np.int64)
+    if lab.shape != ph.shape:
+        raise ValueError(f"labels {lab.shape} and phases {ph.shape} must have the same shape")
+    first: dict[int, int] = {}
+    hits = total = 0
+    for p, a, e in _runs(ph):
+        c = int(np.bincount(lab[a:e] - lab.min()).argmax() + lab.min())
+        if p in first:
+            total += 1
+            hits += int(c == first[p])
+        else:
+            first[p] = c
+    return float(hits / total) if total else float("nan")
+
+
+def segmentation_metrics(labels, phases, *, tolerance: int = 10, n_models: int | None = None) -> dict[str, Any]:
+    """Change-point F1 (tolerance in samples), ARI, re-identification rate of one stream."""
+    lab = np.asarray(labels, dtype=np.int64)
+    ph = np.asarray(phases, dtype=np.int64)
+    pred_cp = np.flatnonzero(lab[1:] != lab[:-1]) + 1
+    true_cp = np.flatnonzero(ph[1:] != ph[:-1]) + 1
+    out = change_point_f1(pred_cp, true_cp, tolerance)
+    out["ari"] = float(adjusted_rand_score(ph, lab))
+    out["reidentification_rate"] = reidentification_rate(lab, ph)
+    out["n_models"] = int(len(np.unique(lab)) if n_models is None else n_models)
+    return out
+
+
+def _true_key_poses(dataset) -> np.ndarray:
+    rows = {p: [] for p in range(6)}
+    for ep in dataset:
+        n = ep.n_steps
+        ph = np.asarray(ep.ground_truth["phase_index"][:n])
+        tp = np.asarray(ep.ground_truth["target_pose"][:n], dtype=np.float64)
+        for p in range(6):
+            if np.any(ph == p):
+                rows[p].append(tp[ph == p])
+    return np.array([np.concatenate(rows[p]).mean(axis=0) if rows[p] else np.full(4, np.nan) for p in range(6)])
+
+
+def key_poses_found(end_poses, key_poses, *, scale=EXCAVATOR_INPUT_SCALE, radius: float = 0.5) -> dict[str, Any]:
+    """For each true key pose, the scaled distance to the nearest cluster end pose; a key pose
+    is found when that distance is at most ``radius`` (scale units: 5 cm / 0.25 rad)."""
+    E = np.asarray(end_poses, dtype=np.float64) / np.asarray(scale)
+    K = np.asarray(key_poses, dtype=np.float64) / np.asarray(scale)
+    d = np.linalg.norm(K[:, None, :] - E[None, :, :], axis=-1).min(axis=1)
+    return {"distance": d.tolist(), "found": int(np.sum(d <= radius)), "of": int(K.shape[0]),
+            "mean_distance": float(np.mean(d))}
+
+
+# ------------------------------------------------------------------------------------ tuning
+def _evaluate_config(config, datasets: Mapping[str, Any], tolerance: int) -> dict[str, Any]:
+    per = {}
+    for variant, ds in datasets.items():
+        seg, fs, lab = segment_demos(ds, config)
+        per[variant] = segmentation_metrics(lab, fs.labels["phase"], tolerance=tolerance, n_models=seg.n_models_)
+    return per
+
+
+def _aggregate(per: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    n = [v["n_models"] for v in per.values()]
+    reid = [v["reidentification_rate"] for v in per.values() if np.isfinite(v["reidentification_rate"])]
+    med = float(np.median(n))
+    return {
+        "f1": float(np.mean([v["f1"] for v in per.values()])),
+        "min_f1": float(np.min([v["f1"] for v in per.values()])),
+        "ari": float(np.mean([v["ari"] for v in per.values()])),
+        "reidentification_rate": float(np.mean(reid)) if reid else float("nan"),
+        "n_models": n,
+        "n_models_stable": bool(all(abs(x - med) <= 1 for x in n)),
+    }
+
+
+def tuning_objective(agg: Mapping[str, Any]) -> float:
+    """Score of a setting on the tuning data: ``F1 + re-identification rate + ARI`` (means
+    over the variants), minus 1 when the number of models is not stable (+-1 of the median)."""
+    reid = agg["reidentification_rate"] if np.isfinite(agg["reidentification_rate"]) else 0.0
+    return float(agg["f1"] + reid + agg["ari"] - (0.0 if agg["n_models_stable"] else 1.0))
+
+
+def tune_segmenter(feature_map: str, datasets: Mapping[str, Any], *, grid: Mapping[str, Sequence[Any]] | None = None,
+                   tolerance: int = 10, base: Mapping[str, Any] | None = None) -> tuple[dict, list[dict]]:
+    """Grid search of the VGP-NBC settings of one map on *tuning* demonstrations.
+
+    Args:
+        feature_map: ``"paper"`` or ``"levers"``.
+        datasets: variant name -> tuning :class:`~sa_gym.data.DemoDataset`.
+        grid: parameter -> values (default :data:`TUNING_GRIDS`); every combination is run.
+        base: the starting config (default :data:`DEFAULT_SEGMENTERS`).
+
+    Returns:
+        ``(best_config, table)``; ``table`` rows hold the parameters, the aggregate metrics and
+        the :func:`tuning_objective`, best first.
+    """
+    if feature_map not in EXCAVATOR_FEATURE_MAPS:
+        raise ValueError(f"feature_map={feature_map!r}; use one of {EXCAVATOR_FEATURE_MAPS}")
+    grid = dict(TUNING_GRIDS[feature_map] if grid is None else grid)
+    base = copy.deepcopy(dict(base or DEFAULT_SEGMENTERS[feature_map]))
+    table = []
+    names = sorted(grid)
+    for values in itertools.product(*(grid[k] for k in names)):
+        cfg = copy.deepcopy(base)
+        cfg["vgpnbc"].update(dict(zip(names, values)))
+        agg = _aggregate(_evaluate_config(cfg, datasets, tolerance))
+        table.append({"params": dict(zip(names, values)), **agg, "objective": tuning_objective(agg), "config": cfg})
+    table.sort(key=lambda r: -r["objective"])
+    return table[0]["config"], table
+
+
+# ------------------------------------------------------------------------------------ protocol
+def evaluate_segmentation(
+    out_dir: str | os.PathLike | None = None,
+    *,
+    quick: bool = False,
+    n_episodes: int | None = None,
+    n_tuning_episodes: int | None = None,
+    tune: bool | None = None,
+    eval_seed: int = 1,
+    tuning_seed: int = 0,
+    tolerance: int = 10,
+    feature_maps: Sequence[str] = EXCAVATOR_FEATURE_MAPS,
+    variants: Sequence[str] | None = None,
+    lever_noise: float = 0.0,
+    configs: Mapping[str, Mapping[str, Any]] | None = None,
+    figures: bool = True,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Run the segmentation protocol (module docstring); write JSON, Markdown and PNGs.
+
+    Args:
+        out_dir: where ``segmentation.json``, ``segmentation.md``, ``fig5_<map>.png`` and
+            ``fig7_<map>.png`` go (``None``: nothing is written).
+        quick: small sizes (2 evaluation demonstrations per variant, no tuning search).
+        n_episodes: evaluation demonstrations per variant (default 2 quick / 6 full).
+        n_tuning_episodes: tuning demonstrations per variant (default 4).
+        tune: run :func:`tune_segmenter` on the tuning seed (default: ``not quick``);
+            otherwise ``configs`` or :data:`DEFAULT_SEGMENTERS` are used.
+        eval_seed, tuning_seed: disjoint master seeds of the two collections.
+        tolerance: change-point tolerance in samples (10 = 1 s at 10 Hz).
+        feature_maps, variants: subsets to run (default: both maps, the three variants).
+        lever_noise: the expert's lever noise (std; 0 = the smooth scripted expert).
+        configs: per-map segmenter configs overriding the defaults.
+        figures: write the PNG figures.
+
+    Returns:
+        The results dict (also ``segmentation.json``): ``settings``, and per map ``config``,
+        ``variants`` (per-variant metrics), ``summary`` (means and the issue's checks) and
+        ``key_poses``; ``throughput_samples_per_s`` per map.
+    """
+    from sa_gym.assist.task_structure import TaskStructure
+    from sa_gym.operators.excavator import FIG7_VARIANTS
+
+    if eval_seed == tuning_seed:
+        raise ValueError(f"eval_seed and tuning_seed must differ (both {eval_seed}); never tune on the evaluation data")
+    for m in feature_maps:
+        if m not in EXCAVATOR_FEATURE_MAPS:
+            raise ValueError(f"feature map {m!r} is unknown; choose from {EXCAVATOR_FEATURE_MAPS}")
+    variants = list(FIG7_VARIANTS if variants is None else variants)
+    n_episodes = int(n_episodes or (2 if quick else 6))
+    n_tuning_episodes = int(n_tuning_episodes or 4)
+    tune = (not quick) if tune is None else bool(tune)
+    t_start = time.perf_counter()
+    data = {v: collect_expert_demos(v, n_episodes, eval_seed, lever_noise=lever_noise, progress=progress)
+            for v in variants}
+    tuning = None
+    if tune:
+        tuning = {v: collect_expert_demos(v, n_tuning_episodes, tuning_seed, lever_noise=lever_noise,
+                                          progress=progress) for v in variants}
+    results: dict[str, Any] = {
+        "settings": {"quick": bool(quick), "n_episodes": n_episodes, "eval_seed": int(eval_seed),
+                     "tuning_seed": int(tuning_seed), "tuned": tune,
+                     "n_tuning_episodes": n_tuning_episodes if tune else None, "tolerance": int(tolerance),
+                     "lever_noise": float(lever_noise), "variants": variants,
+                     "durations_s": {v: [float(ep.n_steps * 0.1) for ep in data[v]] for v in variants}},
+        "maps": {},
+    }
+    runs: dict[str, dict[str, Any]] = {}
+    for fmap in feature_maps:
+        cfg = copy.deepcopy(dict((configs or {}).get(fmap, DEFAULT_SEGMENTERS[fmap])))
+        tuning_table = None
+        if tune:
+            cfg, table = tune_segmenter(fmap, tuning, tolerance=tolerance, base=cfg)
+            tuning_table = [{k: r[k] for k in ("params", "f1", "ari", "reidentification_rate", "n_models",
+                                               "objective")} for r in table[:5]]
+        per, structures, runs[fmap] = {}, {}, {}
+        n_samples, seconds = 0, 0.0
+        for v in variants:
+            t0 = time.perf_counter()
+            seg, fs, lab = segment_demos(data[v], cfg)
+            seconds += time.perf_counter() - t0
+            n_samples += fs.X.shape[0]
+            per[v] = segmentation_metrics(lab, fs.labels["phase"], tolerance=tolerance, n_models=seg.n_models_)
+            eps = [lab[fs.episode == e] for e in np.unique(fs.episode)]
+            poses = [fs.pose[fs.episode == e] for e in np.unique(fs.episode)]
+            st = TaskStructure.from_segmentation(eps, poses)
+            structures[v] = st
+            kp = key_poses_found(st.end_poses_, _true_key_poses(data[v]))
+            per[v]["n_clusters_structure"] = st.n_clusters
+            per[v]["order"] = list(st.order_)
+            per[v]["key_poses_found"] = kp["found"]
+            per[v]["key_pose_distance"] = kp["mean_distance"]
+            runs[fmap][v] = (seg, fs, lab, st)
+        agg = _aggregate(per)
+        summary = {
+            **agg,
+            "checks": {
+                "f1_ge_0.8": bool(agg["min_f1"] >= 0.8),
+                "n_models_stable_pm1": agg["n_models_stable"],
+                "reidentification_ge_0.9": bool(agg["reidentification_rate"] >= 0.9),
+            },
+        }
+        summary["all_checks"] = bool(all(summary["checks"].values()))
+        results["maps"][fmap] = {
+            "config": _jsonable_config(cfg),
+            "variants": per,
+            "summary": summary,
+            "tuning_top5": tuning_table,
+            "throughput_samples_per_s": float(n_samples / seconds) if seconds > 0 else float("nan"),
+            "true_key_poses": {v: _true_key_poses(data[v]).tolist() for v in variants},
+            "end_poses": {v: structures[v].end_poses_.tolist() for v in variants},
+        }
+    results["elapsed_s"] = float(time.perf_counter() - t_start)
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        if figures:
+            results["figures"] = _figures(out, runs, data, variants)
+        _atomic_write(out / "segmentation.json", json.dumps(results, indent=2, default=_json_default))
+        _atomic_write(out / "segmentation.md", format_markdown(results))
+    return results
+
+
+def _jsonable_config(cfg: Mapping[str, Any]) -> dict[str, Any]:
+    return json.loads(json.dumps(cfg, default=_json_default))
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return repr(o)
+
+
+def _atomic_write(path: Path, text: str | bytes) -> None:
+    mode = "wb" if isinstance(text, bytes) else "w"
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, mode) as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def format_markdown(results: Mapping[str, Any]) -> str:
+    """The Markdown report of :func:`evaluate_segmentation` results."""
+    s = results["settings"]
+    lines = [
+        "# Online segmentation of expert truck-loading demonstrations (VGP-NBC)",
+        "",
+        f"{s['n_episodes']} expert demonstrations per Fig. 7 variant (master seed {s['eval_seed']}); "
+        f"segmenter settings {'tuned on seed ' + str(s['tuning_seed']) if s['tuned'] else 'from DEFAULT_SEGMENTERS'}"
+        f"; change-point tolerance {s['tolerance']} samples ({s['tolerance'] / 10:.1f} s); "
+        f"expert lever noise {s['lever_noise']}.",
+        "",
+        "Issue targets: change-point F1 >= 0.8, number of models stable (+-1) across the variants, "
+        "repeated phases re-identified >= 90 %.",
+        "",
+        "| map | variant | F1 | precision | recall | ARI | models | re-id rate | key poses found |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for fmap, r in results["maps"].items():
+        for v, m in r["variants"].items():
+            reid = m["reidentification_rate"]
+            lines.append(f"| {fmap} | {v} | {m['f1']:.2f} | {m['precision']:.2f} | {m['recall']:.2f} | "
+                         f"{m['ari']:.2f} | {m['n_models']} | {reid:.2f} | {m['key_poses_found']}/6 |")
+    lines += ["", "| map | mean F1 | min F1 | mean ARI | models per variant | re-id rate | checks passed | "
+              "throughput (samples/s) |", "|---|---|---|---|---|---|---|---|"]
+    for fmap, r in results["maps"].items():
+        sm = r["summary"]
+        passed = ", ".join(f"{k}: {'yes' if v else 'NO'}" for k, v in sm["checks"].items())
+        lines.append(f"| {fmap} | {sm['f1']:.2f} | {sm['min_f1']:.2f} | {sm['ari']:.2f} | {sm['n_models']} | "
+                     f"{sm['reidentification_rate']:.2f} | {passed} | {r['throughput_samples_per_s']:.0f} |")
+    lines += ["", "Feature maps: `paper` = input (h, r, theta, bucket angle) -> actuator positions (the paper's); "
+              "`levers` = the same input -> lever direction u/max(|u|, floor).", ""]
+    for fmap, r in results["maps"].items():
+        lines.append(f"- `{fmap}` settings: `{json.dumps(r['config']['vgpnbc'])}`")
+    if results.get("figures"):
+        lines += [""] + [f"![{name}]({name})" for name in results["figures"]]
+    return "\n".join(lines) + "\n"
+
+
+# ------------------------------------------------------------------------------------ figures
+def _figures(out: Path, runs, data, variants) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sa_gym.envs.excavator.phases import PHASES
+
+    names = []
+    colors = plt.get_cmap("tab10")
+    for fmap, per in runs.items():
+        # Fig. 5: input and observation of the first demonstration of the first variant
+        v0 = variants[0]
+        seg, fs, lab, st = per[v0]
+        rows = fs.episode == 0
+        t = np.arange(rows.sum())
+        ep = data[v0][0]
+        n = ep.n_steps
+        obs_y = (ep.observations["actuator_pos"][:n] if fmap == "paper" else fs.Y[rows])
+        fig, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True,
+                                 gridspec_kw={"height_ratios": [0.5, 2, 2]})
+        ph = fs.labels["phase"][rows]
+        axes[0].imshow(ph[None, :], aspect="auto", cmap="tab10", vmin=0, vmax=9,
+                       extent=(-0.5, len(t) - 0.5, 0, 1))
+        axes[0].set_yticks([])
+        axes[0].set_title(f"Fig. 5 ({fmap} map): ground-truth phases (hidden; colours: "
+                          + ", ".join(f"{i}={p}" for i, p in enumerate(PHASES)) + ")", fontsize=8)
+        for i, name in enumerate(("h", "r", "theta", "beta")):
+            axes[1].plot(t, fs.pose[rows][:, i], label=name, color=colors(i))
+        axes[1].set_ylabel("input (m, rad)")
+        axes[1].legend(fontsize=7, ncol=4)
+        labels_y = ("swing motor", "boom cyl.", "stick cyl.", "bucket cyl.") if fmap == "paper" else \
+            ("swing", "boom", "stick", "bucket")
+        for i in range(4):
+            axes[2].plot(t, obs_y[:, i], label=labels_y[i], color=colors(i))
+        axes[2].set_ylabel("observation")
+        axes[2].legend(fontsize=7, ncol=4)
+        cps = np.flatnonzero(lab[rows][1:] != lab[rows][:-1]) + 1
+        for ax in axes[1:]:
+            for c in cps:
+                ax.axvline(c, color="k", ls=":", lw=1)
+        axes[2].set_xlabel("time (tenths of a second)")
+        fig.tight_layout()
+        name = f"fig5_{fmap}.png"
+        fig.savefig(out / name, dpi=90)
+        plt.close(fig)
+        names.append(name)
+        # Fig. 7: the three variants and the cluster end poses found
+        fig, axes = plt.subplots(len(variants) + 1, 1, figsize=(9, 2.3 * (len(variants) + 1)))
+        for ax, v in zip(axes, variants):
+            seg, fs, lab, st = per[v]
+            rows = fs.episode == 0
+            t = np.arange(rows.sum())
+            for i, nm in enumerate(("h", "r", "theta", "beta")):
+                ax.plot(t, fs.pose[rows][:, i], color=colors(i), label=nm)
+            for c in np.flatnonzero(lab[rows][1:] != lab[rows][:-1]) + 1:
+                ax.axvline(c, color="k", ls=":", lw=1)
+            ax.set_title(f"{v}: {seg.n_models_} models", fontsize=9)
+        axes[0].legend(fontsize=7, ncol=4)
+        ax = axes[-1]
+        key = _true_key_poses(data[variants[0]])
+        ax.scatter(key[:, 2], key[:, 0], marker="x", s=80, color="k", label="true key poses")
+        for j, v in enumerate(variants):
+            st = per[v][3]
+            ax.scatter(st.end_poses_[:, 2], st.end_poses_[:, 0], s=30, facecolors="none",
+                       edgecolors=colors(j), label=f"end poses {v}")
+        ax.set_xlabel("theta (rad)")
+        ax.set_ylabel("h (m)")
+        ax.legend(fontsize=7)
+        ax.set_title("cluster end poses (circles) vs the task's key poses (x)", fontsize=9)
+        fig.tight_layout()
+        name = f"fig7_{fmap}.png"
+        fig.savefig(out / name, dpi=90)
+        plt.close(fig)
+        names.append(name)
+    return names
+
+
+# ------------------------------------------------------------------------------------ CLI
+def add_segmentation_parser(subparsers) -> Any:
+    """Add ``segmentation [--out DIR] [--quick]`` to an argparse ``subparsers`` object (e.g.
+    the one of ``sa-gym evaluate``); the handler is ``run_segmentation_cli`` (``func``)."""
+    p = subparsers.add_parser("segmentation", help="VGP-NBC segmentation of expert excavator demonstrations "
+                                                   "(Fig. 5, Fig. 7, change-point F1, ARI, re-identification)")
+    p.add_argument("--out", default="results/segmentation", help="output directory (JSON, Markdown, PNG)")
+    p.add_argument("--quick", action="store_true", help="small sizes, no tuning search")
+    p.add_argument("--episodes", type=int, default=None, help="evaluation demonstrations per variant")
+    p.add_argument("--seed", type=int, default=1, help="evaluation master seed (tuning uses --tuning-seed)")
+    p.add_argument("--tuning-seed", type=int, default=0, help="tuning master seed")
+    p.set_defaults(func=run_segmentation_cli)
+    return p
+
+
+def run_segmentation_cli(args) -> int:
+    """Handler of :func:`add_segmentation_parser`: runs and prints the Markdown summary."""
+    res = evaluate_segmentation(args.out, quick=args.quick, n_episodes=args.episodes, eval_seed=args.seed,
+                                tuning_seed=args.tuning_seed, progress=True)
+    print(format_markdown(res))
+    print(f"written to {args.out}")
+    return 0
+
+
+def run_segmentation_from_evaluate(args) -> int:
+    """Handler for ``sa-gym evaluate segmentation`` (:mod:`sa_gym.evaluation.cli`): ``--out``,
+    ``--quick``, ``--seed`` (tuning seed ``seed``, evaluation seed ``seed + 1``), ``--no-progress``."""
+    seed = int(getattr(args, "seed", 0))
+    res = evaluate_segmentation(args.out, quick=bool(getattr(args, "quick", False)), eval_seed=seed + 1,
+                                tuning_seed=seed, progress=not getattr(args, "no_progress", False))
+    print(format_markdown(res))
+    print(f"written to {Path(args.out) / 'segmentation.json'} and {Path(args.out) / 'segmentation.md'}")
+    return 0
