@@ -3,6 +3,7 @@
 from sa_gym.wrappers.intent import IntentObservation
 from sa_gym.wrappers.latency import CommandLatency, ObservationDelay
 from sa_gym.wrappers.recorder import TELEMETRY_KEYS, DemonstrationRecorder, bench_recording
+from sa_gym.wrappers.hint import SubgoalHintWrapper
 
 __all__ = [
     "CommandLatency",
@@ -11,4 +12,5 @@ __all__ = [
     "ObservationDelay",
     "TELEMETRY_KEYS",
     "bench_recording",
+    "SubgoalHintWrapper",
 ]

@@ -1,0 +1,99 @@
+"""TaskStructure: cluster order, end poses and flash cards from a synthetic segmentation."""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+
+from sa_gym.assist import TaskStructure
+from sa_gym.envs.excavator.model import ExcavatorGeometry, end_effector_pose
+
+GEOM = ExcavatorGeometry()
+# three joint-space key poses visited in the order 7 -> 3 -> 5 -> 7 ...
+KEYS_Q = {7: np.array([0.0, 0.3, -1.5, -1.0]), 3: np.array([0.0, 0.6, -1.2, -2.0]),
+          5: np.array([1.2, 0.6, -1.2, -2.0])}
+
+
+def synthetic_demo(order, n=20, rng=None):
+    """Straight joint-space moves ending at each cluster's key pose; labels = the cluster."""
+    labels, poses = [], []
+    q = KEYS_Q[order[-1]]
+    for c in order:
+        target = KEYS_Q[c]
+        for s in np.linspace(0, 1, n + 1)[1:]:
+            qs = q + s * (target - q) + (0 if rng is None else rng.normal(0, 1e-3, 4))
+            labels.append(c)
+            poses.append(end_effector_pose(qs, GEOM))
+        q = target
+    return np.array(labels), np.array(poses)
+
+
+def test_structure_from_a_synthetic_segmentation():
+    rng = np.random.default_rng(0)
+    demos = [synthetic_demo([7, 3, 5, 7, 3, 5], rng=rng), synthetic_demo([7, 3, 5, 7], rng=rng)]
+    st = TaskStructure.from_segmentation([d[0] for d in demos], [d[1] for d in demos])
+    assert st.clusters_.tolist() == [3, 5, 7]
+    # transitions counted by hand: demo 1: 7-3, 3-5, 5-7, 7-3, 3-5; demo 2: 7-3, 3-5, 5-7
+    T = {(a, b): int(st.transition_counts_[st.index_of(a), st.index_of(b)]) for a in (3, 5, 7) for b in (3, 5, 7)}
+    assert T[(7, 3)] == 3 and T[(3, 5)] == 3 and T[(5, 7)] == 2 and sum(T.values()) == 8
+    assert st.order_ == (7, 3, 5)
+    assert st.next_cluster(5) == 7 and st.predecessors(3) == (7,)
+    # end poses: the mean pose at the segments' last samples = the key poses (small noise)
+    for c, q in KEYS_Q.items():
+        np.testing.assert_allclose(st.end_poses_[st.index_of(c)], end_effector_pose(q, GEOM), atol=3e-3)
+        np.testing.assert_allclose(st.end_joint_pos_[st.index_of(c)], q, atol=1e-2)
+    # the pose models re-identify a stretch of each primitive
+    lab, poses = synthetic_demo([7, 3, 5])
+    for c in (7, 3, 5):
+        assert st.identify(poses[lab == c][5:15]) == c
+    st2 = pickle.loads(pickle.dumps(st))
+    np.testing.assert_array_equal(st2.transition_counts_, st.transition_counts_)
+
+
+def test_short_segments_are_merged_into_the_previous_one():
+    lab = np.array([1] * 10 + [2] * 2 + [1] * 5 + [3] * 10)
+    poses = np.tile(end_effector_pose(KEYS_Q[7], GEOM), (lab.size, 1))
+    st = TaskStructure.from_segmentation(lab, poses, min_segment_length=3)
+    assert st.clusters_.tolist() == [1, 3]
+    assert st.transition_counts_.sum() == 1
+
+
+def test_flash_card_lever_directions_and_advance():
+    lab, poses = synthetic_demo([7, 3, 5])
+    st = TaskStructure.from_segmentation(lab, poses, lever_deadband=0.05, reach_tolerance=0.1)
+    q = KEYS_Q[7] + np.array([0.0, 0.0, 0.03, 0.0])  # near 7's end pose, stick within the deadband
+    # in cluster 3 (heading for 3's key pose): boom up (+), stick out (+), bucket curl (-)
+    card = st.flash_card(q, 3)
+    assert card.cluster == 3 and not card.reached and card.next_cluster == 5
+    np.testing.assert_array_equal(card.levers, [0, 1, 1, -1])
+    np.testing.assert_allclose(card.target_pose, st.end_poses_[st.index_of(3)])
+    assert 0.0 <= card.progress < 0.2
+    # at 3's end pose the card moves on to cluster 5: swing left only
+    card = st.flash_card(KEYS_Q[3], 3)
+    assert card.reached and card.cluster == 5
+    np.testing.assert_array_equal(card.levers, [1, 0, 0, 0])
+    assert card.progress == pytest.approx(0.0, abs=0.02)
+    # halfway along 3 -> 5: progress about one half
+    card = st.flash_card(0.5 * (KEYS_Q[3] + KEYS_Q[5]), 5)
+    assert card.progress == pytest.approx(0.5, abs=0.05)
+    # deadband: a joint error below it gives 0, above it the sign
+    np.testing.assert_array_equal(st.lever_directions(np.zeros(4), [0.04, -0.06, 0.2, -0.05]), [0, -1, 1, 0])
+
+
+def test_bad_input_raises():
+    lab, poses = synthetic_demo([7, 3])
+    with pytest.raises(ValueError, match="poses\\[0\\] must be a finite"):
+        TaskStructure.from_segmentation([lab], [poses[:, :3]])
+    with pytest.raises(ValueError, match="same length"):
+        TaskStructure.from_segmentation([lab, lab], [poses])
+    with pytest.raises(ValueError, match="lever_deadband"):
+        TaskStructure(lever_deadband=-1.0)
+    st = TaskStructure.from_segmentation(lab, poses)
+    with pytest.raises(ValueError, match="cluster 99 is not in this structure"):
+        st.flash_card(np.zeros(4), 99)
+    with pytest.raises(ValueError, match="joint_pos must be 4 finite"):
+        st.flash_card(np.zeros(3), 7)
+    with pytest.raises(RuntimeError, match="from_segmentation"):
+        TaskStructure().flash_card(np.zeros(4), 7)

@@ -1,0 +1,149 @@
+"""SubgoalHintWrapper: flash-card hints from a learned task structure, followed by a guided novice."""
+
+from __future__ import annotations
+
+import pickle
+import warnings
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from sa_gym.assist import TaskStructure
+from sa_gym.envs.excavator.env import ExcavatorTruckLoadingEnv
+from sa_gym.envs.excavator.model import ExcavatorGeometry, joint_angles_from_pose
+from sa_gym.evaluation.segmentation import DEFAULT_SEGMENTERS, collect_expert_demos, segment_demos
+from sa_gym.operators.excavator import ExcavatorNovice, GuidedExcavatorNovice
+from sa_gym.wrappers import SubgoalHintWrapper
+
+
+@pytest.fixture(scope="module")
+def demos():
+    return collect_expert_demos("two_cycles_30s", 3, seed=0)
+
+
+@pytest.fixture(scope="module")
+def phase_structure(demos):
+    """A structure from a perfect (ground-truth) segmentation: independent of the segmenter."""
+    labs = [np.asarray(ep.ground_truth["phase_index"][:ep.n_steps], dtype=np.int64) for ep in demos]
+    poses = [np.c_[ep.observations["end_effector"][:ep.n_steps], ep.observations["bucket_angle"][:ep.n_steps]]
+             for ep in demos]
+    return TaskStructure.from_segmentation(labs, poses)
+
+
+@pytest.fixture(scope="module")
+def learned_structure(demos):
+    """A structure learned without ground truth: VGP-NBC (lever-direction map) over the demos."""
+    seg, fs, lab = segment_demos(demos, DEFAULT_SEGMENTERS["levers"])
+    eps = np.unique(fs.episode)
+    return TaskStructure.from_segmentation([lab[fs.episode == e] for e in eps],
+                                           [fs.pose[fs.episode == e] for e in eps],
+                                           segmenter=seg, feature_kwargs=DEFAULT_SEGMENTERS["levers"]["features"])
+
+
+def test_check_env_space_and_pickle(phase_structure):
+    env = SubgoalHintWrapper(ExcavatorTruckLoadingEnv(), phase_structure)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        # the one accepted warning: the checker notes that it is checking a wrapper
+        warnings.filterwarnings("ignore", message=".*is different from the unwrapped version")
+        check_env(env, skip_render_check=True)
+    space = env.observation_space["hint"]
+    assert space.shape == (9,) and space.dtype == np.float32
+    assert set(env.observation_space.spaces) == set(ExcavatorTruckLoadingEnv().observation_space.spaces) | {"hint"}
+    obs, info = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    np.testing.assert_allclose(obs["hint"][0:4], info["hint_target_pose"], rtol=1e-6)
+    np.testing.assert_array_equal(obs["hint"][4:8], info["hint_levers"])
+    clone = pickle.loads(pickle.dumps(env))
+    a = np.array([0.3, -0.2, 0.1, 0.0], np.float32)
+    np.testing.assert_array_equal(env.step(a)[0]["hint"], clone.step(a)[0]["hint"])
+
+
+def test_hint_follows_the_task_with_a_perfect_structure(phase_structure):
+    """With the phases as clusters the card must name the phase the env is in most of the time."""
+    from sa_gym.operators.excavator import ExcavatorExpert
+
+    env = SubgoalHintWrapper(ExcavatorTruckLoadingEnv(), phase_structure)
+    op = ExcavatorExpert(cycle_time=23.7)
+    obs, info = env.reset(seed=5)
+    op.reset(seed=5)
+    agree = []
+    for _ in range(400):
+        obs, _, term, trunc, info = env.step(op.act(obs, info))
+        agree.append(info["hint_cluster"] == info["phase_index"])
+        if term or trunc:
+            break
+    assert np.mean(agree) > 0.8
+
+
+def test_modes_share_the_space_and_zero_their_parts(phase_structure):
+    out = {}
+    for mode in ("pose+levers", "pose", "none"):
+        env = SubgoalHintWrapper(ExcavatorTruckLoadingEnv(), phase_structure, mode=mode)
+        obs, info = env.reset(seed=1)
+        obs, *_, info = env.step(np.array([0.0, 0.5, 0.0, 0.0], np.float32))
+        assert env.observation_space.contains(obs)
+        out[mode] = (obs["hint"], info)
+    full, pose, none = out["pose+levers"][0], out["pose"][0], out["none"][0]
+    assert np.any(full[4:8] != 0)
+    np.testing.assert_array_equal(pose[0:4], full[0:4])
+    np.testing.assert_array_equal(pose[8], full[8])
+    np.testing.assert_array_equal(pose[4:8], 0)
+    np.testing.assert_array_equal(none, 0)
+    assert out["none"][1]["hint_cluster"] == out["pose+levers"][1]["hint_cluster"]  # telemetry stays
+
+
+def test_key_collision_and_bad_arguments(phase_structure):
+    env = SubgoalHintWrapper(ExcavatorTruckLoadingEnv(), phase_structure)
+    with pytest.raises(ValueError, match="'hint' already exists"):
+        SubgoalHintWrapper(env, phase_structure)
+    with pytest.raises(ValueError, match="mode='levers'"):
+        SubgoalHintWrapper(ExcavatorTruckLoadingEnv(), phase_structure, mode="levers")
+    with pytest.raises(ValueError, match="window=0"):
+        SubgoalHintWrapper(ExcavatorTruckLoadingEnv(), phase_structure, window=0)
+    with pytest.raises(ValueError, match="needs structure.segmenter"):
+        SubgoalHintWrapper(ExcavatorTruckLoadingEnv(), phase_structure, reidentify="segmenter")
+    with pytest.raises(ValueError, match="fitted TaskStructure"):
+        SubgoalHintWrapper(ExcavatorTruckLoadingEnv(), TaskStructure())
+
+
+def _episode(op, seed, structure=None, **kw):
+    env = ExcavatorTruckLoadingEnv()
+    if structure is not None:
+        env = SubgoalHintWrapper(env, structure, **kw)
+    obs, info = env.reset(seed=seed)
+    op.reset(seed=seed + 1000)
+    used_hint = not_oracle = 0
+    geom = ExcavatorGeometry()
+    for _ in range(3000):
+        obs, _, term, trunc, info = env.step(op.act(obs, info))
+        if "hint" in obs and op._target is not None:
+            used_hint += int(np.allclose(op._target, joint_angles_from_pose(*obs["hint"][0:4], geom), atol=1e-4))
+            not_oracle += int(not np.allclose(obs["hint"][0:4], info["target_pose"], atol=1e-3))
+        if term or trunc:
+            break
+    c = info["counters"]
+    return {"time": c["completion_time"] if info["success"] else c["time"], "errors": c["erroneous_actions"],
+            "used_hint": used_hint, "not_oracle": not_oracle}
+
+
+def test_guided_novice_with_learned_hints_beats_the_unguided_novice(learned_structure):
+    seeds = range(4)
+    guided = [_episode(GuidedExcavatorNovice("novice", oracle_hint=False), s, learned_structure)
+              for s in seeds]
+    unguided = [_episode(ExcavatorNovice("novice"), s) for s in seeds]
+    assert all(g["used_hint"] > 100 and g["not_oracle"] > 100 for g in guided)  # the hint, not the oracle
+    t_g, t_u = np.mean([g["time"] for g in guided]), np.mean([u["time"] for u in unguided])
+    e_g, e_u = np.mean([g["errors"] for g in guided]), np.mean([u["errors"] for u in unguided])
+    assert t_g < t_u or e_g < e_u, (t_g, t_u, e_g, e_u)
+
+
+def test_segmenter_reidentification_runs(learned_structure):
+    """The segmenter's own models can score the window (lever-direction features of the stream)."""
+    env = SubgoalHintWrapper(ExcavatorTruckLoadingEnv(), learned_structure, reidentify="segmenter", window=5)
+    obs, info = env.reset(seed=2)
+    for _ in range(20):
+        obs, *_, info = env.step(np.array([0.0, -0.5, 0.5, 0.2], np.float32))
+        assert env.observation_space.contains(obs)
+        assert info["hint_cluster"] in learned_structure.clusters_.tolist()
