@@ -81,5 +81,24 @@ def main(args: Args | None = None) -> dict:
     return res
 
 
+
+def bench_excavator_demos(n_episodes: int = 2, seed: int = 1) -> dict:
+    """VGPNBC throughput on recorded expert excavator demonstrations, per feature map
+    (the settings of ``sa_gym.evaluation.segmentation.DEFAULT_SEGMENTERS``)."""
+    from sa_gym.evaluation.segmentation import DEFAULT_SEGMENTERS, collect_expert_demos, segment_demos
+
+    ds = collect_expert_demos("two_cycles_50s", n_episodes, seed)
+    out = {}
+    for fmap, cfg in DEFAULT_SEGMENTERS.items():
+        t0 = time.perf_counter()
+        seg, fs, _ = segment_demos(ds, cfg)
+        dt = time.perf_counter() - t0
+        out[fmap] = {"samples": int(fs.X.shape[0]), "samples_per_s": fs.X.shape[0] / dt, "n_models": seg.n_models_}
+        print(f"VGPNBC on expert excavator demos ({fmap} map): {fs.X.shape[0]} samples, "
+              f"{out[fmap]['samples_per_s']:.0f} samples/s (target >= 1000), {seg.n_models_} models")
+    return out
+
+
 if __name__ == "__main__":
     main()
+    bench_excavator_demos()
