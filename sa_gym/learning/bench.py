@@ -1,8 +1,12 @@
-"""Learning benchmark (issue 4): SOGP classifier vs SVC fit time, recognition latency, accuracy.
+"""Learning benchmark (issue 4): SOGP classifier vs SVC fit time, recognition latency, accuracy,
+DP-GMM model-selection time.
 
 Library side of ``scripts/bench_learning.py``: the script only parses arguments and prints.
-``make_synthetic_task_features`` makes paper-size data (Gao et al. 2016 use ~14.5k way points
-of 6-D task features); swap in real demonstration features by passing any (X, y, groups).
+:func:`run_paper_benchmark` runs on the REAL office features of the paper's collection
+(``collect_paper_dataset``: 11,032 way points with our operators; Gao et al. 2016 had 14,471),
+with DP-GMM cluster labels as classes and per-way-point recognition over all 23 candidates;
+:func:`run_learning_benchmark` on synthetic paper-size data (``make_synthetic_task_features``)
+or any (X, y, groups).
 """
 
 from __future__ import annotations
@@ -20,7 +24,10 @@ __all__ = [
     "bench_classifiers",
     "recognition_latency",
     "bench_clustering_and_segmentation",
+    "paper_office_features",
+    "recognizer_latency",
     "run_learning_benchmark",
+    "run_paper_benchmark",
 ]
 
 # Feature scales of q = (x_eta [m], y_eta [m], theta [rad], v_x, v_y, v_omega [joystick, -1..1])
@@ -123,14 +130,94 @@ def recognition_latency(model, X, n_candidates: int = 20, n_repeats: int = 300,
             "n_candidates": int(n_candidates)}
 
 
-def bench_clustering_and_segmentation(X, y):
-    """PLACEHOLDER for the other learning benchmarks, same data, same run.
+def bench_clustering_and_segmentation(X, y=None, seed: int = 0, **clusterer_kwargs):
+    """DP-GMM model selection on X, timed (issue 4 target: <= 60 s at paper size).
 
-    To be filled by the DP-GMM and VGP-NBC owners: DP-GMM model-selection time on X
-    (target <= 60 s, issue 4) and VGP-NBC segmentation throughput. Return a dict of
-    figures; ``run_learning_benchmark`` merges it into its result under "clustering".
+    One ``MotionClusterer(random_state=seed, n_jobs=2, **clusterer_kwargs).fit(X)`` over its
+    default (truncation, restart) grid, as :func:`sa_gym.learning.dpgmm.bench_model_selection`.
+    ``y`` is unused (kept for the shared signature; the VGP-NBC segmentation throughput can be
+    added here). Returns the figures and, under ``"_labels"``, the cluster labels.
     """
-    return {}
+    from sa_gym.learning.dpgmm import MotionClusterer
+
+    kwargs = {"random_state": seed, "n_jobs": 2, **clusterer_kwargs}
+    t0 = time.perf_counter()
+    clu = MotionClusterer(**kwargs).fit(X)
+    seconds = time.perf_counter() - t0
+    return {
+        "dpgmm_model_selection_s": seconds,
+        "dpgmm_target_s": 60.0,
+        "dpgmm_n_points": int(len(X)),
+        "dpgmm_n_fits": int(clu.selection_["elbo"].size),
+        "dpgmm_truncations": sorted({int(k) for k in clu.selection_["truncation"]}),
+        "dpgmm_n_clusters": int(clu.n_clusters_),
+        "dpgmm_n_jobs": int(kwargs["n_jobs"] or 1),
+        "_labels": clu.labels_,
+    }
+
+
+def recognizer_latency(recognizer, candidate_features, n_repeats: int = 300, seed: int = 0):
+    """Per-way-point recognition over ALL candidates: ``TaskRecognizer.recognize(points (M, 2),
+    u (3,))`` (features, classification, score, entropy) at random way points of
+    ``candidate_features`` (N, M, 6). Median and 95th percentile in milliseconds."""
+    rng = np.random.default_rng(seed)
+    F = np.asarray(candidate_features, dtype=np.float64)
+    recognizer.recognize(F[0, :, :2], F[0, 0, 3:])  # warm caches
+    times = np.empty(n_repeats)
+    for i, row in enumerate(rng.integers(0, len(F), n_repeats)):
+        pts, u = F[row, :, :2], F[row, 0, 3:]
+        t0 = time.perf_counter()
+        recognizer.recognize(pts, u)
+        times[i] = time.perf_counter() - t0
+    return {"median_ms": float(np.median(times) * 1e3),
+            "p95_ms": float(np.percentile(times, 95) * 1e3),
+            "n_candidates": int(F.shape[1]), "target_median_ms": 2.0}
+
+
+def paper_office_features(dataset=None, seed: int = 0, progress: bool = False):
+    """Office task features of the paper's collection: ``(X (n, 6) ground-truth-target
+    features, F (n, M, 6) features of all M candidates, groups (n,) trajectory ids)``.
+    ``dataset``: a DemoDataset (default: ``collect_paper_dataset(seed)``, 12 expert
+    trajectories per task type, about 10 s)."""
+    from sa_gym.features import task_features
+
+    if dataset is None:
+        from sa_gym.data.collect import collect_paper_dataset
+
+        dataset = collect_paper_dataset(seed=seed, progress=progress)
+    office = dataset.filter(scenario="office")
+    gt = task_features(office, "ground_truth")
+    cand = task_features(office, "candidates")
+    return gt.X, cand.X, gt.episode
+
+
+def run_paper_benchmark(dataset=None, seed: int = 0, test_fraction: float = 0.25,
+                        latency_repeats: int = 300, progress: bool = False):
+    """The benchmark on REAL paper-size features (office demonstrations of
+    ``collect_paper_dataset``), one run, one dataset: DP-GMM model selection time (its labels
+    are the classes), SOGP vs SVC fit time on the training trajectories, and per-way-point
+    recognition over all candidates with :class:`~sa_gym.assist.TaskRecognizer` for both."""
+    from sklearn.frozen import FrozenEstimator
+
+    from sa_gym.assist import TaskRecognizer
+
+    X, F, groups = paper_office_features(dataset, seed, progress)
+    clustering = bench_clustering_and_segmentation(X, seed=seed)
+    y = clustering.pop("_labels")
+    train = split_by_trajectory(groups, test_fraction, seed)
+    result = bench_classifiers(X[train], y[train], X[~train], y[~train], groups=groups[train],
+                               seed=seed, sogp_kwargs={"shuffle": True})
+    models = result.pop("_models")
+    result["data"] = "paper office demonstrations (collect_paper_dataset)"
+    result["n_points"] = int(len(X))
+    result["n_points_paper"] = 14_471
+    for name, model in zip(("sogp", "svm"), models):
+        rec = TaskRecognizer(classifier=FrozenEstimator(model)).fit(X[train], cluster_labels=y[train])
+        result[f"latency_{name}"] = recognizer_latency(rec, F[~train], latency_repeats, seed)
+        result[f"predict_proba_latency_{name}"] = recognition_latency(
+            model, X[~train], n_candidates=F.shape[1], n_repeats=latency_repeats, seed=seed)
+    result["clustering"] = clustering
+    return result
 
 
 def run_learning_benchmark(n: int = 14_500, n_clusters: int = 16, seed: int = 0,
@@ -147,5 +234,7 @@ def run_learning_benchmark(n: int = 14_500, n_clusters: int = 16, seed: int = 0,
                                                  seed=seed)
     result["latency_svm"] = recognition_latency(svm, X[~train], n_repeats=latency_repeats,
                                                 seed=seed)
-    result["clustering"] = bench_clustering_and_segmentation(X, y)
+    clustering = bench_clustering_and_segmentation(X, y, seed=seed)
+    clustering.pop("_labels")
+    result["clustering"] = clustering
     return result

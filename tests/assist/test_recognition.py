@@ -235,3 +235,19 @@ def test_bad_input_raises_clear_errors(fitted):
         rec.recognize_batch(np.zeros((4, 3, 2)), np.zeros((3, 3)))
     with pytest.raises(ValueError, match=r"\(n_samples, 6\)"):
         rec.partial_fit(np.zeros((4, 7)))
+
+
+def test_a_prefit_classifier_through_frozen_estimator_and_latency_helper(fitted):
+    from sklearn.frozen import FrozenEstimator
+
+    from sa_gym.learning.bench import recognizer_latency
+
+    X, y = _training()
+    inner = fitted["svm"].classifier_
+    rec = TaskRecognizer(classifier=FrozenEstimator(inner)).fit(X, cluster_labels=y)
+    pts, u, _, _ = _way_points(n=6, seed=4)
+    np.testing.assert_array_equal(rec.recognize_batch(pts, u).component_index,
+                                  fitted["svm"].recognize_batch(pts, u).component_index)
+    F = rec.recognize_batch(pts, u).features
+    lat = recognizer_latency(rec, F, n_repeats=5)
+    assert lat["n_candidates"] == pts.shape[1] and lat["median_ms"] > 0
