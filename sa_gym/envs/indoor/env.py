@@ -441,7 +441,7 @@ class IndoorTeleopEnv(gym.Env):
 
     def _physics_error(self) -> str:
         d = self.data
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+        if not math.isfinite(float(d.qpos.sum()) + float(d.qvel.sum())):  # any NaN or inf
             return "non-finite state"
         counts = d.warning.number
         n = int(counts.sum())
@@ -470,15 +470,17 @@ class IndoorTeleopEnv(gym.Env):
         ranges = self._ray_dist
         ranges[ranges < 0.0] = self.laser_range  # no return within range
         if self.laser_noise_std > 0:
-            ranges = ranges + self.np_random.normal(0.0, self.laser_noise_std, ranges.shape)
-        laser = np.empty(ranges.shape, np.float32)
-        np.minimum(np.maximum(ranges, 0.0, out=ranges), self.laser_range, out=laser, casting="same_kind")
-        v = self.data.qvel[self._vadr]
-        vel = np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1], v[2]])
+            ranges += self.np_random.normal(0.0, self.laser_noise_std, ranges.shape)
+        laser = ranges.clip(0.0, self.laser_range).astype(np.float32)
+        qv, (ix, iy, iw) = self.data.qvel, self._vadr
+        vx, vy = c * qv[ix] + s * qv[iy], c * qv[iy] - s * qv[ix]
+        vb = self._vel_bound
         obs = {
             "laser": laser,
-            "velocity": np.minimum(np.maximum(vel, -self._vel_bound), self._vel_bound).astype(np.float32),
-            "pose": np.minimum(np.maximum(pose, self._pose_low), self._pose_high).astype(np.float32),
+            "velocity": np.array([min(max(vx, -vb[0]), vb[0]), min(max(vy, -vb[1]), vb[1]),
+                                  min(max(qv[iw], -vb[2]), vb[2])], np.float32),
+            "pose": np.array([min(max(pose[0], self._pose_low[0]), self._pose_high[0]),
+                              min(max(pose[1], self._pose_low[1]), self._pose_high[1]), pose[2]], np.float32),
             "last_command": self._last_cmd.astype(np.float32),
         }
         self._last_obs = obs
