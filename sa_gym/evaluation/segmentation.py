@@ -78,7 +78,7 @@ GROUND_TRUTH_KEYS: tuple[str, ...] = ("phase_index", "cycle", "target_pose")
 DEFAULT_SEGMENTERS: dict[str, dict[str, Any]] = {
     "paper": {
         "features": {"feature_map": "paper"},
-        "vgpnbc": {"length_scale": 2.0, "noise": 1e-3, "eta": 0.5, "min_segment": 0,
+        "vgpnbc": {"length_scale": 1.0, "noise": 1e-3, "eta": 2.0, "min_segment": 0,
                    "set_size": 10, "max_dictionary": 50},
     },
     "levers": {
@@ -256,10 +256,13 @@ def _aggregate(per: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
 
 
 def tuning_objective(agg: Mapping[str, Any]) -> float:
-    """Score of a setting on the tuning data: ``F1 + re-identification rate + ARI`` (means
-    over the variants), minus 1 when the number of models is not stable (+-1 of the median)."""
+    """Score of a setting on the tuning data: ``F1 + ARI + F1 * re-identification rate`` (means
+    over the variants), minus 1 when the number of models is not stable (+-1 of the median).
+
+    The re-identification rate is weighted by F1 because a segmenter that never changes model
+    re-identifies every repeated phase trivially (one cluster, F1 = 0)."""
     reid = agg["reidentification_rate"] if np.isfinite(agg["reidentification_rate"]) else 0.0
-    return float(agg["f1"] + reid + agg["ari"] - (0.0 if agg["n_models_stable"] else 1.0))
+    return float(agg["f1"] + agg["ari"] + agg["f1"] * reid - (0.0 if agg["n_models_stable"] else 1.0))
 
 
 def tune_segmenter(feature_map: str, datasets: Mapping[str, Any], *, grid: Mapping[str, Sequence[Any]] | None = None,
