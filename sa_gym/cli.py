@@ -4,6 +4,7 @@
     sa-gym rollout ID [--episodes N] ...     run random or scripted rollouts, print a summary
     sa-gym collect [--scenario S --tasks ...] record demonstrations of simulated operators
     sa-gym map SCENARIO --out PNG            draw a scenario with its semantic components
+    sa-gym evaluate table1|table2|table3|fig2|segmentation|all   the papers' protocols
     sa-gym bench [--seconds S]               steps/s of every id against reference envs
 """
 
@@ -138,6 +139,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="output PNG (default <scenario>.png)")
     p.add_argument("--no-labels", action="store_true", help="no component labels")
     p.set_defaults(func=_cmd_map)
+
+    from sa_gym.evaluation.cli import add_evaluate_parser
+
+    add_evaluate_parser(sub)
 
     p = sub.add_parser("bench", help="single-env steps/s of every id against reference envs")
     p.add_argument("--seconds", type=float, default=3.0, help="measuring time per env (default 3)")
