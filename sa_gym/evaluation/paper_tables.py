@@ -34,7 +34,11 @@ where the :mod:`sa_gym.assist.recognition` docstring says otherwise):
   task features mix metres, radians and joystick units); ``micad_raw`` in original units.
 - Hyperparameters: SOGP by full-GP evidence maximisation on a training subsample, SVM by grid
   search with grouped (by trajectory) CV on the training data. The SOGP streams the training
-  points in a seeded random order (``shuffle=True``).
+  points in a seeded random order (``shuffle=True``) and recomputes ``Q = inv(K_BB)`` exactly
+  every 100 points (``refresh_every=100``, the model's default is 1000): with the default, the
+  recursive Q update diverged (diag(Q + C) < 0, then NaN) on 1724 training points of the
+  quick preset's WF+OB pair even without any deletion; the refresh changes no modelling
+  choice, and the fitted model's invariants are reported (``sogp.invariants_ok``).
 - Table 2 uses all collected cluttered trajectories (the paper had 2 per new task type).
 
 Every function returns a plain JSON-able dict following the future ``results.json`` schema
@@ -138,7 +142,8 @@ class EvalConfig:
     """
 
     clusterer: Mapping[str, Any] = field(default_factory=lambda: {"n_jobs": 2})
-    sogp: Mapping[str, Any] = field(default_factory=lambda: {"shuffle": True})
+    sogp: Mapping[str, Any] = field(default_factory=lambda: {"shuffle": True,
+                                                             "refresh_every": 100})
     svm: Mapping[str, Any] = field(default_factory=dict)
     max_episodes_per_task: int | None = None
     step_stride: int = 1
@@ -155,12 +160,14 @@ class EvalConfig:
             cfg = cls()
         elif size == "quick":
             cfg = cls(clusterer={"truncations": (1, 5, 10, 20, 30), "n_restarts": 1, "n_jobs": 2},
-                      sogp={"shuffle": True, "n_hyperparameter_samples": 500},
+                      sogp={"shuffle": True, "refresh_every": 100,
+                            "n_hyperparameter_samples": 500},
                       svm={"n_grid_samples": 1000},
                       max_episodes_per_task=4)
         elif size == "tiny":
             cfg = cls(clusterer={"truncations": (1, 6, 12), "n_restarts": 1, "max_iter": 100},
-                      sogp={"shuffle": True, "n_hyperparameter_samples": 150, "capacity": 100},
+                      sogp={"shuffle": True, "refresh_every": 100,
+                            "n_hyperparameter_samples": 150, "capacity": 100},
                       svm={"C_grid": (1.0, 10.0), "gamma_grid": (0.1, 1.0), "cv": 2,
                            "n_grid_samples": 300},
                       max_episodes_per_task=2, step_stride=3, progress=False)
@@ -272,8 +279,12 @@ def _fit_models(X, groups, cfg: EvalConfig, seed: int):
 def _sparsity(name, rec) -> dict:
     clf = rec.classifier_
     if name == "sogp":
+        gp = clf.gp_
+        qc = np.diagonal(gp.Q_ + gp.C_)
+        ok = bool(np.all(np.isfinite(gp.alpha_)) and qc.size and np.all(qc > 0))
         return {"capacity": int(clf.capacity), "n_basis": int(clf.n_basis_),
-                "noise": float(clf.noise_), "kernel": str(clf.kernel_)}
+                "noise": float(clf.noise_), "kernel": str(clf.kernel_), "invariants_ok": ok,
+                "min_diag_q_plus_c": float(qc.min()) if np.all(np.isfinite(qc)) else None}
     return {"n_support": int(clf.n_support_),
             "best_params": {k: float(v) for k, v in clf.best_params_.items()}}
 

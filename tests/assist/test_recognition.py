@@ -237,6 +237,25 @@ def test_bad_input_raises_clear_errors(fitted):
         rec.partial_fit(np.zeros((4, 7)))
 
 
+class _BrokenClassifier:
+    classes_ = np.array([0, 1])
+
+    def fit(self, X, y):
+        return self
+
+    def predict_proba(self, X):
+        return np.full((len(X), 2), np.nan)
+
+
+def test_non_finite_probabilities_raise_a_clear_error():
+    X, y = _training(n_per=10)
+    rec = TaskRecognizer(classifier=_BrokenClassifier())
+    rec._make_classifier = lambda seed: _BrokenClassifier()  # no clone for this stub
+    rec.fit(X, cluster_labels=y % 2)
+    with pytest.raises(ValueError, match="numerically broken"):
+        rec.recognize(np.zeros((2, 2)), np.zeros(3))
+
+
 def test_a_prefit_classifier_through_frozen_estimator_and_latency_helper(fitted):
     from sklearn.frozen import FrozenEstimator
 

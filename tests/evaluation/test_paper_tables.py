@@ -76,6 +76,7 @@ def test_table1_miniature_schema_and_files(demos, tiny, tmp_path):
         for name in ("sogp", "svm"):
             assert 0.0 <= e[name]["acr"] <= 1.0 and e[name]["micad"] > 0
         assert e["sogp"]["capacity"] == 100 and e["sogp"]["n_basis"] <= 100
+        assert e["sogp"]["invariants_ok"]  # finite alpha, diag(Q + C) > 0
         assert e["svm"]["n_support"] > 0
         assert set(e["t_test"]) == {"cr", "icad"}
         assert set(e["cluster_agreement"]) == {"ari", "nmi"}
