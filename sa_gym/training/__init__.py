@@ -1,0 +1,59 @@
+"""Train simulated novices with stable-baselines3, with and without guidance or assistance.
+
+* :mod:`~sa_gym.training.recipes`: hyperparameter files (``agents/*.json``) as
+  :class:`Recipe` data; :func:`load_recipe` by name or path.
+* :mod:`~sa_gym.training.envs`: :func:`make_env` / :func:`make_vec_env` with the guidance
+  and assistance wrappers taken from the registries :data:`GUIDANCE_WRAPPERS` /
+  :data:`ASSISTANCE_WRAPPERS` (factories import their wrapper lazily).
+* :mod:`~sa_gym.training.run`: :func:`train` (N seeds, curves, models, resumable) and
+  :func:`evaluate` (success rate, Fig. 8 metrics, retention without guidance).
+* :mod:`~sa_gym.training.cli`: ``sa-gym train`` (:func:`add_train_parser`).
+
+Importing this package does not import stable-baselines3 or torch; the functions do.
+"""
+
+from sa_gym.training.envs import (
+    ASSISTANCE_WRAPPERS,
+    GUIDANCE_WRAPPERS,
+    WrapperFactory,
+    default_task_structure,
+    make_env,
+    make_vec_env,
+    register_assistance,
+    register_guidance,
+)
+from sa_gym.training.recipes import ALGORITHMS, Recipe, available_recipes, load_recipe, recipe_dirs
+from sa_gym.training.run import (
+    EVAL_SEED_BASE,
+    evaluate,
+    fig8_metrics,
+    format_summary,
+    run_episodes,
+    steps_to_threshold,
+    summarize_episodes,
+    train,
+)
+
+__all__ = [
+    "ALGORITHMS",
+    "ASSISTANCE_WRAPPERS",
+    "EVAL_SEED_BASE",
+    "GUIDANCE_WRAPPERS",
+    "Recipe",
+    "WrapperFactory",
+    "available_recipes",
+    "default_task_structure",
+    "evaluate",
+    "fig8_metrics",
+    "format_summary",
+    "load_recipe",
+    "make_env",
+    "make_vec_env",
+    "recipe_dirs",
+    "register_assistance",
+    "register_guidance",
+    "run_episodes",
+    "steps_to_threshold",
+    "summarize_episodes",
+    "train",
+]

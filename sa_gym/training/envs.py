@@ -1,0 +1,227 @@
+"""Environments for training: ``gym.make`` + intent + guidance + assistance + ``Monitor``.
+
+Wrapper order (innermost first)::
+
+    gym.make(env_id, max_episode_steps, **env_kwargs)
+      -> IntentObservation            (recipe.intent_observation; indoor agents playing the human)
+      -> guidance wrapper             (GUIDANCE_WRAPPERS[guidance](env, **wrapper_kwargs))
+      -> assistance wrapper           (ASSISTANCE_WRAPPERS[assistance](env, **assistance_kwargs))
+      -> Monitor                      (episode return, length, info["success"])
+
+Guidance and assistance wrappers come from two small registries of factories, so that the
+wrappers of other modules plug in without this module knowing them: a factory is a
+:class:`WrapperFactory` (``factory(env, **kwargs) -> env``) and ``None`` means no wrapper.
+Factories import their wrapper lazily. ``WrapperFactory.retention_kwargs`` are the keyword
+arguments that switch the wrapper's help off while keeping its observation space (the
+retention test: an agent trained with the help, evaluated without it). For the hint that is
+``{"mode": "none"}``: the ``hint`` key stays in the observation, filled with zeros.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import gymnasium as gym
+
+
+@dataclasses.dataclass(frozen=True)
+class WrapperFactory:
+    """A named wrapper constructor for the registries.
+
+    Attributes:
+        name: registry key.
+        build: ``build(env, **kwargs) -> gym.Env``.
+        retention_kwargs: kwargs that switch the help off with the same observation space
+            (``None``: the wrapper has no such mode, no retention evaluation).
+        description: one line for error messages and ``--help``.
+    """
+
+    name: str
+    build: Callable[..., gym.Env]
+    retention_kwargs: Mapping[str, Any] | None = None
+    description: str = ""
+
+    def __call__(self, env: gym.Env, **kwargs) -> gym.Env:
+        return self.build(env, **kwargs)
+
+
+# ---------------------------------------------------------------------------- factories
+@functools.lru_cache(maxsize=8)
+def default_task_structure(seed: int = 0, n_demos: int = 3, variant: str = "two_cycles_30s"):
+    """The task structure the ``"hint"`` factory uses when none is passed.
+
+    Learned without ground truth, as in the excavator paper: ``n_demos`` expert
+    demonstrations of the Fig. 7 ``variant`` (seeded by ``seed``), segmented online by
+    VGP-NBC with the lever-direction feature map
+    (:data:`~sa_gym.evaluation.segmentation.DEFAULT_SEGMENTERS` ``["levers"]``), turned into
+    a :class:`~sa_gym.assist.TaskStructure` (cluster order, end poses, flash cards). About 3 s;
+    cached per process. The same structure serves every training seed: it is the teacher's
+    knowledge, not the novice's.
+    """
+    import numpy as np
+
+    from sa_gym.assist import TaskStructure
+    from sa_gym.evaluation.segmentation import DEFAULT_SEGMENTERS, collect_expert_demos, segment_demos
+
+    demos = collect_expert_demos(variant, n_demos, seed=seed)
+    config = DEFAULT_SEGMENTERS["levers"]
+    seg, fs, lab = segment_demos(demos, config)
+    eps = np.unique(fs.episode)
+    return TaskStructure.from_segmentation([lab[fs.episode == e] for e in eps],
+                                           [fs.pose[fs.episode == e] for e in eps],
+                                           segmenter=seg, feature_kwargs=config["features"])
+
+
+def _build_hint(env: gym.Env, structure=None, **kwargs) -> gym.Env:
+    from sa_gym.wrappers.hint import SubgoalHintWrapper
+
+    if structure is None:
+        structure = default_task_structure()
+    return SubgoalHintWrapper(env, structure, **kwargs)
+
+
+def _build_assistance(env: gym.Env, **kwargs) -> gym.Env:
+    try:
+        from sa_gym.wrappers import AssistanceWrapper
+    except ImportError:
+        raise ValueError("assistance='blend' needs sa_gym.wrappers.AssistanceWrapper, which this "
+                         "installation does not have yet; use assistance='none'") from None
+    return AssistanceWrapper(env, **kwargs)
+
+
+#: guidance name -> factory (``None``: no wrapper). ``"hint"``: :class:`SubgoalHintWrapper`
+#: (kwargs: ``structure`` -- default :func:`default_task_structure` --, ``mode``, ``window``, ...).
+GUIDANCE_WRAPPERS: dict[str, WrapperFactory | None] = {
+    "none": None,
+    "hint": WrapperFactory("hint", _build_hint, retention_kwargs={"mode": "none"},
+                           description="SubgoalHintWrapper flash cards in obs['hint'] (excavator)"),
+}
+
+#: assistance name -> factory (``None``: no wrapper). ``"blend"``: ``AssistanceWrapper``
+#: (its kwargs are passed through; retention mode to be declared with the wrapper).
+ASSISTANCE_WRAPPERS: dict[str, WrapperFactory | None] = {
+    "none": None,
+    "blend": WrapperFactory("blend", _build_assistance,
+                            description="AssistanceWrapper action blending (indoor)"),
+}
+
+
+def register_guidance(name: str, factory: WrapperFactory | Callable[..., gym.Env] | None,
+                      retention_kwargs: Mapping[str, Any] | None = None, replace: bool = False) -> None:
+    """Add a guidance factory (a :class:`WrapperFactory` or a plain callable)."""
+    _register(GUIDANCE_WRAPPERS, "guidance", name, factory, retention_kwargs, replace)
+
+
+def register_assistance(name: str, factory: WrapperFactory | Callable[..., gym.Env] | None,
+                        retention_kwargs: Mapping[str, Any] | None = None, replace: bool = False) -> None:
+    """Add an assistance factory (a :class:`WrapperFactory` or a plain callable)."""
+    _register(ASSISTANCE_WRAPPERS, "assistance", name, factory, retention_kwargs, replace)
+
+
+def _register(registry, kind, name, factory, retention_kwargs, replace):
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"{kind} name={name!r} must be a non-empty string")
+    if name in registry and not replace:
+        raise ValueError(f"{kind} {name!r} is already registered; pass replace=True to override it")
+    if factory is not None and not isinstance(factory, WrapperFactory):
+        if not callable(factory):
+            raise TypeError(f"{kind} factory for {name!r} must be callable (env, **kwargs) -> env")
+        factory = WrapperFactory(name, factory, retention_kwargs)
+    registry[name] = factory
+
+
+def lookup(registry: Mapping[str, WrapperFactory | None], kind: str, name: str) -> WrapperFactory | None:
+    """The factory of ``name`` or a ``ValueError`` naming the registered choices."""
+    if not isinstance(name, str) or name not in registry:
+        raise ValueError(f"{kind}={name!r} is not registered; use one of {sorted(registry)} "
+                         f"(or add one with sa_gym.training.register_{kind})")
+    return registry[name]
+
+
+# ---------------------------------------------------------------------------- builders
+def make_env(env_id: str, *, guidance: str = "none", assistance: str = "none",
+             env_kwargs: Mapping[str, Any] | None = None, wrapper_kwargs: Mapping[str, Any] | None = None,
+             assistance_kwargs: Mapping[str, Any] | None = None, intent_observation: bool = False,
+             max_episode_steps: int | None = None, monitor: bool = True,
+             monitor_keywords: Sequence[str] = ("success",)) -> gym.Env:
+    """One wrapped environment (see the module docstring for the order).
+
+    Args:
+        env_id: a registered id (``import sa_gym`` registers them).
+        guidance: key of :data:`GUIDANCE_WRAPPERS`; ``wrapper_kwargs`` go to its factory.
+        assistance: key of :data:`ASSISTANCE_WRAPPERS`; ``assistance_kwargs`` go to its factory.
+        env_kwargs: ``gym.make`` keyword arguments.
+        intent_observation: wrap with :class:`~sa_gym.wrappers.IntentObservation`.
+        max_episode_steps: TimeLimit override (``None``: the registration's).
+        monitor: wrap with SB3's ``Monitor`` (episode statistics; imports stable-baselines3).
+        monitor_keywords: ``info`` keys the ``Monitor`` copies into the episode record.
+    """
+    import sa_gym  # noqa: F401  (registers the ids)
+
+    g_factory = lookup(GUIDANCE_WRAPPERS, "guidance", guidance)
+    a_factory = lookup(ASSISTANCE_WRAPPERS, "assistance", assistance)
+    if wrapper_kwargs and g_factory is None:
+        raise ValueError(f"wrapper_kwargs={dict(wrapper_kwargs)!r} were given but guidance='none' builds "
+                         "no wrapper; drop them or choose a guidance")
+    if assistance_kwargs and a_factory is None:
+        raise ValueError(f"assistance_kwargs={dict(assistance_kwargs)!r} were given but assistance='none' "
+                         "builds no wrapper; drop them or choose an assistance")
+    if env_id not in gym.registry:
+        sa_ids = sorted(k for k in gym.registry if k.startswith("sa_gym/"))
+        raise ValueError(f"env_id={env_id!r} is not registered; sa_gym ids are {sa_ids}")
+    make_kwargs = dict(env_kwargs or {})
+    if max_episode_steps is not None:
+        make_kwargs["max_episode_steps"] = int(max_episode_steps)
+    env = gym.make(env_id, **make_kwargs)
+    if intent_observation:
+        from sa_gym.wrappers import IntentObservation
+
+        env = IntentObservation(env)
+    if g_factory is not None:
+        env = g_factory(env, **dict(wrapper_kwargs or {}))
+    if a_factory is not None:
+        env = a_factory(env, **dict(assistance_kwargs or {}))
+    if monitor:
+        from stable_baselines3.common.monitor import Monitor
+
+        env = Monitor(env, info_keywords=tuple(monitor_keywords))
+    return env
+
+
+def make_vec_env(env_id: str, n_envs: int = 4, seed: int = 0, guidance: str = "none", assistance: str = "none",
+                 env_kwargs: Mapping[str, Any] | None = None, wrapper_kwargs: Mapping[str, Any] | None = None,
+                 *, assistance_kwargs: Mapping[str, Any] | None = None, intent_observation: bool = False,
+                 max_episode_steps: int | None = None, vec_env: str = "dummy"):
+    """An SB3 VecEnv of ``n_envs`` :func:`make_env` environments; env ``i`` is seeded
+    ``seed + i`` at its first reset (SB3's ``VecEnv.seed``), later resets continue its stream.
+
+    Args:
+        vec_env: ``"dummy"`` (``DummyVecEnv``, one process; the default and the fastest for
+            these envs on 2 cores) or ``"subproc"`` (``SubprocVecEnv``; every wrapper and its
+            kwargs must pickle).
+        other: as :func:`make_env`; all envs share ``wrapper_kwargs`` (one task structure).
+    """
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    if isinstance(n_envs, bool) or not isinstance(n_envs, int) or n_envs < 1:
+        raise ValueError(f"n_envs={n_envs!r} must be a positive integer")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed={seed!r} must be a non-negative integer")
+    if vec_env not in ("dummy", "subproc"):
+        raise ValueError(f"vec_env={vec_env!r} must be 'dummy' or 'subproc'")
+    kwargs = dict(guidance=guidance, assistance=assistance, env_kwargs=env_kwargs, wrapper_kwargs=wrapper_kwargs,
+                  assistance_kwargs=assistance_kwargs, intent_observation=intent_observation,
+                  max_episode_steps=max_episode_steps)
+    # build one env now: bad ids / names / kwargs fail here with their own message, not in a worker
+    first = make_env(env_id, **kwargs)
+    if vec_env == "dummy":
+        fns = [lambda e=first: e] + [functools.partial(make_env, env_id, **kwargs) for _ in range(n_envs - 1)]
+        venv = DummyVecEnv(fns)
+    else:
+        first.close()
+        venv = SubprocVecEnv([functools.partial(make_env, env_id, **kwargs) for _ in range(n_envs)])
+    venv.seed(seed)
+    return venv

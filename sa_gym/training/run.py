@@ -1,0 +1,635 @@
+"""``train`` (N seeds of one recipe, curves, models) and ``evaluate`` (success, Fig. 8 metrics).
+
+Output layout of ``train(..., out_dir=OUT)``::
+
+    OUT/config.json            the run's settings (a re-run with other settings is refused)
+    OUT/summary.json           the JSON summary train() returns (all seeds, aggregate)
+    OUT/seed_<s>/curve.json    learning curve: one row per evaluation (timesteps, success_rate,
+                               mean_return, ...), rewritten after every evaluation
+    OUT/seed_<s>/curve.csv     the same rows as CSV
+    OUT/seed_<s>/result.json   the seed's summary (final evaluation, retention, steps/s)
+    OUT/seed_<s>/model.json    the env settings the model was trained with (read by evaluate)
+    OUT/seed_<s>/model.zip     the final SB3 model, written last: its presence marks the seed done
+    OUT/seed_<s>/logs/         SB3 logger output: progress.csv, and TensorBoard event files when
+                               the ``tensorboard`` package is installed
+
+Every file is written atomically (temporary file + ``os.replace``), so an interrupted run
+leaves complete files or none; re-running ``train`` with the same ``out_dir`` skips the seeds
+whose ``model.zip`` exists and retrains the others from scratch (no mid-run checkpoints).
+
+Seeding: training seed ``s`` seeds the policy and SB3's generators (``PPO(seed=s)``) and the
+training environments (env ``i`` gets ``1000 * s + i`` at its first reset, so different
+seeds never share an episode); every wrapper draws from its env's seeded reset. Evaluations
+use the fixed seeds ``EVAL_SEED_BASE + k`` (never a training seed), deterministic actions.
+On CPU with one torch thread the same seed gives the same curve (tested).
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+import io
+import shutil
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sa_gym.training._io import atomic_write_bytes, atomic_write_json, atomic_write_text, jsonable, read_json
+from sa_gym.training.envs import ASSISTANCE_WRAPPERS, GUIDANCE_WRAPPERS, lookup, make_env, make_vec_env
+from sa_gym.training.recipes import Recipe, algorithm_class, algorithm_kwargs, load_recipe
+
+#: evaluation episodes use the seeds EVAL_SEED_BASE + k
+EVAL_SEED_BASE = 1_000_000
+#: training env i of seed s is seeded ENV_SEED_STRIDE * s + i
+ENV_SEED_STRIDE = 1000
+#: numeric final-``info`` keys averaged into the curve when present (partial progress)
+CURVE_INFO_KEYS = ("truck_load", "cycle", "spilled", "task_progress")
+
+
+# ============================================================================ evaluation
+def _predict_fn(model, deterministic: bool) -> Callable[[Any], np.ndarray]:
+    def predict(obs):
+        action, _ = model.predict(obs, deterministic=deterministic)
+        return action
+
+    return predict
+
+
+def _stack(observations: list) -> Any:
+    first = observations[0]
+    if isinstance(first, dict):
+        return {k: np.stack([o[k] for o in observations]) for k in first}
+    return np.stack(observations)
+
+
+def run_episodes(predict: Callable[[Any], np.ndarray], make: Callable[[], Any], seeds: Sequence[int],
+                 batch_size: int = 8) -> list[dict[str, Any]]:
+    """Play one episode per seed with ``predict`` (batched over up to ``batch_size`` envs).
+
+    Each episode starts with ``env.reset(seed=seeds[k])``; with a deterministic policy the
+    records do not depend on ``batch_size``. Returns per-episode dicts: ``seed``, ``return``,
+    ``length``, ``success`` and the final ``info`` (``counters`` and :data:`CURVE_INFO_KEYS`).
+    """
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise ValueError("seeds must not be empty: pass at least one evaluation seed")
+    envs = [make() for _ in range(min(int(batch_size), len(seeds)))]
+    records: list[dict | None] = [None] * len(seeds)
+    todo = list(enumerate(seeds))
+    active: dict[int, list] = {}  # slot -> [index, obs, return, length]
+    try:
+        while todo or active:
+            for slot, env in enumerate(envs):
+                if slot not in active and todo:
+                    k, s = todo.pop(0)
+                    obs, _ = env.reset(seed=s)
+                    active[slot] = [k, obs, 0.0, 0]
+            slots = sorted(active)
+            actions = predict(_stack([active[s][1] for s in slots]))
+            for j, slot in enumerate(slots):
+                rec = active[slot]
+                obs, reward, terminated, truncated, info = envs[slot].step(actions[j])
+                rec[1] = obs
+                rec[2] += float(reward)
+                rec[3] += 1
+                if terminated or truncated:
+                    k = rec[0]
+                    out = {"seed": seeds[k], "return": rec[2], "length": rec[3],
+                           "success": bool(info.get("success", False)), "terminated": bool(terminated)}
+                    for key in CURVE_INFO_KEYS:
+                        if isinstance(info.get(key), (int, float, np.integer, np.floating)):
+                            out[key] = float(info[key])
+                    if "counters" in info:
+                        out["counters"] = dict(info["counters"])
+                    records[k] = out
+                    del active[slot]
+    finally:
+        for env in envs:
+            env.close()
+    return records  # type: ignore[return-value]
+
+
+def fig8_metrics(records: Sequence[Mapping[str, Any]]) -> dict[str, Any] | None:
+    """The excavator paper's Fig. 8 measures from episode records with ``counters``.
+
+    ``completion_time`` (s; ``None`` for an episode that did not succeed), ``n_actions``,
+    ``n_errors`` (erroneous actions: wrong-direction onsets + collision onsets + spills, see
+    :mod:`sa_gym.envs.excavator.counters`), their parts, and ``per_cycle`` with the same keys
+    as lists of the completed cycles per episode; ``mean`` over episodes (completion time over
+    the completed ones). ``None`` when the records have no counters (indoor envs).
+    """
+    cs = [r["counters"] for r in records if "counters" in r]
+    if not cs:
+        return None
+    out: dict[str, Any] = {
+        "completion_time": [c["completion_time"] for c in cs],
+        "n_actions": [int(c["actions"]) for c in cs],
+        "n_errors": [int(c["erroneous_actions"]) for c in cs],
+        "wrong_direction": [int(c["wrong_direction"]) for c in cs],
+        "collisions": [int(c["collisions"]) for c in cs],
+        "spills": [int(c["spills"]) for c in cs],
+        "per_cycle": {
+            "completion_time": [list(c["cycle_times"]) for c in cs],
+            "n_actions": [list(c["cycle_actions"]) for c in cs],
+            "n_errors": [list(c["cycle_erroneous"]) for c in cs],
+        },
+    }
+    done = [t for t in out["completion_time"] if t is not None]
+    out["mean"] = {
+        "completion_time": float(np.mean(done)) if done else None,
+        "completed": len(done),
+        "n_actions": float(np.mean(out["n_actions"])),
+        "n_errors": float(np.mean(out["n_errors"])),
+        "cycles_completed": float(np.mean([len(c["cycle_times"]) for c in cs])),
+    }
+    return out
+
+
+def summarize_episodes(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Success rate, return and length statistics (+ Fig. 8 metrics) of episode records."""
+    rets = np.array([r["return"] for r in records], dtype=float)
+    out: dict[str, Any] = {
+        "episodes": len(records),
+        "seeds": [int(r["seed"]) for r in records],
+        "success_rate": float(np.mean([r["success"] for r in records])),
+        "mean_return": float(rets.mean()),
+        "std_return": float(rets.std()),
+        "mean_length": float(np.mean([r["length"] for r in records])),
+        "successes": [bool(r["success"]) for r in records],
+        "returns": rets.tolist(),
+        "lengths": [int(r["length"]) for r in records],
+    }
+    for key in CURVE_INFO_KEYS:
+        vals = [r[key] for r in records if key in r]
+        if vals:
+            out[f"mean_{key}"] = float(np.mean(vals))
+    fig8 = fig8_metrics(records)
+    if fig8 is not None:
+        out["fig8"] = fig8
+    return out
+
+
+def _space_mismatch(model_space, env_space) -> str | None:
+    from gymnasium import spaces
+
+    if isinstance(model_space, spaces.Dict) and isinstance(env_space, spaces.Dict):
+        missing = sorted(set(model_space.spaces) - set(env_space.spaces))
+        extra = sorted(set(env_space.spaces) - set(model_space.spaces))
+        if missing or extra:
+            return f"the model expects observation keys {missing} the env lacks" if missing else \
+                f"the env has observation keys {extra} the model was not trained on"
+        for k, sp in model_space.spaces.items():
+            if sp.shape != env_space.spaces[k].shape:
+                return f"observation {k!r} has shape {env_space.spaces[k].shape}, the model expects {sp.shape}"
+        return None
+    if getattr(model_space, "shape", None) != getattr(env_space, "shape", None):
+        return f"observation shape {env_space.shape} differs from the model's {model_space.shape}"
+    return None
+
+
+def _load_model(model_or_path, settings: dict):
+    if not isinstance(model_or_path, (str, Path)):
+        if not hasattr(model_or_path, "predict"):
+            raise TypeError(f"model={model_or_path!r} must be an SB3 model or the path of a saved one")
+        return model_or_path, settings
+    path = Path(model_or_path)
+    if path.is_dir():
+        path = path / "model.zip"
+    if not path.exists() and path.with_suffix(".zip").exists():
+        path = path.with_suffix(".zip")
+    if not path.exists():
+        raise FileNotFoundError(f"no saved model at {str(model_or_path)!r}")
+    sidecar = path.with_suffix(".json")
+    if sidecar.exists():
+        settings = {**read_json(sidecar), **settings}
+    algo = settings.get("algorithm")
+    if algo is None:
+        from sa_gym.operators.learned import infer_algorithm
+
+        algo = infer_algorithm(path)
+    return algorithm_class(algo).load(str(path), device="cpu"), settings
+
+
+def evaluate(model, env_id: str | None = None, *, guidance: str | None = None, assistance: str | None = None,
+             episodes: int = 10, seeds: Sequence[int] | None = None, deterministic: bool = True,
+             env_kwargs: Mapping[str, Any] | None = None, wrapper_kwargs: Mapping[str, Any] | None = None,
+             assistance_kwargs: Mapping[str, Any] | None = None, intent_observation: bool | None = None,
+             max_episode_steps: int | None = None, batch_size: int = 8) -> dict[str, Any]:
+    """Evaluate a policy: success rate, returns and, for the excavator, the Fig. 8 metrics.
+
+    Args:
+        model: an SB3 model, or the path of a ``model.zip`` (or of its ``seed_<s>`` folder)
+            written by :func:`train`; its ``model.json`` supplies every env setting left
+            ``None`` here (env id, env kwargs, time limit, intent observation; JSON-able
+            wrapper kwargs). A task structure is not stored: pass it again in
+            ``wrapper_kwargs`` or the hint factory uses :func:`default_task_structure`.
+        env_id: environment id (required for a model object without settings).
+        guidance: a :data:`GUIDANCE_WRAPPERS` key; ``None``: the one it was trained with.
+            **Retention:** ``guidance="none"`` for a model trained with a guidance wrapper
+            whose observation key the plain env lacks evaluates it with that wrapper in its
+            retention mode (``WrapperFactory.retention_kwargs``; hint: ``mode="none"``, the
+            ``hint`` key all zeros): no guidance reaches the agent, the space is unchanged.
+            The result's ``guidance``/``wrapper_kwargs``/``retention`` say what was run.
+        assistance: a :data:`ASSISTANCE_WRAPPERS` key (same rules).
+        episodes: number of episodes when ``seeds`` is ``None`` (seeds
+            ``EVAL_SEED_BASE + k``).
+        seeds: explicit reset seeds, one episode each.
+        deterministic: deterministic (mode) actions.
+        batch_size: envs stepped together (one batched ``predict`` per step).
+
+    Returns:
+        A JSON-able dict (see :func:`summarize_episodes`) with the settings used.
+    """
+    settings: dict[str, Any] = {}
+    model, settings = _load_model(model, settings)
+    if seeds is None:
+        if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+            raise ValueError(f"episodes={episodes!r} must be a positive integer")
+        seeds = [EVAL_SEED_BASE + k for k in range(episodes)]
+    seeds = [int(s) for s in seeds]
+    env_id = env_id if env_id is not None else settings.get("env_id")
+    if env_id is None:
+        raise ValueError("env_id is required for a model without a model.json (pass env_id=...)")
+    trained_g = settings.get("guidance", "none")
+    trained_a = settings.get("assistance", "none")
+    cfg = {
+        "env_id": env_id,
+        "env_kwargs": dict(env_kwargs) if env_kwargs is not None else dict(settings.get("env_kwargs") or {}),
+        "intent_observation": bool(intent_observation if intent_observation is not None
+                                   else settings.get("intent_observation", False)),
+        "max_episode_steps": max_episode_steps if max_episode_steps is not None
+        else settings.get("max_episode_steps"),
+    }
+    retention = []
+
+    def resolve(kind, name, trained, kwargs, stored, registry):
+        name = trained if name is None else name
+        lookup(registry, kind, name)
+        if kwargs is None:
+            kwargs = dict(stored or {}) if name == trained and name != "none" else {}
+        # a model trained with a wrapper but asked to run without it: the retention mode
+        if name == "none" and trained != "none":
+            factory = lookup(registry, kind, trained)
+            if factory is not None and factory.retention_kwargs is not None:
+                retention.append(kind)
+                return trained, {**dict(stored or {}), **dict(kwargs), **dict(factory.retention_kwargs)}
+        return name, dict(kwargs)
+
+    g, g_kwargs = resolve("guidance", guidance, trained_g, wrapper_kwargs, settings.get("wrapper_kwargs"),
+                          GUIDANCE_WRAPPERS)
+    a, a_kwargs = resolve("assistance", assistance, trained_a, assistance_kwargs,
+                          settings.get("assistance_kwargs"), ASSISTANCE_WRAPPERS)
+    # stored kwargs that were not JSON (e.g. a TaskStructure) are placeholders "<Type>": drop them
+    g_kwargs = {k: v for k, v in g_kwargs.items() if not (isinstance(v, str) and v.startswith("<"))}
+    a_kwargs = {k: v for k, v in a_kwargs.items() if not (isinstance(v, str) and v.startswith("<"))}
+
+    def make():
+        return make_env(env_id, guidance=g, assistance=a, env_kwargs=cfg["env_kwargs"],
+                        wrapper_kwargs=g_kwargs or None, assistance_kwargs=a_kwargs or None,
+                        intent_observation=cfg["intent_observation"],
+                        max_episode_steps=cfg["max_episode_steps"], monitor=False)
+
+    probe = make()
+    problem = _space_mismatch(model.observation_space, probe.observation_space)
+    probe.close()
+    if problem:
+        hint = ""
+        if trained_g == "none" and guidance not in (None, "none"):
+            hint = " (the model was trained without guidance: evaluate it with guidance='none')"
+        elif settings == {}:
+            hint = (" (for a model trained with guidance, evaluate without it through the wrapper's "
+                    "retention mode, e.g. guidance='hint', wrapper_kwargs={'mode': 'none'})")
+        raise ValueError(f"cannot evaluate this model on {env_id} with guidance={g!r}, assistance={a!r}: "
+                         f"{problem}{hint}")
+    records = run_episodes(_predict_fn(model, deterministic), make, seeds, batch_size=batch_size)
+    out = summarize_episodes(records)
+    out.update({"env_id": env_id, "guidance": g, "assistance": a, "wrapper_kwargs": jsonable(g_kwargs),
+                "assistance_kwargs": jsonable(a_kwargs), "retention": retention,
+                "deterministic": bool(deterministic)})
+    return out
+
+
+# ============================================================================ training
+def _tensorboard_available() -> bool:
+    return importlib.util.find_spec("tensorboard") is not None
+
+
+def _make_callbacks(evaluate_fn, eval_every: int, on_point, total: int, progress: bool, desc: str):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class CurveCallback(BaseCallback):
+        """The learning curve: evaluate at 0, at the first rollout boundary at or after every
+        multiple of ``eval_every`` env steps, and the final model."""
+
+        def __init__(self):
+            super().__init__()
+            self.rows: list[dict] = []
+            self.last: dict | None = None
+            self.eval_seconds = 0.0
+            self._next = 0
+
+        def _evaluate(self):
+            t = time.perf_counter()
+            res = evaluate_fn(self.model)
+            self.eval_seconds += time.perf_counter() - t
+            row = {"timesteps": int(self.num_timesteps), "success_rate": res["success_rate"],
+                   "mean_return": res["mean_return"], "std_return": res["std_return"],
+                   "mean_length": res["mean_length"]}
+            for key in CURVE_INFO_KEYS:
+                if f"mean_{key}" in res:
+                    row[f"mean_{key}"] = res[f"mean_{key}"]
+            if "fig8" in res:
+                row["mean_n_actions"] = res["fig8"]["mean"]["n_actions"]
+                row["mean_n_errors"] = res["fig8"]["mean"]["n_errors"]
+            buf = list(self.model.ep_info_buffer or [])
+            row["train_episodes"] = len(buf)
+            row["train_success_rate"] = float(np.mean([bool(e.get("success", False)) for e in buf])) if buf else None
+            row["train_mean_return"] = float(np.mean([e["r"] for e in buf])) if buf else None
+            for k, v in row.items():
+                if k != "timesteps" and v is not None:
+                    self.logger.record(f"eval/{k}", v)
+            self.rows.append(row)
+            self.last = res
+            on_point(self.rows)
+            self._next = (self.num_timesteps // eval_every + 1) * eval_every
+
+        # evaluations at rollout starts: the policy then has been updated on exactly
+        # num_timesteps steps (an evaluation inside a rollout would precede its update)
+        def _on_training_start(self):
+            self._evaluate()
+
+        def _on_rollout_start(self):
+            if self.num_timesteps >= self._next:
+                self._evaluate()
+
+        def _on_step(self):
+            return True
+
+        def _on_training_end(self):
+            if self.rows[-1]["timesteps"] != self.num_timesteps:  # the final model, after its last update
+                self._evaluate()
+            self.logger.dump(self.num_timesteps)
+
+    class ProgressCallback(BaseCallback):
+        def _on_training_start(self):
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=total, desc=desc, unit="step", leave=False, dynamic_ncols=True)
+
+        def _on_step(self):
+            self.bar.update(self.training_env.num_envs)
+            return True
+
+        def _on_training_end(self):
+            self.bar.close()
+
+    curve = CurveCallback()
+    return curve, ([curve, ProgressCallback()] if progress else [curve])
+
+
+def _write_curve(seed_dir: Path, rows: list[dict]) -> None:
+    atomic_write_json(seed_dir / "curve.json", rows)
+    keys: list[str] = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=keys, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in keys})
+    atomic_write_text(seed_dir / "curve.csv", buf.getvalue())
+
+
+def steps_to_threshold(rows: Sequence[Mapping[str, Any]], threshold: float) -> int | None:
+    """First curve timesteps whose evaluation success rate reaches ``threshold`` (or ``None``)."""
+    for r in rows:
+        if r["success_rate"] >= threshold:
+            return int(r["timesteps"])
+    return None
+
+
+def _aggregate(results: Mapping[int, Mapping[str, Any]], threshold: float) -> dict[str, Any]:
+    def stats(values):
+        vals = [v for v in values if v is not None]
+        return {"values": list(values), "mean": float(np.mean(vals)) if vals else None,
+                "std": float(np.std(vals)) if vals else None, "n": len(vals)}
+
+    seeds = sorted(results)
+    curves = [results[s]["curve"] for s in seeds]
+    n = min((len(c) for c in curves), default=0)
+    curve = {"timesteps": [int(curves[0][i]["timesteps"]) for i in range(n)] if n else []}
+    for key in ("success_rate", "mean_return"):
+        m = np.array([[c[i][key] for i in range(n)] for c in curves], dtype=float) if n else np.zeros((0, 0))
+        curve[f"{key}_mean"] = m.mean(axis=0).tolist() if n else []
+        curve[f"{key}_std"] = m.std(axis=0).tolist() if n else []
+    out = {
+        "seeds": seeds,
+        "final_success_rate": stats([results[s]["final"]["success_rate"] for s in seeds]),
+        "final_mean_return": stats([results[s]["final"]["mean_return"] for s in seeds]),
+        "steps_to_threshold": stats([results[s]["steps_to_threshold"] for s in seeds]),
+        "success_threshold": threshold,
+        "curve": curve,
+    }
+    if all("retention" in results[s] for s in seeds) and seeds:
+        out["retention_success_rate"] = stats([results[s]["retention"]["success_rate"] for s in seeds])
+    if all("fig8" in results[s]["final"] for s in seeds) and seeds:
+        out["final_fig8"] = {k: stats([results[s]["final"]["fig8"]["mean"][k] for s in seeds])
+                             for k in ("completion_time", "n_actions", "n_errors")}
+    return out
+
+
+def _check_seeds(seeds) -> list[int]:
+    if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
+        raise ValueError(f"seeds={seeds!r} must be a sequence of seeds, e.g. range({seeds}) or (0, 1, 2)")
+    seeds = list(seeds)
+    if not seeds or any(isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0 for s in seeds):
+        raise ValueError(f"seeds={seeds!r} must be a non-empty sequence of non-negative integers")
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds={seeds!r} contains duplicates")
+    return [int(s) for s in seeds]
+
+
+def train(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = None, *, guidance: str = "none",
+          assistance: str = "none", seeds: Sequence[int] = (0, 1, 2, 3, 4), total_timesteps: int | None = None,
+          out_dir: str | Path = "runs/train", progress: bool = True, env_kwargs: Mapping[str, Any] | None = None,
+          wrapper_kwargs: Mapping[str, Any] | None = None, assistance_kwargs: Mapping[str, Any] | None = None,
+          n_envs: int | None = None, eval_every: int | None = None, eval_episodes: int | None = None,
+          vec_env: str = "dummy", retention: bool = True) -> dict[str, Any]:
+    """Train one recipe on several seeds; save models, learning curves and logs; summarize.
+
+    Args:
+        recipe: a bundled recipe name (``"ppo_excavator"``), a path, a :class:`Recipe` or dict.
+        env_id: overrides ``recipe.env_id``.
+        guidance / assistance: registry keys (:data:`GUIDANCE_WRAPPERS`,
+            :data:`ASSISTANCE_WRAPPERS`); ``wrapper_kwargs`` / ``assistance_kwargs`` go to
+            their factories (the same objects for every env and seed).
+        seeds: training seeds; each seed is trained from scratch in ``out_dir/seed_<s>``.
+        total_timesteps: budget per seed (overrides the recipe; PPO rounds it up to whole
+            rollouts of ``n_envs * n_steps`` steps: the summary reports the real count).
+        out_dir: output folder (layout in the module docstring); seeds with a ``model.zip``
+            are skipped, a folder of a run with other settings is refused (``ValueError``).
+        progress: tqdm bars over seeds and steps.
+        env_kwargs: merged over ``recipe.env_kwargs``.
+        n_envs, eval_every, eval_episodes: override the recipe.
+        vec_env: ``"dummy"`` or ``"subproc"`` (:func:`make_vec_env`).
+        retention: with a guidance/assistance wrapper that has a retention mode, also evaluate
+            each final model without the help (``result["retention"]``).
+
+    Returns:
+        The JSON-able summary also written to ``out_dir/summary.json``: settings, one result
+        per seed (curve, final evaluation, retention, steps_to_threshold, steps/s) and the
+        aggregate over seeds.
+    """
+    import torch
+    from tqdm.auto import tqdm
+
+    rec = load_recipe(recipe)
+    changes: dict[str, Any] = {}
+    if env_id is not None:
+        changes["env_id"] = env_id
+    if env_kwargs:
+        changes["env_kwargs"] = {**rec.env_kwargs, **dict(env_kwargs)}
+    for field, value in (("total_timesteps", total_timesteps), ("n_envs", n_envs), ("eval_every", eval_every),
+                         ("eval_episodes", eval_episodes)):
+        if value is not None:
+            changes[field] = value
+    rec = rec.replace(**changes) if changes else rec
+    seeds = _check_seeds(seeds)
+    g_factory = lookup(GUIDANCE_WRAPPERS, "guidance", guidance)
+    a_factory = lookup(ASSISTANCE_WRAPPERS, "assistance", assistance)
+    wrapper_kwargs = dict(wrapper_kwargs or {})
+    assistance_kwargs = dict(assistance_kwargs or {})
+    algo_kwargs = algorithm_kwargs(rec)  # validates the hyperparameters before any work
+    env_args = dict(env_kwargs=rec.env_kwargs, intent_observation=rec.intent_observation,
+                    max_episode_steps=rec.max_episode_steps)
+    eval_seeds = [EVAL_SEED_BASE + k for k in range(rec.eval_episodes)]
+
+    out = Path(out_dir)
+    config = {"recipe": rec.to_dict(), "guidance": guidance, "assistance": assistance,
+              "wrapper_kwargs": jsonable(wrapper_kwargs), "assistance_kwargs": jsonable(assistance_kwargs),
+              "eval_seeds": eval_seeds}
+    config = jsonable(config)
+    if (out / "config.json").exists():
+        old = read_json(out / "config.json")
+        diff = sorted(k for k in set(old) | set(config) if old.get(k) != config.get(k))
+        if diff:
+            detail = "; ".join(f"{k}: {old.get(k)!r} -> {config.get(k)!r}" for k in diff)[:600]
+            raise ValueError(f"out_dir={str(out)!r} holds a run with other settings ({detail}); "
+                             "use another out_dir or delete it")
+    else:
+        atomic_write_json(out / "config.json", config)
+
+    def make_eval():
+        return make_env(rec.env_id, guidance=guidance, assistance=assistance, wrapper_kwargs=wrapper_kwargs or None,
+                        assistance_kwargs=assistance_kwargs or None, monitor=False, **env_args)
+
+    log_formats = ["csv"] + (["tensorboard"] if _tensorboard_available() else [])
+    cls = algorithm_class(rec.algorithm)
+    results: dict[int, dict] = {}
+    bar = tqdm(seeds, desc=f"{rec.name} guidance={guidance} assistance={assistance}", unit="seed",
+               disable=not progress, dynamic_ncols=True)
+    threads = torch.get_num_threads()
+    try:
+        torch.set_num_threads(rec.torch_threads)
+        for seed in bar:
+            seed_dir = out / f"seed_{seed}"
+            if (seed_dir / "model.zip").exists():
+                results[seed] = {**read_json(seed_dir / "result.json"), "skipped": True}
+                continue
+            if (seed_dir / "logs").exists():  # an interrupted attempt: start the seed afresh
+                shutil.rmtree(seed_dir / "logs")
+            from stable_baselines3.common.logger import configure
+
+            venv = make_vec_env(rec.env_id, rec.n_envs, ENV_SEED_STRIDE * seed, guidance, assistance,
+                                wrapper_kwargs=wrapper_kwargs or None, assistance_kwargs=assistance_kwargs or None,
+                                vec_env=vec_env, **env_args)
+            try:
+                model = cls(rec.policy, venv, seed=seed, verbose=0, device="cpu", **algo_kwargs)
+                venv.seed(ENV_SEED_STRIDE * seed)  # the constructor re-seeded the envs with `seed`
+                model.set_logger(configure(str(seed_dir / "logs"), log_formats))
+
+                def evaluate_fn(m):
+                    return summarize_episodes(run_episodes(_predict_fn(m, True), make_eval, eval_seeds))
+
+                curve_cb, callbacks = _make_callbacks(evaluate_fn, rec.eval_every,
+                                                      lambda rows, d=seed_dir: _write_curve(d, rows),
+                                                      rec.total_timesteps, progress, f"seed {seed}")
+                t0 = time.perf_counter()
+                model.learn(total_timesteps=rec.total_timesteps, callback=callbacks)
+                wall = time.perf_counter() - t0
+            finally:
+                venv.close()
+            result = {
+                "seed": seed,
+                "num_timesteps": int(model.num_timesteps),
+                "wall_seconds": wall,
+                "eval_seconds": curve_cb.eval_seconds,
+                "steps_per_second": model.num_timesteps / max(wall - curve_cb.eval_seconds, 1e-9),
+                "curve": curve_cb.rows,
+                "final": curve_cb.last,
+                "steps_to_threshold": steps_to_threshold(curve_cb.rows, rec.success_threshold),
+                "model": str(seed_dir / "model.zip"),
+                "logs": str(seed_dir / "logs"),
+                "log_formats": log_formats,
+            }
+            g_off = g_factory.retention_kwargs if g_factory is not None else None
+            a_off = a_factory.retention_kwargs if a_factory is not None else None
+            off = [kind for kind, o in (("guidance", g_off), ("assistance", a_off)) if o is not None]
+            if retention and off:
+                result["retention"] = evaluate(
+                    model, rec.env_id, guidance=guidance, assistance=assistance, seeds=eval_seeds,
+                    wrapper_kwargs={**wrapper_kwargs, **(g_off or {})},
+                    assistance_kwargs={**assistance_kwargs, **(a_off or {})}, env_kwargs=rec.env_kwargs,
+                    intent_observation=rec.intent_observation, max_episode_steps=rec.max_episode_steps)
+                result["retention"]["retention"] = off
+            settings = {"algorithm": rec.algorithm, "recipe": rec.name, "env_id": rec.env_id,
+                        "env_kwargs": rec.env_kwargs, "max_episode_steps": rec.max_episode_steps,
+                        "intent_observation": rec.intent_observation, "guidance": guidance,
+                        "assistance": assistance, "wrapper_kwargs": jsonable(wrapper_kwargs),
+                        "assistance_kwargs": jsonable(assistance_kwargs), "seed": seed,
+                        "num_timesteps": int(model.num_timesteps)}
+            atomic_write_json(seed_dir / "result.json", result)
+            atomic_write_json(seed_dir / "model.json", settings)
+            atomic_write_bytes(seed_dir / "model.zip", lambda f, m=model: m.save(f))  # last: marks the seed done
+            results[seed] = jsonable(result)
+            if progress:
+                bar.set_postfix(success=f"{result['final']['success_rate']:.2f}")
+    finally:
+        torch.set_num_threads(threads)
+        bar.close()
+    summary = {"out_dir": str(out), "recipe": rec.name, "env_id": rec.env_id, "guidance": guidance,
+               "assistance": assistance, "total_timesteps": rec.total_timesteps, "n_envs": rec.n_envs,
+               "eval_seeds": eval_seeds, "log_formats": log_formats,
+               "seeds": {str(s): results[s] for s in seeds},
+               "aggregate": _aggregate(results, rec.success_threshold)}
+    atomic_write_json(out / "summary.json", summary)
+    return jsonable(summary)
+
+
+def format_summary(summary: Mapping[str, Any]) -> str:
+    """A Markdown table of a :func:`train` summary (one row per seed, then the mean)."""
+    rows = ["| seed | steps | final success | final return | steps to threshold | retention success | steps/s |",
+            "|---|---|---|---|---|---|---|"]
+
+    def fmt(v, spec=".2f"):
+        return "-" if v is None else format(v, spec)
+
+    for s, r in summary["seeds"].items():
+        ret = r.get("retention", {}).get("success_rate") if r.get("retention") else None
+        rows.append(f"| {s}{' (reused)' if r.get('skipped') else ''} | {r['num_timesteps']} | "
+                    f"{fmt(r['final']['success_rate'])} | {fmt(r['final']['mean_return'])} | "
+                    f"{fmt(r['steps_to_threshold'], 'd')} | {fmt(ret)} | {fmt(r['steps_per_second'], '.0f')} |")
+    agg = summary["aggregate"]
+    fs, fr = agg["final_success_rate"], agg["final_mean_return"]
+    rows.append(f"| mean | | {fmt(fs['mean'])} +- {fmt(fs['std'])} | {fmt(fr['mean'])} +- {fmt(fr['std'])} | "
+                f"{agg['steps_to_threshold']['n']}/{len(agg['seeds'])} reached {agg['success_threshold']} | "
+                f"{fmt((agg.get('retention_success_rate') or {}).get('mean'))} | |")
+    return "\n".join(rows)
+
+
+__all__ = ["CURVE_INFO_KEYS", "EVAL_SEED_BASE", "ENV_SEED_STRIDE", "evaluate", "fig8_metrics", "format_summary",
+           "run_episodes", "steps_to_threshold", "summarize_episodes", "train"]
+
