@@ -1,34 +1,39 @@
-"""The paper protocols: Gao et al. 2016 Tables 1-3 and Fig. 2 (:mod:`.paper_tables`), run from
-``sa-gym evaluate`` (:mod:`.cli`)."""
+"""The papers' protocols: Gao et al. 2016 Tables 1-3 and Fig. 2 (:mod:`.paper_tables`), the
+excavator paper's segmentation figures (:mod:`.segmentation`), run from ``sa-gym evaluate``
+(:mod:`.cli`).
 
-from sa_gym.evaluation.paper_tables import (
-    PAPER_DATASET,
-    PAPER_TABLE1,
-    PAPER_TABLE2,
-    PAPER_TABLE3,
-    EvalConfig,
-    fig2,
-    run_all,
-    split_trajectories,
-    table1,
-    table2,
-    table3,
-)
+Names are imported lazily (on first access) so that the command line starts fast: the
+protocols pull in scikit-learn and matplotlib.
+"""
 
-__all__ = [
-    "PAPER_DATASET",
-    "PAPER_TABLE1",
-    "PAPER_TABLE2",
-    "PAPER_TABLE3",
-    "EvalConfig",
-    "fig2",
-    "run_all",
-    "split_trajectories",
-    "table1",
-    "table2",
-    "table3",
-]
+from __future__ import annotations
 
-from sa_gym.evaluation.segmentation import evaluate_segmentation  # noqa: E402
+import importlib
 
-__all__ += ["evaluate_segmentation"]
+_EXPORTS = {
+    "PAPER_DATASET": "paper_tables",
+    "PAPER_TABLE1": "paper_tables",
+    "PAPER_TABLE2": "paper_tables",
+    "PAPER_TABLE3": "paper_tables",
+    "EvalConfig": "paper_tables",
+    "fig2": "paper_tables",
+    "run_all": "paper_tables",
+    "split_trajectories": "paper_tables",
+    "table1": "paper_tables",
+    "table2": "paper_tables",
+    "table3": "paper_tables",
+    "evaluate_segmentation": "segmentation",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'sa_gym.evaluation' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"sa_gym.evaluation.{module}"), name)
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_EXPORTS])
