@@ -5,6 +5,7 @@
     sa-gym collect [--scenario S --tasks ...] record demonstrations of simulated operators
     sa-gym map SCENARIO --out PNG            draw a scenario with its semantic components
     sa-gym evaluate table1|table2|table3|fig2|segmentation|all   the papers' protocols
+    sa-gym train excavator|indoor [--guidance hint|none] ...   stable-baselines3 novices
     sa-gym bench [--seconds S]               steps/s of every id against reference envs
 """
 
@@ -143,6 +144,10 @@ def build_parser() -> argparse.ArgumentParser:
     from sa_gym.evaluation.cli import add_evaluate_parser
 
     add_evaluate_parser(sub)
+
+    from sa_gym.training.cli import add_train_parser
+
+    add_train_parser(sub)
 
     p = sub.add_parser("bench", help="single-env steps/s of every id against reference envs")
     p.add_argument("--seconds", type=float, default=3.0, help="measuring time per env (default 3)")
