@@ -18,6 +18,7 @@ import json
 TASK_RECIPES = {
     "excavator": "ppo_excavator",
     "excavator-1cycle": "ppo_excavator_1cycle",
+    "excavator-shaped": "ppo_excavator_1cycle_shaped",
     "indoor": "ppo_indoor",
 }
 

@@ -3,6 +3,7 @@
 Wrapper order (innermost first)::
 
     gym.make(env_id, max_episode_steps, **env_kwargs)
+      -> reward shaping               (recipe.reward_shaping; potential-based, training aid)
       -> IntentObservation            (recipe.intent_observation; indoor agents playing the human)
       -> guidance wrapper             (GUIDANCE_WRAPPERS[guidance](env, **wrapper_kwargs))
       -> assistance wrapper           (ASSISTANCE_WRAPPERS[assistance](env, **assistance_kwargs))
@@ -145,7 +146,8 @@ def lookup(registry: Mapping[str, WrapperFactory | None], kind: str, name: str) 
 def make_env(env_id: str, *, guidance: str = "none", assistance: str = "none",
              env_kwargs: Mapping[str, Any] | None = None, wrapper_kwargs: Mapping[str, Any] | None = None,
              assistance_kwargs: Mapping[str, Any] | None = None, intent_observation: bool = False,
-             max_episode_steps: int | None = None, monitor: bool = True,
+             max_episode_steps: int | None = None, reward_shaping: str | None = None,
+             shaping_kwargs: Mapping[str, Any] | None = None, monitor: bool = True,
              monitor_keywords: Sequence[str] = ("success",)) -> gym.Env:
     """One wrapped environment (see the module docstring for the order).
 
@@ -156,6 +158,8 @@ def make_env(env_id: str, *, guidance: str = "none", assistance: str = "none",
         env_kwargs: ``gym.make`` keyword arguments.
         intent_observation: wrap with :class:`~sa_gym.wrappers.IntentObservation`.
         max_episode_steps: TimeLimit override (``None``: the registration's).
+        reward_shaping: ``None`` or a :data:`~sa_gym.training.shaping.REWARD_SHAPINGS` key;
+            ``shaping_kwargs`` (e.g. ``gamma``) go to its wrapper.
         monitor: wrap with SB3's ``Monitor`` (episode statistics; imports stable-baselines3).
         monitor_keywords: ``info`` keys the ``Monitor`` copies into the episode record.
     """
@@ -176,6 +180,13 @@ def make_env(env_id: str, *, guidance: str = "none", assistance: str = "none",
     if max_episode_steps is not None:
         make_kwargs["max_episode_steps"] = int(max_episode_steps)
     env = gym.make(env_id, **make_kwargs)
+    if reward_shaping is not None:
+        from sa_gym.training.shaping import REWARD_SHAPINGS
+
+        if reward_shaping not in REWARD_SHAPINGS:
+            raise ValueError(f"reward_shaping={reward_shaping!r} is not known; use None or one of "
+                             f"{sorted(REWARD_SHAPINGS)}")
+        env = REWARD_SHAPINGS[reward_shaping](env, **dict(shaping_kwargs or {}))
     if intent_observation:
         from sa_gym.wrappers import IntentObservation
 
@@ -194,7 +205,8 @@ def make_env(env_id: str, *, guidance: str = "none", assistance: str = "none",
 def make_vec_env(env_id: str, n_envs: int = 4, seed: int = 0, guidance: str = "none", assistance: str = "none",
                  env_kwargs: Mapping[str, Any] | None = None, wrapper_kwargs: Mapping[str, Any] | None = None,
                  *, assistance_kwargs: Mapping[str, Any] | None = None, intent_observation: bool = False,
-                 max_episode_steps: int | None = None, vec_env: str = "dummy"):
+                 max_episode_steps: int | None = None, reward_shaping: str | None = None,
+                 shaping_kwargs: Mapping[str, Any] | None = None, vec_env: str = "dummy"):
     """An SB3 VecEnv of ``n_envs`` :func:`make_env` environments; env ``i`` is seeded
     ``seed + i`` at its first reset (SB3's ``VecEnv.seed``), later resets continue its stream.
 
@@ -214,7 +226,7 @@ def make_vec_env(env_id: str, n_envs: int = 4, seed: int = 0, guidance: str = "n
         raise ValueError(f"vec_env={vec_env!r} must be 'dummy' or 'subproc'")
     kwargs = dict(guidance=guidance, assistance=assistance, env_kwargs=env_kwargs, wrapper_kwargs=wrapper_kwargs,
                   assistance_kwargs=assistance_kwargs, intent_observation=intent_observation,
-                  max_episode_steps=max_episode_steps)
+                  max_episode_steps=max_episode_steps, reward_shaping=reward_shaping, shaping_kwargs=shaping_kwargs)
     # build one env now: bad ids / names / kwargs fail here with their own message, not in a worker
     first = make_env(env_id, **kwargs)
     if vec_env == "dummy":

@@ -54,6 +54,8 @@ class Recipe:
         eval_episodes: deterministic evaluation episodes per curve point.
         success_threshold: success rate that counts as learned (``steps_to_threshold``).
         torch_threads: torch CPU threads while training.
+        reward_shaping: ``None`` or a :data:`~sa_gym.training.shaping.REWARD_SHAPINGS` key
+            (potential-based, with the recipe's ``gamma``).
     """
 
     name: str
@@ -72,6 +74,7 @@ class Recipe:
     eval_episodes: int = 10
     success_threshold: float = 0.5
     torch_threads: int = 1
+    reward_shaping: str | None = None
     source: str | None = dataclasses.field(default=None, compare=False)
 
     def __post_init__(self) -> None:
@@ -99,6 +102,12 @@ class Recipe:
         thr = self.success_threshold
         if isinstance(thr, bool) or not isinstance(thr, (int, float)) or not (math.isfinite(thr) and 0 < thr <= 1):
             raise ValueError(f"recipe {self.name!r}: success_threshold={thr!r} must be in (0, 1]")
+        if self.reward_shaping is not None:
+            from sa_gym.training.shaping import REWARD_SHAPINGS
+
+            if self.reward_shaping not in REWARD_SHAPINGS:
+                raise ValueError(f"recipe {self.name!r}: reward_shaping={self.reward_shaping!r} is not known; "
+                                 f"use null or one of {sorted(REWARD_SHAPINGS)}")
         bad = sorted(set(self.hyperparameters) & set(_RESERVED))
         if bad:
             raise ValueError(f"recipe {self.name!r}: hyperparameters {bad} are set by sa_gym.training "

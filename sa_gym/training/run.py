@@ -71,7 +71,8 @@ def run_episodes(predict: Callable[[Any], np.ndarray], make: Callable[[], Any], 
 
     Each episode starts with ``env.reset(seed=seeds[k])``; with a deterministic policy the
     records do not depend on ``batch_size``. Returns per-episode dicts: ``seed``, ``return``,
-    ``length``, ``success`` and the final ``info`` (``counters`` and :data:`CURVE_INFO_KEYS`).
+    ``length``, ``success``, ``shaping_return`` (the part of ``return`` from a reward-shaping
+    wrapper, when there is one) and the final ``info`` (``counters``, :data:`CURVE_INFO_KEYS`).
     """
     seeds = [int(s) for s in seeds]
     if not seeds:
@@ -79,14 +80,14 @@ def run_episodes(predict: Callable[[Any], np.ndarray], make: Callable[[], Any], 
     envs = [make() for _ in range(min(int(batch_size), len(seeds)))]
     records: list[dict | None] = [None] * len(seeds)
     todo = list(enumerate(seeds))
-    active: dict[int, list] = {}  # slot -> [index, obs, return, length]
+    active: dict[int, list] = {}  # slot -> [index, obs, return, length, shaping return]
     try:
         while todo or active:
             for slot, env in enumerate(envs):
                 if slot not in active and todo:
                     k, s = todo.pop(0)
                     obs, _ = env.reset(seed=s)
-                    active[slot] = [k, obs, 0.0, 0]
+                    active[slot] = [k, obs, 0.0, 0, None]
             slots = sorted(active)
             actions = predict(_stack([active[s][1] for s in slots]))
             for j, slot in enumerate(slots):
@@ -95,10 +96,15 @@ def run_episodes(predict: Callable[[Any], np.ndarray], make: Callable[[], Any], 
                 rec[1] = obs
                 rec[2] += float(reward)
                 rec[3] += 1
+                terms = info.get("reward_terms")
+                if isinstance(terms, dict) and "shaping" in terms:
+                    rec[4] = (rec[4] or 0.0) + float(terms["shaping"])
                 if terminated or truncated:
                     k = rec[0]
                     out = {"seed": seeds[k], "return": rec[2], "length": rec[3],
                            "success": bool(info.get("success", False)), "terminated": bool(terminated)}
+                    if rec[4] is not None:
+                        out["shaping_return"] = rec[4]
                     for key in CURVE_INFO_KEYS:
                         if isinstance(info.get(key), (int, float, np.integer, np.floating)):
                             out[key] = float(info[key])
@@ -162,6 +168,8 @@ def summarize_episodes(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         "returns": rets.tolist(),
         "lengths": [int(r["length"]) for r in records],
     }
+    if all("shaping_return" in r for r in records):  # the env's own reward, shaping removed
+        out["mean_env_return"] = float(np.mean([r["return"] - r["shaping_return"] for r in records]))
     for key in CURVE_INFO_KEYS:
         vals = [r[key] for r in records if key in r]
         if vals:
@@ -217,7 +225,8 @@ def evaluate(model, env_id: str | None = None, *, guidance: str | None = None, a
              episodes: int = 10, seeds: Sequence[int] | None = None, deterministic: bool = True,
              env_kwargs: Mapping[str, Any] | None = None, wrapper_kwargs: Mapping[str, Any] | None = None,
              assistance_kwargs: Mapping[str, Any] | None = None, intent_observation: bool | None = None,
-             max_episode_steps: int | None = None, batch_size: int = 8) -> dict[str, Any]:
+             max_episode_steps: int | None = None, reward_shaping: str | None = None,
+             shaping_kwargs: Mapping[str, Any] | None = None, batch_size: int = 8) -> dict[str, Any]:
     """Evaluate a policy: success rate, returns and, for the excavator, the Fig. 8 metrics.
 
     Args:
@@ -237,6 +246,9 @@ def evaluate(model, env_id: str | None = None, *, guidance: str | None = None, a
         episodes: number of episodes when ``seeds`` is ``None`` (seeds
             ``EVAL_SEED_BASE + k``).
         seeds: explicit reset seeds, one episode each.
+        reward_shaping: ``None``: as trained (``model.json``); ``"none"``: off; or a name.
+            It changes ``return`` only (``mean_env_return`` is the env's own), never success;
+            ``shaping_kwargs`` default to the trained ones.
         deterministic: deterministic (mode) actions.
         batch_size: envs stepped together (one batched ``predict`` per step).
 
@@ -262,7 +274,11 @@ def evaluate(model, env_id: str | None = None, *, guidance: str | None = None, a
                                    else settings.get("intent_observation", False)),
         "max_episode_steps": max_episode_steps if max_episode_steps is not None
         else settings.get("max_episode_steps"),
+        "reward_shaping": reward_shaping if reward_shaping is not None else settings.get("reward_shaping"),
+        "shaping_kwargs": dict(shaping_kwargs) if shaping_kwargs is not None else settings.get("shaping_kwargs"),
     }
+    if cfg["reward_shaping"] == "none":
+        cfg["reward_shaping"] = None
     retention = []
 
     def resolve(kind, name, trained, kwargs, stored, registry):
@@ -290,7 +306,8 @@ def evaluate(model, env_id: str | None = None, *, guidance: str | None = None, a
         return make_env(env_id, guidance=g, assistance=a, env_kwargs=cfg["env_kwargs"],
                         wrapper_kwargs=g_kwargs or None, assistance_kwargs=a_kwargs or None,
                         intent_observation=cfg["intent_observation"],
-                        max_episode_steps=cfg["max_episode_steps"], monitor=False)
+                        max_episode_steps=cfg["max_episode_steps"], reward_shaping=cfg["reward_shaping"],
+                        shaping_kwargs=cfg["shaping_kwargs"] if cfg["reward_shaping"] else None, monitor=False)
 
     probe = make()
     problem = _space_mismatch(model.observation_space, probe.observation_space)
@@ -338,7 +355,7 @@ def _make_callbacks(evaluate_fn, eval_every: int, on_point, total: int, progress
             row = {"timesteps": int(self.num_timesteps), "success_rate": res["success_rate"],
                    "mean_return": res["mean_return"], "std_return": res["std_return"],
                    "mean_length": res["mean_length"]}
-            for key in CURVE_INFO_KEYS:
+            for key in ("env_return", *CURVE_INFO_KEYS):
                 if f"mean_{key}" in res:
                     row[f"mean_{key}"] = res[f"mean_{key}"]
             if "fig8" in res:
@@ -503,8 +520,10 @@ def train(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = 
     wrapper_kwargs = dict(wrapper_kwargs or {})
     assistance_kwargs = dict(assistance_kwargs or {})
     algo_kwargs = algorithm_kwargs(rec)  # validates the hyperparameters before any work
+    shaping_kwargs = {"gamma": float(rec.hyperparameters.get("gamma", 0.99))} if rec.reward_shaping else None
     env_args = dict(env_kwargs=rec.env_kwargs, intent_observation=rec.intent_observation,
-                    max_episode_steps=rec.max_episode_steps)
+                    max_episode_steps=rec.max_episode_steps, reward_shaping=rec.reward_shaping,
+                    shaping_kwargs=shaping_kwargs)
     eval_seeds = [EVAL_SEED_BASE + k for k in range(rec.eval_episodes)]
 
     out = Path(out_dir)
@@ -583,11 +602,13 @@ def train(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = 
                     model, rec.env_id, guidance=guidance, assistance=assistance, seeds=eval_seeds,
                     wrapper_kwargs={**wrapper_kwargs, **(g_off or {})},
                     assistance_kwargs={**assistance_kwargs, **(a_off or {})}, env_kwargs=rec.env_kwargs,
-                    intent_observation=rec.intent_observation, max_episode_steps=rec.max_episode_steps)
+                    intent_observation=rec.intent_observation, max_episode_steps=rec.max_episode_steps,
+                    reward_shaping=rec.reward_shaping or "none", shaping_kwargs=shaping_kwargs)
                 result["retention"]["retention"] = off
             settings = {"algorithm": rec.algorithm, "recipe": rec.name, "env_id": rec.env_id,
                         "env_kwargs": rec.env_kwargs, "max_episode_steps": rec.max_episode_steps,
-                        "intent_observation": rec.intent_observation, "guidance": guidance,
+                        "intent_observation": rec.intent_observation, "reward_shaping": rec.reward_shaping,
+                        "shaping_kwargs": shaping_kwargs, "guidance": guidance,
                         "assistance": assistance, "wrapper_kwargs": jsonable(wrapper_kwargs),
                         "assistance_kwargs": jsonable(assistance_kwargs), "seed": seed,
                         "num_timesteps": int(model.num_timesteps)}

@@ -80,7 +80,7 @@ def exc_run(tmp_path_factory):
 def test_bundled_recipes_load_and_document_every_field():
     fields = {f for f in T.Recipe.__dataclass_fields__ if f != "source"}
     names = T.available_recipes()
-    assert {"ppo_excavator", "ppo_excavator_1cycle", "ppo_indoor"} <= set(names)
+    assert {"ppo_excavator", "ppo_excavator_1cycle", "ppo_excavator_1cycle_shaped", "ppo_indoor"} <= set(names)
     for name in names:
         path = next(d / f"{name}.json" for d in T.recipe_dirs() if (d / f"{name}.json").exists())
         raw = json.loads(path.read_text())
@@ -210,6 +210,37 @@ def test_run_episodes_does_not_depend_on_batching():
         T.run_episodes(predict, make, [])
 
 
+def test_phase_shaping_is_potential_based():
+    """sum_t gamma^t F_t = gamma^T Phi(s_T) - Phi(s_0) (Ng et al. 1999), reward == sum(terms)."""
+    from sa_gym.operators.excavator import ExcavatorExpert
+    from sa_gym.training.shaping import PhaseProgressShaping
+
+    gamma = 0.9
+    env = PhaseProgressShaping(gym.make(EXC, n_cycles=1, max_episode_steps=150), gamma=gamma)
+    op = ExcavatorExpert()
+    obs, info = env.reset(seed=4)
+    op.reset(seed=4)
+    phi0 = env.potential(obs, info)
+    disc, t, phases = 0.0, 0, set()
+    while True:
+        obs, r, term, trunc, info = env.step(op.act(obs, info))
+        assert r == pytest.approx(sum(info["reward_terms"].values()), abs=1e-12)
+        disc += gamma ** t * info["reward_terms"]["shaping"]
+        phases.add(info["phase_index"])
+        t += 1
+        if term or trunc:
+            break
+    assert term and info["success"] and len(phases) == 6  # the expert went through every phase
+    assert disc == pytest.approx(-phi0, abs=1e-9)  # terminal potential 0
+    env.reset(seed=4)
+    gained = sum(env.step(np.array([0.0, -1.0, 0.0, 0.0], np.float32))[1] for _ in range(5))
+    assert np.isfinite(gained)
+    with pytest.raises(ValueError, match="gamma=1.5 is out of range"):
+        PhaseProgressShaping(gym.make(EXC), gamma=1.5)
+    with pytest.raises(ValueError, match="reward_shaping='dense' is not known"):
+        T.load_recipe({"name": "x", "reward_shaping": "dense"})
+
+
 # ------------------------------------------------------------------------------ train / evaluate
 def test_excavator_end_to_end(exc_run):
     out, summary = exc_run
@@ -274,6 +305,21 @@ def test_interrupted_seed_is_retrained(tmp_path):
     s = T.train(tiny(), seeds=(0,), out_dir=tmp_path, progress=False)
     assert "skipped" not in s["seeds"]["0"]
     assert json.loads((tmp_path / "seed_0" / "curve.json").read_text()) == ref
+
+
+def test_shaped_recipe_reports_the_env_return(tmp_path):
+    rec = tiny("ppo_excavator_1cycle_shaped", total_timesteps=64,
+               hyperparameters={"n_steps": 32, "batch_size": 32, "n_epochs": 1, "gamma": 0.995})
+    s = T.train(rec, seeds=(0,), out_dir=tmp_path, progress=False)
+    final = s["seeds"]["0"]["final"]
+    assert "mean_env_return" in final and final["mean_env_return"] != final["mean_return"]
+    settings = json.loads((tmp_path / "seed_0" / "model.json").read_text())
+    assert settings["reward_shaping"] == "phase_progress" and settings["shaping_kwargs"] == {"gamma": 0.995}  # PPO's gamma
+    ev = T.evaluate(tmp_path / "seed_0", episodes=2)
+    assert ev["returns"] == final["returns"]  # shaped like in training (same gamma)
+    plain = T.evaluate(tmp_path / "seed_0", episodes=2, reward_shaping="none")
+    assert "mean_env_return" not in plain and plain["mean_return"] == pytest.approx(final["mean_env_return"])
+    assert plain["successes"] == final["successes"]
 
 
 def test_indoor_end_to_end(tmp_path):
