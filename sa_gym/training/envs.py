@@ -86,10 +86,13 @@ def _build_hint(env: gym.Env, structure=None, **kwargs) -> gym.Env:
 
 def _build_assistance(env: gym.Env, **kwargs) -> gym.Env:
     try:
-        from sa_gym.wrappers import AssistanceWrapper
+        from sa_gym.wrappers.assistance import AssistanceWrapper
     except ImportError:
-        raise ValueError("assistance='blend' needs sa_gym.wrappers.AssistanceWrapper, which this "
-                         "installation does not have yet; use assistance='none'") from None
+        raise ValueError("assistance='blend' needs sa_gym.wrappers.assistance.AssistanceWrapper, which this "
+                         "installation does not have; use assistance='none'") from None
+    if "recognizer" not in kwargs:
+        raise ValueError("assistance='blend' needs assistance_kwargs={'recognizer': <a fitted "
+                         "sa_gym.assist.TaskRecognizer>} (plus AssistanceWrapper options such as arbitration)")
     return AssistanceWrapper(env, **kwargs)
 
 
@@ -102,10 +105,12 @@ GUIDANCE_WRAPPERS: dict[str, WrapperFactory | None] = {
 }
 
 #: assistance name -> factory (``None``: no wrapper). ``"blend"``: ``AssistanceWrapper``
-#: (its kwargs are passed through; retention mode to be declared with the wrapper).
+#: (kwargs passed through; ``recognizer`` required). Its retention mode is
+#: ``arbitration="none"`` (alpha = 0: the agent's command goes through unchanged; the
+#: ``assist`` observation -- recognition output -- is still there, with the same space).
 ASSISTANCE_WRAPPERS: dict[str, WrapperFactory | None] = {
     "none": None,
-    "blend": WrapperFactory("blend", _build_assistance,
+    "blend": WrapperFactory("blend", _build_assistance, retention_kwargs={"arbitration": "none"},
                             description="AssistanceWrapper action blending (indoor)"),
 }
 

@@ -142,6 +142,8 @@ def test_bad_wrapper_and_seed_input(tmp_path):
         T.make_env(EXC, guidance="oracle")
     with pytest.raises(ValueError, match=r"assistance='x' is not registered; use one of \['blend', 'none'\]"):
         T.make_vec_env(EXC, 1, 0, assistance="x")
+    with pytest.raises(ValueError, match="assistance='blend' needs"):  # a recognizer (or the wrapper module)
+        T.make_env("sa_gym/DoorwayCrossing-v0", assistance="blend", monitor=False)
     with pytest.raises(ValueError, match="guidance='none' builds no wrapper"):
         T.make_env(EXC, wrapper_kwargs={"mode": "none"})
     with pytest.raises(ValueError, match="env_id='sa_gym/Nope-v0' is not registered"):
