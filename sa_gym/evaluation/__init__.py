@@ -23,6 +23,7 @@ _EXPORTS = {
     "table2": "paper_tables",
     "table3": "paper_tables",
     "evaluate_segmentation": "segmentation",
+    "guidance_study": "guidance",
 }
 
 __all__ = sorted(_EXPORTS)

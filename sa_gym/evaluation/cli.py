@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-_TARGETS = ("table1", "table2", "table3", "fig2", "all", "segmentation")
+_TARGETS = ("table1", "table2", "table3", "fig2", "all", "segmentation", "guidance")
 
 
 def load_or_collect_demos(path: str | Path, seed: int = 0, progress: bool = True):
@@ -39,6 +39,10 @@ def run_evaluate(args: argparse.Namespace) -> int:
         from sa_gym.evaluation.segmentation import run_segmentation_from_evaluate
 
         return run_segmentation_from_evaluate(args)
+    if args.target == "guidance":  # excavator guidance study with scripted novices (Fig. 8)
+        from sa_gym.evaluation.guidance import run_guidance_from_evaluate
+
+        return run_guidance_from_evaluate(args)
     from sa_gym.evaluation import paper_tables as pt
 
     out = Path(args.out)

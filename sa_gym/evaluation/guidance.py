@@ -1,0 +1,924 @@
+"""Guidance study with scripted novices: guided vs unguided truck loading (excavator paper
+Sec. 4.2, Fig. 8).
+
+The paper's claim: novices guided by flash cards (the learned cluster sequence and its end
+poses) finish the two-cycle truck-loading task faster, with fewer actions and fewer erroneous
+actions than unguided novices (Fig. 8a, 8b); the "unguided operator seems to improve their
+performance over the next cycle, but only manage to match the first cycle performance of
+guided operators" (Fig. 8c). The paper gives box plots only, no numbers.
+
+Protocol (:func:`guidance_study`)
+---------------------------------
+1. **Expert demonstrations** (``n_demos`` runs of :class:`~sa_gym.operators.excavator.ExcavatorExpert`,
+   Fig. 7 variant ``demo_variant``; :func:`~sa_gym.evaluation.segmentation.collect_expert_demos`
+   with master seed ``seed``: episode seeds ``SeedSequence([seed, 0, k])``).
+2. **Learned task structure** (no ground truth): each candidate VGP-NBC configuration
+   (:func:`~sa_gym.evaluation.segmentation.make_segmenter` on the ``feature_map`` features)
+   segments the demonstrations online, one after the other
+   (:func:`~sa_gym.evaluation.segmentation.segment_demos`); the labels and poses give a
+   :class:`~sa_gym.assist.TaskStructure` (cluster order, end poses, flash cards).
+   *Pilot selection* (``select=True``): the candidates are the segmentation module's own
+   search space (:data:`~sa_gym.evaluation.segmentation.DEFAULT_SEGMENTERS` and the grid
+   :data:`~sa_gym.evaluation.segmentation.TUNING_GRIDS` of the map); each candidate structure
+   guides ``n_tuning`` *pilot* novices (seeds ``SeedSequence([seed, "guidance-tuning", i])``,
+   disjoint from the study's), and the structure with the best :func:`pilot_objective`
+   (paired win rate over the three Fig. 8 metrics) is kept. The study's novices are never
+   used to choose anything. ``select=False`` (and ``quick``) uses ``segmenter_config`` or the
+   module defaults as they are.
+3. **Novices**: ``n_novices`` seeded novices of one profile (novice ``i`` = env reset seed and
+   operator seed from ``SeedSequence([seed, "guidance-novice", i])``). Each novice does the
+   two-cycle task (``n_cycles=2``) in three conditions, same profile, same operator seed,
+   same env seed:
+
+   - ``guided``: :class:`~sa_gym.operators.excavator.GuidedExcavatorNovice`
+     (``oracle_hint=False``) reading ``obs["hint"][0:4]`` of a
+     :class:`~sa_gym.wrappers.SubgoalHintWrapper` over the learned structure -- the main
+     result;
+   - ``unguided``: :class:`~sa_gym.operators.excavator.ExcavatorNovice`;
+   - ``oracle``: the guided novice fed the environment's ground-truth target pose
+     (``info["target_pose"]``, a perfect flash card), no wrapper -- an **upper bound**, not a
+     result of the learned guidance.
+
+   With ``select=True`` the guided novices of the unselected default structure are also run
+   and reported (``guided_default``), so the effect of the pilot selection is visible.
+4. **Measures** (from ``info["counters"]`` of the last step, see
+   :mod:`sa_gym.envs.excavator.counters`): whole task -- completion time (s), total actions
+   (lever onsets), erroneous actions (wrong-direction onsets + collision onsets + spills);
+   per cycle (cycle 1 and cycle 2) the same three.
+   **Time-outs**: an episode that does not reach the load target within the time limit
+   (registration ``TimeLimit``, 3000 steps = 300 s) is a *failure*; its completion time is
+   set to the time limit (a lower bound of the true time; rank statistics treat it as "at
+   least as slow as every finisher") and its actions and errors are those counted until the
+   limit. Success rates are reported. A cycle that was still running at the limit gets the
+   time, actions and errors spent in it so far (a lower bound, flagged in
+   ``per_cycle_completed``); a cycle never started is ``None`` and is left out of that
+   cycle's statistics (the number left out is reported). The task's load target may need
+   more than two dumps when the bucket is under-filled; the per-cycle figures are those of
+   the first two cycles, the whole-task figures include everything.
+5. **Statistics** (:func:`compare`), per metric, guided vs unguided (and oracle vs
+   unguided): two-sided Mann-Whitney U (:func:`mann_whitney`) with Cliff's delta
+   (:func:`cliffs_delta`, equal to the rank-biserial correlation of U) and the two-sided
+   paired Wilcoxon signed-rank test (:func:`wilcoxon_paired`; novices are matched by seed)
+   with the matched-pairs rank-biserial correlation (:func:`rank_biserial_paired`), plus
+   Cohen's d (:func:`cohens_d`, pooled SD). Negative effects mean the first group is lower
+   (better). The per-cycle claim (:func:`cycle_claim`): unguided cycle 2 vs guided cycle 1
+   per metric; "unguided cycle 2 reaches guided cycle 1" on a metric when its median is at
+   most the guided cycle-1 median or the two-sided Mann-Whitney test finds no difference
+   (p >= ``alpha``); the improvement of the unguided novices from cycle 1 to cycle 2 is the
+   paired Wilcoxon test.
+6. **Outputs** (``out_dir``): ``guidance.json`` (the results dict), ``guidance.md`` (tables),
+   ``fig8a_completion_time.png``, ``fig8b_actions_errors.png``, ``fig8c_cycles.png``; atomic
+   writes (temporary file + ``os.replace``).
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import json
+import math
+import os
+import tempfile
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import stats as _st
+
+__all__ = [
+    "METRICS",
+    "CONDITIONS",
+    "add_guidance_parser",
+    "candidate_segmenter_configs",
+    "cliffs_delta",
+    "cohens_d",
+    "compare",
+    "cycle_claim",
+    "episode_measures",
+    "format_markdown",
+    "guidance_study",
+    "learn_structure",
+    "mann_whitney",
+    "novice_seeds",
+    "pilot_objective",
+    "rank_biserial_paired",
+    "run_guidance_from_evaluate",
+    "run_novice",
+    "summarize",
+    "wilcoxon_paired",
+]
+
+EXCAVATOR_ID = "sa_gym/ExcavatorTruckLoading-v0"
+#: the Fig. 8 measures, as named in ``results.json`` (issue 8), and their counter keys
+METRICS: tuple[str, ...] = ("completion_time", "n_actions", "n_errors")
+_COUNTER_KEYS = {"completion_time": "cycle_times", "n_actions": "cycle_actions", "n_errors": "cycle_erroneous"}
+_RUNNING_KEYS = {"completion_time": "current_cycle_time", "n_actions": "current_cycle_actions",
+                 "n_errors": "current_cycle_erroneous"}
+_LABELS = {"completion_time": "completion time (s)", "n_actions": "total actions",
+           "n_errors": "erroneous actions"}
+#: conditions in the order they are reported
+CONDITIONS: tuple[str, ...] = ("guided", "unguided", "oracle", "guided_default")
+_COND_LABELS = {"guided": "guided (learned flash cards)", "unguided": "unguided",
+                "oracle": "oracle flash cards (upper bound)",
+                "guided_default": "guided, default segmenter (no pilot selection)"}
+_NOVICE_TAG = "guidance-novice"
+_TUNING_TAG = "guidance-tuning"
+
+
+# ------------------------------------------------------------------------------------ seeds
+def novice_seeds(seed: int, n: int, tag: str = _NOVICE_TAG) -> list[tuple[int, int]]:
+    """``(env reset seed, operator seed)`` of novices ``0..n-1``: ``SeedSequence([seed, tag, i])``
+    (the same scheme as :func:`~sa_gym.data.collect.episode_seeds`, with the tag as task)."""
+    from sa_gym.data.collect import episode_seeds
+
+    return [episode_seeds(int(seed), tag, i) for i in range(int(n))]
+
+
+# ------------------------------------------------------------------------------------ statistics
+def _clean(x) -> np.ndarray:
+    a = np.asarray([np.nan if v is None else v for v in x], dtype=np.float64).reshape(-1)
+    return a[np.isfinite(a)]
+
+
+def _pairs(x, y) -> tuple[np.ndarray, np.ndarray]:
+    if len(x) != len(y):
+        raise ValueError(f"paired samples must have the same length, got {len(x)} and {len(y)}")
+    a = np.asarray([np.nan if v is None else v for v in x], dtype=np.float64)
+    b = np.asarray([np.nan if v is None else v for v in y], dtype=np.float64)
+    ok = np.isfinite(a) & np.isfinite(b)
+    return a[ok], b[ok]
+
+
+def cliffs_delta(x, y) -> float:
+    """Cliff's delta ``(#{x_i > y_j} - #{x_i < y_j}) / (n_x n_y)`` in [-1, 1] (Cliff 1993);
+    equals the rank-biserial correlation ``2 U_x / (n_x n_y) - 1`` of the Mann-Whitney U.
+    Negative: ``x`` tends to be smaller. ``nan`` for an empty sample."""
+    a, b = _clean(x), _clean(y)
+    if a.size == 0 or b.size == 0:
+        return float("nan")
+    d = np.sign(a[:, None] - b[None, :])
+    return float(d.sum() / d.size)
+
+
+def mann_whitney(x, y) -> dict[str, float]:
+    """Two-sided Mann-Whitney U test of ``x`` vs ``y`` (``scipy.stats.mannwhitneyu``, ties by
+    mid-ranks; exact p for small samples without ties, else the normal approximation with
+    continuity and tie correction). ``u`` is ``U_x`` = number of pairs with ``x_i > y_j``
+    (+ half the ties); ``rank_biserial = 2 U_x / (n_x n_y) - 1`` (= Cliff's delta)."""
+    a, b = _clean(x), _clean(y)
+    if a.size == 0 or b.size == 0:
+        return {"u": float("nan"), "p": float("nan"), "rank_biserial": float("nan"), "n_x": int(a.size),
+                "n_y": int(b.size)}
+    if np.all(a == a[0]) and np.all(b == b[0]) and a[0] == b[0]:
+        u, p = a.size * b.size / 2.0, 1.0  # identical constants: no evidence of a difference
+    else:
+        res = _st.mannwhitneyu(a, b, alternative="two-sided")
+        u, p = float(res.statistic), float(res.pvalue)
+    return {"u": float(u), "p": float(p), "rank_biserial": float(2.0 * u / (a.size * b.size) - 1.0),
+            "n_x": int(a.size), "n_y": int(b.size)}
+
+
+def rank_biserial_paired(x, y) -> float:
+    """Matched-pairs rank-biserial correlation (Kerby 2014) of ``d = x - y``:
+    ``(R+ - R-) / (R+ + R-)`` with ``R+``/``R-`` the sums of the ranks of ``|d|`` (mid-ranks)
+    over the positive / negative non-zero differences. Negative: ``x`` tends to be smaller.
+    0 when every difference is zero; ``nan`` without pairs."""
+    a, b = _pairs(x, y)
+    if a.size == 0:
+        return float("nan")
+    d = a - b
+    d = d[d != 0]
+    if d.size == 0:
+        return 0.0
+    r = _st.rankdata(np.abs(d))
+    rp, rm = r[d > 0].sum(), r[d < 0].sum()
+    return float((rp - rm) / (rp + rm))
+
+
+def wilcoxon_paired(x, y) -> dict[str, float]:
+    """Two-sided Wilcoxon signed-rank test of the pairs ``(x_i, y_i)`` (``scipy.stats.wilcoxon``,
+    zero differences dropped; the exact null distribution for at most 25 non-zero differences
+    without ties, else the normal approximation with tie correction). Pairs with a missing
+    value are dropped.
+    Returns the statistic (the smaller rank sum), ``p`` (1.0 when every difference is zero),
+    ``rank_biserial`` (:func:`rank_biserial_paired`) and the number of pairs."""
+    a, b = _pairs(x, y)
+    n = int(a.size)
+    if n == 0:
+        return {"w": float("nan"), "p": float("nan"), "rank_biserial": float("nan"), "n_pairs": 0}
+    d = a - b
+    if np.all(d == 0):
+        return {"w": 0.0, "p": 1.0, "rank_biserial": 0.0, "n_pairs": n}
+    nz = np.abs(d[d != 0])
+    # exact null distribution for small samples without ties; otherwise the normal
+    # approximation with tie correction (scipy's exact/permutation path is slow with ties)
+    method = "exact" if nz.size <= 25 and np.unique(nz).size == nz.size else "approx"
+    res = _st.wilcoxon(a, b, zero_method="wilcox", alternative="two-sided", method=method)
+    return {"w": float(res.statistic), "p": float(res.pvalue), "rank_biserial": rank_biserial_paired(a, b),
+            "n_pairs": n}
+
+
+def cohens_d(x, y) -> float:
+    """Cohen's d ``(mean_x - mean_y) / s_pooled`` with the pooled SD
+    ``sqrt(((n_x - 1) s_x^2 + (n_y - 1) s_y^2) / (n_x + n_y - 2))`` (ddof 1). ``nan`` when
+    either sample has fewer than 2 values or the pooled SD is 0 (and the means differ: +-inf
+    is not useful); 0 when both samples are the same constant."""
+    a, b = _clean(x), _clean(y)
+    if a.size < 2 or b.size < 2:
+        return float("nan")
+    s = math.sqrt(((a.size - 1) * a.var(ddof=1) + (b.size - 1) * b.var(ddof=1)) / (a.size + b.size - 2))
+    diff = float(a.mean() - b.mean())
+    if s == 0:
+        return 0.0 if diff == 0 else float("nan")
+    return diff / s
+
+
+def summarize(x) -> dict[str, Any]:
+    """Median, quartiles (IQR), mean, n of a sample (``None`` values left out)."""
+    a = _clean(x)
+    if a.size == 0:
+        return {"median": None, "q1": None, "q3": None, "iqr": None, "mean": None, "n": 0}
+    q1, med, q3 = np.percentile(a, [25, 50, 75])
+    return {"median": float(med), "q1": float(q1), "q3": float(q3), "iqr": float(q3 - q1),
+            "mean": float(a.mean()), "n": int(a.size)}
+
+
+def compare(x, y, *, alpha: float = 0.05) -> dict[str, Any]:
+    """Everything the report states about ``x`` (e.g. guided) vs ``y`` (unguided), novices
+    matched by position: both summaries, :func:`mann_whitney`, :func:`wilcoxon_paired`,
+    :func:`cliffs_delta`, :func:`cohens_d`, and ``x_better`` = the median of ``x`` is lower
+    and both two-sided p-values are below ``alpha``."""
+    if not (0 < alpha < 1):
+        raise ValueError(f"alpha={alpha!r} must be in (0, 1), e.g. 0.05")
+    mw, wx = mann_whitney(x, y), wilcoxon_paired(x, y)
+    sx, sy = summarize(x), summarize(y)
+    lower = sx["median"] is not None and sy["median"] is not None and sx["median"] < sy["median"]
+    return {
+        "x": sx, "y": sy, "mann_whitney": mw, "wilcoxon": wx, "cliffs_delta": cliffs_delta(x, y),
+        "cohens_d": cohens_d(x, y),
+        "x_better": bool(lower and mw["p"] < alpha and wx["p"] < alpha),
+    }
+
+
+def cycle_claim(guided_per_cycle: Mapping[str, Sequence], unguided_per_cycle: Mapping[str, Sequence], *,
+                alpha: float = 0.05) -> dict[str, Any]:
+    """Fig. 8c: does unguided cycle 2 reach guided cycle 1?
+
+    Per metric: ``compare(unguided cycle 2, guided cycle 1)``; ``reaches`` when the unguided
+    cycle-2 median is at most the guided cycle-1 median, or the two-sided Mann-Whitney test
+    finds no difference (p >= ``alpha``). Also the unguided improvement (``compare(unguided
+    cycle 2, unguided cycle 1)``, paired) and the guided one. ``per_cycle`` values are lists
+    over novices of per-cycle lists ``[cycle 1, cycle 2]``.
+    """
+    out: dict[str, Any] = {"definition": (
+        "unguided cycle 2 reaches guided cycle 1 on a metric when its median is <= the guided cycle-1 median "
+        f"or the two-sided Mann-Whitney U test finds no difference (p >= {alpha})"), "metrics": {}}
+    for m in METRICS:
+        g1 = [c[0] for c in guided_per_cycle[m]]
+        u1 = [c[0] for c in unguided_per_cycle[m]]
+        u2 = [c[1] for c in unguided_per_cycle[m]]
+        g2 = [c[1] for c in guided_per_cycle[m]]
+        vs = compare(u2, g1, alpha=alpha)
+        med_ok = vs["x"]["median"] is not None and vs["y"]["median"] is not None \
+            and vs["x"]["median"] <= vs["y"]["median"]
+        p = vs["mann_whitney"]["p"]
+        out["metrics"][m] = {
+            "unguided_c2_vs_guided_c1": vs,
+            "reaches": bool(med_ok or (np.isfinite(p) and p >= alpha)),
+            "unguided_c2_vs_c1": compare(u2, u1, alpha=alpha),
+            "guided_c2_vs_c1": compare(g2, g1, alpha=alpha),
+        }
+    out["reaches_all"] = bool(all(v["reaches"] for v in out["metrics"].values()))
+    return out
+
+
+# ------------------------------------------------------------------------------------ episodes
+def episode_measures(counters: Mapping[str, Any], success: bool, time_limit: float,
+                     n_cycles: int = 2) -> dict[str, Any]:
+    """The Fig. 8 measures of one episode from its final ``info["counters"]``.
+
+    Whole task: ``completion_time`` (the counters' completion time on success, else
+    ``time_limit``: a failure), ``n_actions``, ``n_errors``. Per cycle ``k < n_cycles``: the
+    completed cycle's figures; for the cycle running at the end of the episode, the time,
+    actions and errors spent in it so far (``per_cycle_completed[k] = False``); ``None`` for
+    a cycle never started.
+    """
+    if not (isinstance(time_limit, (int, float)) and math.isfinite(time_limit) and time_limit > 0):
+        raise ValueError(f"time_limit={time_limit!r} must be a positive number of seconds")
+    ok = bool(success) and counters.get("completion_time") is not None
+    done = len(counters["cycle_times"])
+    per: dict[str, list] = {m: [] for m in METRICS}
+    completed = []
+    for k in range(int(n_cycles)):
+        for m in METRICS:
+            if k < done:
+                v = counters[_COUNTER_KEYS[m]][k]
+            elif k == done and not ok:
+                v = counters[_RUNNING_KEYS[m]]
+            else:
+                v = None
+            per[m].append(None if v is None else (float(v) if m == "completion_time" else int(v)))
+        completed.append(k < done)
+    return {
+        "success": ok,
+        "completion_time": float(counters["completion_time"]) if ok else float(time_limit),
+        "n_actions": int(counters["actions"]),
+        "n_errors": int(counters["erroneous_actions"]),
+        "wrong_direction": int(counters["wrong_direction"]),
+        "collisions": int(counters["collisions"]),
+        "spills": int(counters["spills"]),
+        "cycles_completed": int(done),
+        "per_cycle": per,
+        "per_cycle_completed": completed,
+    }
+
+
+def run_novice(env_seed: int, op_seed: int, condition: str, *, profile="novice", structure=None,
+               hint_mode: str = "pose+levers", hint_kwargs: Mapping[str, Any] | None = None,
+               max_episode_steps: int | None = None, n_cycles: int = 2) -> dict[str, Any]:
+    """One episode of one novice in ``condition`` (``"guided"``, ``"unguided"``, ``"oracle"``).
+
+    ``guided`` needs ``structure`` (the hint wrapper over it, ``oracle_hint=False``). Returns
+    :func:`episode_measures` plus ``hint_pose_error`` (guided only: median over steps of the
+    scaled distance between the card's target pose and the env's ground-truth target pose, in
+    :data:`~sa_gym.features.EXCAVATOR_INPUT_SCALE` units -- a diagnostic, the novice never
+    sees the ground truth) and ``steps``.
+    """
+    import gymnasium as gym
+
+    import sa_gym  # noqa: F401  (registers the env ids)
+    from sa_gym.features import EXCAVATOR_INPUT_SCALE
+    from sa_gym.operators.excavator import ExcavatorNovice, GuidedExcavatorNovice
+    from sa_gym.wrappers import SubgoalHintWrapper
+
+    if condition not in ("guided", "unguided", "oracle"):
+        raise ValueError(f"condition={condition!r} must be 'guided', 'unguided' or 'oracle'")
+    make_kw: dict[str, Any] = {"n_cycles": int(n_cycles)}
+    if max_episode_steps is not None:
+        make_kw["max_episode_steps"] = int(max_episode_steps)
+    env = gym.make(EXCAVATOR_ID, **make_kw)
+    base = env.unwrapped
+    dt, speed = float(base.control_dt), base.hydraulics.max_speed
+    if condition == "guided":
+        if structure is None:
+            raise ValueError("condition='guided' needs a fitted TaskStructure (structure=...)")
+        env = SubgoalHintWrapper(env, structure, mode=hint_mode, **dict(hint_kwargs or {}))
+        op = GuidedExcavatorNovice(profile, control_dt=dt, max_speed=speed, seed=int(op_seed), oracle_hint=False)
+    elif condition == "oracle":
+        op = GuidedExcavatorNovice(profile, control_dt=dt, max_speed=speed, seed=int(op_seed), oracle_hint=True)
+    else:
+        op = ExcavatorNovice(profile, control_dt=dt, max_speed=speed, seed=int(op_seed))
+    limit_steps = env.spec.max_episode_steps if env.spec is not None else None
+    if limit_steps is None:
+        raise ValueError("the excavator env has no TimeLimit; pass max_episode_steps")
+    scale = np.asarray(EXCAVATOR_INPUT_SCALE)
+    obs, info = env.reset(seed=int(env_seed))
+    op.reset(seed=int(op_seed))
+    errs, steps = [], 0
+    try:
+        while True:
+            obs, _, term, trunc, info = env.step(op.act(obs, info))
+            steps += 1
+            if condition == "guided":
+                errs.append(float(np.linalg.norm((np.asarray(obs["hint"][0:4], dtype=np.float64)
+                                                  - np.asarray(info["target_pose"])) / scale)))
+            if term or trunc:
+                break
+    finally:
+        env.close()
+    out = episode_measures(info["counters"], bool(info.get("success", False)), limit_steps * dt, n_cycles)
+    out["steps"] = int(steps)
+    out["time_limit_s"] = float(limit_steps * dt)
+    out["physics_error"] = info.get("physics_error")
+    if condition == "guided":
+        out["hint_pose_error"] = float(np.median(errs)) if errs else None
+    return out
+
+
+# ------------------------------------------------------------------------------------ structure
+def _config_key(cfg: Mapping[str, Any]) -> str:
+    return json.dumps(cfg, sort_keys=True, default=repr)
+
+
+def candidate_segmenter_configs(feature_map: str = "levers", base: Mapping[str, Any] | None = None,
+                                grid: Mapping[str, Sequence[Any]] | None = None) -> list[dict[str, Any]]:
+    """The pilot-selection candidates: ``base`` (default
+    :data:`~sa_gym.evaluation.segmentation.DEFAULT_SEGMENTERS` ``[feature_map]``, read at call
+    time) first, then every combination of ``grid`` (default the segmentation module's
+    :data:`~sa_gym.evaluation.segmentation.TUNING_GRIDS` ``[feature_map]``) applied to its
+    ``vgpnbc`` settings; duplicates removed."""
+    from sa_gym.evaluation import segmentation as seg
+
+    if feature_map not in seg.DEFAULT_SEGMENTERS:
+        raise ValueError(f"feature_map={feature_map!r}; choose one of {sorted(seg.DEFAULT_SEGMENTERS)}")
+    base = copy.deepcopy(dict(base if base is not None else seg.DEFAULT_SEGMENTERS[feature_map]))
+    grid = dict(seg.TUNING_GRIDS.get(feature_map, {}) if grid is None else grid)
+    out, seen = [base], {_config_key(base)}
+    names = sorted(grid)
+    for values in itertools.product(*(grid[k] for k in names)):
+        cfg = copy.deepcopy(base)
+        cfg["vgpnbc"].update(dict(zip(names, values)))
+        key = _config_key(cfg)
+        if key not in seen:
+            seen.add(key)
+            out.append(cfg)
+    return out
+
+
+def learn_structure(demos, config: Mapping[str, Any], **structure_kwargs):
+    """VGP-NBC over the demonstrations (one online stream) -> :class:`~sa_gym.assist.TaskStructure`
+    (labels and poses per demonstration; the fitted segmenter and its feature settings kept
+    for re-identification). Returns ``(structure, segmenter)``."""
+    from sa_gym.assist import TaskStructure
+    from sa_gym.evaluation.segmentation import segment_demos
+
+    seg, fs, lab = segment_demos(demos, config)
+    eps = np.unique(fs.episode)
+    st = TaskStructure.from_segmentation([np.asarray(lab[fs.episode == e], dtype=np.int64) for e in eps],
+                                         [fs.pose[fs.episode == e] for e in eps], segmenter=seg,
+                                         feature_kwargs=dict(config["features"]), **structure_kwargs)
+    return st, seg
+
+
+def pilot_objective(guided: Sequence[Mapping[str, Any]], unguided: Sequence[Mapping[str, Any]]) -> float:
+    """Pilot-selection score of a structure: the paired win rate of the guided over the
+    unguided pilot novices, averaged over the three Fig. 8 metrics (a win is a strictly lower
+    value, a tie counts half), in [0, 1]."""
+    if len(guided) != len(unguided) or not guided:
+        raise ValueError(f"need the same non-zero number of guided and unguided pilots, got {len(guided)} "
+                         f"and {len(unguided)}")
+    rates = []
+    for m in METRICS:
+        g = np.array([r[m] for r in guided], dtype=float)
+        u = np.array([r[m] for r in unguided], dtype=float)
+        rates.append(float(np.mean((g < u) + 0.5 * (g == u))))
+    return float(np.mean(rates))
+
+
+# ------------------------------------------------------------------------------------ study
+def _condition_lists(records: Sequence[Mapping[str, Any]], n_cycles: int) -> dict[str, Any]:
+    out: dict[str, Any] = {m: [r[m] for r in records] for m in METRICS}
+    out["per_cycle"] = {m: [list(r["per_cycle"][m]) for r in records] for m in METRICS}
+    out["per_cycle_completed"] = [list(r["per_cycle_completed"]) for r in records]
+    out["success"] = [bool(r["success"]) for r in records]
+    out["success_rate"] = float(np.mean(out["success"])) if records else float("nan")
+    for k in ("wrong_direction", "collisions", "spills", "cycles_completed"):
+        out[k] = [r[k] for r in records]
+    if records and "hint_pose_error" in records[0]:
+        out["hint_pose_error"] = [r["hint_pose_error"] for r in records]
+    return out
+
+
+def _summaries(cond: Mapping[str, Any], n_cycles: int) -> dict[str, Any]:
+    s = {m: summarize(cond[m]) for m in METRICS}
+    s["per_cycle"] = {f"cycle{k + 1}": {m: summarize([c[k] for c in cond["per_cycle"][m]]) for m in METRICS}
+                      for k in range(n_cycles)}
+    s["success_rate"] = cond["success_rate"]
+    return s
+
+
+def _check_positive_int(name: str, v, minimum: int = 1) -> int:
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < minimum:
+        raise ValueError(f"{name}={v!r} must be an integer >= {minimum}")
+    return int(v)
+
+
+def guidance_study(
+    out_dir: str | os.PathLike | None = None,
+    n_novices: int = 20,
+    profile: Any = "novice",
+    seed: int = 0,
+    structure=None,
+    hint_mode: str = "pose+levers",
+    quick: bool = False,
+    progress: bool = True,
+    *,
+    select: bool | None = None,
+    n_tuning: int = 8,
+    demo_variant: str = "two_cycles_30s",
+    n_demos: int = 3,
+    feature_map: str = "levers",
+    segmenter_config: Mapping[str, Any] | None = None,
+    candidate_configs: Sequence[Mapping[str, Any]] | None = None,
+    structure_kwargs: Mapping[str, Any] | None = None,
+    hint_kwargs: Mapping[str, Any] | None = None,
+    oracle: bool = True,
+    max_episode_steps: int | None = None,
+    alpha: float = 0.05,
+    figures: bool = True,
+) -> dict[str, Any]:
+    """Run the guidance study (module docstring) and return the ``guidance`` results dict.
+
+    Args:
+        out_dir: where ``guidance.json``, ``guidance.md`` and the Fig. 8 PNGs go (``None``:
+            nothing written).
+        n_novices: number of seeded novices (>= 2; the issue asks for >= 20).
+        profile: novice profile (a preset name of
+            :data:`~sa_gym.operators.excavator.NOVICE_PROFILES` or an
+            :class:`~sa_gym.operators.excavator.ExcavatorNoviceProfile`), the same in every
+            condition.
+        seed: master seed of the expert demonstrations, pilot novices and study novices.
+        structure: a fitted :class:`~sa_gym.assist.TaskStructure` to use as it is (no
+            demonstrations, no selection); ``None``: learned (module docstring, steps 1-2).
+        hint_mode: ``SubgoalHintWrapper`` mode, ``"pose+levers"`` or ``"pose"`` (the scripted
+            guided novice reads only the target pose, so both give the same runs; ``"none"``
+            hides the pose and is refused).
+        quick: fewer demonstrations (2) and no pilot selection.
+        progress: tqdm progress bars.
+        select: pilot selection among :func:`candidate_segmenter_configs` (default
+            ``not quick``; ignored when ``structure`` or ``segmenter_config`` is given).
+        n_tuning: pilot novices per candidate (their seeds are disjoint from the study's).
+        demo_variant, n_demos: the expert demonstrations (a Fig. 7 variant; count).
+        feature_map: VGP-NBC feature map (``"levers"`` or ``"paper"``).
+        segmenter_config: one VGP-NBC config to use without selection.
+        candidate_configs: the pilot candidates (default :func:`candidate_segmenter_configs`).
+        structure_kwargs: ``TaskStructure`` constructor arguments (e.g. ``reach_tolerance``).
+        hint_kwargs: further ``SubgoalHintWrapper`` arguments (``window``, ``margin``,
+            ``reidentify``); the wrapper's defaults otherwise.
+        oracle: also run the oracle (perfect flash card) upper bound.
+        max_episode_steps: episode limit (default the registration's 3000 steps = 300 s).
+        alpha: significance level of the checks.
+        figures: write the PNGs (with ``out_dir``).
+
+    Returns:
+        ``{"settings", "pipeline", "guided", "unguided", ["oracle", "guided_default"],
+        "summary", "stats", "cycle_claim", "checks", "elapsed_s"}``; each condition has
+        ``completion_time``, ``n_actions``, ``n_errors`` (lists over novices, whole task),
+        ``per_cycle`` (the same keys, per novice ``[cycle 1, cycle 2]``), ``success`` and
+        ``success_rate``, and the counters' parts.
+    """
+    from tqdm.auto import tqdm
+
+    from sa_gym.evaluation import segmentation as segmod
+    from sa_gym.operators.excavator import ExcavatorNoviceProfile, novice_profile
+
+    n_novices = _check_positive_int("n_novices", n_novices, 2)
+    n_tuning = _check_positive_int("n_tuning", n_tuning, 1)
+    n_demos = _check_positive_int("n_demos", n_demos, 1)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed={seed!r} must be a non-negative integer")
+    if hint_mode not in ("pose+levers", "pose"):
+        raise ValueError(f"hint_mode={hint_mode!r}: the guided novice follows the hint's target pose, so use "
+                         "'pose+levers' or 'pose' ('none' hides the pose)")
+    if isinstance(profile, str):
+        novice_profile(profile)  # validates the name
+    elif not isinstance(profile, ExcavatorNoviceProfile):
+        raise TypeError(f"profile={profile!r} must be a novice preset name or an ExcavatorNoviceProfile")
+    if max_episode_steps is not None:
+        max_episode_steps = _check_positive_int("max_episode_steps", max_episode_steps, 10)
+    if structure is not None and not hasattr(structure, "clusters_"):
+        raise ValueError("structure must be a fitted TaskStructure (TaskStructure.from_segmentation(...)) or None")
+    select = (not quick) if select is None else bool(select)
+    if structure is not None or segmenter_config is not None:
+        select = False
+    if quick and n_demos == 3:
+        n_demos = 2
+    n_cycles = 2
+    t0 = time.perf_counter()
+    profile_name = profile if isinstance(profile, str) else repr(profile)
+    run_kw = {"profile": profile, "hint_mode": hint_mode, "hint_kwargs": dict(hint_kwargs or {}),
+              "max_episode_steps": max_episode_steps, "n_cycles": n_cycles}
+    study_seeds = novice_seeds(seed, n_novices, _NOVICE_TAG)
+    pilot_seeds = novice_seeds(seed, n_tuning, _TUNING_TAG) if select else []
+    pipeline: dict[str, Any] = {"given_structure": structure is not None, "selected": bool(select)}
+    default_structure = None
+
+    # 1-2. expert demonstrations -> learned structure (optionally pilot-selected)
+    if structure is None:
+        from sa_gym.data.collect import episode_seeds
+
+        demo_env_seeds = {episode_seeds(int(seed), None, k)[0] for k in range(n_demos)}
+        used = {s for s, _ in study_seeds} | {s for s, _ in pilot_seeds}
+        if demo_env_seeds & used:  # pragma: no cover - SeedSequence collisions are astronomically rare
+            raise RuntimeError("expert-demo and novice env seeds collide; change seed")
+        demos = segmod.collect_expert_demos(demo_variant, n_demos, int(seed), progress=False)
+        skw = dict(structure_kwargs or {})
+        if select:
+            cands = [copy.deepcopy(dict(c)) for c in (candidate_configs if candidate_configs is not None
+                                                      else candidate_segmenter_configs(feature_map))]
+            pilots_u = [run_novice(e, o, "unguided", **run_kw) for e, o in
+                        tqdm(pilot_seeds, desc="pilot novices (unguided)", disable=not progress)]
+            table = []
+            bar = tqdm(total=len(cands) * n_tuning, desc="pilot selection", disable=not progress)
+            for i, cfg in enumerate(cands):
+                try:
+                    st, sg = learn_structure(demos, cfg, **skw)
+                except (ValueError, np.linalg.LinAlgError) as exc:  # a degenerate segmentation
+                    table.append({"index": i, "config": cfg, "objective": float("-inf"), "error": str(exc)})
+                    bar.update(n_tuning)
+                    continue
+                pg = []
+                for e, o in pilot_seeds:
+                    pg.append(run_novice(e, o, "guided", structure=st, **run_kw))
+                    bar.update(1)
+                row = {"index": i, "config": cfg, "objective": pilot_objective(pg, pilots_u),
+                       "median_time": float(np.median([r["completion_time"] for r in pg])),
+                       "pilot_success_rate": float(np.mean([r["success"] for r in pg])),
+                       "n_models": int(sg.n_models_), "n_clusters": int(st.n_clusters), "order": list(st.order_),
+                       "structure": st}
+                table.append(row)
+                if i == 0:
+                    default_structure = st
+            bar.close()
+            ranked = sorted(table, key=lambda r: (-r["objective"], r.get("median_time", np.inf), r["index"]))
+            best = ranked[0]
+            if not np.isfinite(best["objective"]):
+                raise RuntimeError("no candidate segmenter config produced a task structure")
+            structure, chosen = best["structure"], best["config"]
+            pipeline["pilot"] = {
+                "n_tuning": n_tuning, "n_candidates": len(cands), "objective": "pilot_objective (paired win rate)",
+                "pilot_unguided_median_time": float(np.median([r["completion_time"] for r in pilots_u])),
+                "table": [{k: v for k, v in r.items() if k != "structure"} for r in ranked],
+                "chosen_index": int(best["index"]), "default_index": 0,
+            }
+        else:
+            chosen = copy.deepcopy(dict(segmenter_config if segmenter_config is not None
+                                        else segmod.DEFAULT_SEGMENTERS[feature_map]))
+            structure, _ = learn_structure(demos, chosen, **skw)
+        pipeline.update({
+            "demo_variant": demo_variant, "n_demos": n_demos, "demo_master_seed": int(seed),
+            "demo_durations_s": [float(ep.n_steps * 0.1) for ep in demos], "feature_map": feature_map,
+            "segmenter_config": json.loads(json.dumps(chosen, default=repr)), "structure_kwargs": skw,
+        })
+    pipeline["structure"] = structure.summary()
+    pipeline["hint"] = {"mode": hint_mode, **dict(hint_kwargs or {})}
+
+    # 3. the study's novices in every condition
+    conds = ["guided", "unguided"] + (["oracle"] if oracle else [])
+    if default_structure is not None and pipeline["pilot"]["chosen_index"] != 0:
+        conds.append("guided_default")
+    records: dict[str, list] = {c: [] for c in conds}
+    bar = tqdm(total=len(conds) * n_novices, desc="guidance study", disable=not progress)
+    for e, o in study_seeds:
+        for c in conds:
+            if c == "guided_default":
+                r = run_novice(e, o, "guided", structure=default_structure, **run_kw)
+            else:
+                r = run_novice(e, o, c, structure=structure if c == "guided" else None, **run_kw)
+            records[c].append(r)
+            bar.update(1)
+    bar.close()
+    time_limit = records["unguided"][0]["time_limit_s"]
+    results: dict[str, Any] = {
+        "settings": {"n_novices": n_novices, "profile": profile_name, "seed": int(seed), "quick": bool(quick),
+                     "n_cycles": n_cycles, "time_limit_s": time_limit, "alpha": float(alpha),
+                     "novice_seeds": [[int(e), int(o)] for e, o in study_seeds],
+                     "pilot_seeds": [[int(e), int(o)] for e, o in pilot_seeds],
+                     "conditions": {c: _COND_LABELS[c] for c in conds}},
+        "pipeline": pipeline,
+    }
+    for c in conds:
+        results[c] = _condition_lists(records[c], n_cycles)
+    results["summary"] = {c: _summaries(results[c], n_cycles) for c in conds}
+
+    # 5. statistics
+    st_out: dict[str, Any] = {}
+    for a, b in [("guided", "unguided")] + [(c, "unguided") for c in conds if c in ("oracle", "guided_default")]:
+        key = f"{a}_vs_{b}"
+        st_out[key] = {m: compare(results[a][m], results[b][m], alpha=alpha) for m in METRICS}
+        st_out[key]["per_cycle"] = {
+            f"cycle{k + 1}": {m: compare([v[k] for v in results[a]["per_cycle"][m]],
+                                         [v[k] for v in results[b]["per_cycle"][m]], alpha=alpha)
+                              for m in METRICS} for k in range(n_cycles)}
+        st_out[key]["success_rate"] = {a: results[a]["success_rate"], b: results[b]["success_rate"]}
+    results["stats"] = st_out
+    results["cycle_claim"] = cycle_claim(results["guided"]["per_cycle"], results["unguided"]["per_cycle"],
+                                         alpha=alpha)
+    gvu = st_out["guided_vs_unguided"]
+    results["checks"] = {
+        "n_novices_ge_20": bool(n_novices >= 20),
+        **{f"guided_beats_unguided_{m}": bool(gvu[m]["x_better"]) for m in METRICS},
+        "unguided_cycle2_reaches_guided_cycle1": results["cycle_claim"]["reaches_all"],
+    }
+    results["checks"]["must_be_true"] = bool(results["checks"]["n_novices_ge_20"]
+                                             and all(gvu[m]["x_better"] for m in METRICS))
+    results["elapsed_s"] = float(time.perf_counter() - t0)
+    if out_dir is not None:
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        if figures:
+            results["figures"] = _figures(out, results, conds)
+        _atomic_write(out / "guidance.json", json.dumps(results, indent=2, default=_json_default))
+        _atomic_write(out / "guidance.md", format_markdown(results))
+    return results
+
+
+# ------------------------------------------------------------------------------------ output
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    return repr(o)
+
+
+def _atomic_write(path: Path, data: str | bytes) -> None:
+    mode = "wb" if isinstance(data, bytes) else "w"
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, mode) as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _fmt(s: Mapping[str, Any], digits: int = 1) -> str:
+    if s["median"] is None:
+        return "-"
+    return f"{s['median']:.{digits}f} [{s['q1']:.{digits}f}, {s['q3']:.{digits}f}]"
+
+
+def _p(p: float) -> str:
+    return "nan" if not np.isfinite(p) else (f"{p:.2g}" if p >= 1e-4 else f"{p:.1e}")
+
+
+def format_markdown(results: Mapping[str, Any]) -> str:
+    """The Markdown report of :func:`guidance_study` results."""
+    s, pl = results["settings"], results["pipeline"]
+    conds = list(s["conditions"])
+    lines = ["# Guidance study with scripted novices (excavator paper Sec. 4.2, Fig. 8)", ""]
+    lines.append(f"{s['n_novices']} seeded `{s['profile']}` novices (master seed {s['seed']}), each doing the "
+                 f"two-cycle truck-loading task in every condition with the same operator and env seeds; time limit "
+                 f"{s['time_limit_s']:.0f} s (a time-out counts as a failure with completion time = the limit).")
+    lines.append("")
+    if pl.get("given_structure"):
+        lines.append("Flash cards from a given TaskStructure.")
+    else:
+        sel = pl.get("pilot")
+        lines.append(
+            f"Flash cards learned without ground truth: {pl['n_demos']} expert demonstrations (`{pl['demo_variant']}`, "
+            f"master seed {pl['demo_master_seed']}) segmented online by VGP-NBC (`{pl['feature_map']}` map) -> "
+            f"TaskStructure (order {pl['structure']['order']}) -> SubgoalHintWrapper (mode `{pl['hint']['mode']}`).")
+        if sel:
+            lines.append(
+                f"The segmenter setting was chosen among {sel['n_candidates']} candidates (DEFAULT_SEGMENTERS and the "
+                f"TUNING_GRIDS of the map) by {sel['n_tuning']} pilot novices on seeds disjoint from the study's "
+                f"(paired win rate over the three metrics); chosen candidate #{sel['chosen_index']} "
+                f"(`{json.dumps(pl['segmenter_config']['vgpnbc'])}`).")
+        else:
+            lines.append(f"Segmenter setting used as given: `{json.dumps(pl['segmenter_config']['vgpnbc'])}`.")
+    lines += ["", "The paper reports box plots only (no numbers): guided novices are faster, with fewer actions and "
+              "fewer erroneous actions; unguided novices improve in cycle 2 but only match guided cycle 1.", ""]
+    lines += ["## Whole task: median [Q1, Q3]", "",
+              "| condition | success | " + " | ".join(_LABELS[m] for m in METRICS) + " |",
+              "|---|---|" + "---|" * len(METRICS)]
+    for c in conds:
+        sm = results["summary"][c]
+        lines.append(f"| {s['conditions'][c]} | {sm['success_rate']:.0%} | "
+                     + " | ".join(_fmt(sm[m], 1 if m == "completion_time" else 0) for m in METRICS) + " |")
+    lines += ["", "## Per cycle: median [Q1, Q3]", "",
+              "| condition | cycle | " + " | ".join(_LABELS[m] for m in METRICS) + " |",
+              "|---|---|" + "---|" * len(METRICS)]
+    for c in conds:
+        for k, cyc in results["summary"][c]["per_cycle"].items():
+            lines.append(f"| {s['conditions'][c]} | {k[-1]} | "
+                         + " | ".join(_fmt(cyc[m], 1 if m == "completion_time" else 0) for m in METRICS) + " |")
+    done = {c: [int(np.sum([x[k] for x in results[c]["per_cycle_completed"]])) for k in range(s["n_cycles"])]
+            for c in conds}
+    lines += ["", "Cycles completed (of " + str(s["n_novices"]) + "): "
+              + "; ".join(f"{c}: {done[c]}" for c in conds)
+              + " (a cycle still running at the time limit enters with the time spent in it).", ""]
+    lines += ["## Statistics", "",
+              "Two-sided Mann-Whitney U (unpaired) and Wilcoxon signed-rank (paired by novice seed). Effects: "
+              "Cliff's delta (= rank-biserial of U), matched-pairs rank-biserial r, Cohen's d; negative = the first "
+              "condition is lower (better).", "",
+              "| comparison | metric | scope | MW U | MW p | Wilcoxon p | Cliff's delta | paired r | Cohen's d | "
+              "better (p < alpha both) |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for key, per in results["stats"].items():
+        scopes = [("task", {m: per[m] for m in METRICS})] + list(per["per_cycle"].items())
+        for scope, d in scopes:
+            for m in METRICS:
+                r = d[m]
+                lines.append(f"| {key} | {m} | {scope} | {r['mann_whitney']['u']:.1f} | {_p(r['mann_whitney']['p'])} "
+                             f"| {_p(r['wilcoxon']['p'])} | {r['cliffs_delta']:+.2f} | "
+                             f"{r['wilcoxon']['rank_biserial']:+.2f} | {r['cohens_d']:+.2f} | "
+                             f"{'yes' if r['x_better'] else 'no'} |")
+    cc = results["cycle_claim"]
+    lines += ["", "## Does unguided cycle 2 reach guided cycle 1? (Fig. 8c)", "", cc["definition"] + ".", "",
+              "| metric | unguided c2 median | guided c1 median | MW p | Wilcoxon p | reaches | unguided c1 -> c2 "
+              "(Wilcoxon p) | guided c1 -> c2 (Wilcoxon p) |", "|---|---|---|---|---|---|---|---|"]
+    for m, r in cc["metrics"].items():
+        v = r["unguided_c2_vs_guided_c1"]
+        iu, ig = r["unguided_c2_vs_c1"], r["guided_c2_vs_c1"]
+        med = (lambda x: "-" if x is None else f"{x:.1f}")
+        lines.append(f"| {m} | {med(v['x']['median'])} | {med(v['y']['median'])} | {_p(v['mann_whitney']['p'])} | "
+                     f"{_p(v['wilcoxon']['p'])} | {'yes' if r['reaches'] else 'no'} | "
+                     f"{med(iu['y']['median'])} -> {med(iu['x']['median'])} ({_p(iu['wilcoxon']['p'])}) | "
+                     f"{med(ig['y']['median'])} -> {med(ig['x']['median'])} ({_p(ig['wilcoxon']['p'])}) |")
+    lines += ["", f"Unguided cycle 2 reaches guided cycle 1 on every metric: **{'yes' if cc['reaches_all'] else 'no'}**.",
+              ""]
+    ch = results["checks"]
+    lines += ["## Checks", ""] + [f"- {k}: {'yes' if v else 'NO'}" for k, v in ch.items()]
+    if "hint_pose_error" in results.get("guided", {}):
+        e = summarize(results["guided"]["hint_pose_error"])
+        lines += ["", f"Hint diagnostic: median distance of the learned card's target pose from the env's hidden "
+                  f"target pose, per novice median over steps: {_fmt(e, 2)} (scale units: 10 cm / 0.5 rad)."]
+    sel = pl.get("pilot")
+    if sel:
+        lines += ["", "## Pilot selection (seeds disjoint from the study)", "",
+                  "| # | objective | pilot median time (s) | pilot success | models | clusters | order | vgpnbc |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for r in sel["table"][:6] + [r for r in sel["table"] if r["index"] == 0 and r not in sel["table"][:6]]:
+            if not np.isfinite(r["objective"]):
+                lines.append(f"| {r['index']} | failed | - | - | - | - | - | `{json.dumps(r['config']['vgpnbc'])}` |")
+                continue
+            lines.append(f"| {r['index']}{' (default)' if r['index'] == 0 else ''} | {r['objective']:.2f} | "
+                         f"{r['median_time']:.1f} | {r['pilot_success_rate']:.0%} | {r['n_models']} | "
+                         f"{r['n_clusters']} | {r['order']} | `{json.dumps(r['config']['vgpnbc'])}` |")
+        lines.append(f"\nPilot unguided median time: {sel['pilot_unguided_median_time']:.1f} s.")
+    if results.get("figures"):
+        lines += [""] + [f"![{n}]({n})" for n in results["figures"]]
+    lines.append(f"\nRun time {results['elapsed_s']:.0f} s.")
+    return "\n".join(lines) + "\n"
+
+
+def _figures(out: Path, results: Mapping[str, Any], conds: Sequence[str]) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    short = {"guided": "G", "unguided": "UG", "oracle": "oracle\n(upper bound)", "guided_default": "G default\nsegmenter"}
+    colors = {"guided": "tab:blue", "unguided": "tab:orange", "oracle": "tab:gray", "guided_default": "tab:cyan"}
+    names = []
+
+    def box(ax, data, labels, cols):
+        data = [_clean(d) for d in data]
+        bp = ax.boxplot([d if d.size else [np.nan] for d in data], patch_artist=True, widths=0.6)
+        ax.set_xticks(range(1, len(labels) + 1), labels, fontsize=8)
+        for patch, c in zip(bp["boxes"], cols):
+            patch.set_facecolor(c)
+            patch.set_alpha(0.6)
+
+    # (a) completion time
+    fig, ax = plt.subplots(figsize=(4.5, 4))
+    box(ax, [results[c]["completion_time"] for c in conds], [short[c] for c in conds], [colors[c] for c in conds])
+    ax.axhline(results["settings"]["time_limit_s"], color="r", ls=":", lw=1, label="time limit (failure)")
+    ax.set_ylabel("completion time (s)")
+    ax.set_title("Fig. 8a: completion time", fontsize=10)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    names.append("fig8a_completion_time.png")
+    fig.savefig(out / names[-1], dpi=90)
+    plt.close(fig)
+    # (b) actions and erroneous actions
+    fig, axes = plt.subplots(1, 2, figsize=(8, 4))
+    for ax, m in zip(axes, ("n_actions", "n_errors")):
+        box(ax, [results[c][m] for c in conds], [short[c] for c in conds], [colors[c] for c in conds])
+        ax.set_ylabel(_LABELS[m])
+        ax.set_title(f"Fig. 8b: {_LABELS[m]}", fontsize=10)
+    fig.tight_layout()
+    names.append("fig8b_actions_errors.png")
+    fig.savefig(out / names[-1], dpi=90)
+    plt.close(fig)
+    # (c) per cycle, guided vs unguided (oracle for reference)
+    cc = [c for c in conds if c in ("guided", "unguided", "oracle")]
+    fig, axes = plt.subplots(1, 3, figsize=(12, 4))
+    for ax, m in zip(axes, METRICS):
+        data, labels, cols = [], [], []
+        for k in range(results["settings"]["n_cycles"]):
+            for c in cc:
+                data.append([v[k] for v in results[c]["per_cycle"][m]])
+                labels.append(f"{short[c].split(chr(10))[0]} c{k + 1}")
+                cols.append(colors[c])
+        box(ax, data, labels, cols)
+        ax.set_ylabel(_LABELS[m] + " per cycle")
+        ax.set_title(f"Fig. 8c: {_LABELS[m]}, cycle 1 vs 2", fontsize=10)
+        ax.tick_params(axis="x", labelrotation=45)
+    fig.tight_layout()
+    names.append("fig8c_cycles.png")
+    fig.savefig(out / names[-1], dpi=90)
+    plt.close(fig)
+    return names
+
+
+# ------------------------------------------------------------------------------------ CLI
+def run_guidance_from_evaluate(args) -> int:
+    """Handler for ``sa-gym evaluate guidance`` (:mod:`sa_gym.evaluation.cli`): ``--out``,
+    ``--quick``, ``--seed``, ``--no-progress`` (and ``--novices`` when the parser has it)."""
+    res = guidance_study(args.out, n_novices=int(getattr(args, "novices", None) or 20),
+                         seed=int(getattr(args, "seed", 0)), quick=bool(getattr(args, "quick", False)),
+                         progress=not getattr(args, "no_progress", False))
+    print(format_markdown(res))
+    print(f"written to {Path(args.out) / 'guidance.json'} and {Path(args.out) / 'guidance.md'}")
+    return 0
+
+
+def add_guidance_parser(subparsers) -> Any:
+    """Add ``guidance [--out DIR] [--novices N] [--seed S] [--quick]`` to an argparse
+    ``subparsers`` object; the handler is :func:`run_guidance_from_evaluate` (``func``)."""
+    p = subparsers.add_parser("guidance", help="guidance study with scripted novices (excavator paper Fig. 8)")
+    p.add_argument("--out", default="results/guidance", help="output directory (JSON, Markdown, PNG)")
+    p.add_argument("--novices", type=int, default=20, help="number of seeded novices (>= 20 for the claim)")
+    p.add_argument("--seed", type=int, default=0, help="master seed")
+    p.add_argument("--quick", action="store_true", help="2 demonstrations, no pilot selection")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=run_guidance_from_evaluate)
+    return p

@@ -1,0 +1,217 @@
+"""Guidance study with scripted novices (excavator paper Fig. 8): statistics helpers on
+hand-computable inputs, time-out handling, and a miniature study end to end."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+import pytest
+
+from sa_gym.evaluation import guidance as gd
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+# ------------------------------------------------------------------ statistics by hand
+def test_cliffs_delta_and_mann_whitney_by_hand():
+    # x=[1,3], y=[2,4]: pairs (1,2)<, (1,4)<, (3,2)>, (3,4)<  -> delta = (1 - 3) / 4
+    assert gd.cliffs_delta([1, 3], [2, 4]) == pytest.approx(-0.5)
+    assert gd.cliffs_delta([1, 2], [3, 4]) == -1.0
+    assert gd.cliffs_delta([5, 5], [5, 5]) == 0.0
+    mw = gd.mann_whitney([1, 3], [2, 4])
+    assert mw["u"] == 1.0  # one pair with x > y
+    # exact null of U for n = m = 2: U = 0, 1, 2, 3, 4 in 1, 1, 2, 1, 1 of the 6 arrangements
+    assert mw["p"] == pytest.approx(2 * 2 / 6)
+    assert mw["rank_biserial"] == pytest.approx(gd.cliffs_delta([1, 3], [2, 4]))
+    # complete separation, n = m = 3: two-sided exact p = 2 / C(6, 3)
+    mw = gd.mann_whitney([1, 2, 3], [4, 5, 6])
+    assert mw["u"] == 0.0 and mw["p"] == pytest.approx(0.1) and mw["rank_biserial"] == -1.0
+    # None (a cycle never started) is left out
+    assert gd.mann_whitney([1, 2, 3, None], [4, 5, 6])["n_x"] == 3
+    assert gd.mann_whitney([2, 2], [2, 2])["p"] == 1.0
+
+
+def test_wilcoxon_and_paired_rank_biserial_by_hand():
+    # d = [-1, -2, 2, -4]; ranks of |d| = 1, 2.5, 2.5, 4; R+ = 2.5, R- = 7.5
+    assert gd.rank_biserial_paired([1, 2, 3, 4], [2, 4, 1, 8]) == pytest.approx((2.5 - 7.5) / 10)
+    x = np.arange(1.0, 6.0)
+    w = gd.wilcoxon_paired(x, 2 * x)  # five negative differences of distinct size
+    assert w["w"] == 0.0 and w["rank_biserial"] == -1.0 and w["n_pairs"] == 5
+    assert w["p"] == pytest.approx(2 / 2 ** 5)  # exact: only the all-negative sign pattern (and its mirror)
+    z = gd.wilcoxon_paired([1, 2, 3], [1, 2, 3])
+    assert z["p"] == 1.0 and z["rank_biserial"] == 0.0
+    # a pair with a missing value is dropped
+    assert gd.wilcoxon_paired([1, 2, None], [2, 3, 4])["n_pairs"] == 2
+    with pytest.raises(ValueError, match="same length"):
+        gd.wilcoxon_paired([1, 2], [1])
+
+
+def test_cohens_d_summarize_and_compare():
+    assert gd.cohens_d([1, 2, 3], [3, 4, 5]) == pytest.approx(-2.0)  # means 2 vs 4, both SD 1
+    assert np.isnan(gd.cohens_d([1], [2, 3]))
+    s = gd.summarize([1, 2, 3, 4, None])
+    assert (s["median"], s["q1"], s["q3"], s["n"]) == (2.5, 1.75, 3.25, 4)
+    assert gd.summarize([None])["median"] is None
+    x = list(range(10))
+    c = gd.compare(x, [v + 20 for v in x])
+    assert c["x_better"] and c["mann_whitney"]["p"] < 1e-3 and c["wilcoxon"]["p"] < 0.01
+    assert not gd.compare([v + 20 for v in x], x)["x_better"]  # significant, but worse
+    with pytest.raises(ValueError, match="alpha=1.5"):
+        gd.compare(x, x, alpha=1.5)
+
+
+def test_cycle_claim_reaches_and_does_not_reach():
+    n = 12
+    g1 = [10.0 + i for i in range(n)]
+    per = lambda c1, c2: {m: [[a, b] for a, b in zip(c1, c2)] for m in gd.METRICS}  # noqa: E731
+    # unguided cycle 2 = guided cycle 1 (shifted by one novice): reaches
+    same = gd.cycle_claim(per(g1, [5.0] * n), per([30.0 + i for i in range(n)], [10.5 + i for i in range(n)]))
+    assert same["reaches_all"]
+    assert same["metrics"]["n_errors"]["unguided_c2_vs_c1"]["x_better"]  # unguided improved
+    # unguided cycle 2 clearly slower than guided cycle 1: does not reach
+    worse = gd.cycle_claim(per(g1, [5.0] * n), per([40.0 + i for i in range(n)], [30.0 + i for i in range(n)]))
+    assert not worse["reaches_all"] and not worse["metrics"]["completion_time"]["reaches"]
+
+
+def test_pilot_objective():
+    g = [{"completion_time": 1, "n_actions": 5, "n_errors": 2}, {"completion_time": 9, "n_actions": 5, "n_errors": 0}]
+    u = [{"completion_time": 2, "n_actions": 5, "n_errors": 1}, {"completion_time": 3, "n_actions": 6, "n_errors": 1}]
+    # time: win, loss -> 0.5; actions: tie, win -> 0.75; errors: loss, win -> 0.5
+    assert gd.pilot_objective(g, u) == pytest.approx((0.5 + 0.75 + 0.5) / 3)
+    with pytest.raises(ValueError, match="same non-zero number"):
+        gd.pilot_objective(g, u[:1])
+
+
+# ------------------------------------------------------------------ time-outs
+def _counters(**kw):
+    c = {"time": 300.0, "completion_time": None, "actions": 50, "erroneous_actions": 9, "wrong_direction": 5,
+         "collisions": 3, "spills": 1, "cycle_times": (), "cycle_actions": (), "cycle_erroneous": (),
+         "current_cycle_time": 300.0, "current_cycle_actions": 50, "current_cycle_erroneous": 9}
+    c.update(kw)
+    return c
+
+
+def test_timeouts_count_as_failures_at_the_time_limit():
+    # one cycle done, the second still running at the limit
+    m = gd.episode_measures(_counters(cycle_times=(120.0,), cycle_actions=(30,), cycle_erroneous=(4,),
+                                      current_cycle_time=180.0, current_cycle_actions=20,
+                                      current_cycle_erroneous=5), success=False, time_limit=300.0)
+    assert not m["success"] and m["completion_time"] == 300.0
+    assert (m["n_actions"], m["n_errors"]) == (50, 9)
+    assert m["per_cycle"]["completion_time"] == [120.0, 180.0]
+    assert m["per_cycle"]["n_actions"] == [30, 20] and m["per_cycle"]["n_errors"] == [4, 5]
+    assert m["per_cycle_completed"] == [True, False]
+    # no cycle finished: the first is running, the second never started
+    m = gd.episode_measures(_counters(), success=False, time_limit=300.0)
+    assert m["per_cycle"]["completion_time"] == [300.0, None] and m["per_cycle_completed"] == [False, False]
+    # success after three dumps: the first two cycles are reported, the task time is the counters'
+    m = gd.episode_measures(_counters(completion_time=95.5, cycle_times=(40.0, 30.0, 25.5), cycle_actions=(9, 8, 7),
+                                      cycle_erroneous=(2, 1, 0)), success=True, time_limit=300.0)
+    assert m["success"] and m["completion_time"] == 95.5 and m["per_cycle"]["completion_time"] == [40.0, 30.0]
+    with pytest.raises(ValueError, match="time_limit=0"):
+        gd.episode_measures(_counters(), success=False, time_limit=0)
+
+
+def test_seeds_are_disjoint_and_deterministic():
+    a = gd.novice_seeds(0, 20)
+    assert a == gd.novice_seeds(0, 20) and len(set(a)) == 20
+    assert not {e for e, _ in a} & {e for e, _ in gd.novice_seeds(0, 20, "guidance-tuning")}
+
+
+# ------------------------------------------------------------------ bad input
+def test_bad_arguments():
+    with pytest.raises(ValueError, match="n_novices=1"):
+        gd.guidance_study(n_novices=1, progress=False)
+    with pytest.raises(ValueError, match="hint_mode='none'"):
+        gd.guidance_study(n_novices=3, hint_mode="none", progress=False)
+    with pytest.raises(ValueError, match="unknown novice profile"):
+        gd.guidance_study(n_novices=3, profile="grandmaster", progress=False)
+    with pytest.raises(ValueError, match="fitted TaskStructure"):
+        from sa_gym.assist import TaskStructure
+
+        gd.guidance_study(n_novices=3, structure=TaskStructure(), progress=False)
+    with pytest.raises(ValueError, match="condition='expert'"):
+        gd.run_novice(0, 0, "expert")
+    with pytest.raises(ValueError, match="needs a fitted TaskStructure"):
+        gd.run_novice(0, 0, "guided")
+
+
+# ------------------------------------------------------------------ miniature study
+@pytest.fixture(scope="module")
+def mini(tmp_path_factory):
+    out = tmp_path_factory.mktemp("guidance")
+    # 60 s limit: some novices time out, so the failure path is exercised
+    res = gd.guidance_study(out, n_novices=3, quick=True, progress=False, max_episode_steps=600)
+    return out, res
+
+
+def test_miniature_study_schema_files_and_timeouts(mini):
+    out, res = mini
+    assert {"guided", "unguided", "oracle", "stats", "cycle_claim", "checks", "pipeline"} <= set(res)
+    for cond in ("guided", "unguided", "oracle"):
+        c = res[cond]
+        for m in gd.METRICS:
+            assert len(c[m]) == 3 and len(c["per_cycle"][m]) == 3
+            assert all(len(v) == 2 for v in c["per_cycle"][m])
+        for ok, t in zip(c["success"], c["completion_time"]):
+            assert t <= 60.0 + 1e-9 and (ok or t == 60.0)
+        assert c["success_rate"] == np.mean(c["success"])
+    assert not all(res["unguided"]["success"])  # the time-out path was taken
+    for m in gd.METRICS:
+        r = res["stats"]["guided_vs_unguided"][m]
+        assert 0.0 <= r["mann_whitney"]["p"] <= 1.0 and -1.0 <= r["cliffs_delta"] <= 1.0
+    assert res["checks"]["n_novices_ge_20"] is False and res["checks"]["must_be_true"] is False
+    # the guided condition followed the learned cards, not the ground truth
+    assert res["pipeline"]["selected"] is False and res["pipeline"]["given_structure"] is False
+    assert all(e is not None and e > 0 for e in res["guided"]["hint_pose_error"])
+    on_disk = json.loads((out / "guidance.json").read_text())
+    assert on_disk["guided"]["completion_time"] == res["guided"]["completion_time"]
+    for name in ("fig8a_completion_time.png", "fig8b_actions_errors.png", "fig8c_cycles.png"):
+        assert (out / name).read_bytes()[:8] == PNG_MAGIC
+    md = (out / "guidance.md").read_text()
+    assert "upper bound" in md and "reaches guided cycle 1" in md
+    assert not list(out.glob(".*.tmp"))  # atomic writes leave no temporary file
+
+
+def test_same_seed_same_episode_and_pairing(mini):
+    _, res = mini
+    e, o = res["settings"]["novice_seeds"][0]
+    again = gd.run_novice(e, o, "unguided", max_episode_steps=600)
+    assert again["completion_time"] == res["unguided"]["completion_time"][0]
+    assert again["n_actions"] == res["unguided"]["n_actions"][0]
+    assert again["per_cycle"]["n_errors"] == res["unguided"]["per_cycle"]["n_errors"][0]
+
+
+def test_pilot_selection_uses_only_pilot_seeds():
+    from sa_gym.evaluation.segmentation import DEFAULT_SEGMENTERS
+
+    base = DEFAULT_SEGMENTERS["levers"]
+    cands = gd.candidate_segmenter_configs("levers", base=base, grid={"eta": (1.0, 2.0)})
+    assert cands[0] == base and len(cands) in (2, 3)
+    res = gd.guidance_study(n_novices=2, progress=False, select=True, n_tuning=1, n_demos=2,
+                            candidate_configs=cands[:2], max_episode_steps=150, oracle=False)
+    pilot = res["pipeline"]["pilot"]
+    assert pilot["n_candidates"] == 2 and {r["index"] for r in pilot["table"]} == {0, 1}
+    assert not {tuple(s) for s in res["settings"]["pilot_seeds"]} & {tuple(s) for s in res["settings"]["novice_seeds"]}
+    assert res["pipeline"]["segmenter_config"] == json.loads(json.dumps(cands[pilot["chosen_index"]], default=repr))
+
+
+def test_evaluate_cli_dispatches_guidance(monkeypatch, tmp_path):
+    from sa_gym.evaluation import cli
+
+    seen = {}
+
+    def fake(out_dir, **kw):
+        seen.update(kw, out_dir=out_dir)
+        return {"fake": True}
+
+    monkeypatch.setattr(gd, "guidance_study", fake)
+    monkeypatch.setattr(gd, "format_markdown", lambda res: "report")
+    parser = argparse.ArgumentParser()
+    cli.add_evaluate_parser(parser.add_subparsers())
+    args = parser.parse_args(["evaluate", "guidance", "--out", str(tmp_path), "--quick", "--seed", "3", "--no-progress"])
+    assert args.func(args) == 0
+    assert seen["out_dir"] == str(tmp_path) and seen["seed"] == 3 and seen["quick"] and not seen["progress"]
+    assert seen["n_novices"] == 20
