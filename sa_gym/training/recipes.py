@@ -51,7 +51,8 @@ class Recipe:
         hyperparameters: algorithm constructor arguments.
         policy_kwargs: policy network arguments (``activation_fn`` as a name).
         eval_every: env steps between learning-curve evaluations.
-        eval_episodes: deterministic evaluation episodes per curve point.
+        eval_episodes: evaluation episodes per curve point.
+        eval_deterministic: evaluate the policy's mode (``True``) or sample its actions.
         success_threshold: success rate that counts as learned (``steps_to_threshold``).
         torch_threads: torch CPU threads while training.
         reward_shaping: ``None`` or a :data:`~sa_gym.training.shaping.REWARD_SHAPINGS` key
@@ -72,6 +73,7 @@ class Recipe:
     policy_kwargs: Mapping[str, Any] = dataclasses.field(default_factory=dict)
     eval_every: int = 10_000
     eval_episodes: int = 10
+    eval_deterministic: bool = True
     success_threshold: float = 0.5
     torch_threads: int = 1
     reward_shaping: str | None = None
@@ -97,6 +99,8 @@ class Recipe:
             positive_int("max_episode_steps", self.max_episode_steps)
         for field in ("n_envs", "total_timesteps", "eval_every", "eval_episodes", "torch_threads"):
             positive_int(field, getattr(self, field))
+        if not isinstance(self.eval_deterministic, bool):
+            raise ValueError(f"recipe {self.name!r}: eval_deterministic={self.eval_deterministic!r} must be true or false")
         if not isinstance(self.intent_observation, bool):
             raise ValueError(f"recipe {self.name!r}: intent_observation={self.intent_observation!r} must be true or false")
         thr = self.success_threshold

@@ -20,7 +20,8 @@ whose ``model.zip`` exists and retrains the others from scratch (no mid-run chec
 Seeding: training seed ``s`` seeds the policy and SB3's generators (``PPO(seed=s)``) and the
 training environments (env ``i`` gets ``1000 * s + i`` at its first reset, so different
 seeds never share an episode); every wrapper draws from its env's seeded reset. Evaluations
-use the fixed seeds ``EVAL_SEED_BASE + k`` (never a training seed), deterministic actions.
+use the fixed seeds ``EVAL_SEED_BASE + k`` (never a training seed) and deterministic actions
+(``recipe.eval_deterministic``; sampled actions draw from torch's seeded generator).
 On CPU with one torch thread the same seed gives the same curve (tested).
 """
 
@@ -571,7 +572,8 @@ def train(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = 
                 model.set_logger(configure(str(seed_dir / "logs"), log_formats))
 
                 def evaluate_fn(m):
-                    return summarize_episodes(run_episodes(_predict_fn(m, True), make_eval, eval_seeds))
+                    return summarize_episodes(run_episodes(_predict_fn(m, rec.eval_deterministic), make_eval,
+                                                           eval_seeds))
 
                 curve_cb, callbacks = _make_callbacks(evaluate_fn, rec.eval_every,
                                                       lambda rows, d=seed_dir: _write_curve(d, rows),
@@ -603,7 +605,8 @@ def train(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = 
                     wrapper_kwargs={**wrapper_kwargs, **(g_off or {})},
                     assistance_kwargs={**assistance_kwargs, **(a_off or {})}, env_kwargs=rec.env_kwargs,
                     intent_observation=rec.intent_observation, max_episode_steps=rec.max_episode_steps,
-                    reward_shaping=rec.reward_shaping or "none", shaping_kwargs=shaping_kwargs)
+                    reward_shaping=rec.reward_shaping or "none", shaping_kwargs=shaping_kwargs,
+                    deterministic=rec.eval_deterministic)
                 result["retention"]["retention"] = off
             settings = {"algorithm": rec.algorithm, "recipe": rec.name, "env_id": rec.env_id,
                         "env_kwargs": rec.env_kwargs, "max_episode_steps": rec.max_episode_steps,
