@@ -14,3 +14,7 @@ __all__ = [
     "bench_recording",
     "SubgoalHintWrapper",
 ]
+
+from sa_gym.wrappers.assistance import AssistanceWrapper, bench_assistance  # noqa: E402
+
+__all__ += ["AssistanceWrapper", "bench_assistance"]
