@@ -31,4 +31,6 @@ def test_wheel_contains_every_asset(tmp_path):
     assert assets
     missing = [a for a in assets if f"sa_gym/assets/{a}" not in names]
     assert not missing, f"assets missing from the wheel: {missing}"
+    recipes = [p.name for p in (ROOT / "agents").glob("*.json")]
+    assert recipes and all(f"sa_gym/agents/{r}" in names for r in recipes)
     assert not any(n.startswith(("agents/", "scripts/", "tests/")) for n in names)
