@@ -218,15 +218,23 @@ def _check_eps(eps: float) -> float:
 # they visit. The alternative map: x = the same state, y = the operator's lever commands
 # (swing, boom, stick, bucket), by default as a *direction* ``u / max(|u|, lever_floor)``,
 # which is piecewise constant over a skilled operator's phases and independent of the pace.
+# The third map: x = the same state, y = the *joint velocity direction* ``v / max(|v|, floor)``
+# with ``v = obs["joint_vel"] / max joint speed`` (so each joint is in lever units). A phase of
+# a loading cycle is a motion between two key poses, i.e. a direction of travel in joint space;
+# the velocity is the motion itself, whereas the levers also carry the operator's corrections,
+# which dominate the lever direction whenever the arm is nearly at rest (at every phase
+# boundary, where one motion ends and the next begins). The velocity is observed for any
+# operator (no access to its commands needed) and independent of the pace, like the levers.
 
-#: the two excavator feature maps (``feature_map`` argument)
-EXCAVATOR_FEATURE_MAPS: tuple[str, ...] = ("paper", "levers")
+#: the excavator feature maps (``feature_map`` argument)
+EXCAVATOR_FEATURE_MAPS: tuple[str, ...] = ("paper", "levers", "velocity")
 #: column names of the excavator input x (both maps)
 EXCAVATOR_INPUT_NAMES: tuple[str, ...] = ("h", "r", "theta", "beta")
 #: column names of the excavator observation y per map
 EXCAVATOR_OUTPUT_NAMES: dict[str, tuple[str, ...]] = {
     "paper": ("swing_motor", "boom_cylinder", "stick_cylinder", "bucket_cylinder"),
     "levers": ("swing", "boom", "stick", "bucket"),
+    "velocity": ("swing_vel", "boom_vel", "stick_vel", "bucket_vel"),
 }
 #: default scale of x (m, m, rad, rad): x is divided by it, so a kernel length scale of 1 is
 #: 10 cm of pin motion or 0.5 rad of swing / bucket angle (a fixed choice, not fitted to data)
@@ -235,7 +243,12 @@ EXCAVATOR_INPUT_SCALE: tuple[float, ...] = (0.1, 0.1, 0.5, 0.5)
 EXCAVATOR_OUTPUT_SCALE: dict[str, tuple[float, ...]] = {
     "paper": (0.5, 0.01, 0.01, 0.01),
     "levers": (1.0, 1.0, 1.0, 1.0),
+    "velocity": (1.0, 1.0, 1.0, 1.0),
 }
+#: joint speeds (rad/s) that the ``"velocity"`` map divides ``obs["joint_vel"]`` by before taking
+#: the direction: the excavator's full-lever speeds (``HydraulicsParams().max_speed``, checked by
+#: a test), so a joint at full speed counts as much as a full lever
+EXCAVATOR_JOINT_SPEED: tuple[float, ...] = (0.9, 0.6, 0.7, 1.2)
 
 
 class ExcavatorFeatureSet(NamedTuple):
@@ -285,6 +298,8 @@ def excavator_features(
     output_scale: Any = None,
     lever_normalize: str = "direction",
     lever_floor: float = 0.05,
+    velocity_floor: float = 0.05,
+    joint_speed: Any = EXCAVATOR_JOINT_SPEED,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The excavator input ``x`` and observation ``y`` of one step or of recorded arrays.
 
@@ -294,13 +309,18 @@ def excavator_features(
             the first ``n_steps`` rows to pair them with the actions).
         action: the levers issued at ``obs`` (``(4,)`` or ``(n, 4)``); needed for
             ``feature_map="levers"``, ignored for ``"paper"``.
-        feature_map: ``"paper"`` (x = pose, y = actuator positions) or ``"levers"``
-            (x = pose, y = levers).
+        feature_map: ``"paper"`` (x = pose, y = actuator positions), ``"levers"``
+            (x = pose, y = levers) or ``"velocity"`` (x = pose, y = joint velocity direction
+            ``v / max(|v|, velocity_floor)``, ``v = obs["joint_vel"] / joint_speed``).
         input_scale: x is divided by it (``None``: SI units).
         output_scale: y is divided by it (``None``: :data:`EXCAVATOR_OUTPUT_SCALE` of the map).
         lever_normalize: ``"direction"`` (``u / max(|u|, lever_floor)``: unit direction of
             the lever vector, shrunk to zero below ``lever_floor``) or ``"none"`` (raw levers).
         lever_floor: see ``lever_normalize`` (> 0).
+        velocity_floor: for ``"velocity"``: speeds (in units of ``joint_speed``) below it
+            shrink the direction towards zero (> 0).
+        joint_speed: for ``"velocity"``: per-joint speed scale (rad/s), default the
+            full-lever speeds :data:`EXCAVATOR_JOINT_SPEED`.
 
     Returns:
         ``(X, Y)`` float64 arrays of the same leading shape, last dimension 4.
@@ -311,12 +331,21 @@ def excavator_features(
         raise ValueError(f"lever_normalize={lever_normalize!r} must be 'direction' or 'none'")
     if not (isinstance(lever_floor, (int, float)) and np.isfinite(lever_floor) and lever_floor > 0):
         raise ValueError(f"lever_floor={lever_floor!r} must be a positive number (lever units)")
+    if not (isinstance(velocity_floor, (int, float)) and np.isfinite(velocity_floor) and velocity_floor > 0):
+        raise ValueError(f"velocity_floor={velocity_floor!r} must be a positive number (fraction of joint_speed)")
     X = excavator_pose(obs)
     if feature_map == "paper":
         try:
             Y = np.asarray(obs["actuator_pos"], dtype=np.float64)
         except (KeyError, TypeError) as exc:
             raise ValueError("feature_map='paper' needs obs['actuator_pos']") from exc
+    elif feature_map == "velocity":
+        try:
+            V = np.asarray(obs["joint_vel"], dtype=np.float64)
+        except (KeyError, TypeError) as exc:
+            raise ValueError("feature_map='velocity' needs obs['joint_vel']") from exc
+        V = V / _positive_scale(joint_speed, "joint_speed")
+        Y = V / np.maximum(np.linalg.norm(V, axis=-1, keepdims=True), float(velocity_floor))
     else:
         if action is None:
             raise ValueError("feature_map='levers' needs the action (the four levers issued at obs)")
@@ -378,5 +407,5 @@ def _positive_scale(scale: Any, name: str) -> np.ndarray:
 
 __all__ = ["TASK_FEATURE_NAMES", "TaskFeatureSet", "input_angle", "task_feature", "task_features",
            "EXCAVATOR_FEATURE_MAPS", "EXCAVATOR_INPUT_NAMES", "EXCAVATOR_INPUT_SCALE", "EXCAVATOR_OUTPUT_NAMES",
-           "EXCAVATOR_OUTPUT_SCALE", "ExcavatorFeatureSet", "excavator_features", "excavator_feature_set",
+           "EXCAVATOR_OUTPUT_SCALE", "EXCAVATOR_JOINT_SPEED", "ExcavatorFeatureSet", "excavator_features", "excavator_feature_set",
            "excavator_pose"]
