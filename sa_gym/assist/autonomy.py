@@ -33,9 +33,9 @@ the recognised component):
   favours clusters whose demonstrations happened at such a target point.
 
 Without probabilities (``cluster_proba=None``, ``cluster=None``) the plain GMR
-responsibilities ``h_c(s)`` are used. The command is clipped to the joystick range: each axis
-to ``[-max_command, max_command]`` and ``|(v_x, v_y)| <= max_command`` (the scripted operators'
-convention).
+responsibilities ``h_c(s)`` are used. The command is clipped to the joystick range: the translation is scaled to ``|(v_x, v_y)| <= max_command`` (keeping its
+direction; the scripted operators' convention) and ``v_omega`` clipped to
+``[-max_command, max_command]``.
 
 Gaussians: :meth:`ClusterCommandModel.from_recognizer` takes the recogniser's DP-GMM Gaussians
 (``clusterer_.means_``/``covariances_``/``weights_``, original units; the classifier's labels
@@ -307,10 +307,11 @@ class ClusterCommandModel(BaseEstimator):
 
     def _clip(self, u: np.ndarray) -> np.ndarray:
         m = float(self.max_command)
-        u = np.clip(u, -m, m)
+        u = np.array(u, dtype=np.float64)
         lin = np.hypot(u[:, 0], u[:, 1])
         scale = np.where(lin > m, m / np.maximum(lin, 1e-12), 1.0)
-        u[:, :2] *= scale[:, None]
+        u[:, :2] *= scale[:, None]  # keeps the direction of the translation
+        u[:, 2] = np.clip(u[:, 2], -m, m)
         return u
 
     @staticmethod

@@ -68,7 +68,7 @@ __all__ = ["AssistanceBench", "AssistanceWrapper", "bench_assistance"]
 _N_FEATURES = len(TASK_FEATURE_NAMES)
 
 
-class AssistanceWrapper(gym.Wrapper):
+class AssistanceWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Blend the operator's command with the autonomous command of the recognised task
     (module docstring).
 
@@ -96,8 +96,8 @@ class AssistanceWrapper(gym.Wrapper):
         max_candidates: recognise over the nearest this many candidates only (None: all).
         candidates_key: the ``info`` key of the candidate components.
 
-    Not a ``RecordConstructorArgs`` wrapper: its arguments are fitted models, which an env
-    spec cannot hold (gymnasium would deep-copy them at every construction).
+    The constructor arguments are recorded for the env spec (``RecordConstructorArgs``:
+    gymnasium deep-copies them, the recogniser included, so a spec can rebuild the wrapper).
     """
 
     def __init__(self, env: gym.Env, recognizer, arbitration: Any = "confidence", safety: Any = None, *,
@@ -105,6 +105,11 @@ class AssistanceWrapper(gym.Wrapper):
                  target_range: float = 20.0, demo_entropy: float = 0.7, demo_steps: int = 20,
                  min_command: float = 0.05, recognize_every: int = 1, max_candidates: int | None = None,
                  candidates_key: str = "candidates"):
+        gym.utils.RecordConstructorArgs.__init__(
+            self, recognizer=recognizer, arbitration=arbitration, safety=safety, autonomy=autonomy,
+            obs_key=obs_key, target_range=target_range, demo_entropy=demo_entropy, demo_steps=demo_steps,
+            min_command=min_command, recognize_every=recognize_every, max_candidates=max_candidates,
+            candidates_key=candidates_key)
         gym.Wrapper.__init__(self, env)
         # --- the recogniser
         if not hasattr(recognizer, "recognize"):
