@@ -394,6 +394,21 @@ class SparseOnlineGP(RegressorMixin, BaseEstimator):
     zero gamma; every ``refresh_every`` points Q is recomputed as inv(K_BB + jitter I)
     (Cholesky); denominators q* and q* + c* of the deletion are floored at 1e-12.
 
+    Adaptive exact refresh (``refresh_tolerance``). The recursive Q update is the block-inverse
+    (Schur complement) formula; its rounding error grows with cond(K_BB), and trajectory data
+    (way points at 10 Hz, nearly collinear, constant joystick input) drive cond(K_BB) past
+    1e10 long before ``capacity`` is reached. Once the error of gamma = k* - k^T Q k exceeds
+    ``novelty_threshold * k*`` the novelty test is decided by rounding, a wrong 1/gamma enters
+    Q, and Q, then C and alpha, diverge (observed on 1724 real task features: diag(Q + C)
+    -9e10 at step 948, 310 basis vectors, no deletion). Since gamma >= 0 in exact arithmetic,
+    a computed gamma < -refresh_tolerance * novelty_threshold * k* measures that error: Q is
+    then recomputed exactly (O(m^3) Cholesky) before the point is processed, provided the
+    recursion changed Q since the last exact refresh (otherwise the point is projected). On
+    the 1724-point case: 22 refreshes at capacity 500 (one periodic), stable, where
+    ``refresh_every=100`` alone needed 17 and was not a guarantee.
+    After every ``fit``/``partial_fit`` the state is checked (finite, diag(Q + C) > 0) and a
+    ``FloatingPointError`` names the remedies if it is broken.
+
     Parameters
     ----------
     kernel : sklearn.gaussian_process.kernels.Kernel or None, default=None
@@ -408,9 +423,15 @@ class SparseOnlineGP(RegressorMixin, BaseEstimator):
         Relative novelty epsilon (> 0): x joins the basis when gamma >= epsilon * k(x, x).
     refresh_every : int or None, default=1000
         Recompute Q = inv(K_BB + jitter I) after every ``refresh_every`` processed points;
-        None or 0 disables the refresh (pure recursive Q).
+        None or 0 disables the periodic refresh.
+    refresh_tolerance : float or None, default=1e-2
+        Adaptive refresh (above): recompute Q exactly when the computed novelty is below
+        ``-refresh_tolerance * novelty_threshold * k*``, i.e. when the recursion's error
+        reaches 1% of the novelty threshold. None disables it (the pure recursion, which
+        diverges on trajectory data).
     jitter : float, default=1e-10
-        Diagonal jitter added to K_BB in the Q refresh.
+        Diagonal jitter added to K_BB in the Q refresh (multiplied by 100 up to
+        1e-6 mean k(b, b) while the Cholesky factorisation fails).
 
     Attributes
     ----------
@@ -430,6 +451,8 @@ class SparseOnlineGP(RegressorMixin, BaseEstimator):
         Number of points processed since the last ``fit``.
     n_deleted_ : int
         Number of basis vectors deleted (KL score) since the last ``fit``.
+    n_refreshes_ : int
+        Number of exact Q refreshes (periodic and adaptive) since the last ``fit``.
     """
 
     # Score the deletion before the full update (see _stream_points); False runs the literal
@@ -443,6 +466,7 @@ class SparseOnlineGP(RegressorMixin, BaseEstimator):
         capacity=500,
         novelty_threshold=1e-6,
         refresh_every=1000,
+        refresh_tolerance=1e-2,
         jitter=1e-10,
     ):
         self.kernel = kernel
@@ -450,6 +474,7 @@ class SparseOnlineGP(RegressorMixin, BaseEstimator):
         self.capacity = capacity
         self.novelty_threshold = novelty_threshold
         self.refresh_every = refresh_every
+        self.refresh_tolerance = refresh_tolerance
         self.jitter = jitter
 
     # ----------------------------------------------------------------------- fitting
@@ -481,6 +506,9 @@ class SparseOnlineGP(RegressorMixin, BaseEstimator):
         self._noise = _check_positive_float(self.noise, "noise")
         self._capacity = _check_capacity(self.capacity)
         self._eps = _check_positive_float(self.novelty_threshold, "novelty_threshold")
+        tol = self.refresh_tolerance
+        self._refresh_tol = np.inf if tol is None else _check_positive_float(
+            tol, "refresh_tolerance")
         self._jitter = _check_positive_float(self.jitter, "jitter", allow_zero=True)
         refresh = self.refresh_every
         if refresh is not None and (
@@ -501,6 +529,8 @@ class SparseOnlineGP(RegressorMixin, BaseEstimator):
         self._B = np.zeros((slots, n_features))
         self.n_seen_ = 0
         self.n_deleted_ = 0
+        self.n_refreshes_ = 0
+        self._q_dirty = False  # Q changed by the recursion since the last exact refresh
 
     def _ensure_slot(self) -> None:
         """Make room for one more basis vector (doubling growth, up to capacity + 1)."""
@@ -523,12 +553,37 @@ class SparseOnlineGP(RegressorMixin, BaseEstimator):
         # (two OpenBLAS pools: numpy's and scipy's) cost more than they bring.
         with _one_blas_thread():
             self._stream_points(X, Y)
+        self._check_invariants()
+
+    def _check_invariants(self) -> None:
+        """Raise if the streamed state is numerically broken (O(m k) check after each batch).
+
+        In exact arithmetic alpha, C, Q are finite and diag(Q + C) > 0 (Q + C is positive
+        semi-definite: Q ~ K_BB^-1 and C ~ -(K_BB + sigma_n^2 I)^-1 without pruning).
+        """
+        m = self._m
+        qc = self._Q.diagonal(m) + self._C.diagonal(m)
+        if np.all(np.isfinite(self._A[:m])) and np.all(np.isfinite(qc)) and np.all(qc > 0):
+            return
+        bad = qc[np.isfinite(qc)]
+        raise FloatingPointError(
+            f"SparseOnlineGP diverged after {self.n_seen_} points (basis size {m}, "
+            f"min diag(Q + C) = {bad.min() if bad.size else float('nan'):.3g}, expected > 0; "
+            "non-finite values: "
+            f"{not (np.all(np.isfinite(self._A[:m])) and np.all(np.isfinite(qc)))}). "
+            "The recursive Q = K_BB^-1 lost accuracy on an ill-conditioned basis: pass a "
+            "larger novelty_threshold (e.g. 1e-4), a smaller refresh_tolerance or "
+            "refresh_every, or a larger noise."
+        )
 
     def _stream_points(self, X: np.ndarray, Y: np.ndarray) -> None:
         kern = self.kernel_
         kdiag = kern.diag(X)
         fast_row = _rbf_row_function(kern)
         noise, eps = self._noise, self._eps
+        if not hasattr(self, "_refresh_tol"):  # a model pickled before refresh_tolerance
+            self._refresh_tol, self._q_dirty, self.n_refreshes_ = 1e-2, True, 0
+        tol = self._refresh_tol * eps
         lookahead = self._lookahead
         Cm, Qm = self._C, self._Q
         for t in range(X.shape[0]):
@@ -554,6 +609,17 @@ class SparseOnlineGP(RegressorMixin, BaseEstimator):
                 sx2 = kstar
                 gamma = kstar
                 resid = y.copy()
+            if m and gamma < -tol * kstar and self._q_dirty:
+                # In exact arithmetic gamma >= 0: a negative value of this size measures the
+                # error of the recursive Q (it grows with cond(K_BB), >1e10 on trajectory
+                # data). Recompute Q exactly before it decides a novelty test or scales a
+                # 1/gamma update, then redo step 2 for this point. Only when Q changed since
+                # the last exact refresh (otherwise a refresh reproduces the same Q and the
+                # negative gamma is intrinsic to the basis: the point is projected).
+                self._refresh_Q()
+                self.n_refreshes_ += 1
+                e_hat = Qm.matvec(kv)
+                gamma = kstar - kv @ e_hat
             sx2 = max(sx2, _VAR_FLOOR)  # step 1
             gamma = max(gamma, 0.0)  # step 2
             denom = noise + sx2
@@ -593,6 +659,7 @@ class SparseOnlineGP(RegressorMixin, BaseEstimator):
                 u = e_hat
                 u[m] = -1.0
                 Qm.add(u / np.sqrt(gamma), 1.0)
+                self._q_dirty = True
                 self._B[m] = x[0]
                 self._m = m + 1
                 if victim is None:
@@ -607,6 +674,7 @@ class SparseOnlineGP(RegressorMixin, BaseEstimator):
             self.n_seen_ += 1
             if self._refresh and self.n_seen_ % self._refresh == 0:
                 self._refresh_Q()
+                self.n_refreshes_ += 1
 
     def _kl_argmin(self) -> int:
         """argmin_i ||alpha_i,:||^2 / (Q_ii + C_ii) (Csató & Opper 2002, Sec. 4, KL score)."""
@@ -638,6 +706,7 @@ class SparseOnlineGP(RegressorMixin, BaseEstimator):
         self._C.add(Qn, 1.0)
         self._C.add(QC / np.sqrt(qc), -1.0)
         self._Q.add(Qn, -1.0)
+        self._q_dirty = True
         if i != last:
             self._C.move_slot(last, i)
             self._Q.move_slot(last, i)
@@ -654,13 +723,23 @@ class SparseOnlineGP(RegressorMixin, BaseEstimator):
         if m == 0:
             return
         K = self.kernel_(self._B[:m])
-        K[np.diag_indices_from(K)] += self._jitter
-        try:
-            factor = cho_factor(K, lower=True, check_finite=False)
-        except np.linalg.LinAlgError:
-            return
+        scale = float(np.mean(np.diagonal(K)))
+        jitter = self._jitter
+        while True:
+            Kj = K.copy()
+            Kj[np.diag_indices_from(Kj)] += jitter
+            try:
+                factor = cho_factor(Kj, lower=True, check_finite=False)
+                break
+            except np.linalg.LinAlgError:
+                # not PD in floating point: escalate the jitter (x100) up to 1e-6 k(x, x)
+                jitter = max(100.0 * jitter, 1e-14 * scale)
+                if jitter > 1e-6 * scale:
+                    self._q_dirty = False  # no exact Q available: keep the recursive one
+                    return
         Qn = cho_solve(factor, np.eye(m), check_finite=False)
         self._Q.set_block(m, 0.5 * (Qn + Qn.T))
+        self._q_dirty = False
 
     # -------------------------------------------------------------------- prediction
     def predict(self, X, return_std=False, return_cov=False):
@@ -819,6 +898,8 @@ class SOGPClassifier(ClassifierMixin, BaseEstimator):
         See :class:`SparseOnlineGP`.
     refresh_every : int or None, default=1000
         See :class:`SparseOnlineGP`.
+    refresh_tolerance : float or None, default=1e-2
+        See :class:`SparseOnlineGP` (adaptive exact refresh of Q).
     optimize_hyperparameters : bool, default=True
         Maximise the full-GP evidence on a subsample (see above).
     n_hyperparameter_samples : int, default=1000
@@ -868,6 +949,7 @@ class SOGPClassifier(ClassifierMixin, BaseEstimator):
         capacity=500,
         novelty_threshold=1e-6,
         refresh_every=1000,
+        refresh_tolerance=1e-2,
         optimize_hyperparameters=True,
         n_hyperparameter_samples=1000,
         anisotropic=True,
@@ -882,6 +964,7 @@ class SOGPClassifier(ClassifierMixin, BaseEstimator):
         self.capacity = capacity
         self.novelty_threshold = novelty_threshold
         self.refresh_every = refresh_every
+        self.refresh_tolerance = refresh_tolerance
         self.optimize_hyperparameters = optimize_hyperparameters
         self.n_hyperparameter_samples = n_hyperparameter_samples
         self.anisotropic = anisotropic
@@ -979,6 +1062,7 @@ class SOGPClassifier(ClassifierMixin, BaseEstimator):
             capacity=capacity,
             novelty_threshold=self.novelty_threshold,
             refresh_every=self.refresh_every,
+            refresh_tolerance=self.refresh_tolerance,
         )
         self.fit_timings_ = {"hyperparameters": time.perf_counter() - t0, "sogp": 0.0}
 

@@ -222,3 +222,44 @@ def test_lookahead_deletion_equals_the_literal_full_update_then_delete():
 @parametrize_with_checks([SparseOnlineGP(capacity=30)])
 def test_sklearn_estimator_checks(estimator, check):
     check(estimator)
+
+
+def _line_trajectories(n_traj=40, length=40, seed=2):
+    """Teleoperation-like way points: each trajectory drives a straight line at constant
+    joystick input (6-D q-like features), 40 way points each."""
+    rng = np.random.default_rng(seed)
+    trajs = []
+    for _ in range(n_traj):
+        start, end = rng.uniform(-2, 2, (2, 3))
+        pos = start + (end - start) * np.linspace(0, 1, length)[:, None]
+        u = np.repeat(rng.choice([-1.0, 0.0, 1.0], (1, 3)), length, axis=0)
+        trajs.append(np.c_[pos, u])
+    return np.concatenate(trajs)
+
+
+def test_dense_trajectory_points_do_not_diverge(seed=4):
+    """Regression: nearly dependent way points make cond(K_BB) > 1e15; the pure recursive Q
+    then mis-decides the novelty test and diverges to NaN with no deletion at all. With the
+    adaptive exact refresh (the default) the model stays close to the full GP."""
+    X = _line_trajectories(seed=seed)
+    X = X[np.random.default_rng(seed).permutation(len(X))]
+    Y = np.sign(np.sin(X[:, :3].sum(axis=1)))[:, None] * np.array([1.0, -1.0])
+    kernel = ConstantKernel(0.5) * RBF([1.7, 1.8, 2.1, 0.4, 3.2, 2.0])  # evidence-fit-like
+    # the pure recursion (the former default): overflow, then the post-fit check raises
+    with np.errstate(all="ignore"), pytest.raises(FloatingPointError, match="novelty_threshold"):
+        SparseOnlineGP(kernel, noise=1e-3, capacity=None, refresh_tolerance=None).fit(X, Y)
+    model = SparseOnlineGP(kernel, noise=1e-3, capacity=None).fit(X, Y)
+    assert model.n_deleted_ == 0 and model.n_refreshes_ > 1
+    assert np.all(np.diag(model.Q_ + model.C_) > 0)
+    Xt = _line_trajectories(seed=seed) + 0.02 * np.random.default_rng(5).standard_normal(X.shape)
+    ref = GaussianProcessRegressor(kernel, alpha=1e-3, optimizer=None).fit(X, Y)
+    m_ref, s_ref = ref.predict(Xt, return_std=True)
+    mean, std = model.predict(Xt, return_std=True)
+    np.testing.assert_allclose(mean, m_ref, atol=0.03)  # sparse approximation of +-1 labels
+    np.testing.assert_allclose(std, s_ref, atol=1e-3)
+
+
+def test_bad_refresh_tolerance_raises():
+    X, y, _, _ = _data(n=20)
+    with pytest.raises(ValueError, match="refresh_tolerance must be finite and > 0"):
+        SparseOnlineGP(refresh_tolerance=-1.0).fit(X, y)
