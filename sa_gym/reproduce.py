@@ -1,0 +1,739 @@
+"""``sa-gym reproduce``: the project's main job -- every study of both papers in one resumable run.
+
+Stages (:data:`STAGES`, run in this order; each writes under ``DIR/<stage>/``):
+
+====================  =========================================================================
+``demos``             :func:`~sa_gym.data.collect.collect_paper_dataset` (DC/OI/WF/OB in
+                      ``office``, WI/RD/GC in ``cluttered``) -> ``demos/demos.npz``
+``paper_tables``      Gao et al. 2016 Tables 1-3 and Fig. 2 on ``demos.npz``
+                      (:func:`~sa_gym.evaluation.paper_tables.run_all`; needs ``demos``)
+``segmentation``      VGP-NBC on expert excavator demonstrations, Fig. 5/7
+                      (:func:`~sa_gym.evaluation.segmentation.evaluate_segmentation`)
+``assistance``        operators x latency x arbitration policy
+                      (:func:`~sa_gym.evaluation.assistance.evaluate_assistance`)
+``guidance``          scripted novices guided vs unguided, Fig. 8
+                      (:func:`~sa_gym.evaluation.guidance.guidance_study`)
+``rl``                PPO novices with and without flash-card hints (recipe
+                      ``ppo_excavator_1cycle_shaped``), same seeds and budget, learning curves and
+                      the retention test (hint-trained agents evaluated without hints); indoor
+                      PPO agents (``ppo_indoor``) with and without assistance (``blend`` with a
+                      recogniser fitted on expert demonstrations) when the training library
+                      supports it (:func:`~sa_gym.training.train`, :func:`~sa_gym.training.evaluate`)
+====================  =========================================================================
+
+Sizes (:data:`SIZES`): ``"full"`` (the documented protocols), ``"quick"`` (``--quick``: every
+stage at a small size, under 10 minutes on 2 cores; the RL budgets are only large enough to
+exercise the pipeline and draw the curves, they cannot show learning) and ``"tiny"`` (tests).
+Expected duration of the full run on 2 cores: demos ~2 min, paper tables ~10 min,
+segmentation with its tuning search ~15 min, assistance ~1 h, guidance with pilot selection
+~15 min, RL 2 x 5 seeds x 1e6 excavator steps at the measured 650-1800 steps/s (~2-4 h) plus
+2 x 5 seeds x 2e5 indoor steps at ~900 steps/s (~40 min): about 5-7 hours in all.
+
+Resumability and file safety:
+
+* A stage runs in ``DIR/.<stage>.partial/``; when it returns, its ``result.json`` and
+  ``section.md`` are written there, the folder is renamed to ``DIR/<stage>/`` and the
+  completion marker ``DIR/<stage>/done.json`` is written LAST (temporary file +
+  ``os.replace``). An interrupted stage (``KeyboardInterrupt``, crash) leaves no marker and never
+  touches ``DIR/<stage>/``; the next run starts it again in an empty ``.partial`` folder,
+  except the RL stage (:attr:`Stage.resume_work`), whose ``.partial`` folder is kept when the
+  settings are the same: :func:`~sa_gym.training.train` then skips the seeds already trained
+  (it writes every file atomically and marks a seed by its ``model.zip``).
+* A stage whose marker holds the same settings (size, seed, stage parameters) is reused, not
+  recomputed. A marker with *other* settings makes :func:`reproduce` refuse (``ValueError``,
+  before anything runs) unless ``force=True``, which recomputes the selected stages: a full run
+  is never silently overwritten by a quick one. Use another ``out_dir`` to keep both.
+* A failing stage writes ``DIR/<stage>/error.txt`` (message and traceback); the stages that do
+  not depend on it still run (``paper_tables`` depends on ``demos``: a missing ``demos`` is
+  run first, a failed one skips it); the CLI exits with status 1.
+* ``DIR/results.json`` and ``DIR/report.md`` are rebuilt from the stage folders at the end of
+  every run (also after an interruption), atomically.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.metadata
+import json
+import math
+import os
+import platform
+import re
+import shutil
+import sys
+import tempfile
+import time
+import traceback
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+SCHEMA_VERSION = 1
+MARKER = "done.json"
+ERROR = "error.txt"
+
+# --------------------------------------------------------------------------------------------
+# sizes
+#: Parameters of every stage per size. ``"quick"`` is sized for < 10 min on 2 cores in all;
+#: ``"tiny"`` is for tests (seconds per stage). Parameters are recorded in each stage's marker.
+SIZES: dict[str, dict[str, dict[str, Any]]] = {
+    "full": {
+        "demos": {"episodes_per_task": 12},
+        "paper_tables": {"preset": "full"},
+        "segmentation": {"quick": False},
+        "assistance": {"preset": "full"},
+        "guidance": {"n_novices": 20, "quick": False, "oracle": True},
+        "rl": {"recipe": "ppo_excavator_1cycle_shaped", "seeds": [0, 1, 2, 3, 4], "total_timesteps": 1_000_000,
+               "eval_every": None, "eval_episodes": None, "indoor": True, "indoor_recipe": "ppo_indoor",
+               "indoor_timesteps": 200_000, "indoor_seeds": [0, 1, 2, 3, 4], "recognizer_episodes": 6},
+    },
+    "quick": {
+        "demos": {"episodes_per_task": 4},
+        "paper_tables": {"preset": "quick"},
+        "segmentation": {"quick": True},
+        "assistance": {"preset": "quick"},
+        "guidance": {"n_novices": 20, "quick": True, "oracle": False},
+        "rl": {"recipe": "ppo_excavator_1cycle_shaped", "seeds": [0], "total_timesteps": 4096,
+               "eval_every": 2048, "eval_episodes": 2, "indoor": True, "indoor_recipe": "ppo_indoor",
+               "indoor_timesteps": 2048, "indoor_seeds": [0], "recognizer_episodes": 2},
+    },
+    "tiny": {
+        "demos": {"episodes_per_task": 2},
+        "paper_tables": {"preset": "tiny"},
+        "segmentation": {"quick": True, "n_episodes": 1, "feature_maps": ["paper"], "variants": ["one_cycle_30s"]},
+        "assistance": {"preset": "tiny"},
+        "guidance": {"n_novices": 2, "quick": True, "oracle": False},
+        "rl": {"recipe": "ppo_excavator_1cycle_shaped", "seeds": [0], "total_timesteps": 2048,
+               "eval_every": 2048, "eval_episodes": 1, "indoor": False, "indoor_recipe": "ppo_indoor",
+               "indoor_timesteps": 1024, "indoor_seeds": [0], "recognizer_episodes": 1},
+    },
+}
+
+
+@dataclass(frozen=True)
+class StageContext:
+    """What a stage function gets: its work folder (write everything there), the run's output
+    folder (to read the outputs of the stages it depends on), size, seed, its parameters."""
+
+    work: Path
+    out_dir: Path
+    size: str
+    seed: int
+    params: Mapping[str, Any]
+    progress: bool
+
+
+#: A stage function returns ``(result, markdown)``: a JSON-able result (goes to
+#: ``result.json`` and into ``DIR/results.json``) and a Markdown section whose relative image
+#: links point into the stage folder.
+StageFn = Callable[[StageContext], "tuple[dict[str, Any], str]"]
+
+
+# --------------------------------------------------------------------------------------------
+# files
+def _jsonable(o):
+    if isinstance(o, Mapping):
+        return {str(k): _jsonable(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple, set)):
+        return [_jsonable(v) for v in o]
+    if isinstance(o, np.ndarray):
+        return _jsonable(o.tolist())
+    if isinstance(o, (np.bool_, bool)):
+        return bool(o)
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, (np.floating, float)):
+        f = float(o)
+        return f if math.isfinite(f) else None
+    if isinstance(o, (str, int)) or o is None:
+        return o
+    if isinstance(o, Path):
+        return str(o)
+    return repr(o)
+
+
+def _atomic_write(path: Path, data: str | bytes) -> None:
+    """Write ``data`` to a temporary file next to ``path``, fsync, ``os.replace``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data.encode() if isinstance(data, str) else data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _write_json(path: Path, obj) -> None:
+    _atomic_write(path, json.dumps(_jsonable(obj), indent=1, allow_nan=False) + "\n")
+
+
+def _read_json(path: Path):
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _savefig(fig, path: Path) -> None:
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    _atomic_write(path, buf.getvalue())
+
+
+def _rel_images(md: str, stage: str) -> str:
+    """Prefix relative PNG links of a stage's Markdown with the stage folder, and demote its
+    headings by one level (they sit under the stage's ``##`` heading)."""
+    md = re.sub(r"(!\[[^\]]*\]\()(?!https?:|/)([^)\s]+\.png)\)", lambda m: f"{m[1]}{stage}/{m[2]})", md)
+    return re.sub(r"^(#+) ", r"#\1 ", md, flags=re.M)
+
+
+def _figure_links(work: Path, md: str, stage: str) -> str:
+    """Links to the stage's PNGs that its Markdown does not embed yet."""
+    missing = [p.name for p in sorted(work.glob("*.png")) if f"({p.name})" not in md]
+    return "".join(f"\n\n![{name}]({stage}/{name})" for name in missing)
+
+
+# --------------------------------------------------------------------------------------------
+# stages
+def _stage_demos(ctx: StageContext):
+    from sa_gym.data.collect import collect_paper_dataset
+
+    ds = collect_paper_dataset(seed=ctx.seed, episodes_per_task=int(ctx.params["episodes_per_task"]),
+                               progress=ctx.progress)
+    ds.save(ctx.work / "demos.npz")
+    result = {"file": "demos/demos.npz", "n_episodes": len(ds), "way_points": int(ds.total_steps),
+              "episodes_per_task": int(ctx.params["episodes_per_task"])}
+    md = (f"Expert demonstrations of the paper's collection (DC/OI/WF/OB in `office`, WI/RD/GC in "
+          f"`cluttered`): {len(ds)} trajectories, {int(ds.total_steps)} way points, seed {ctx.seed} "
+          f"(`demos/demos.npz`).")
+    return result, md
+
+
+def _stage_paper_tables(ctx: StageContext):
+    from sa_gym.data.dataset import DemoDataset
+    from sa_gym.evaluation import paper_tables as pt
+
+    ds = DemoDataset.load(ctx.out_dir / "demos" / "demos.npz")
+    cfg = pt.EvalConfig.preset(ctx.params["preset"], progress=ctx.progress)
+    res = pt.run_all(ds, seed=ctx.seed, config=cfg, out_dir=ctx.work)
+    md = (f"Our numbers beside the published ones of **Gao, Kohlhaas, Zöllner (ICINCO 2016)**; columns "
+          f"marked *paper* are the paper's, copied for comparison. Protocol size: "
+          f"`EvalConfig.preset({ctx.params['preset']!r})`.\n\n"
+          + "\n\n".join([pt.format_table1(res["table1"]), pt.format_table2(res["table2"]),
+                         pt.format_table3(res["table3"]), pt.format_fig2(res["fig2"])]))
+    return res, md
+
+
+def _stage_segmentation(ctx: StageContext):
+    from sa_gym.evaluation import segmentation as seg
+
+    kw = dict(ctx.params)
+    for k in ("feature_maps", "variants"):
+        if k in kw:
+            kw[k] = tuple(kw[k])
+    res = seg.evaluate_segmentation(ctx.work, eval_seed=ctx.seed + 1, tuning_seed=ctx.seed,
+                                    progress=ctx.progress, **kw)
+    md_path = ctx.work / "segmentation.md"
+    md = md_path.read_text() if md_path.exists() else seg.format_markdown(res)
+    return res, md
+
+
+def _stage_assistance(ctx: StageContext):
+    try:
+        mod = importlib.import_module("sa_gym.evaluation.assistance")
+        evaluate_assistance, config_cls = mod.evaluate_assistance, mod.AssistEvalConfig
+    except (ImportError, AttributeError) as exc:
+        raise RuntimeError(f"the assistance stage needs sa_gym.evaluation.assistance.evaluate_assistance "
+                           f"and AssistEvalConfig, which this installation does not provide ({exc})") from exc
+    cfg = config_cls.preset(ctx.params["preset"], train_seed=ctx.seed, test_seed=ctx.seed + 1000)
+    res = evaluate_assistance(cfg, ctx.work, progress=ctx.progress)
+    md_path = ctx.work / "assist_eval.md"
+    md = md_path.read_text() if md_path.exists() else mod.format_assistance(res)
+    # per-episode records stay in assistance/assist_eval.json; results.json keeps the summary
+    summary = {k: v for k, v in res.items() if k != "records"}
+    summary["records_file"] = "assistance/assist_eval.json"
+    return summary, md
+
+
+def _stage_guidance(ctx: StageContext):
+    try:
+        mod = importlib.import_module("sa_gym.evaluation.guidance")
+        guidance_study = mod.guidance_study
+    except (ImportError, AttributeError) as exc:
+        raise RuntimeError(f"the guidance stage needs sa_gym.evaluation.guidance.guidance_study, which this "
+                           f"installation does not provide ({exc})") from exc
+    res = guidance_study(ctx.work, seed=ctx.seed, progress=ctx.progress, **ctx.params)
+    md_path = ctx.work / "guidance.md"
+    md = md_path.read_text() if md_path.exists() else mod.format_markdown(res)
+    return res, md
+
+
+def _indoor_recognizer(n_episodes: int, seed: int, progress: bool):
+    """A TaskRecognizer fitted on expert doorway-crossing demonstrations (training seed ``seed``)."""
+    from sa_gym.evaluation.assistance import AssistEvalConfig, fit_assistance_models
+
+    cfg = AssistEvalConfig.preset("tiny", tasks={"office": ("DC",)}, train_episodes_per_task=int(n_episodes),
+                                  train_seed=seed, test_seed=seed + 1000)
+    rec, _, seconds = fit_assistance_models(cfg, progress=progress)
+    return rec, seconds
+
+
+def _curve_plot(path: Path, panels: Sequence[tuple[str, Mapping[str, Mapping]]]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(panels), 2, figsize=(10, 3.4 * len(panels)), squeeze=False)
+    for row, (title, runs) in enumerate(panels):
+        for col, (key, label) in enumerate((("success_rate", "evaluation success rate"),
+                                            ("mean_return", "evaluation return"))):
+            ax = axes[row, col]
+            for name, summary in runs.items():
+                c = summary["aggregate"]["curve"]
+                t = np.asarray(c["timesteps"], float)
+                m, s = np.asarray(c[f"{key}_mean"], float), np.asarray(c[f"{key}_std"], float)
+                ax.plot(t, m, marker="o", label=name)
+                ax.fill_between(t, m - s, m + s, alpha=0.2)
+            ax.set_xlabel("env steps")
+            ax.set_ylabel(label)
+            ax.set_title(f"{title}: {label}")
+            ax.legend()
+    fig.tight_layout()
+    _savefig(fig, path)
+    plt.close(fig)
+
+
+def _rl_condition_row(name: str, s: Mapping) -> str:
+    a = s["aggregate"]
+
+    def f(st, spec=".2f"):
+        return "-" if not st or st.get("mean") is None else f"{format(st['mean'], spec)} ± {format(st['std'], spec)}"
+
+    reached = a["steps_to_threshold"]
+    ret = a.get("retention_success_rate")
+    steps = [r["num_timesteps"] for r in s["seeds"].values()]
+    sps = [r.get("steps_per_second") for r in s["seeds"].values() if r.get("steps_per_second")]
+    return (f"| {name} | {len(a['seeds'])} | {max(steps) if steps else '-'} | {f(a['final_success_rate'])} | "
+            f"{f(a['final_mean_return'])} | {reached['n']}/{len(a['seeds'])} (mean {f(reached, '.0f')}) | "
+            f"{f(ret) if ret else '-'} | {f'{np.mean(sps):.0f}' if sps else '-'} |")
+
+
+def _stage_rl(ctx: StageContext):
+    from sa_gym import training
+
+    p = ctx.params
+    seeds = [int(s) + ctx.seed for s in p["seeds"]]
+    common = dict(total_timesteps=int(p["total_timesteps"]), progress=ctx.progress,
+                  eval_every=p.get("eval_every"), eval_episodes=p.get("eval_episodes"))
+    runs: dict[str, dict] = {}
+    for guidance in ("none", "hint"):
+        runs[f"excavator_{guidance}"] = training.train(
+            p["recipe"], guidance=guidance, seeds=seeds, out_dir=ctx.work / f"excavator_{guidance}", **common)
+    result: dict[str, Any] = {"recipe": p["recipe"], "seeds": seeds, "total_timesteps": int(p["total_timesteps"]),
+                              "excavator": {"unguided": runs["excavator_none"], "guided": runs["excavator_hint"]}}
+    panels = [("excavator (PPO)", {"unguided": runs["excavator_none"], "hint (guided)": runs["excavator_hint"]})]
+
+    indoor_reason = None
+    if not p.get("indoor"):
+        indoor_reason = f"not part of the {ctx.size!r} size"
+    elif training.ASSISTANCE_WRAPPERS.get("blend") is None:
+        indoor_reason = "sa_gym.training has no assistance='blend' factory"
+    else:
+        try:
+            importlib.import_module("sa_gym.wrappers.assistance").AssistanceWrapper  # noqa: B018
+            importlib.import_module("sa_gym.evaluation.assistance").fit_assistance_models  # noqa: B018
+        except (ImportError, AttributeError) as exc:
+            indoor_reason = f"the assistance wrapper or its recogniser fitting is not available ({exc})"
+    if indoor_reason is None:
+        rec, fit_s = _indoor_recognizer(p["recognizer_episodes"], ctx.seed, ctx.progress)
+        iseeds = [int(s) + ctx.seed for s in p["indoor_seeds"]]
+        icommon = {**common, "total_timesteps": int(p["indoor_timesteps"])}
+        for assistance in ("none", "blend"):
+            kw = {"assistance_kwargs": {"recognizer": rec}} if assistance == "blend" else {}
+            runs[f"indoor_{assistance}"] = training.train(
+                p["indoor_recipe"], assistance=assistance, seeds=iseeds,
+                out_dir=ctx.work / f"indoor_{assistance}", **icommon, **kw)
+        result["indoor"] = {"recipe": p["indoor_recipe"], "recognizer_fit_seconds": fit_s,
+                            "unassisted": runs["indoor_none"], "assisted": runs["indoor_blend"]}
+        panels.append(("indoor (PPO)", {"unassisted": runs["indoor_none"], "assisted (blend)": runs["indoor_blend"]}))
+    else:
+        result["indoor"] = {"skipped": indoor_reason}
+
+    _curve_plot(ctx.work / "learning_curves.png", panels)
+    ex_g, ex_u = runs["excavator_hint"]["aggregate"], runs["excavator_none"]["aggregate"]
+    thr = ex_g["success_threshold"]
+
+    def t_mean(a):
+        return a["steps_to_threshold"]["mean"] if a["steps_to_threshold"]["n"] == len(a["seeds"]) else None
+
+    tg, tu = t_mean(ex_g), t_mean(ex_u)
+    if tg is not None and tu is not None:
+        speed = f"guided reached success {thr} after {tg:.0f} steps, unguided after {tu:.0f} (ratio {tg / tu:.2f}; target <= 0.5)."
+    else:
+        speed = (f"success threshold {thr} reached by {ex_g['steps_to_threshold']['n']}/{len(ex_g['seeds'])} guided and "
+                 f"{ex_u['steps_to_threshold']['n']}/{len(ex_u['seeds'])} unguided seeds within "
+                 f"{int(p['total_timesteps'])} steps: whether hints speed learning cannot be told from this budget.")
+    result["hints_speed_learning"] = {"guided_steps_to_threshold": tg, "unguided_steps_to_threshold": tu,
+                                      "ratio": (tg / tu) if tg is not None and tu else None, "statement": speed}
+    header = ("| condition | seeds | steps | final success | final return | seeds reaching threshold "
+              "(steps) | retention success (no hint / no assistance) | train steps/s |\n|---|---|---|---|---|---|---|---|")
+    rows = [_rl_condition_row("excavator, unguided", runs["excavator_none"]),
+            _rl_condition_row("excavator, hint", runs["excavator_hint"])]
+    if "indoor_none" in runs:
+        rows += [_rl_condition_row("indoor, unassisted", runs["indoor_none"]),
+                 _rl_condition_row("indoor, assisted", runs["indoor_blend"])]
+    note = ("\n\n**Budget note:** this is the quick/tiny budget; it exercises the pipeline and draws the curves "
+            "but is far too small to show learning." if ctx.size != "full" else "")
+    md = (f"PPO novices (recipe `{p['recipe']}`) trained with and without flash-card hints "
+          f"(`SubgoalHintWrapper`), seeds {seeds}, {int(p['total_timesteps'])} env steps each, same seeds and "
+          f"budget in both conditions. *Retention*: the hint-trained agents evaluated with the hint "
+          f"switched off.\n\n" + header + "\n" + "\n".join(rows)
+          + f"\n\nHints and learning speed: {speed}\n\nIndoor agents: "
+          + (f"`{p['indoor_recipe']}` with and without `AssistanceWrapper` blending (recogniser fitted on "
+             f"{p['recognizer_episodes']} expert doorway demonstrations)." if "indoor_none" in runs
+             else f"skipped ({indoor_reason}).")
+          + "\n\n![learning curves](learning_curves.png)" + note)
+    return result, md
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One stage: its function, the stages whose outputs it reads, a one-line description."""
+
+    name: str
+    depends: tuple[str, ...]
+    title: str
+    #: keep the work folder of an interrupted or failed run with the same settings (the stage
+    #: skips what it already finished there and writes every file atomically); otherwise
+    #: every attempt starts from an empty work folder
+    resume_work: bool = False
+
+
+#: The stages in running order.
+STAGES: dict[str, Stage] = {s.name: s for s in (
+    Stage("demos", (), "Demonstrations (indoor, paper collection)"),
+    Stage("paper_tables", ("demos",), "Gao et al. 2016: Tables 1-3 and Fig. 2"),
+    Stage("segmentation", (), "Excavator: VGP-NBC segmentation (Fig. 5, Fig. 7)"),
+    Stage("assistance", (), "Indoor: task-aware assistance evaluation"),
+    Stage("guidance", (), "Excavator: scripted novices guided vs unguided (Fig. 8)"),
+    Stage("rl", (), "RL novices (PPO) with and without guidance / assistance", resume_work=True),
+)}
+
+#: Stage name -> function (tests monkeypatch entries).
+STAGE_FUNCS: dict[str, StageFn] = {
+    "demos": _stage_demos, "paper_tables": _stage_paper_tables, "segmentation": _stage_segmentation,
+    "assistance": _stage_assistance, "guidance": _stage_guidance, "rl": _stage_rl,
+}
+
+
+# --------------------------------------------------------------------------------------------
+# the runner
+def _stage_config(name: str, size: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any]:
+    return _jsonable({"stage": name, "size": size, "seed": int(seed), "params": dict(params),
+                      "schema_version": SCHEMA_VERSION})
+
+
+def stage_status(out_dir: str | os.PathLike, name: str) -> dict[str, Any]:
+    """What the folder says about a stage: ``{"status": "done"|"failed"|"missing", ...}``
+    (the marker's content for ``done``, the error's first line for ``failed``)."""
+    d = Path(out_dir) / name
+    marker = _read_json(d / MARKER)
+    if marker is not None:
+        return {"status": "done", **marker}
+    if (d / ERROR).exists():
+        text = (d / ERROR).read_text(errors="replace")
+        return {"status": "failed", "error": text.splitlines()[0] if text else "", "error_file": f"{name}/{ERROR}"}
+    return {"status": "missing"}
+
+
+def _parse_stages(stages) -> list[str]:
+    if stages is None:
+        return list(STAGES)
+    if isinstance(stages, str):
+        stages = [s.strip() for s in stages.split(",") if s.strip()]
+    stages = list(stages)
+    bad = [s for s in stages if s not in STAGES]
+    if bad or not stages:
+        raise ValueError(f"stages={stages!r}: unknown or empty ({bad}); choose from {list(STAGES)} "
+                         f"(comma-separated on the command line).")
+    return [s for s in STAGES if s in stages]
+
+
+def _run_one(name: str, out: Path, cfg: dict, size: str, seed: int, params: Mapping, progress: bool) -> dict:
+    final, work = out / name, out / f".{name}.partial"
+    work_cfg = _read_json(work / ".config.json") if work.exists() else None
+    if work.exists() and (work_cfg != cfg or not STAGES[name].resume_work):
+        shutil.rmtree(work)
+    work.mkdir(parents=True, exist_ok=True)
+    _write_json(work / ".config.json", cfg)
+    t0 = time.perf_counter()
+    started = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    try:
+        result, md = STAGE_FUNCS[name](StageContext(work=work, out_dir=out, size=size, seed=seed,
+                                                    params=params, progress=progress))
+        duration = time.perf_counter() - t0
+        _write_json(work / "result.json", result)
+        _atomic_write(work / "section.md", _rel_images(md, name) + _figure_links(work, md, name) + "\n")
+        (work / ".config.json").unlink()
+    except KeyboardInterrupt:
+        raise
+    except Exception as exc:  # the stage failed: record it, keep the others going
+        duration = time.perf_counter() - t0
+        text = (f"stage {name!r} failed after {duration:.1f} s: {type(exc).__name__}: {exc}\n\n"
+                + traceback.format_exc())
+        old = out / f".{name}.old"
+        if final.exists():
+            shutil.rmtree(old, ignore_errors=True)
+            os.replace(final, old)
+        final.mkdir(parents=True, exist_ok=True)
+        _atomic_write(final / ERROR, text)
+        shutil.rmtree(old, ignore_errors=True)
+        return {"status": "failed", "duration_s": duration, "error": text.splitlines()[0]}
+    old = out / f".{name}.old"
+    shutil.rmtree(old, ignore_errors=True)
+    if final.exists():
+        os.replace(final, old)
+    os.replace(work, final)
+    shutil.rmtree(old, ignore_errors=True)
+    marker = {**cfg, "status": "done", "started": started, "duration_s": duration,
+              "files": sorted(p.name for p in final.iterdir() if not p.name.startswith("."))}
+    _write_json(final / MARKER, marker)  # LAST: marks the stage finished
+    return {"status": "done", "duration_s": duration}
+
+
+def reproduce(out_dir: str | os.PathLike = "results", quick: bool = False, seed: int = 0,
+              stages: Sequence[str] | str | None = None, force: bool = False, progress: bool = True, *,
+              size: str | None = None, params: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, Any]:
+    """Run the selected stages (module docstring) into ``out_dir``; rebuild ``results.json`` and
+    ``report.md``; return the ``results.json`` dict (its ``"stages"`` holds every stage's
+    status and duration, ``"ok"`` whether every selected stage finished).
+
+    Args:
+        out_dir: output folder (created).
+        quick: the ``"quick"`` size (< 10 min on 2 cores) instead of ``"full"`` (~5-7 h).
+        seed: master seed of every stage (recorded in the markers).
+        stages: subset of :data:`STAGES` (names or a comma-separated string; default all).
+            An unfinished dependency of a selected stage is added.
+        force: recompute the selected stages even when finished; needed when a stage's marker
+            holds other settings (else ``ValueError``).
+        progress: tqdm bars (over the stages, and the stages' own).
+        size: ``"full"``, ``"quick"`` or ``"tiny"`` (tests); overrides ``quick``.
+        params: per-stage parameter overrides merged over :data:`SIZES` (recorded in the marker).
+
+    Raises:
+        ValueError: bad arguments, or a finished stage with other settings without ``force``.
+        KeyboardInterrupt: re-raised after the report is rebuilt (the interrupted stage has no
+            marker; re-running resumes).
+    """
+    size = ("quick" if quick else "full") if size is None else size
+    if size not in SIZES:
+        raise ValueError(f"size={size!r} is not a size; use one of {list(SIZES)}.")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed={seed!r} must be a non-negative integer.")
+    seed = int(seed)
+    selected = _parse_stages(stages)
+    params = dict(params or {})
+    bad = [k for k in params if k not in STAGES]
+    if bad:
+        raise ValueError(f"params has unknown stages {bad}; choose from {list(STAGES)}.")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    configs = {n: _stage_config(n, size, seed, {**SIZES[size][n], **dict(params.get(n, {}))}) for n in STAGES}
+
+    def finished(n):
+        m = _read_json(out / n / MARKER)
+        return m is not None and {k: m.get(k) for k in configs[n]} == configs[n]
+
+    for n in list(selected):  # unfinished dependencies run first
+        for d in STAGES[n].depends:
+            if d not in selected and not finished(d):
+                selected.append(d)
+    selected = [s for s in STAGES if s in selected]
+    if not force:
+        clash = []
+        for n in selected:
+            m = _read_json(out / n / MARKER)
+            if m is not None and not finished(n):
+                clash.append(f"{n} (finished with size={m.get('size')!r}, seed={m.get('seed')!r})")
+        if clash:
+            raise ValueError(f"{out} holds finished stages with other settings: {', '.join(clash)}; "
+                             f"pass force=True (--force) to recompute them, or use another out_dir.")
+
+    run_status: dict[str, dict] = {}
+    from tqdm.auto import tqdm
+
+    bar = tqdm(selected, desc="reproduce", unit="stage", disable=not progress)
+    try:
+        for n in bar:
+            bar.set_postfix_str(n)
+            if finished(n) and not force:
+                run_status[n] = {"status": "reused"}
+                continue
+            failed_deps = [d for d in STAGES[n].depends if not finished(d)]
+            if failed_deps:
+                run_status[n] = {"status": "skipped", "error": f"needs {failed_deps}, which did not finish"}
+                continue
+            run_status[n] = {"status": "running"}
+            run_status[n] = _run_one(n, out, configs[n], size, seed, configs[n]["params"], progress)
+    except KeyboardInterrupt:
+        for n, s in run_status.items():
+            if s["status"] == "running":
+                s["status"] = "interrupted"
+        build_report(out, run_status, size=size)
+        raise
+    finally:
+        bar.close()
+    results = build_report(out, run_status, size=size)
+    results["ok"] = all(run_status[n]["status"] in ("done", "reused") for n in selected)
+    return results
+
+
+# --------------------------------------------------------------------------------------------
+# results.json and report.md
+_VERSION_PACKAGES = ("sa_gym", "numpy", "scipy", "scikit-learn", "mujoco", "gymnasium", "gymnasium-robotics",
+                     "torch", "stable-baselines3", "matplotlib", "tqdm")
+
+
+def machine_facts() -> dict[str, Any]:
+    """Cores, Python, platform and the versions of the packages the results depend on."""
+    versions = {}
+    for pkg in _VERSION_PACKAGES:
+        try:
+            versions[pkg] = importlib.metadata.version(pkg)
+        except importlib.metadata.PackageNotFoundError:
+            versions[pkg] = None
+    try:
+        usable = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        usable = os.cpu_count()
+    return {"cpu_count": os.cpu_count(), "usable_cores": usable, "python": platform.python_version(),
+            "platform": platform.platform(), "machine": platform.machine(), "packages": versions}
+
+
+def build_report(out_dir: str | os.PathLike, run_status: Mapping[str, Mapping] | None = None, *,
+                 size: str | None = None) -> dict[str, Any]:
+    """Rebuild ``results.json`` and ``report.md`` of ``out_dir`` from its stage folders (atomic
+    writes) and return the ``results.json`` dict. ``run_status``: this run's statuses
+    (``reused``, ``skipped``, ``interrupted`` ...) shown beside what the folders say."""
+    out = Path(out_dir)
+    run_status = dict(run_status or {})
+    results: dict[str, Any] = {"schema_version": SCHEMA_VERSION, "table1": None, "table2": None, "table3": None,
+                               "fig2": None, "assistance": None, "segmentation": None, "guidance": None,
+                               "rl": None, "demos": None}
+    stages, sections = {}, []
+    for name, st in STAGES.items():
+        disk = stage_status(out, name)
+        this = run_status.get(name, {})
+        status = {"status": disk["status"], "this_run": this.get("status", "not selected"),
+                  "duration_s": disk.get("duration_s", this.get("duration_s")),
+                  "size": disk.get("size"), "seed": disk.get("seed"), "error": disk.get("error", this.get("error"))}
+        stages[name] = status
+        if disk["status"] == "done":
+            res = _read_json(out / name / "result.json") or {}
+            if name == "paper_tables":
+                for k in ("table1", "table2", "table3", "fig2"):
+                    results[k] = res.get(k)
+            else:
+                results[name] = res
+            md_path = out / name / "section.md"
+            body = md_path.read_text() if md_path.exists() else "(no section)"
+        elif disk["status"] == "failed":
+            body = f"**FAILED**: {disk['error']} (traceback in [`{name}/{ERROR}`]({name}/{ERROR}))."
+        else:
+            body = f"**not run** ({status['this_run']}{': ' + status['error'] if status['error'] else ''})."
+        dur = "-" if status["duration_s"] is None else f"{status['duration_s']:.1f} s"
+        sections.append(f"## {st.title} (`{name}`)\n\nStatus: **{disk['status']}** (this run: "
+                        f"{status['this_run']}); duration {dur}; size {status['size'] or '-'}, seed "
+                        f"{status['seed'] if status['seed'] is not None else '-'}.\n\n{body.strip()}\n")
+    results["stages"] = stages
+    results["machine"] = machine_facts()
+    results["generated"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
+    _write_json(out / "results.json", results)
+
+    m = results["machine"]
+    rows = "\n".join(
+        f"| `{n}` | {s['status']} | {s['this_run']} | "
+        f"{'-' if s['duration_s'] is None else format(s['duration_s'], '.1f')} | {s['size'] or '-'} | "
+        f"{(s['error'] or '').replace('|', '/')[:120]} |" for n, s in stages.items())
+    total = sum(s["duration_s"] or 0.0 for s in stages.values() if s["status"] == "done")
+    pkgs = ", ".join(f"{k} {v}" for k, v in m["packages"].items() if v)
+    md = (f"# sa_gym reproduction report\n\nGenerated {results['generated']} by `sa-gym reproduce`"
+          f"{' (size ' + size + ')' if size else ''}. Numbers labelled *paper* are the published ones, "
+          f"copied for comparison; every other number and figure was computed by this run from data it "
+          f"produced. Machine-readable results: [`results.json`](results.json).\n\n"
+          f"## Stages\n\n| stage | status | this run | duration (s) | size | error |\n|---|---|---|---|---|---|\n"
+          f"{rows}\n\nTotal computing time of the finished stages: {total:.0f} s.\n\n"
+          f"## Machine\n\n{m['usable_cores']} usable cores ({m['cpu_count']} CPUs), Python {m['python']}, "
+          f"{m['platform']}.\n\nPackages: {pkgs}.\n\n" + "\n".join(sections))
+    _atomic_write(out / "report.md", md)
+    return results
+
+
+# --------------------------------------------------------------------------------------------
+# CLI
+def run_reproduce(args) -> int:
+    """``sa-gym reproduce`` handler: 0 when every selected stage finished, 1 otherwise."""
+    res = reproduce(args.out, quick=args.quick, seed=args.seed, stages=args.stages, force=args.force,
+                    progress=not args.no_progress, size=args.size)
+    failed = [n for n, s in res["stages"].items() if s["this_run"] not in ("done", "reused", "not selected")]
+    print(f"report: {Path(args.out) / 'report.md'}; results: {Path(args.out) / 'results.json'}")
+    for n, s in res["stages"].items():
+        print(f"  {n:13s} {s['this_run']:12s} {'' if s['duration_s'] is None else format(s['duration_s'], '.1f') + ' s'}"
+              f"{'  ' + s['error'] if s['error'] and s['this_run'] != 'reused' else ''}")
+    if failed:
+        print(f"failed or skipped stages: {', '.join(failed)}", file=sys.stderr)
+    return 0 if res["ok"] else 1
+
+
+def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
+    """Register ``reproduce [--quick] [--out DIR] [--seed S] [--stages a,b] [--force]`` on
+    ``subparsers`` (from ``ArgumentParser.add_subparsers``)."""
+    p = subparsers.add_parser(
+        "reproduce", help="run every study of both papers into DIR (report.md, results.json, figures); resumable",
+        description=__doc__.split("\n\n")[0])
+    p.add_argument("--quick", action="store_true", help="small sizes: under 10 minutes on 2 cores")
+    p.add_argument("--out", default="results", help="output folder (default: results)")
+    p.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
+    p.add_argument("--stages", default=None, help=f"comma-separated subset of {','.join(STAGES)}")
+    p.add_argument("--force", action="store_true", help="recompute the selected stages even if finished")
+    p.add_argument("--size", choices=list(SIZES), default=None, help=argparse.SUPPRESS)
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=run_reproduce)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m sa_gym.reproduce ...`` (the same as ``sa-gym reproduce ...``)."""
+    parser = argparse.ArgumentParser(prog="sa-gym")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_reproduce_parser(sub)
+    args = parser.parse_args(["reproduce", *(sys.argv[1:] if argv is None else argv)])
+    try:
+        return args.func(args)
+    except ValueError as exc:
+        print(f"sa-gym reproduce: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted; run the same command again to resume", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
+
+
+__all__ = ["SIZES", "STAGES", "STAGE_FUNCS", "Stage", "StageContext", "add_reproduce_parser", "build_report",
+           "machine_facts", "reproduce", "run_reproduce", "stage_status"]

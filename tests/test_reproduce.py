@@ -1,0 +1,215 @@
+"""sa-gym reproduce: miniature end-to-end run, resume, interruption, failure isolation, CLI."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+from sa_gym import reproduce as rp
+
+ALL = list(rp.STAGES)
+
+
+def _fake(name, calls, result=None):
+    """A stage function that records its call, writes a file and a figure, returns a result."""
+
+    def fn(ctx):
+        calls.append(name)
+        (ctx.work / "out.txt").write_text(f"{name} seed {ctx.seed}\n")
+        (ctx.work / "fig.png").write_bytes(b"\x89PNG fake")
+        return (result if result is not None else {"stage": name, "seed": ctx.seed}), f"# {name}\n\n![f](fig.png)"
+
+    return fn
+
+
+def _raiser(exc):
+    def fn(ctx):
+        (ctx.work / "half.txt").write_text("partial")
+        raise exc
+
+    return fn
+
+
+@pytest.fixture
+def fakes(monkeypatch):
+    calls: list[str] = []
+    for name in ALL:
+        monkeypatch.setitem(rp.STAGE_FUNCS, name, _fake(name, calls))
+    return calls
+
+
+def _no_temp_files(out: Path):
+    return [p for p in out.rglob("*") if p.name.endswith(".tmp")]
+
+
+def test_runs_every_stage_and_writes_results_and_report(tmp_path, fakes):
+    res = rp.reproduce(tmp_path, size="tiny", progress=False)
+    assert res["ok"] and fakes == ALL
+    data = json.loads((tmp_path / "results.json").read_text())
+    for key in ("table1", "table2", "table3", "assistance", "segmentation", "guidance", "rl", "machine"):
+        assert key in data
+    assert data["guidance"] == {"stage": "guidance", "seed": 0}
+    for name in ALL:
+        marker = json.loads((tmp_path / name / "done.json").read_text())
+        assert marker["size"] == "tiny" and marker["seed"] == 0 and marker["stage"] == name
+        assert (tmp_path / name / "out.txt").exists()
+    report = (tmp_path / "report.md").read_text()
+    # figures linked relative to the report, and the files exist
+    links = re.findall(r"!\[[^\]]*\]\(([^)]+\.png)\)", report)
+    assert len(links) == len(ALL) and all((tmp_path / link).exists() for link in links)
+    assert "usable cores" in report and "numpy" in report
+    assert not _no_temp_files(tmp_path) and not list(tmp_path.glob(".*.partial"))
+
+
+def test_second_run_reuses_finished_stages(tmp_path, fakes, monkeypatch):
+    rp.reproduce(tmp_path, size="tiny", progress=False)
+    before = {n: (tmp_path / n / "done.json").read_text() for n in ALL}
+    for name in ALL:
+        monkeypatch.setitem(rp.STAGE_FUNCS, name, _raiser(AssertionError(f"{name} recomputed")))
+    res = rp.reproduce(tmp_path, size="tiny", progress=False)
+    assert res["ok"]
+    assert all(res["stages"][n]["this_run"] == "reused" for n in ALL)
+    assert {n: (tmp_path / n / "done.json").read_text() for n in ALL} == before
+
+
+def test_interrupted_stage_leaves_no_marker_and_resumes(tmp_path, fakes, monkeypatch):
+    good = rp.STAGE_FUNCS["segmentation"]
+    monkeypatch.setitem(rp.STAGE_FUNCS, "segmentation", _raiser(KeyboardInterrupt()))
+    with pytest.raises(KeyboardInterrupt):
+        rp.reproduce(tmp_path, size="tiny", progress=False)
+    assert fakes == ["demos", "paper_tables"]
+    assert (tmp_path / "demos" / "done.json").exists() and (tmp_path / "paper_tables" / "done.json").exists()
+    assert not (tmp_path / "segmentation").exists()  # nothing half-done in the stage folder
+    assert not _no_temp_files(tmp_path)
+    data = json.loads((tmp_path / "results.json").read_text())  # rebuilt, valid JSON
+    assert data["stages"]["segmentation"]["this_run"] == "interrupted"
+    assert data["stages"]["demos"]["status"] == "done"
+    # resume: the finished stages are not called again
+    monkeypatch.setitem(rp.STAGE_FUNCS, "segmentation", good)
+    for name in ("demos", "paper_tables"):
+        monkeypatch.setitem(rp.STAGE_FUNCS, name, _raiser(AssertionError(f"{name} recomputed")))
+    fakes.clear()
+    res = rp.reproduce(tmp_path, size="tiny", progress=False)
+    assert res["ok"] and fakes == ["segmentation", "assistance", "guidance", "rl"]
+    assert not (tmp_path / "segmentation" / "half.txt").exists()  # the stale partial work was discarded
+
+
+def test_failing_stage_is_isolated_and_reported(tmp_path, fakes, monkeypatch, capsys):
+    monkeypatch.setitem(rp.STAGE_FUNCS, "assistance", _raiser(RuntimeError("no recogniser here")))
+    res = rp.reproduce(tmp_path, size="tiny", progress=False)
+    assert not res["ok"]
+    assert fakes == ["demos", "paper_tables", "segmentation", "guidance", "rl"]
+    assert res["stages"]["assistance"]["status"] == "failed"
+    assert res["assistance"] is None and res["guidance"] == {"stage": "guidance", "seed": 0}
+    err = (tmp_path / "assistance" / "error.txt").read_text()
+    assert "no recogniser here" in err and "Traceback" in err
+    assert not (tmp_path / "assistance" / "done.json").exists()
+    report = (tmp_path / "report.md").read_text()
+    assert "FAILED" in report and "no recogniser here" in report
+    # the CLI exits non-zero and re-runs only the failed stage
+    monkeypatch.setitem(rp.STAGE_FUNCS, "assistance", _raiser(RuntimeError("still broken")))
+    fakes.clear()
+    assert rp.main(["--out", str(tmp_path), "--size", "tiny", "--no-progress"]) == 1
+    assert fakes == []
+    assert "still broken" in (tmp_path / "assistance" / "error.txt").read_text()
+
+
+def test_failed_dependency_skips_dependent_stage(tmp_path, fakes, monkeypatch):
+    monkeypatch.setitem(rp.STAGE_FUNCS, "demos", _raiser(ValueError("collection broke")))
+    res = rp.reproduce(tmp_path, size="tiny", stages="demos,paper_tables", progress=False)
+    assert fakes == [] and not res["ok"]
+    assert res["stages"]["paper_tables"]["this_run"] == "skipped"
+    # a selected stage's unfinished dependency is added
+    monkeypatch.setitem(rp.STAGE_FUNCS, "demos", _fake("demos", fakes))
+    res = rp.reproduce(tmp_path, size="tiny", stages=["paper_tables"], progress=False)
+    assert res["ok"] and fakes == ["demos", "paper_tables"]
+
+
+def test_changed_settings_are_refused_without_force(tmp_path, fakes, monkeypatch):
+    rp.reproduce(tmp_path, size="tiny", stages=["segmentation"], progress=False)
+    with pytest.raises(ValueError, match=r"segmentation.*force"):
+        rp.reproduce(tmp_path, size="tiny", seed=3, stages=["segmentation"], progress=False)
+    with pytest.raises(ValueError, match="force"):
+        rp.reproduce(tmp_path, size="quick", stages=["segmentation"], progress=False)
+    res = rp.reproduce(tmp_path, size="tiny", seed=3, stages=["segmentation"], force=True, progress=False)
+    assert res["ok"] and fakes == ["segmentation", "segmentation"]
+    assert json.loads((tmp_path / "segmentation" / "done.json").read_text())["seed"] == 3
+    assert (tmp_path / "segmentation" / "out.txt").read_text() == "segmentation seed 3\n"
+
+
+def test_bad_arguments(tmp_path):
+    with pytest.raises(ValueError, match="stages=.*choose from"):
+        rp.reproduce(tmp_path, stages="demos,tables", progress=False)
+    with pytest.raises(ValueError, match="size='huge'"):
+        rp.reproduce(tmp_path, size="huge", progress=False)
+    with pytest.raises(ValueError, match="seed=-1"):
+        rp.reproduce(tmp_path, seed=-1, progress=False)
+    with pytest.raises(ValueError, match="params has unknown stages"):
+        rp.reproduce(tmp_path, params={"nope": {}}, progress=False)
+
+
+def test_parser_registers_reproduce():
+    parser = argparse.ArgumentParser(prog="sa-gym")
+    rp.add_reproduce_parser(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["reproduce", "--quick", "--out", "X", "--seed", "2", "--stages", "demos,rl", "--force"])
+    assert (args.quick, args.out, args.seed, args.stages, args.force) == (True, "X", 2, "demos,rl", True)
+    assert args.func is rp.run_reproduce
+
+
+def test_miniature_real_run_end_to_end(tmp_path, monkeypatch):
+    """The real demos and paper-table stages at the tiny size, then a resume that must not
+    recompute them."""
+    res = rp.reproduce(tmp_path, size="tiny", stages=["demos", "paper_tables"], progress=False)
+    assert res["ok"], res["stages"]
+    assert (tmp_path / "demos" / "demos.npz").exists()
+    t1 = res["table1"]
+    assert set(t1) == {"0.25", "0.5", "0.75"}
+    for entry in t1.values():
+        assert entry["n_train"] > 0 and entry["n_clusters"] >= 1
+        assert 0.0 <= entry["sogp"]["acr"] <= 1.0 and 0.0 <= entry["svm"]["acr"] <= 1.0
+        assert "capacity" in entry["sogp"] and "n_support" in entry["svm"]
+    assert len(res["table3"]) == 6
+    for entry in res["table3"].values():
+        assert 0.0 <= entry["sogp"]["entropy_mean"] <= 1.0 and "micad" in entry["svm"]
+    report = (tmp_path / "report.md").read_text()
+    assert "paper (Gao et al. 2016)" in report and "Table 3" in report
+    for link in re.findall(r"!\[[^\]]*\]\(([^)]+\.png)\)", report):
+        assert (tmp_path / link).exists(), link
+    assert res["stages"]["rl"]["status"] == "missing" and res["rl"] is None
+    for name in ("demos", "paper_tables"):
+        monkeypatch.setitem(rp.STAGE_FUNCS, name, _raiser(AssertionError(f"{name} recomputed")))
+    again = rp.reproduce(tmp_path, size="tiny", stages=["demos", "paper_tables"], progress=False)
+    assert again["ok"] and again["table1"] == res["table1"]
+
+
+@pytest.mark.slow
+def test_every_real_stage_tiny(tmp_path):
+    res = rp.reproduce(tmp_path, size="tiny", progress=False)
+    assert res["ok"], {n: s["error"] for n, s in res["stages"].items() if s["error"]}
+    g = res["guidance"]
+    for cond in ("guided", "unguided"):
+        for key in ("completion_time", "n_actions", "n_errors"):
+            assert len(g[cond][key]) == 2 and key in g[cond]["per_cycle"]
+    assert (tmp_path / "rl" / "learning_curves.png").exists()
+
+
+def test_rl_work_folder_is_kept_for_resume(tmp_path, fakes, monkeypatch):
+    seen = []
+
+    def rl(ctx):
+        seen.append(sorted(p.name for p in ctx.work.iterdir()))
+        (ctx.work / "seed_0.done").write_text("trained")
+        if len(seen) == 1:
+            raise KeyboardInterrupt
+        return {"ok": True}, "rl"
+
+    monkeypatch.setitem(rp.STAGE_FUNCS, "rl", rl)
+    with pytest.raises(KeyboardInterrupt):
+        rp.reproduce(tmp_path, size="tiny", stages=["rl"], progress=False)
+    assert not (tmp_path / "rl" / "done.json").exists()
+    res = rp.reproduce(tmp_path, size="tiny", stages=["rl"], progress=False)
+    assert res["ok"] and "seed_0.done" in seen[1] and res["rl"] == {"ok": True}
