@@ -33,9 +33,9 @@ the recognised component):
   favours clusters whose demonstrations happened at such a target point.
 
 Without probabilities (``cluster_proba=None``, ``cluster=None``) the plain GMR
-responsibilities ``h_c(s)`` are used. The command is clipped to the joystick range: the translation is scaled to ``|(v_x, v_y)| <= max_command`` (keeping its
-direction; the scripted operators' convention) and ``v_omega`` clipped to
-``[-max_command, max_command]``.
+responsibilities ``h_c(s)`` are used. The command is clipped to the joystick range: the
+translation is scaled to ``|(v_x, v_y)| <= max_command`` (keeping its direction; the scripted
+operators' convention) and ``v_omega`` clipped to ``[-max_command, max_command]``.
 
 Gaussians: :meth:`ClusterCommandModel.from_recognizer` takes the recogniser's DP-GMM Gaussians
 (``clusterer_.means_``/``covariances_``/``weights_``, original units; the classifier's labels

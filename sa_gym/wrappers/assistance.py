@@ -119,7 +119,8 @@ class AssistanceWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         width = getattr(recognizer, "n_features_in_", None)
         clf_width = getattr(recognizer.classifier_, "n_features_in_", width)
         if width != _N_FEATURES or clf_width != _N_FEATURES:
-            raise ValueError(f"recognizer was fitted on features of width {clf_width if width == _N_FEATURES else width}; "
+            bad = clf_width if width == _N_FEATURES else width
+            raise ValueError(f"recognizer was fitted on features of width {bad}; "
                              f"AssistanceWrapper needs the {_N_FEATURES} task features {TASK_FEATURE_NAMES}: fit "
                              "it on sa_gym.features.task_features(demos).X.")
         self.recognizer = recognizer
@@ -311,7 +312,8 @@ class AssistanceWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         u_auto = self.autonomy.predict(target, cluster_proba=proba)
         alpha = float(self.arbitration(conf, ent))
         if not 0.0 <= alpha <= 1.0:
-            raise ValueError(f"the arbitration policy {self.arbitration!r} returned alpha={alpha!r}; it must be in [0, 1].")
+            raise ValueError(f"the arbitration policy {self.arbitration!r} returned alpha={alpha!r}; it must be "
+                             "in [0, 1].")
         if alpha == 0.0 and self.safety is None:
             u_send = action  # untouched: the rollout equals the unwrapped one
             u_sent = u_h.copy()
