@@ -272,34 +272,53 @@ def log_marginal_likelihood(theta, kernel: Kernel, X: np.ndarray, Y: np.ndarray,
     n, k = Y.shape
     kern = kernel.clone_with_theta(theta)
     parts = _se_white_parts(kern)
+    diag = np.diag_indices(n)
     if parts is None:
         K, dK = kern(X, eval_gradient=True)
+        K[diag] += jitter
     else:
-        K = kern(X)
-    K[np.diag_indices_from(K)] += jitter
-    L, info = lapack.dpotrf(K, lower=1, clean=1)
+        has_const, const_first = parts
+        se = kern.k1
+        rbf = se if not has_const else (se.k2 if const_first else se.k1)
+        const = 1.0 if not has_const else float((se.k1 if const_first else se.k2).constant_value)
+        s2 = float(kern.k2.noise_level)
+        ls = np.atleast_1d(np.asarray(rbf.length_scale, dtype=np.float64))
+        # c * exp(-|z_i - z_j|^2 / 2), z = x / l, with |z_i - z_j|^2 = |z_i|^2 + |z_j|^2 -
+        # 2 z_i.z_j by one GEMM (sklearn's pdist path is 5x slower at n = 1000; the results
+        # agree to rounding, ~1e-14 absolute in K)
+        Z = X / ls
+        sq = np.einsum("ij,ij->i", Z, Z)
+        Kse = Z @ Z.T
+        Kse *= -2.0
+        Kse += sq[:, None]
+        Kse += sq[None, :]
+        Kse[diag] = 0.0
+        np.maximum(Kse, 0.0, out=Kse)
+        Kse *= -0.5
+        np.exp(Kse, out=Kse)
+        Kse *= const
+        K = Kse.copy()
+        K[diag] += s2 + jitter
+    L, info = lapack.dpotrf(K, lower=1, clean=1, overwrite_a=1)
     if info != 0:
         return -np.inf, np.zeros_like(theta)
     A = cho_solve((L, True), Y, check_finite=False)
     lml = -0.5 * np.sum(Y * A) - k * np.log(np.diag(L)).sum() - 0.5 * n * k * np.log(2 * np.pi)
-    Kinv, info = lapack.dpotri(L, lower=1)
+    Kinv, info = lapack.dpotri(L, lower=1, overwrite_c=1)
     if info != 0:
         return -np.inf, np.zeros_like(theta)
-    Kinv = np.tril(Kinv) + np.tril(Kinv, -1).T
+    # dpotri fills the lower triangle; the upper one is L's (zeros, clean=1): mirror it
+    Kinv += Kinv.T
+    Kinv[diag] *= 0.5
     W = A @ A.T
-    W -= k * Kinv
+    Kinv *= k
+    W -= Kinv
     if parts is None:
         grad = 0.5 * np.tensordot(W, dK, axes=([0, 1], [0, 1]))
         return float(lml), grad
-    has_const, const_first = parts
-    white = kern.k2
-    se = kern.k1
-    rbf = se if not has_const else (se.k2 if const_first else se.k1)
-    s2 = float(white.noise_level)
-    Kse = K.copy()
-    Kse[np.diag_indices_from(Kse)] -= s2 + jitter
-    G = W * Kse
-    ls = np.atleast_1d(np.asarray(rbf.length_scale, dtype=np.float64))
+    trace_w = float(np.trace(W))
+    G = W
+    G *= Kse
     G1 = G.sum(axis=1)
     quad = np.einsum("id,id->d", X, G @ X)  # x_d^T G x_d per feature
     dls = (X**2).T @ G1 - quad  # per feature (1/2 sum G_ij (x_id - x_jd)^2)
@@ -308,7 +327,7 @@ def log_marginal_likelihood(theta, kernel: Kernel, X: np.ndarray, Y: np.ndarray,
     else:
         g_ls = np.array([np.sum(dls) / ls[0] ** 2])
     g_const = np.array([0.5 * G.sum()]) if has_const else np.zeros(0)
-    g_white = np.array([0.5 * s2 * np.trace(W)])
+    g_white = np.array([0.5 * s2 * trace_w])
     # theta layout follows the kernel tree: k1 (Product: k1 then k2), then WhiteKernel.
     if not has_const:
         grad = np.concatenate([g_ls, g_white])
