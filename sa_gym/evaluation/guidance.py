@@ -17,9 +17,9 @@ Protocol (:func:`guidance_study`)
    segments the demonstrations online, one after the other
    (:func:`~sa_gym.evaluation.segmentation.segment_demos`); the labels and poses give a
    :class:`~sa_gym.assist.TaskStructure` (cluster order, end poses, flash cards).
-   *Pilot selection* (``select=True``): the candidates are the segmentation module's own
-   search space (:data:`~sa_gym.evaluation.segmentation.DEFAULT_SEGMENTERS` and the grid
-   :data:`~sa_gym.evaluation.segmentation.TUNING_GRIDS` of the map); each candidate structure
+   *Pilot selection* (``select=True``): the candidates are
+   :data:`~sa_gym.evaluation.segmentation.DEFAULT_SEGMENTERS` of the map and the grid
+   :data:`PILOT_GRID` applied to it (:func:`candidate_segmenter_configs`); each candidate structure
    guides ``n_tuning`` *pilot* novices (seeds ``SeedSequence([seed, "guidance-tuning", i])``,
    disjoint from the study's), and the structure with the best :func:`pilot_objective`
    (paired win rate over the three Fig. 8 metrics) is kept. The study's novices are never
@@ -40,7 +40,10 @@ Protocol (:func:`guidance_study`)
      result of the learned guidance.
 
    With ``select=True`` the guided novices of the unselected default structure are also run
-   and reported (``guided_default``), so the effect of the pilot selection is visible.
+   and reported (``guided_default``), so the effect of the pilot selection is visible. With
+   ``phase_diagnostic=True``, ``guided_phases`` uses a structure built from the
+   demonstrations' hidden phases (a perfect segmentation): a diagnostic that tells
+   segmentation errors from errors of the rest of the pipeline.
 4. **Measures** (from ``info["counters"]`` of the last step, see
    :mod:`sa_gym.envs.excavator.counters`): whole task -- completion time (s), total actions
    (lever onsets), erroneous actions (wrong-direction onsets + collision onsets + spills);
@@ -90,6 +93,7 @@ from scipy import stats as _st
 __all__ = [
     "METRICS",
     "CONDITIONS",
+    "PILOT_GRID",
     "add_guidance_parser",
     "candidate_segmenter_configs",
     "cliffs_delta",
@@ -119,10 +123,18 @@ _RUNNING_KEYS = {"completion_time": "current_cycle_time", "n_actions": "current_
 _LABELS = {"completion_time": "completion time (s)", "n_actions": "total actions",
            "n_errors": "erroneous actions"}
 #: conditions in the order they are reported
-CONDITIONS: tuple[str, ...] = ("guided", "unguided", "oracle", "guided_default")
+CONDITIONS: tuple[str, ...] = ("guided", "unguided", "oracle", "guided_default", "guided_phases")
 _COND_LABELS = {"guided": "guided (learned flash cards)", "unguided": "unguided",
                 "oracle": "oracle flash cards (upper bound)",
-                "guided_default": "guided, default segmenter (no pilot selection)"}
+                "guided_default": "guided, default segmenter (no pilot selection)",
+                "guided_phases": "guided, structure from the hidden phases (diagnostic: perfect segmentation)"}
+#: Pilot-selection grid over the VGP-NBC settings of the ``levers`` map (applied on top of
+#: ``DEFAULT_SEGMENTERS["levers"]``): the main axes of the segmentation module's search
+#: (kernel length scale, noise, NBC threshold eta, minimum segment), fixed here so that the
+#: study does not move when that module's own grid changes. Chosen before looking at any
+#: study novice; the choice among these is made by pilot novices only.
+PILOT_GRID: dict[str, tuple] = {"length_scale": (8.0, 16.0, 32.0), "noise": (0.02, 0.05), "eta": (1.0, 1.5),
+                                "min_segment": (5, 10)}
 _NOVICE_TAG = "guidance-novice"
 _TUNING_TAG = "guidance-tuning"
 
@@ -406,15 +418,18 @@ def candidate_segmenter_configs(feature_map: str = "levers", base: Mapping[str, 
                                 grid: Mapping[str, Sequence[Any]] | None = None) -> list[dict[str, Any]]:
     """The pilot-selection candidates: ``base`` (default
     :data:`~sa_gym.evaluation.segmentation.DEFAULT_SEGMENTERS` ``[feature_map]``, read at call
-    time) first, then every combination of ``grid`` (default the segmentation module's
-    :data:`~sa_gym.evaluation.segmentation.TUNING_GRIDS` ``[feature_map]``) applied to its
+    time) first, then every combination of ``grid`` (default :data:`PILOT_GRID` for the
+    ``levers`` map, the segmentation module's
+    :data:`~sa_gym.evaluation.segmentation.TUNING_GRIDS` for another map) applied to its
     ``vgpnbc`` settings; duplicates removed."""
     from sa_gym.evaluation import segmentation as seg
 
     if feature_map not in seg.DEFAULT_SEGMENTERS:
         raise ValueError(f"feature_map={feature_map!r}; choose one of {sorted(seg.DEFAULT_SEGMENTERS)}")
     base = copy.deepcopy(dict(base if base is not None else seg.DEFAULT_SEGMENTERS[feature_map]))
-    grid = dict(seg.TUNING_GRIDS.get(feature_map, {}) if grid is None else grid)
+    if grid is None:
+        grid = PILOT_GRID if feature_map == "levers" else seg.TUNING_GRIDS.get(feature_map, {})
+    grid = dict(grid)
     out, seen = [base], {_config_key(base)}
     names = sorted(grid)
     for values in itertools.product(*(grid[k] for k in names)):
@@ -496,7 +511,7 @@ def guidance_study(
     progress: bool = True,
     *,
     select: bool | None = None,
-    n_tuning: int = 8,
+    n_tuning: int = 10,
     demo_variant: str = "two_cycles_30s",
     n_demos: int = 3,
     feature_map: str = "levers",
@@ -505,6 +520,7 @@ def guidance_study(
     structure_kwargs: Mapping[str, Any] | None = None,
     hint_kwargs: Mapping[str, Any] | None = None,
     oracle: bool = True,
+    phase_diagnostic: bool = False,
     max_episode_steps: int | None = None,
     alpha: float = 0.05,
     figures: bool = True,
@@ -538,6 +554,10 @@ def guidance_study(
         hint_kwargs: further ``SubgoalHintWrapper`` arguments (``window``, ``margin``,
             ``reidentify``); the wrapper's defaults otherwise.
         oracle: also run the oracle (perfect flash card) upper bound.
+        phase_diagnostic: also run ``guided_phases``: the same wrapper and novice over a
+            TaskStructure built from the demonstrations' hidden ground-truth phases instead
+            of the VGP-NBC labels (a perfect segmentation; a diagnostic that separates
+            segmentation errors from the rest of the pipeline, not a result).
         max_episode_steps: episode limit (default the registration's 3000 steps = 300 s).
         alpha: significance level of the checks.
         figures: write the PNGs (with ``out_dir``).
@@ -642,6 +662,17 @@ def guidance_study(
             "demo_durations_s": [float(ep.n_steps * 0.1) for ep in demos], "feature_map": feature_map,
             "segmenter_config": json.loads(json.dumps(chosen, default=repr)), "structure_kwargs": skw,
         })
+    phase_structure = None
+    if phase_diagnostic:
+        if pipeline["given_structure"]:
+            raise ValueError("phase_diagnostic=True needs the demonstrations; do not pass structure=")
+        from sa_gym.assist import TaskStructure
+
+        phase_structure = TaskStructure.from_segmentation(
+            [np.asarray(ep.ground_truth["phase_index"][:ep.n_steps], dtype=np.int64) for ep in demos],
+            [np.c_[ep.observations["end_effector"][:ep.n_steps], ep.observations["bucket_angle"][:ep.n_steps]]
+             for ep in demos], **dict(structure_kwargs or {}))
+        pipeline["phase_structure"] = phase_structure.summary()
     pipeline["structure"] = structure.summary()
     pipeline["hint"] = {"mode": hint_mode, **dict(hint_kwargs or {})}
 
@@ -649,12 +680,15 @@ def guidance_study(
     conds = ["guided", "unguided"] + (["oracle"] if oracle else [])
     if default_structure is not None and pipeline["pilot"]["chosen_index"] != 0:
         conds.append("guided_default")
+    if phase_structure is not None:
+        conds.append("guided_phases")
     records: dict[str, list] = {c: [] for c in conds}
     bar = tqdm(total=len(conds) * n_novices, desc="guidance study", disable=not progress)
     for e, o in study_seeds:
         for c in conds:
-            if c == "guided_default":
-                r = run_novice(e, o, "guided", structure=default_structure, **run_kw)
+            if c in ("guided_default", "guided_phases"):
+                st_c = default_structure if c == "guided_default" else phase_structure
+                r = run_novice(e, o, "guided", structure=st_c, **run_kw)
             else:
                 r = run_novice(e, o, c, structure=structure if c == "guided" else None, **run_kw)
             records[c].append(r)
@@ -675,7 +709,7 @@ def guidance_study(
 
     # 5. statistics
     st_out: dict[str, Any] = {}
-    for a, b in [("guided", "unguided")] + [(c, "unguided") for c in conds if c in ("oracle", "guided_default")]:
+    for a, b in [("guided", "unguided")] + [(c, "unguided") for c in conds if c in ("oracle", "guided_default", "guided_phases")]:
         key = f"{a}_vs_{b}"
         st_out[key] = {m: compare(results[a][m], results[b][m], alpha=alpha) for m in METRICS}
         st_out[key]["per_cycle"] = {
@@ -758,8 +792,8 @@ def format_markdown(results: Mapping[str, Any]) -> str:
             f"TaskStructure (order {pl['structure']['order']}) -> SubgoalHintWrapper (mode `{pl['hint']['mode']}`).")
         if sel:
             lines.append(
-                f"The segmenter setting was chosen among {sel['n_candidates']} candidates (DEFAULT_SEGMENTERS and the "
-                f"TUNING_GRIDS of the map) by {sel['n_tuning']} pilot novices on seeds disjoint from the study's "
+                f"The segmenter setting was chosen among {sel['n_candidates']} candidates (DEFAULT_SEGMENTERS and "
+                f"PILOT_GRID) by {sel['n_tuning']} pilot novices on seeds disjoint from the study's "
                 f"(paired win rate over the three metrics); chosen candidate #{sel['chosen_index']} "
                 f"(`{json.dumps(pl['segmenter_config']['vgpnbc'])}`).")
         else:
@@ -845,8 +879,10 @@ def _figures(out: Path, results: Mapping[str, Any], conds: Sequence[str]) -> lis
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    short = {"guided": "G", "unguided": "UG", "oracle": "oracle\n(upper bound)", "guided_default": "G default\nsegmenter"}
-    colors = {"guided": "tab:blue", "unguided": "tab:orange", "oracle": "tab:gray", "guided_default": "tab:cyan"}
+    short = {"guided": "G", "unguided": "UG", "oracle": "oracle\n(upper bound)", "guided_default": "G default\nsegmenter",
+             "guided_phases": "G true phases\n(diagnostic)"}
+    colors = {"guided": "tab:blue", "unguided": "tab:orange", "oracle": "tab:gray", "guided_default": "tab:cyan",
+              "guided_phases": "tab:green"}
     names = []
 
     def box(ax, data, labels, cols):

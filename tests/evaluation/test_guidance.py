@@ -143,14 +143,16 @@ def test_bad_arguments():
 def mini(tmp_path_factory):
     out = tmp_path_factory.mktemp("guidance")
     # 60 s limit: some novices time out, so the failure path is exercised
-    res = gd.guidance_study(out, n_novices=3, quick=True, progress=False, max_episode_steps=600)
+    res = gd.guidance_study(out, n_novices=3, quick=True, progress=False, max_episode_steps=600,
+                            phase_diagnostic=True)
     return out, res
 
 
 def test_miniature_study_schema_files_and_timeouts(mini):
     out, res = mini
-    assert {"guided", "unguided", "oracle", "stats", "cycle_claim", "checks", "pipeline"} <= set(res)
-    for cond in ("guided", "unguided", "oracle"):
+    assert {"guided", "unguided", "oracle", "guided_phases", "stats", "cycle_claim", "checks", "pipeline"} <= set(res)
+    assert "guided_phases_vs_unguided" in res["stats"] and "guided_default" not in res  # no selection in quick
+    for cond in ("guided", "unguided", "oracle", "guided_phases"):
         c = res[cond]
         for m in gd.METRICS:
             assert len(c[m]) == 3 and len(c["per_cycle"][m]) == 3
