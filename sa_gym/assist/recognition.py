@@ -158,10 +158,9 @@ class TaskRecognizer(BaseEstimator):
         ``MotionClusterer(random_state=random_state)``. Its ``means_``, ``covariances_``,
         ``weights_`` (if present) give the mixture density used by ``new_clusters="buffer"``.
     classifier : {"sogp", "svm"} or estimator, default="sogp"
-        ``"sogp"``: ``SOGPClassifier(shuffle=True, refresh_every=100,
-        random_state=random_state)`` (capacity 500, hyperparameters by full-GP evidence
-        maximisation; the exact Q refresh every 100 points keeps the recursive updates stable
-        on trajectory data, see :mod:`sa_gym.evaluation.paper_tables`); ``"svm"``:
+        ``"sogp"``: ``SOGPClassifier(shuffle=True, random_state=random_state)`` (capacity
+        500, hyperparameters by full-GP evidence maximisation; its adaptive exact Q refresh
+        keeps the recursive updates stable on trajectory data); ``"svm"``:
         ``SVMBaseline(random_state=random_state)`` (grid search with CV on the training data);
         or any unfitted classifier with ``fit`` and ``predict_proba`` (cloned).
     score : {"proba", "mean", "decision"}, default="proba"
@@ -218,7 +217,7 @@ class TaskRecognizer(BaseEstimator):
             if clf == "sogp":
                 from sa_gym.learning.sogp import SOGPClassifier
 
-                return SOGPClassifier(shuffle=True, refresh_every=100, random_state=seed)
+                return SOGPClassifier(shuffle=True, random_state=seed)
             if clf == "svm":
                 from sa_gym.learning.svm import SVMBaseline
 
@@ -424,7 +423,7 @@ class TaskRecognizer(BaseEstimator):
             raise ValueError(
                 f"{type(clf).__name__}.predict_proba returned NaN/inf: the fitted classifier is "
                 "numerically broken (for the SOGP: diverged recursive updates; refit with a "
-                "smaller refresh_every, e.g. 100, or a larger novelty_threshold).")
+                "smaller refresh_tolerance or refresh_every, or a larger novelty_threshold).")
         if self.score_ == "mean":
             S, _ = clf.predict_latent(F)
         elif self.score_ == "decision":

@@ -34,11 +34,11 @@ where the :mod:`sa_gym.assist.recognition` docstring says otherwise):
   task features mix metres, radians and joystick units); ``micad_raw`` in original units.
 - Hyperparameters: SOGP by full-GP evidence maximisation on a training subsample, SVM by grid
   search with grouped (by trajectory) CV on the training data. The SOGP streams the training
-  points in a seeded random order (``shuffle=True``) and recomputes ``Q = inv(K_BB)`` exactly
-  every 100 points (``refresh_every=100``, the model's default is 1000): with the default, the
-  recursive Q update diverged (diag(Q + C) < 0, then NaN) on 1724 training points of the
-  quick preset's WF+OB pair even without any deletion; the refresh changes no modelling
-  choice, and the fitted model's invariants are reported (``sogp.invariants_ok``).
+  points in a seeded random order (``shuffle=True``) with the model's default numerical
+  safeguards (the recursive ``Q = inv(K_BB)`` is recomputed exactly whenever its error shows,
+  see :class:`~sa_gym.learning.SparseOnlineGP`; the fixed ``refresh_every=100`` this protocol
+  needed before on the quick preset's WF+OB pair is no longer necessary), and the fitted
+  model's invariants are reported (``sogp.invariants_ok``).
 - Table 2 uses all collected cluttered trajectories (the paper had 2 per new task type).
 
 Every function returns a plain JSON-able dict following the future ``results.json`` schema
@@ -142,8 +142,7 @@ class EvalConfig:
     """
 
     clusterer: Mapping[str, Any] = field(default_factory=lambda: {"n_jobs": 2})
-    sogp: Mapping[str, Any] = field(default_factory=lambda: {"shuffle": True,
-                                                             "refresh_every": 100})
+    sogp: Mapping[str, Any] = field(default_factory=lambda: {"shuffle": True})
     svm: Mapping[str, Any] = field(default_factory=dict)
     max_episodes_per_task: int | None = None
     step_stride: int = 1
@@ -160,14 +159,12 @@ class EvalConfig:
             cfg = cls()
         elif size == "quick":
             cfg = cls(clusterer={"truncations": (1, 5, 10, 20, 30), "n_restarts": 1, "n_jobs": 2},
-                      sogp={"shuffle": True, "refresh_every": 100,
-                            "n_hyperparameter_samples": 500},
+                      sogp={"shuffle": True, "n_hyperparameter_samples": 500},
                       svm={"n_grid_samples": 1000},
                       max_episodes_per_task=4)
         elif size == "tiny":
             cfg = cls(clusterer={"truncations": (1, 6, 12), "n_restarts": 1, "max_iter": 100},
-                      sogp={"shuffle": True, "refresh_every": 100,
-                            "n_hyperparameter_samples": 150, "capacity": 100},
+                      sogp={"shuffle": True, "n_hyperparameter_samples": 150, "capacity": 100},
                       svm={"C_grid": (1.0, 10.0), "gamma_grid": (0.1, 1.0), "cv": 2,
                            "n_grid_samples": 300},
                       max_episodes_per_task=2, step_stride=3, progress=False)

@@ -206,7 +206,7 @@ def run_paper_benchmark(dataset=None, seed: int = 0, test_fraction: float = 0.25
     y = clustering.pop("_labels")
     train = split_by_trajectory(groups, test_fraction, seed)
     result = bench_classifiers(X[train], y[train], X[~train], y[~train], groups=groups[train],
-                               seed=seed, sogp_kwargs={"shuffle": True, "refresh_every": 100})
+                               seed=seed, sogp_kwargs={"shuffle": True})
     models = result.pop("_models")
     result["data"] = "paper office demonstrations (collect_paper_dataset)"
     result["n_points"] = int(len(X))
