@@ -6,6 +6,8 @@
     sa-gym map SCENARIO --out PNG            draw a scenario with its semantic components
     sa-gym evaluate table1|table2|table3|fig2|segmentation|all   the papers' protocols
     sa-gym train excavator|indoor [--guidance hint|none] ...   stable-baselines3 novices
+    sa-gym assist-eval [--quick]             task-aware assistance: operators x latency x policy
+    sa-gym reproduce [--quick] [--out DIR]   the whole pipeline: report.md, results.json, figures
     sa-gym bench [--seconds S]               steps/s of every id against reference envs
 """
 
@@ -148,6 +150,12 @@ def build_parser() -> argparse.ArgumentParser:
     from sa_gym.training.cli import add_train_parser
 
     add_train_parser(sub)
+
+    from sa_gym.evaluation.assistance import add_assist_eval_parser
+    from sa_gym.reproduce import add_reproduce_parser
+
+    add_assist_eval_parser(sub)
+    add_reproduce_parser(sub)
 
     p = sub.add_parser("bench", help="single-env steps/s of every id against reference envs")
     p.add_argument("--seconds", type=float, default=3.0, help="measuring time per env (default 3)")
