@@ -96,7 +96,10 @@ SIZES: dict[str, dict[str, dict[str, Any]]] = {
         "demos": {"episodes_per_task": 4},
         "paper_tables": {"preset": "quick"},
         "segmentation": {"quick": True},
-        "assistance": {"preset": "quick"},
+        # AssistEvalConfig.preset("quick") (36 cells x 2 seeds x 7 tasks) alone took > 8 min on the
+        # shared 2 cores: 2 operators x 2 latencies x 2 policies here
+        "assistance": {"preset": "quick", "operators": ["expert", "novice"], "latencies": [0.0, 0.3],
+                       "policies": ["none", "confidence+safety"]},
         "guidance": {"n_novices": 20, "quick": True, "oracle": False},
         "rl": {"recipe": "ppo_excavator_1cycle_shaped", "seeds": [0], "total_timesteps": 4096,
                "eval_every": 2048, "eval_episodes": 2, "indoor": True, "indoor_recipe": "ppo_indoor",
@@ -257,7 +260,8 @@ def _stage_assistance(ctx: StageContext):
     except (ImportError, AttributeError) as exc:
         raise RuntimeError(f"the assistance stage needs sa_gym.evaluation.assistance.evaluate_assistance "
                            f"and AssistEvalConfig, which this installation does not provide ({exc})") from exc
-    cfg = config_cls.preset(ctx.params["preset"], train_seed=ctx.seed, test_seed=ctx.seed + 1000)
+    changes = {k: (tuple(v) if isinstance(v, list) else v) for k, v in ctx.params.items() if k != "preset"}
+    cfg = config_cls.preset(ctx.params["preset"], **{"train_seed": ctx.seed, "test_seed": ctx.seed + 1000, **changes})
     res = evaluate_assistance(cfg, ctx.work, progress=ctx.progress)
     md_path = ctx.work / "assist_eval.md"
     md = md_path.read_text() if md_path.exists() else mod.format_assistance(res)
