@@ -10,7 +10,8 @@ Protocol (:func:`evaluate_segmentation`):
    ``tuning_seed`` (segmenter settings are chosen there) and ``eval_seed`` (everything
    reported).
 2. Per feature map (:data:`~sa_gym.features.EXCAVATOR_FEATURE_MAPS`: the paper's
-   pose -> actuator positions, and pose -> lever directions) and per variant, one
+   pose -> actuator positions, pose -> lever directions, pose -> joint velocity directions)
+   and per variant, one
    :class:`~sa_gym.learning.VGPNBC` runs online over the variant's demonstrations one after
    the other (one stream; models persist across demonstrations, as in the paper: "across
    multiple demonstrations, sequence of these clusters is identified").
@@ -25,8 +26,9 @@ Protocol (:func:`evaluate_segmentation`):
    PNG; ``segmentation.json`` and ``segmentation.md`` (atomic writes).
 
 The segmenter settings of each map are chosen by :func:`tune_segmenter` on the tuning seed
-(a small grid, objective documented there); ``quick`` runs skip the search and use
-:data:`DEFAULT_SEGMENTERS` (the result of the same search, see its comment).
+(a small grid, targets-first objective :func:`tuning_objective`); ``quick`` runs skip the
+search and use :data:`DEFAULT_SEGMENTERS` (the result of the same search, see its comment).
+The Markdown states each issue target (:data:`TARGETS`) as an explicit PASS/FAIL line per map.
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ from sa_gym.features import EXCAVATOR_FEATURE_MAPS, EXCAVATOR_INPUT_SCALE, excav
 
 __all__ = [
     "DEFAULT_SEGMENTERS",
+    "TARGETS",
     "TUNING_GRIDS",
     "add_segmentation_parser",
     "change_point_f1",
@@ -63,7 +66,10 @@ __all__ = [
     "run_segmentation_from_evaluate",
     "segment_demos",
     "segmentation_metrics",
+    "target_checks",
+    "target_lines",
     "tune_segmenter",
+    "tuning_objective",
 ]
 
 EXCAVATOR_ID = "sa_gym/ExcavatorTruckLoading-v0"
@@ -73,8 +79,15 @@ GROUND_TRUTH_KEYS: tuple[str, ...] = ("phase_index", "cycle", "target_pose")
 #: Segmenter settings per feature map: ``features`` go to
 #: :func:`~sa_gym.features.excavator_features`, ``vgpnbc`` to :class:`~sa_gym.learning.VGPNBC`
 #: (``length_scale`` becomes ``kernel=RBF(length_scale)`` on the scaled inputs). These are
-#: the winners of :func:`tune_segmenter` over :data:`TUNING_GRIDS` on ``tuning_seed=0``
-#: (4 demonstrations per variant); the evaluation seeds were not used to choose them.
+#: the winners of :func:`tune_segmenter` over :data:`TUNING_GRIDS` with
+#: :func:`tuning_objective` on ``tuning_seed=0`` (6 demonstrations per variant, the size of
+#: the evaluation); the evaluation seeds were not used to choose them. The non-grid settings of
+#: ``levers`` and ``velocity`` (``lever_floor`` / ``velocity_floor``, ``noise``,
+#: ``seed_new_model``, ``on_no_change``) come from a wider coordinate search on the same tuning
+#: seed over every documented VGPNBC choice (set size, eta, min_segment, length scale, noise,
+#: B prior and weight, ALD threshold, dictionary targets and size, locate_change,
+#: threshold_offset, prefer_current, reidentify_by, set_likelihood, seed_new_model,
+#: on_no_change, unlikely_quantile, floors); most choices made no difference there.
 DEFAULT_SEGMENTERS: dict[str, dict[str, Any]] = {
     "paper": {
         "features": {"feature_map": "paper"},
@@ -82,19 +95,27 @@ DEFAULT_SEGMENTERS: dict[str, dict[str, Any]] = {
                    "set_size": 10, "max_dictionary": 50},
     },
     "levers": {
-        "features": {"feature_map": "levers", "lever_normalize": "direction", "lever_floor": 0.05},
-        "vgpnbc": {"length_scale": 16.0, "noise": 0.05, "eta": 1.0, "min_segment": 5,
-                   "set_size": 10, "max_dictionary": 50},
+        "features": {"feature_map": "levers", "lever_normalize": "direction", "lever_floor": 0.1},
+        "vgpnbc": {"length_scale": 16.0, "noise": 0.05, "eta": 1.0, "min_segment": 10,
+                   "set_size": 10, "max_dictionary": 50, "seed_new_model": "set", "on_no_change": "slide"},
+    },
+    "velocity": {
+        "features": {"feature_map": "velocity", "velocity_floor": 0.05},
+        "vgpnbc": {"length_scale": 16.0, "noise": 0.05, "eta": 1.0, "min_segment": 10,
+                   "set_size": 10, "max_dictionary": 50, "seed_new_model": "set"},
     },
 }
 
-#: The search grids of :func:`tune_segmenter` (the same size for both maps).
+#: The search grids of :func:`tune_segmenter` (24 combinations for ``paper``, 16 for the others).
 TUNING_GRIDS: dict[str, dict[str, Sequence[Any]]] = {
     "paper": {"length_scale": (1.0, 2.0, 4.0), "noise": (1e-3, 1e-2), "eta": (0.5, 2.0),
               "min_segment": (0, 5)},
-    "levers": {"length_scale": (8.0, 16.0, 32.0), "noise": (0.02, 0.05), "eta": (1.0, 2.0),
-               "min_segment": (0, 5)},
+    "levers": {"length_scale": (8.0, 16.0), "set_size": (10, 12), "eta": (1.0, 1.5), "min_segment": (5, 10)},
+    "velocity": {"length_scale": (8.0, 16.0), "set_size": (10, 12), "eta": (1.0, 1.5), "min_segment": (5, 10)},
 }
+
+#: The issue's targets (issue 7, "Must be true"), checked by :func:`target_checks`.
+TARGETS: dict[str, float] = {"min_f1": 0.8, "n_models_tolerance": 1, "reidentification_rate": 0.9}
 
 
 # ------------------------------------------------------------------------------------ data
@@ -251,18 +272,38 @@ def _aggregate(per: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
         "ari": float(np.mean([v["ari"] for v in per.values()])),
         "reidentification_rate": float(np.mean(reid)) if reid else float("nan"),
         "n_models": n,
-        "n_models_stable": bool(all(abs(x - med) <= 1 for x in n)),
+        "n_models_stable": bool(all(abs(x - med) <= TARGETS["n_models_tolerance"] for x in n)),
+    }
+
+
+def target_checks(agg: Mapping[str, Any]) -> dict[str, bool]:
+    """The issue's three targets (:data:`TARGETS`) on :func:`_aggregate` metrics: the smallest
+    per-variant change-point F1 >= 0.8, the number of models within +-1 of the median across the
+    variants, and the mean re-identification rate >= 0.9."""
+    reid = agg["reidentification_rate"]
+    return {
+        "f1_ge_0.8": bool(agg["min_f1"] >= TARGETS["min_f1"]),
+        "n_models_stable_pm1": bool(agg["n_models_stable"]),
+        "reidentification_ge_0.9": bool(np.isfinite(reid) and reid >= TARGETS["reidentification_rate"]),
     }
 
 
 def tuning_objective(agg: Mapping[str, Any]) -> float:
-    """Score of a setting on the tuning data: ``F1 + ARI + F1 * re-identification rate`` (means
-    over the variants), minus 1 when the number of models is not stable (+-1 of the median).
+    """Score of a setting on the tuning data, targets first (:func:`target_checks`):
 
-    The re-identification rate is weighted by F1 because a segmenter that never changes model
-    re-identifies every repeated phase trivially (one cluster, F1 = 0)."""
+    ``[F1 target] + F1 * ([stability target] + [re-identification target])
+    + (F1 + ARI + F1 * re-identification rate) / 4``
+
+    (``F1``, ``ARI`` and the rate are means over the variants; ``[.]`` is 1 when the target is
+    met). The stability and re-identification targets are weighted by F1 because a segmenter
+    that (almost) never changes model meets both trivially (one cluster: every repeated phase
+    "re-identified", the same single model in every variant) while finding no change point.
+    The last term (< 0.75) rewards margin among settings that meet the same targets."""
     reid = agg["reidentification_rate"] if np.isfinite(agg["reidentification_rate"]) else 0.0
-    return float(agg["f1"] + agg["ari"] + agg["f1"] * reid - (0.0 if agg["n_models_stable"] else 1.0))
+    c = target_checks(agg)
+    f1 = float(agg["f1"])
+    return float(c["f1_ge_0.8"] + f1 * (c["n_models_stable_pm1"] + c["reidentification_ge_0.9"])
+                 + (f1 + agg["ari"] + f1 * reid) / 4.0)
 
 
 def tune_segmenter(feature_map: str, datasets: Mapping[str, Any], *, grid: Mapping[str, Sequence[Any]] | None = None,
@@ -273,6 +314,7 @@ def tune_segmenter(feature_map: str, datasets: Mapping[str, Any], *, grid: Mappi
         feature_map: ``"paper"`` or ``"levers"``.
         datasets: variant name -> tuning :class:`~sa_gym.data.DemoDataset`.
         grid: parameter -> values (default :data:`TUNING_GRIDS`); every combination is run.
+            A ``"features.<name>"`` key sets a feature argument instead of a VGPNBC one.
         base: the starting config (default :data:`DEFAULT_SEGMENTERS`).
 
     Returns:
@@ -287,7 +329,11 @@ def tune_segmenter(feature_map: str, datasets: Mapping[str, Any], *, grid: Mappi
     names = sorted(grid)
     for values in itertools.product(*(grid[k] for k in names)):
         cfg = copy.deepcopy(base)
-        cfg["vgpnbc"].update(dict(zip(names, values)))
+        for k, v in zip(names, values):
+            if k.startswith("features."):
+                cfg["features"][k[len("features."):]] = v
+            else:
+                cfg["vgpnbc"][k] = v
         agg = _aggregate(_evaluate_config(cfg, datasets, tolerance))
         table.append({"params": dict(zip(names, values)), **agg, "objective": tuning_objective(agg), "config": cfg})
     table.sort(key=lambda r: -r["objective"])
@@ -319,7 +365,9 @@ def evaluate_segmentation(
             ``fig7_<map>.png`` go (``None``: nothing is written).
         quick: small sizes (2 evaluation demonstrations per variant, no tuning search).
         n_episodes: evaluation demonstrations per variant (default 2 quick / 6 full).
-        n_tuning_episodes: tuning demonstrations per variant (default 4).
+        n_tuning_episodes: tuning demonstrations per variant (default: ``n_episodes``, so
+            the tuning streams are as long as the evaluated ones; the number of models grows
+            with the stream length).
         tune: run :func:`tune_segmenter` on the tuning seed (default: ``not quick``);
             otherwise ``configs`` or :data:`DEFAULT_SEGMENTERS` are used.
         eval_seed, tuning_seed: disjoint master seeds of the two collections.
@@ -344,7 +392,7 @@ def evaluate_segmentation(
             raise ValueError(f"feature map {m!r} is unknown; choose from {EXCAVATOR_FEATURE_MAPS}")
     variants = list(FIG7_VARIANTS if variants is None else variants)
     n_episodes = int(n_episodes or (2 if quick else 6))
-    n_tuning_episodes = int(n_tuning_episodes or 4)
+    n_tuning_episodes = int(n_tuning_episodes or n_episodes)
     tune = (not quick) if tune is None else bool(tune)
     t_start = time.perf_counter()
     data = {v: collect_expert_demos(v, n_episodes, eval_seed, lever_noise=lever_noise, progress=progress)
@@ -390,11 +438,7 @@ def evaluate_segmentation(
         agg = _aggregate(per)
         summary = {
             **agg,
-            "checks": {
-                "f1_ge_0.8": bool(agg["min_f1"] >= 0.8),
-                "n_models_stable_pm1": agg["n_models_stable"],
-                "reidentification_ge_0.9": bool(agg["reidentification_rate"] >= 0.9),
-            },
+            "checks": target_checks(agg),
         }
         summary["all_checks"] = bool(all(summary["checks"].values()))
         results["maps"][fmap] = {
@@ -444,6 +488,25 @@ def _atomic_write(path: Path, text: str | bytes) -> None:
         raise
 
 
+def target_lines(fmap: str, summary: Mapping[str, Any]) -> list[str]:
+    """One explicit ``PASS``/``FAIL`` Markdown line per issue target for one map's summary."""
+    c = summary["checks"]
+    n = summary["n_models"]
+    med = float(np.median(n))
+
+    def word(ok):
+        return "PASS" if ok else "FAIL"
+
+    return [
+        f"- `{fmap}` change-point F1 >= {TARGETS['min_f1']} in every variant (min {summary['min_f1']:.2f}): "
+        f"**{word(c['f1_ge_0.8'])}**",
+        f"- `{fmap}` number of models stable (+-{TARGETS['n_models_tolerance']} of the median {med:g}) across "
+        f"the variants ({n}): **{word(c['n_models_stable_pm1'])}**",
+        f"- `{fmap}` repeated phases re-identified >= {TARGETS['reidentification_rate']:.0%} "
+        f"(mean over the variants {summary['reidentification_rate']:.2f}): **{word(c['reidentification_ge_0.9'])}**",
+    ]
+
+
 def format_markdown(results: Mapping[str, Any]) -> str:
     """The Markdown report of :func:`evaluate_segmentation` results."""
     s = results["settings"]
@@ -473,8 +536,14 @@ def format_markdown(results: Mapping[str, Any]) -> str:
         passed = ", ".join(f"{k}: {'yes' if v else 'NO'}" for k, v in sm["checks"].items())
         lines.append(f"| {fmap} | {sm['f1']:.2f} | {sm['min_f1']:.2f} | {sm['ari']:.2f} | {sm['n_models']} | "
                      f"{sm['reidentification_rate']:.2f} | {passed} | {r['throughput_samples_per_s']:.0f} |")
-    lines += ["", "Feature maps: `paper` = input (h, r, theta, bucket angle) -> actuator positions (the paper's); "
-              "`levers` = the same input -> lever direction u/max(|u|, floor).", ""]
+    lines += ["", "## Issue targets (pass/fail per map)", ""]
+    for fmap, r in results["maps"].items():
+        sm = r["summary"]
+        lines += target_lines(fmap, sm)
+    lines += ["", "Feature maps: `paper` = input (h, r, theta, bucket angle) -> actuator positions (the paper's; "
+              "a phase-independent kinematic function, so only input-space novelty can be detected); "
+              "`levers` = the same input -> lever direction u/max(|u|, floor); `velocity` = the same input -> "
+              "joint velocity direction v/max(|v|, floor) (v in units of the full-lever joint speeds).", ""]
     for fmap, r in results["maps"].items():
         lines.append(f"- `{fmap}` settings: `{json.dumps(r['config']['vgpnbc'])}`")
     if results.get("figures"):

@@ -8,12 +8,21 @@ import numpy as np
 import pytest
 
 from sa_gym.evaluation.segmentation import (
+    DEFAULT_SEGMENTERS,
+    TUNING_GRIDS,
     change_point_f1,
+    collect_expert_demos,
     evaluate_segmentation,
+    format_markdown,
     key_poses_found,
     reidentification_rate,
     segmentation_metrics,
+    target_checks,
+    target_lines,
+    tune_segmenter,
+    tuning_objective,
 )
+from sa_gym.features import EXCAVATOR_FEATURE_MAPS
 
 
 def test_change_point_f1_matches_one_to_one_within_the_tolerance():
@@ -51,7 +60,7 @@ def test_key_poses_found():
 def test_miniature_evaluation_end_to_end(tmp_path):
     res = evaluate_segmentation(tmp_path, quick=True, n_episodes=1, variants=["two_cycles_30s", "one_cycle_30s"])
     data = json.loads((tmp_path / "segmentation.json").read_text())
-    assert set(data["maps"]) == {"paper", "levers"}
+    assert set(data["maps"]) == {"paper", "levers", "velocity"}
     for fmap, r in data["maps"].items():
         assert set(r["variants"]) == {"two_cycles_30s", "one_cycle_30s"}
         for m in r["variants"].values():
@@ -62,8 +71,80 @@ def test_miniature_evaluation_end_to_end(tmp_path):
         assert r["throughput_samples_per_s"] > 0
     md = (tmp_path / "segmentation.md").read_text()
     assert "| levers | two_cycles_30s |" in md
-    for name in ("fig5_paper.png", "fig7_paper.png", "fig5_levers.png", "fig7_levers.png"):
+    # every target is an explicit pass/fail line per map, matching the JSON checks
+    for fmap, r in data["maps"].items():
+        for line, ok in zip(target_lines(fmap, r["summary"]), r["summary"]["checks"].values()):
+            assert line in md and line.endswith("**PASS**" if ok else "**FAIL**")
+    for name in [f"fig{k}_{m}.png" for m in EXCAVATOR_FEATURE_MAPS for k in (5, 7)]:
         assert (tmp_path / name).read_bytes()[:4] == b"\x89PNG"
     assert res["settings"]["eval_seed"] != res["settings"]["tuning_seed"]
     with pytest.raises(ValueError, match="never tune on the evaluation data"):
         evaluate_segmentation(None, quick=True, eval_seed=0, tuning_seed=0)
+
+
+def _agg(min_f1, stable, reid, f1=None, ari=0.5):
+    return {"min_f1": min_f1, "f1": min_f1 if f1 is None else f1, "ari": ari, "n_models_stable": stable,
+            "reidentification_rate": reid, "n_models": [6, 6, 5] if stable else [4, 8, 5]}
+
+
+def test_target_checks_and_the_targets_first_objective():
+    assert target_checks(_agg(0.8, True, 0.9)) == {"f1_ge_0.8": True, "n_models_stable_pm1": True,
+                                                  "reidentification_ge_0.9": True}
+    assert target_checks(_agg(0.79, False, float("nan"))) == {"f1_ge_0.8": False, "n_models_stable_pm1": False,
+                                                             "reidentification_ge_0.9": False}
+    # a setting that meets more targets wins, whatever its margins
+    barely = _agg(0.8, True, 0.9, f1=0.8, ari=0.0)
+    strong_but_unstable = _agg(1.0, False, 1.0, ari=1.0)
+    assert tuning_objective(barely) > tuning_objective(strong_but_unstable)
+    assert tuning_objective(_agg(0.9, True, 0.95)) > tuning_objective(_agg(0.85, True, 0.95))
+    assert tuning_objective(_agg(1.0, True, 1.0, ari=1.0)) == pytest.approx(3.75)
+    # one model everywhere meets stability and re-identification trivially: it must not win
+    trivial = {**_agg(0.0, True, 1.0, ari=0.0), "n_models": [1, 1, 1]}
+    assert tuning_objective(trivial) == 0.0 < tuning_objective(_agg(0.2, True, 0.5, ari=0.1))
+    lines = target_lines("velocity", {**_agg(0.79, True, 0.95), "checks": target_checks(_agg(0.79, True, 0.95))})
+    assert len(lines) == 3
+    assert lines[0].endswith("**FAIL**") and "0.79" in lines[0]
+    assert lines[1].endswith("**PASS**") and lines[2].endswith("**PASS**")
+
+
+def test_defaults_lie_in_their_tuning_grids():
+    # the documented defaults are what the search on the tuning seed can re-find
+    assert set(DEFAULT_SEGMENTERS) == set(TUNING_GRIDS) == set(EXCAVATOR_FEATURE_MAPS)
+    for fmap, grid in TUNING_GRIDS.items():
+        cfg = DEFAULT_SEGMENTERS[fmap]
+        assert cfg["features"]["feature_map"] == fmap
+        for key, values in grid.items():
+            value = cfg["features"][key[9:]] if key.startswith("features.") else cfg["vgpnbc"][key]
+            assert value in values, (fmap, key, value, values)
+
+
+def test_tune_segmenter_grid_over_features_and_vgpnbc():
+    ds = {"one_cycle_30s": collect_expert_demos("one_cycle_30s", 1, seed=0)}
+    best, table = tune_segmenter("velocity", ds, grid={"features.velocity_floor": (0.05, 0.5), "eta": (1.0,)})
+    assert len(table) == 2
+    assert [r["objective"] for r in table] == sorted((r["objective"] for r in table), reverse=True)
+    assert {r["config"]["features"]["velocity_floor"] for r in table} == {0.05, 0.5}
+    assert best == table[0]["config"] and best["vgpnbc"]["eta"] == 1.0
+    # the base config was not modified
+    assert DEFAULT_SEGMENTERS["velocity"]["features"]["velocity_floor"] == 0.05
+    with pytest.raises(ValueError, match="feature_map='x'"):
+        tune_segmenter("x", ds)
+
+
+@pytest.mark.slow
+def test_full_evaluation_meets_the_targets_it_reached(tmp_path):
+    """The full protocol (tuning search on seed 0, evaluation on seed 1): the targets that the
+    tuned segmenters reached when this test was written; a regression fails here."""
+    res = evaluate_segmentation(tmp_path, quick=False, figures=False)
+    maps = res["maps"]
+    assert res["settings"]["tuned"] and res["settings"]["n_tuning_episodes"] == res["settings"]["n_episodes"] == 6
+    for fmap, r in maps.items():  # the search on the tuning seed re-finds the documented defaults
+        assert r["config"] == json.loads(json.dumps(DEFAULT_SEGMENTERS[fmap])), fmap
+    vel, lev = maps["velocity"]["summary"], maps["levers"]["summary"]
+    assert vel["checks"]["f1_ge_0.8"] and vel["min_f1"] >= 0.8
+    assert vel["checks"]["n_models_stable_pm1"]
+    assert vel["reidentification_rate"] >= 0.85  # the target (0.9) is not met (short "lower" phase)
+    assert lev["checks"]["n_models_stable_pm1"] and lev["checks"]["reidentification_ge_0.9"]
+    assert lev["min_f1"] >= 0.75 and lev["f1"] >= 0.8  # min F1 target not met (two_cycles_30s)
+    md = format_markdown(res)
+    assert md.count("**PASS**") + md.count("**FAIL**") == 3 * len(maps)
