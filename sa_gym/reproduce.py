@@ -234,7 +234,8 @@ def _stage_paper_tables(ctx: StageContext):
     md = (f"Our numbers beside the published ones of **Gao, Kohlhaas, Zöllner (ICINCO 2016)**; columns "
           f"marked *paper* are the paper's, copied for comparison. Protocol size: "
           f"`EvalConfig.preset({ctx.params['preset']!r})`.\n\n"
-          + "\n\n".join([pt.format_table1(res["table1"]), pt.format_table2(res["table2"]),
+          + "\n\n".join([pt.format_findings(res).replace("## ", "### ", 1),
+                         pt.format_table1(res["table1"]), pt.format_table2(res["table2"]),
                          pt.format_table3(res["table3"]), pt.format_fig2(res["fig2"])]))
     return res, md
 

@@ -508,7 +508,7 @@ def run_all(dataset, seed: int = 0, config: EvalConfig | str | None = None, quic
     res["table3"] = table3(dataset, seed=seed, config=cfg, out_dir=out_dir)
     res["meta"] = {**_meta(dataset, cfg, seed, feats), "seconds": time.perf_counter() - t0}
     if out_dir is not None:
-        md = "\n\n".join([format_table1(res["table1"]), format_table2(res["table2"]),
+        md = "\n\n".join([format_findings(res), format_table1(res["table1"]), format_table2(res["table2"]),
                           format_table3(res["table3"]), format_fig2(res["fig2"])])
         _atomic_write(Path(out_dir) / "results.json", _dumps(
             {**res, "paper": {"table1": PAPER_TABLE1, "table2": PAPER_TABLE2,
@@ -516,6 +516,44 @@ def run_all(dataset, seed: int = 0, config: EvalConfig | str | None = None, quic
         _atomic_write(Path(out_dir) / "report.md", "# Gao et al. 2016, Tables 1-3 and Fig. 2\n\n"
                       + md + "\n")
     return res
+
+
+def paper_findings(res: Mapping) -> list[tuple[str, bool, str]]:
+    """The paper's three claims checked on our results: (claim, holds, evidence).
+
+    Computed from the result dicts (never typed in): Table 1, SOGP ACR higher and MICAD lower
+    than the SVM's at every test fraction; Table 2, the same on the new task types; Table 3,
+    the SOGP's mean normalised entropy higher than the SVM's in every pair.
+    """
+    out = []
+    if "table1" in res:
+        rows = [(k, r["sogp"]["acr"] > r["svm"]["acr"], r["sogp"]["micad"] < r["svm"]["micad"])
+                for k, r in res["table1"].items()]
+        ok = all(a and m for _, a, m in rows)
+        ev = "; ".join(f"fraction {k}: ACR {'better' if a else 'not better'}, MICAD {'better' if m else 'not better'}"
+                       for k, a, m in rows)
+        out.append(("Table 1: SOGP ACR and MICAD better than SVM at every test fraction", ok, ev))
+    if "table2" in res:
+        r = res["table2"]
+        a, m = r["sogp"]["acr"] > r["svm"]["acr"], r["sogp"]["micad"] < r["svm"]["micad"]
+        out.append(("Table 2: SOGP ACR and MICAD better than SVM on the new task types", a and m,
+                    f"ACR {r['sogp']['acr']:.2f} vs {r['svm']['acr']:.2f}, "
+                    f"MICAD {r['sogp']['micad']:.2f} vs {r['svm']['micad']:.2f}"))
+    if "table3" in res:
+        pairs = [(k, r["sogp"]["entropy_mean"] > r["svm"]["entropy_mean"]) for k, r in res["table3"].items()]
+        n = sum(h for _, h in pairs)
+        out.append(("Table 3: SOGP mean normalised entropy higher than SVM's on unknown task types in all six pairs",
+                    n == len(pairs), f"higher in {n} of {len(pairs)} pairs"
+                    + (f" (not in {', '.join(k for k, h in pairs if not h)})" if n < len(pairs) else "")))
+    return out
+
+
+def format_findings(res: Mapping) -> str:
+    """Markdown lines: does each of the paper's findings hold on our data?"""
+    lines = ["## Do the paper's findings hold on our data?", ""]
+    for claim, holds, evidence in paper_findings(res):
+        lines.append(f"- **{'holds' if holds else 'does NOT hold'}** — {claim}: {evidence}.")
+    return "\n".join(lines)
 
 
 # ---------------------------------------------------------------------------------------

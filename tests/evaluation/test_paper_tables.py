@@ -140,3 +140,18 @@ def test_cli_evaluate_table2(demos, tmp_path, capsys):
     bad = parser.parse_args(["evaluate", "table1", "--demos", str(tmp_path / "x.csv")])
     with pytest.raises(ValueError, match="must be a .npz"):
         bad.func(bad)
+
+
+def test_paper_findings_are_computed_from_results():
+    from sa_gym.evaluation.paper_tables import format_findings, paper_findings
+
+    def row(acr_s, acr_v, mic_s, mic_v):
+        return {"sogp": {"acr": acr_s, "micad": mic_s}, "svm": {"acr": acr_v, "micad": mic_v}}
+
+    res = {"table1": {"0.25": row(0.9, 0.8, 0.8, 1.0), "0.5": row(0.7, 0.8, 0.8, 1.0)},
+           "table2": row(0.8, 0.7, 0.9, 1.1),
+           "table3": {"A+B": {"sogp": {"entropy_mean": 0.9}, "svm": {"entropy_mean": 0.2}},
+                      "C+D": {"sogp": {"entropy_mean": 0.9}, "svm": {"entropy_mean": 0.2}}}}
+    holds = [h for _, h, _ in paper_findings(res)]
+    assert holds == [False, True, True]  # fraction 0.5's ACR is worse
+    assert "does NOT hold" in format_findings(res) and "fraction 0.5: ACR not better" in format_findings(res)
