@@ -62,7 +62,6 @@ import platform
 import re
 import shutil
 import sys
-import tempfile
 import time
 import traceback
 from collections.abc import Callable, Mapping, Sequence
@@ -72,6 +71,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from sa_gym._io import atomic_write as _atomic_write
 
 SCHEMA_VERSION = 1
 MARKER = "done.json"
@@ -159,21 +160,6 @@ def _jsonable(o):
         return str(o)
     return repr(o)
 
-
-def _atomic_write(path: Path, data: str | bytes) -> None:
-    """Write ``data`` to a temporary file next to ``path``, fsync, ``os.replace``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data.encode() if isinstance(data, str) else data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def _write_json(path: Path, obj) -> None:

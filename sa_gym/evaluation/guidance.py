@@ -81,7 +81,6 @@ import itertools
 import json
 import math
 import os
-import tempfile
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -89,6 +88,8 @@ from typing import Any
 
 import numpy as np
 from scipy import stats as _st
+
+from sa_gym._io import atomic_write as _atomic_write
 
 __all__ = [
     "METRICS",
@@ -747,20 +748,6 @@ def _json_default(o):
         return o.tolist()
     return repr(o)
 
-
-def _atomic_write(path: Path, data: str | bytes) -> None:
-    mode = "wb" if isinstance(data, bytes) else "w"
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, mode) as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _fmt(s: Mapping[str, Any], digits: int = 1) -> str:

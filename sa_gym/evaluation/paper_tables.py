@@ -60,6 +60,7 @@ from typing import Any
 
 import numpy as np
 
+from sa_gym._io import atomic_write as _atomic_write
 from sa_gym.features import TaskFeatureSet, task_features
 
 __all__ = [
@@ -713,18 +714,6 @@ def _jsonable(o):
 def _dumps(obj) -> str:
     return json.dumps(_jsonable(obj), indent=2, allow_nan=False) + "\n"
 
-
-def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _write(out_dir, name: str, payload: Mapping, markdown: str) -> None:

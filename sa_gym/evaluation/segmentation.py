@@ -37,7 +37,6 @@ import copy
 import itertools
 import json
 import os
-import tempfile
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -48,7 +47,12 @@ from scipy.optimize import linear_sum_assignment
 from sklearn.gaussian_process.kernels import RBF
 from sklearn.metrics import adjusted_rand_score
 
-from sa_gym.features import EXCAVATOR_FEATURE_MAPS, EXCAVATOR_INPUT_SCALE, excavator_feature_set
+from sa_gym._io import atomic_write as _atomic_write
+from sa_gym.features import (
+    EXCAVATOR_FEATURE_MAPS,
+    EXCAVATOR_INPUT_SCALE,
+    excavator_feature_set,
+)
 
 __all__ = [
     "DEFAULT_SEGMENTERS",
@@ -472,20 +476,6 @@ def _json_default(o):
         return o.tolist()
     return repr(o)
 
-
-def _atomic_write(path: Path, text: str | bytes) -> None:
-    mode = "wb" if isinstance(text, bytes) else "w"
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, mode) as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def target_lines(fmap: str, summary: Mapping[str, Any]) -> list[str]:
