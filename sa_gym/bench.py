@@ -109,6 +109,43 @@ def bench_envs(ids: tuple[str, ...] | None = None, seconds: float = 3.0, include
     return rows
 
 
+def paired_steps_per_second(env_id: str, wrap, steps: int = 2000, *, seed: int = 0, repeats: int = 3,
+                            chunk: int = 100, env_kwargs: dict | None = None) -> tuple[float, float]:
+    """Steps/s of ``gym.make(env_id)`` bare and wrapped by ``wrap(env)``, driven by the same
+    seeded random actions.
+
+    The two environments run side by side in one process, alternating chunks of ``chunk``
+    steps, so a change of machine load hits both alike; each rate is total steps over the
+    summed time of its chunks, the best of ``repeats`` runs. Returns (bare, wrapped).
+    """
+    for name, value in (("steps", steps), ("repeats", repeats), ("chunk", chunk)):
+        if isinstance(value, bool) or int(value) != value or value < 1:
+            raise ValueError(f"{name}={value!r} must be a positive integer")
+    envs = [gym.make(env_id, **dict(env_kwargs or {})) for _ in range(2)]
+    envs[1] = wrap(envs[1])
+    space = envs[0].action_space
+    space.seed(seed)
+    actions = [space.sample() for _ in range(int(steps))]
+    best = [0.0, 0.0]
+    for _ in range(int(repeats)):
+        elapsed = [0.0, 0.0]
+        for e in envs:
+            e.reset(seed=seed)
+        for start in range(0, len(actions), int(chunk)):
+            block = actions[start:start + int(chunk)]
+            for i, e in enumerate(envs):
+                t0 = time.perf_counter()
+                for a in block:
+                    _, _, terminated, truncated, _ = e.step(a)
+                    if terminated or truncated:
+                        e.reset()
+                elapsed[i] += time.perf_counter() - t0
+        best = [max(b, len(actions) / t) for b, t in zip(best, elapsed)]
+    for e in envs:
+        e.close()
+    return best[0], best[1]
+
+
 def format_bench(rows: list[BenchRow]) -> str:
     from sa_gym.cli import format_table
 

@@ -51,7 +51,6 @@ sensor data), and a recorder outside both (its action is then the operator's com
 from __future__ import annotations
 
 import numbers
-import time
 from typing import Any, NamedTuple
 
 import gymnasium as gym
@@ -379,32 +378,10 @@ def bench_assistance(recognizer, env_id: str = "sa_gym/IndoorTeleop-v0", steps: 
     ``chunk`` steps (a change of machine load hits both alike); each rate is total steps over
     the summed time of its chunks, the best of ``repeats`` runs.
     """
-    for name, value in (("steps", steps), ("repeats", repeats), ("chunk", chunk)):
-        if isinstance(value, bool) or int(value) != value or value < 1:
-            raise ValueError(f"{name}={value!r} must be a positive integer")
-    import sa_gym  # noqa: F401  (registers the ids)
+    from sa_gym.bench import paired_steps_per_second
 
-    envs = [gym.make(env_id, **dict(env_kwargs or {})) for _ in range(2)]
-    envs[1] = AssistanceWrapper(envs[1], recognizer, **wrapper_kwargs)
-    space = envs[0].action_space
-    space.seed(seed)
-    actions = [space.sample() for _ in range(int(steps))]
-    best = [0.0, 0.0]
-    for _ in range(int(repeats)):
-        elapsed = [0.0, 0.0]
-        for e in envs:
-            e.reset(seed=seed)
-        for start in range(0, len(actions), int(chunk)):
-            block = actions[start:start + int(chunk)]
-            for i, e in enumerate(envs):
-                t0 = time.perf_counter()
-                for a in block:
-                    _, _, terminated, truncated, _ = e.step(a)
-                    if terminated or truncated:
-                        e.reset()
-                elapsed[i] += time.perf_counter() - t0
-        best = [max(b, len(actions) / t) for b, t in zip(best, elapsed)]
-    for e in envs:
-        e.close()
-    return AssistanceBench(best[0], best[1])
+    bare, assisted = paired_steps_per_second(
+        env_id, lambda env: AssistanceWrapper(env, recognizer, **wrapper_kwargs), steps, seed=seed,
+        repeats=repeats, chunk=chunk, env_kwargs=env_kwargs)
+    return AssistanceBench(bare, assisted)
 

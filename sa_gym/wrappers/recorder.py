@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable, Mapping
 from typing import Any, NamedTuple
 
@@ -267,32 +266,11 @@ def bench_recording(env_id: str, steps: int = 2000, *, seed: int = 0, repeats: i
     shared); each rate is total steps over the summed time of its chunks. The whole run is
     repeated ``repeats`` times and the best rate of each configuration is reported.
     """
-    for name, value in (("steps", steps), ("repeats", repeats), ("chunk", chunk)):
-        if isinstance(value, bool) or int(value) != value or value < 1:
-            raise ValueError(f"{name}={value!r} must be a positive integer")
-    envs = [gym.make(env_id, **env_kwargs) for _ in range(2)]
-    envs[1] = DemonstrationRecorder(envs[1])
-    space = envs[0].action_space
-    space.seed(seed)
-    actions = [space.sample() for _ in range(int(steps))]
-    best = [0.0, 0.0]
-    for _ in range(int(repeats)):
-        elapsed = [0.0, 0.0]
-        for e in envs:
-            e.reset(seed=seed)
-        for start in range(0, len(actions), int(chunk)):
-            block = actions[start:start + int(chunk)]
-            for i, e in enumerate(envs):
-                t0 = time.perf_counter()
-                for a in block:
-                    _, _, terminated, truncated, _ = e.step(a)
-                    if terminated or truncated:
-                        e.reset()
-                elapsed[i] += time.perf_counter() - t0
-        best = [max(b, len(actions) / t) for b, t in zip(best, elapsed)]
-    for e in envs:
-        e.close()
-    return RecordingBench(best[0], best[1])
+    from sa_gym.bench import paired_steps_per_second
+
+    bare, recorded = paired_steps_per_second(env_id, DemonstrationRecorder, steps, seed=seed, repeats=repeats,
+                                             chunk=chunk, env_kwargs=env_kwargs)
+    return RecordingBench(bare, recorded)
 
 
 # ----------------------------------------------------------------------------------------
