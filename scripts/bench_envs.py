@@ -4,7 +4,9 @@
 
 Prints the ratio of each id to its reference (indoor: gymnasium-robotics PointMaze_UMaze-v3,
 target >= 0.5x; excavator: gymnasium Reacher-v5, target >= 0.5x), then the recording overhead
-(``DemonstrationRecorder``-wrapped vs bare steps/s, alternating chunks in one run). Needs
+(``DemonstrationRecorder``-wrapped vs bare steps/s, alternating chunks in one run) and the
+assistance overhead (``AssistanceWrapper`` with a recognizer fitted on a few expert
+demonstrations of all office task types vs bare; target >= 0.3x). Needs
 ``pip install "sa_gym[bench]"`` for PointMaze.
 """
 
@@ -29,3 +31,15 @@ if __name__ == "__main__":
         r = bench_recording(env_id, steps=args.recording_steps)
         print(f"  {env_id}: bare {r.bare_steps_per_s:,.0f} steps/s, recorded {r.recorded_steps_per_s:,.0f} "
               f"steps/s, ratio {r.ratio:.2f}")
+
+    from sa_gym.evaluation.assistance import AssistEvalConfig, fit_assistance_models
+    from sa_gym.wrappers.assistance import bench_assistance
+
+    cfg = AssistEvalConfig.preset("tiny", tasks={"office": ("DC", "OI", "WF", "OB")}, train_episodes_per_task=2)
+    recognizer, _, fit_s = fit_assistance_models(cfg)
+    print(f"\nassistance overhead (AssistanceWrapper vs bare, same run; recognizer fitted in {fit_s:.1f} s):")
+    for kwargs in ({}, {"recognize_every": 3, "max_candidates": 8}):
+        r = bench_assistance(recognizer, steps=args.recording_steps // 3, **kwargs)
+        label = ", ".join(f"{k}={v}" for k, v in kwargs.items()) or "defaults"
+        print(f"  sa_gym/IndoorTeleop-v0 ({label}): bare {r.bare_steps_per_s:,.0f} steps/s, assisted "
+              f"{r.assisted_steps_per_s:,.0f} steps/s, ratio {r.ratio:.2f}")
