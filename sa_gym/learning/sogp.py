@@ -373,6 +373,12 @@ def maximize_evidence(kernel: Kernel, X: np.ndarray, Y: np.ndarray, *, n_restart
     return kernel.clone_with_theta(best_theta), -best_value
 
 
+
+def _forget_fit(estimator) -> None:
+    """Drop every fitted attribute (names ending in ``_``) so ``fit`` starts afresh."""
+    for attr in [a for a in vars(estimator) if a.endswith("_") and not a.startswith("__")]:
+        delattr(estimator, attr)
+
 class SparseOnlineGP(RegressorMixin, BaseEstimator):
     """Sparse online GP regression (Csató & Opper 2002) with KL-score deletion.
 
@@ -499,8 +505,7 @@ class SparseOnlineGP(RegressorMixin, BaseEstimator):
     # ----------------------------------------------------------------------- fitting
     def fit(self, X, y):
         """Reset the model and stream all rows of (X, y) through the online update."""
-        for attr in [a for a in vars(self) if a.endswith("_") and not a.startswith("__")]:
-            delattr(self, attr)
+        _forget_fit(self)
         return self.partial_fit(X, y)
 
     def partial_fit(self, X, y):
@@ -996,8 +1001,7 @@ class SOGPClassifier(ClassifierMixin, BaseEstimator):
     # ----------------------------------------------------------------------- fitting
     def fit(self, X, y):
         """Fit on (X, y): standardise, (optionally) optimise hyperparameters, one SOGP pass."""
-        for attr in [a for a in vars(self) if a.endswith("_") and not a.startswith("__")]:
-            delattr(self, attr)
+        _forget_fit(self)
         X, y = validate_data(self, X, y, dtype=np.float64)
         check_classification_targets(y)
         classes = np.unique(y)
