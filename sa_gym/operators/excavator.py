@@ -30,6 +30,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from sa_gym.envs.excavator.model import ExcavatorGeometry, HydraulicsParams, joint_angles_from_pose
+from sa_gym.envs.excavator.phases import LOWER as _LOWER
 
 _NJ = 4
 #: smallest lever a novice uses (above the 0.2 action-onset threshold)
@@ -82,6 +83,11 @@ class ExcavatorExpert:
         Standard deviation of Gaussian noise added to each lever (0 = none).
     min_segment : float
         Shortest segment duration (s).
+    approach_time : float
+        Shortest duration (s) of the ``lower`` segment, the approach of the edge to the pile:
+        skilled operators slow down before the bucket touches the soil instead of driving the
+        last, short stretch at the pace of the long swings (0 = no special approach; the
+        ``lower`` phase ends at soil contact, a little before its key pose).
     seed : int or None
         Seed of the noise generator (``reset(seed)`` re-seeds).
     """
@@ -90,11 +96,13 @@ class ExcavatorExpert:
                  max_speed: tuple[float, ...] = HydraulicsParams().max_speed,
                  lag: float = HydraulicsParams().lag, feedback_gain: float = 2.0,
                  lever_noise: float = 0.0, min_segment: float = 0.5,
-                 seed: int | None = None) -> None:
+                 approach_time: float = 4.0, seed: int | None = None) -> None:
         for name, v in (("cycle_time", cycle_time), ("control_dt", control_dt),
                         ("min_segment", min_segment)):
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name}={v!r} must be a positive number of seconds")
+        if not (math.isfinite(approach_time) and approach_time >= 0):
+            raise ValueError(f"approach_time={approach_time!r} must be >= 0 seconds")
         if not (math.isfinite(lever_noise) and lever_noise >= 0):
             raise ValueError(f"lever_noise={lever_noise!r} must be >= 0")
         if len(max_speed) != _NJ or not all(v > 0 for v in max_speed):
@@ -106,6 +114,7 @@ class ExcavatorExpert:
         self.feedback_gain = float(feedback_gain)
         self.lever_noise = float(lever_noise)
         self.min_segment = float(min_segment)
+        self.approach_time = float(approach_time)
         self.seed = seed
         self.reset(seed)
 
@@ -119,7 +128,9 @@ class ExcavatorExpert:
         kp = np.asarray(key_poses, dtype=float)
         n = np.abs(kp - np.roll(kp, 1, axis=0)) / np.asarray(self.max_speed)
         n = n.max(axis=1)
-        return np.maximum(self.cycle_time * n / n.sum(), self.min_segment)
+        T = np.maximum(self.cycle_time * n / n.sum(), self.min_segment)
+        T[_LOWER] = max(T[_LOWER], self.approach_time)
+        return T
 
     def act(self, obs, info) -> np.ndarray:
         q = np.asarray(obs["joint_pos"], dtype=float)
@@ -147,12 +158,12 @@ class ExcavatorExpert:
 #: The paper's Fig. 7 data sets: expert ``cycle_time``, env keyword arguments and the intended
 #: total duration. Phases end as soon as their key pose is within tolerance and the first
 #: cycle has no swing back, so a cycle takes less than ``cycle_time``: the values were
-#: calibrated on the default model (two cycles take ~1.26 ``cycle_time``, one ~0.55) and a test
-#: checks the durations.
+#: calibrated on the default model with the default ``approach_time`` (two cycles take
+#: ~1.35-1.43 ``cycle_time``, one ~0.57) and a test checks the durations.
 FIG7_VARIANTS: dict[str, dict] = {
-    "two_cycles_50s": {"cycle_time": 39.5, "env_kwargs": {"n_cycles": 2}, "total_time": 50.0},
-    "two_cycles_30s": {"cycle_time": 23.7, "env_kwargs": {"n_cycles": 2}, "total_time": 30.0},
-    "one_cycle_30s": {"cycle_time": 55.0, "env_kwargs": {"n_cycles": 1}, "total_time": 30.0},
+    "two_cycles_50s": {"cycle_time": 37.0, "env_kwargs": {"n_cycles": 2}, "total_time": 50.0},
+    "two_cycles_30s": {"cycle_time": 21.0, "env_kwargs": {"n_cycles": 2}, "total_time": 30.0},
+    "one_cycle_30s": {"cycle_time": 53.0, "env_kwargs": {"n_cycles": 1}, "total_time": 30.0},
 }
 
 

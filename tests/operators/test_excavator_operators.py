@@ -53,6 +53,34 @@ def test_fig7_variants_take_the_papers_durations(name):
     assert r["time"] == pytest.approx(v["total_time"], rel=0.1)
 
 
+def _lower_phase_lengths(operator, seed, **env_kwargs):
+    env = ExcavatorTruckLoadingEnv(**env_kwargs)
+    obs, info = env.reset(seed=seed)
+    operator.reset(seed=seed)
+    phases = [info["phase_index"]]
+    for _ in range(MAX_STEPS):
+        obs, _, term, trunc, info = env.step(operator.act(obs, info))
+        phases.append(info["phase_index"])
+        if term or trunc:
+            break
+    ph = np.asarray(phases)
+    b = np.r_[0, np.flatnonzero(ph[1:] != ph[:-1]) + 1, ph.size]
+    return [int(e - a) for a, e in zip(b[:-1], b[1:]) if ph[a] == 5]  # 5 = lower
+
+
+def test_expert_approaches_the_pile_slowly_whatever_its_pace():
+    """``approach_time`` keeps the lower phase (approach to the soil) long enough to be a
+    motion primitive of its own even in the fast Fig. 7 variant; 0 restores the old pacing."""
+    fast = FIG7_VARIANTS["two_cycles_30s"]["cycle_time"]
+    slow_approach = _lower_phase_lengths(ExcavatorExpert(cycle_time=fast), seed=1)
+    no_approach = _lower_phase_lengths(ExcavatorExpert(cycle_time=fast, approach_time=0.0), seed=1)
+    assert min(slow_approach) >= 15  # samples at 10 Hz
+    assert max(no_approach) < min(slow_approach)
+    T = ExcavatorExpert(cycle_time=fast).segment_durations(
+        ExcavatorTruckLoadingEnv().reset(seed=0)[1]["key_poses"])
+    assert T[5] == pytest.approx(4.0)
+
+
 def test_a_slower_expert_takes_longer():
     fast = run_episode(ExcavatorExpert(cycle_time=14.0), seed=0)
     slow = run_episode(ExcavatorExpert(cycle_time=28.0), seed=0)
@@ -153,6 +181,8 @@ def test_guided_novice_uses_the_oracle_target_by_default():
 
 
 def test_bad_operator_arguments_and_inputs():
+    with pytest.raises(ValueError, match="approach_time"):
+        ExcavatorExpert(approach_time=-1.0)
     with pytest.raises(ValueError, match="cycle_time"):
         ExcavatorExpert(cycle_time=0.0)
     with pytest.raises(ValueError, match="unknown novice profile"):
