@@ -127,6 +127,17 @@ def _rbf_row_function(kernel: Kernel):
     return row
 
 
+def _validated(est, X) -> np.ndarray:
+    """``validate_data(est, X, reset=False, dtype=float64)`` with a fast path for what the
+    online recogniser passes every step: a finite 2-D float64 ndarray of the fitted width,
+    fitted without feature names (sklearn's checks then cost more than the prediction)."""
+    if (type(X) is np.ndarray and X.dtype == np.float64 and X.ndim == 2 and X.shape[0] > 0
+            and X.shape[1] == getattr(est, "n_features_in_", -1) and not hasattr(est, "feature_names_in_")
+            and np.isfinite(X).all()):
+        return X
+    return validate_data(est, X, reset=False, dtype=np.float64)
+
+
 class _LazySym:
     """Symmetric (slots x slots) matrix M = M0 + U diag(w) U^T with deferred rank-one updates.
 
@@ -1136,7 +1147,12 @@ class SOGPClassifier(ClassifierMixin, BaseEstimator):
         return lo, hi
 
     def _transform(self, X: np.ndarray) -> np.ndarray:
-        return X if self.scaler_ is None else self.scaler_.transform(X)
+        sc = self.scaler_
+        if sc is None:
+            return X
+        # StandardScaler.transform without its per-call validation (X is validated already):
+        # the same two array operations, so bit-identical results
+        return (X - sc.mean_) / sc.scale_
 
     def _stream(self, X: np.ndarray, y: np.ndarray) -> None:
         if X.shape[0] == 0:
@@ -1148,7 +1164,7 @@ class SOGPClassifier(ClassifierMixin, BaseEstimator):
     # -------------------------------------------------------------------- prediction
     def _latent(self, X):
         check_is_fitted(self)
-        X = validate_data(self, X, reset=False, dtype=np.float64)
+        X = _validated(self, X)
         mu, var = self.gp_._predict_mean_var(self._transform(X))
         return mu, var
 

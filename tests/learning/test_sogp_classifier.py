@@ -168,3 +168,22 @@ def test_pickle_round_trip_and_determinism():
     restored = pickle.loads(pickle.dumps(clf))
     np.testing.assert_array_equal(restored.predict_proba(X), clf.predict_proba(X))
     np.testing.assert_array_equal(restored.decision_function(X), clf.decision_function(X))
+
+
+def test_fast_validation_path_gives_the_same_predictions_as_sklearns():
+    """The recogniser's per-step path (a finite float64 ndarray of the fitted width) skips
+    sklearn's validate_data and StandardScaler.transform; any other input goes through them.
+    Both must give bit-identical outputs, and bad input must still be refused."""
+    X, y, _ = _blobs(n_per=40)
+    clf = SOGPClassifier(capacity=60, random_state=0).fit(X, y)
+    Q = X[:7] + 0.1
+    fast = clf.predict_proba(Q)  # ndarray float64: fast path
+    slow = clf.predict_proba(Q.tolist())  # list: sklearn's validation
+    np.testing.assert_array_equal(fast, slow)
+    np.testing.assert_array_equal(clf.scaler_.transform(Q), clf._transform(Q))
+    bad = Q.copy()
+    bad[0, 0] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        clf.predict_proba(bad)
+    with pytest.raises(ValueError, match="features"):
+        clf.predict_proba(Q[:, :3])
