@@ -17,7 +17,21 @@ the target pose, along with the required control actuation" (Sec. 4.2, Fig. 6).
   segmenter's own models);
 * the flash card (:meth:`flash_card`) for a state and a cluster: the target pose (the
   cluster's end pose, or the next cluster's once it is reached), the lever directions towards
-  it and the progress.
+  it and the progress;
+* the *segment sequence* of a typical demonstration (:attr:`TaskStructure.sequence_clusters_`,
+  the paper's "sequence of these clusters ... associated with the end-effector poses"): one
+  step per segment, in order, with the segment's end pose averaged over the demonstrations of
+  the same length, and -- when bucket fills are given -- the fill at its start and end. A
+  cluster that occurs twice in a cycle (a swing out and back, say) is two steps with two end
+  poses, and the dig poses of a later cycle are those of the demonstrations' later cycle (the
+  pile is lower by then), which a cluster-to-cluster chain cannot express.
+  :meth:`TaskStructure.sequence_advance` moves along it: a step is done when its end pose is
+  reached and, for a step that fills the bucket, the bucket holds at least ``fill_fraction``
+  of the fill the step added in the demonstrations (otherwise: back to the previous step, to
+  approach again); a step that empties the bucket is done once it is emptied that far; a
+  bucket that loses three quarters of its load in a carrying step (a spill) sends the sequence back to the
+  approach before the last filling step. After the last step the sequence loops to the step
+  after the first emptying step (the next cycle).
 
 Lever directions: the levers command joint velocities (swing, boom, stick, bucket), so the
 direction of lever ``j`` is ``sign(q*_j - q_j)`` with ``q*`` the target's joint angles (the
@@ -86,7 +100,7 @@ class TaskStructure:
 
     def __init__(self, *, lever_deadband: float = 0.05, reach_tolerance: float = 0.12,
                  pose_scale: Sequence[float] = EXCAVATOR_INPUT_SCALE, min_segment_length: int = 3,
-                 geometry: ExcavatorGeometry | None = None):
+                 fill_fraction: float = 0.1, geometry: ExcavatorGeometry | None = None):
         if not (math.isfinite(lever_deadband) and lever_deadband >= 0):
             raise ValueError(f"lever_deadband={lever_deadband!r} must be >= 0 rad")
         if not (math.isfinite(reach_tolerance) and reach_tolerance > 0):
@@ -97,6 +111,9 @@ class TaskStructure:
         scale = np.asarray(pose_scale, dtype=np.float64)
         if scale.shape != (4,) or np.any(~np.isfinite(scale)) or np.any(scale <= 0):
             raise ValueError(f"pose_scale={pose_scale!r} must be 4 positive numbers (m, m, rad, rad)")
+        if not (math.isfinite(fill_fraction) and 0 < fill_fraction <= 1):
+            raise ValueError(f"fill_fraction={fill_fraction!r} must be in (0, 1]")
+        self.fill_fraction = float(fill_fraction)
         self.lever_deadband = float(lever_deadband)
         self.reach_tolerance = float(reach_tolerance)
         self.pose_scale = scale
@@ -112,6 +129,7 @@ class TaskStructure:
         labels: Sequence[np.ndarray] | np.ndarray,
         poses: Sequence[np.ndarray] | np.ndarray,
         *,
+        fills: Sequence[np.ndarray] | np.ndarray | None = None,
         segmenter=None,
         feature_kwargs: dict | None = None,
         **kwargs,
@@ -124,6 +142,9 @@ class TaskStructure:
                 single demonstration.
             poses: the matching ``(n_i, 4)`` task-space poses ``(h, r, theta, beta)``
                 (:func:`~sa_gym.features.excavator_pose` of the observations).
+            fills: optional matching ``(n_i,)`` bucket fills (``obs["bucket_fill"]``, an
+                observed quantity); they make the segment sequence fill-aware (module
+                docstring). Without them a sequence step is done when its pose is reached.
             segmenter: optional fitted segmenter kept for online re-identification.
             feature_kwargs: the :func:`~sa_gym.features.excavator_features` arguments the
                 segmenter was fed with (kept with it).
@@ -136,8 +157,15 @@ class TaskStructure:
         self = cls(**kwargs)
         if isinstance(labels, np.ndarray) and labels.ndim == 1:
             labels, poses = [labels], [poses]
+            fills = None if fills is None else [fills]
         labels = [np.asarray(lab) for lab in labels]
         poses = [np.asarray(p, dtype=np.float64) for p in poses]
+        if fills is not None:
+            fills = [np.asarray(f, dtype=np.float64).reshape(-1) for f in fills]
+            if len(fills) != len(labels) or any(f.shape != (lab.shape[0],) or not np.all(np.isfinite(f))
+                                                for f, lab in zip(fills, labels)):
+                raise ValueError("fills must hold one finite (n_i,) bucket-fill array per demonstration, "
+                                 "matching labels")
         if len(labels) != len(poses) or not labels:
             raise ValueError(f"labels and poses must be non-empty lists of the same length, got "
                              f"{len(labels)} and {len(poses)} demonstrations")
@@ -193,7 +221,99 @@ class TaskStructure:
         self._logdet = np.linalg.slogdet(self.pose_covs_)[1]
         self.segmenter = segmenter
         self.feature_kwargs = dict(feature_kwargs or {})
+        self._build_sequence(segs, poses, fills)
         return self
+
+    def _build_sequence(self, segs, poses, fills) -> None:
+        """The segment sequence of the typical demonstration (module docstring)."""
+        counts = np.array([len(ss) for ss in segs])
+        vals, freq = np.unique(counts, return_counts=True)
+        n = int(vals[np.argmax(freq)])  # the most common number of segments (ties: fewest)
+        keep = [i for i, c in enumerate(counts) if c == n]
+        ref = segs[keep[0]]
+        self.sequence_clusters_ = np.array([c for c, _, _ in ref], dtype=np.int64)
+        self.sequence_end_poses_ = np.array([np.mean([poses[i][segs[i][j][2] - 1] for i in keep], axis=0)
+                                             for j in range(n)])
+        self.sequence_end_joint_pos_ = np.array([self._ik(p) for p in self.sequence_end_poses_])
+        self.sequence_start_pose_ = np.mean([poses[i][0] for i in keep], axis=0)
+        self.n_sequence_demos_ = len(keep)
+        if fills is None:
+            self.sequence_start_fill_ = np.full(n, np.nan)
+            self.sequence_end_fill_ = np.full(n, np.nan)
+            self.sequence_loop_ = 0
+            return
+        self.sequence_start_fill_ = np.array([np.mean([fills[i][segs[i][j][1]] for i in keep]) for j in range(n)])
+        self.sequence_end_fill_ = np.array([np.mean([fills[i][segs[i][j][2] - 1] for i in keep]) for j in range(n)])
+        kind = self.sequence_kinds()
+        emptying = np.flatnonzero(kind < 0)
+        self.sequence_loop_ = int(emptying[0] + 1) % n if emptying.size else 0
+
+    # ------------------------------------------------------------------ segment sequence
+    @property
+    def n_steps(self) -> int:
+        """Steps of the segment sequence."""
+        self._check_fitted()
+        return int(self.sequence_clusters_.shape[0])
+
+    def sequence_kinds(self) -> np.ndarray:
+        """Per step: +1 fills the bucket, -1 empties it, 0 neither (or no fills known). A step
+        fills/empties when its fill changes by more than a quarter of the largest fill seen."""
+        d = self.sequence_end_fill_ - self.sequence_start_fill_
+        if not np.all(np.isfinite(d)):
+            return np.zeros(d.shape[0], dtype=np.int64)
+        big = 0.25 * max(float(np.max(self.sequence_end_fill_)), 1e-9)
+        return np.where(d > big, 1, np.where(d < -big, -1, 0)).astype(np.int64)
+
+    def sequence_advance(self, step: int, joint_pos, fill: float | None = None) -> int:
+        """The sequence step after observing ``joint_pos`` (rad) and bucket ``fill`` in
+        ``step`` (module docstring): the same step, the next one, or one back (retry / spill)."""
+        self._check_fitted()
+        n = self.n_steps
+        step = int(step)
+        if not 0 <= step < n:
+            raise ValueError(f"step={step!r} must be in [0, {n})")
+        q = self._joint(joint_pos)
+        reached = float(np.max(np.abs(self.sequence_end_joint_pos_[step] - q))) <= self.reach_tolerance
+        kind = self.sequence_kinds()
+        nxt = step + 1 if step + 1 < n else self.sequence_loop_
+        if fill is None or not np.isfinite(self.sequence_end_fill_[step]):
+            return nxt if reached else step
+        f0, f1 = self.sequence_start_fill_[step], self.sequence_end_fill_[step]
+        goal = f0 + self.fill_fraction * (f1 - f0)
+        if kind[step] > 0:
+            if reached:
+                return nxt if fill >= goal else max(step - 1, 0)
+            return step
+        if kind[step] < 0:
+            return nxt if fill <= f0 + (1 - self.fill_fraction) * (f1 - f0) else step
+        loaded = f0 > 0.25 * max(float(np.max(self.sequence_end_fill_)), 1e-9)
+        if loaded and fill < 0.25 * f0:  # spilled while carrying: approach and dig again
+            fills_before = np.flatnonzero(kind[:step] > 0)
+            if fills_before.size:
+                return max(int(fills_before[-1]) - 1, 0)
+        return nxt if reached else step
+
+    def sequence_card(self, joint_pos, step: int) -> FlashCard:
+        """The card of sequence ``step``: its end pose, the levers towards it, the progress
+        from the previous step's end pose (``cluster`` is the step's cluster)."""
+        self._check_fitted()
+        q = self._joint(joint_pos)
+        n = self.n_steps
+        step = int(step)
+        target = self.sequence_end_joint_pos_[step]
+        start = self.sequence_end_joint_pos_[step - 1] if step > 0 else self._ik(self.sequence_start_pose_)
+        span = float(np.max(np.abs(target - start)))
+        left = float(np.max(np.abs(target - q)))
+        progress = 1.0 if span <= 1e-9 else float(np.clip(1.0 - left / span, 0.0, 1.0))
+        return FlashCard(
+            cluster=int(self.sequence_clusters_[step]),
+            next_cluster=int(self.sequence_clusters_[(step + 1) % n]),
+            target_pose=self.sequence_end_poses_[step].copy(),
+            target_joint_pos=target.copy(),
+            levers=self.lever_directions(q, target),
+            progress=progress,
+            reached=left <= self.reach_tolerance,
+        )
 
     def _segments(self, lab: np.ndarray) -> list[tuple[int, int, int]]:
         """Maximal runs ``(label, start, stop)``; runs shorter than the minimum join the previous."""
@@ -302,6 +422,11 @@ class TaskStructure:
             "transition_counts": self.transition_counts_.tolist(),
             "n_segments": self.n_segments_.tolist(),
             "end_poses": self.end_poses_.tolist(),
+            "sequence": self.sequence_clusters_.tolist(),
+            "sequence_end_poses": self.sequence_end_poses_.tolist(),
+            "sequence_end_fill": [None if not np.isfinite(f) else float(f) for f in self.sequence_end_fill_],
+            "sequence_kinds": self.sequence_kinds().tolist(),
+            "sequence_loop": int(self.sequence_loop_),
         }
 
     # ------------------------------------------------------------------ helpers

@@ -452,8 +452,9 @@ def learn_structure(demos, config: Mapping[str, Any], **structure_kwargs):
 
     seg, fs, lab = segment_demos(demos, config)
     eps = np.unique(fs.episode)
+    fills = [np.asarray(ep.observations["bucket_fill"][:ep.n_steps], dtype=np.float64).reshape(-1) for ep in demos]
     st = TaskStructure.from_segmentation([np.asarray(lab[fs.episode == e], dtype=np.int64) for e in eps],
-                                         [fs.pose[fs.episode == e] for e in eps], segmenter=seg,
+                                         [fs.pose[fs.episode == e] for e in eps], fills=fills, segmenter=seg,
                                          feature_kwargs=dict(config["features"]), **structure_kwargs)
     return st, seg
 
@@ -515,7 +516,7 @@ def guidance_study(
     n_tuning: int = 10,
     demo_variant: str = "two_cycles_30s",
     n_demos: int = 3,
-    feature_map: str = "levers",
+    feature_map: str = "velocity",
     segmenter_config: Mapping[str, Any] | None = None,
     candidate_configs: Sequence[Mapping[str, Any]] | None = None,
     structure_kwargs: Mapping[str, Any] | None = None,
@@ -548,7 +549,8 @@ def guidance_study(
             ``not quick``; ignored when ``structure`` or ``segmenter_config`` is given).
         n_tuning: pilot novices per candidate (their seeds are disjoint from the study's).
         demo_variant, n_demos: the expert demonstrations (a Fig. 7 variant; count).
-        feature_map: VGP-NBC feature map (``"levers"`` or ``"paper"``).
+        feature_map: VGP-NBC feature map (``"velocity"``, the map that segments best in the
+            segmentation evaluation, ``"levers"`` or ``"paper"``).
         segmenter_config: one VGP-NBC config to use without selection.
         candidate_configs: the pilot candidates (default :func:`candidate_segmenter_configs`).
         structure_kwargs: ``TaskStructure`` constructor arguments (e.g. ``reach_tolerance``).
@@ -672,7 +674,9 @@ def guidance_study(
         phase_structure = TaskStructure.from_segmentation(
             [np.asarray(ep.ground_truth["phase_index"][:ep.n_steps], dtype=np.int64) for ep in demos],
             [np.c_[ep.observations["end_effector"][:ep.n_steps], ep.observations["bucket_angle"][:ep.n_steps]]
-             for ep in demos], **dict(structure_kwargs or {}))
+             for ep in demos],
+            fills=[np.asarray(ep.observations["bucket_fill"][:ep.n_steps], dtype=np.float64).reshape(-1) for ep in demos],
+            **dict(structure_kwargs or {}))
         pipeline["phase_structure"] = phase_structure.summary()
     pipeline["structure"] = structure.summary()
     pipeline["hint"] = {"mode": hint_mode, **dict(hint_kwargs or {})}

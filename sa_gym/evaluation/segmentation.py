@@ -95,17 +95,17 @@ GROUND_TRUTH_KEYS: tuple[str, ...] = ("phase_index", "cycle", "target_pose")
 DEFAULT_SEGMENTERS: dict[str, dict[str, Any]] = {
     "paper": {
         "features": {"feature_map": "paper"},
-        "vgpnbc": {"length_scale": 1.0, "noise": 1e-3, "eta": 2.0, "min_segment": 0,
+        "vgpnbc": {"length_scale": 4.0, "noise": 1e-2, "eta": 0.5, "min_segment": 0,
                    "set_size": 10, "max_dictionary": 50},
     },
     "levers": {
         "features": {"feature_map": "levers", "lever_normalize": "direction", "lever_floor": 0.1},
-        "vgpnbc": {"length_scale": 16.0, "noise": 0.05, "eta": 1.0, "min_segment": 10,
+        "vgpnbc": {"length_scale": 8.0, "noise": 0.05, "eta": 1.0, "min_segment": 10,
                    "set_size": 10, "max_dictionary": 50, "seed_new_model": "set", "on_no_change": "slide"},
     },
     "velocity": {
         "features": {"feature_map": "velocity", "velocity_floor": 0.05},
-        "vgpnbc": {"length_scale": 16.0, "noise": 0.05, "eta": 1.0, "min_segment": 10,
+        "vgpnbc": {"length_scale": 16.0, "noise": 0.05, "eta": 1.5, "min_segment": 10,
                    "set_size": 10, "max_dictionary": 50, "seed_new_model": "set"},
     },
 }

@@ -461,7 +461,8 @@ class GuidedExcavatorNovice(ExcavatorNovice):
        i.e. a perfect flash card -- when ``oracle_hint=True`` (default).
 
     Without any of these it behaves like :class:`ExcavatorNovice`. A hint that changes while the
-    phase does not (a recogniser updating its card) also makes the novice retarget.
+    phase does not (a recogniser updating its card) also makes the novice retarget. An
+    all-zero hint (``SubgoalHintWrapper`` mode ``"none"``) is no hint.
     """
 
     def __init__(self, profile: ExcavatorNoviceProfile | str = "novice", control_dt: float = 0.1,
@@ -493,6 +494,8 @@ class GuidedExcavatorNovice(ExcavatorNovice):
             return None
         if pose.shape != (4,) or not np.all(np.isfinite(pose)):
             raise ValueError(f"hint target pose must be 4 finite numbers, got {pose!r}")
+        if not np.any(pose):  # mode "none": the card is blank
+            return None
         if space == "joint":
             return pose.copy()
         return joint_angles_from_pose(*pose, self.geometry)

@@ -57,7 +57,7 @@ def default_task_structure(seed: int = 0, n_demos: int = 3, variant: str = "two_
     Learned without ground truth, as in the excavator paper: ``n_demos`` expert
     demonstrations of the Fig. 7 ``variant`` (seeded by ``seed``), segmented online by
     VGP-NBC with the lever-direction feature map
-    (:data:`~sa_gym.evaluation.segmentation.DEFAULT_SEGMENTERS` ``["levers"]``), turned into
+    (:data:`~sa_gym.evaluation.segmentation.DEFAULT_SEGMENTERS` ``["velocity"]``), turned into
     a :class:`~sa_gym.assist.TaskStructure` (cluster order, end poses, flash cards). About 3 s;
     cached per process. The same structure serves every training seed: it is the teacher's
     knowledge, not the novice's.
@@ -68,11 +68,12 @@ def default_task_structure(seed: int = 0, n_demos: int = 3, variant: str = "two_
     from sa_gym.evaluation.segmentation import DEFAULT_SEGMENTERS, collect_expert_demos, segment_demos
 
     demos = collect_expert_demos(variant, n_demos, seed=seed)
-    config = DEFAULT_SEGMENTERS["levers"]
+    config = DEFAULT_SEGMENTERS["velocity"]
     seg, fs, lab = segment_demos(demos, config)
     eps = np.unique(fs.episode)
+    fills = [np.asarray(ep.observations["bucket_fill"][:ep.n_steps], dtype=np.float64).reshape(-1) for ep in demos]
     return TaskStructure.from_segmentation([lab[fs.episode == e] for e in eps],
-                                           [fs.pose[fs.episode == e] for e in eps],
+                                           [fs.pose[fs.episode == e] for e in eps], fills=fills,
                                            segmenter=seg, feature_kwargs=config["features"])
 
 

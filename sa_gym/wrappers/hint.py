@@ -20,6 +20,7 @@ from sa_gym.features import excavator_features, excavator_pose
 
 _MODES = ("pose+levers", "pose", "none")
 _REIDENTIFY = ("pose", "segmenter")
+_TRACK = ("sequence", "cluster")
 
 
 class SubgoalHintWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -30,7 +31,14 @@ class SubgoalHintWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     ``obs["hint"][0:4]``), the lever directions in ``{-1, 0, 1}`` (swing, boom, stick, bucket),
     and the progress in ``[0, 1]`` towards the target.
 
-    Online cluster tracking (no ground truth), at every ``reset``/``step``:
+    Online tracking (no ground truth), at every ``reset``/``step``, ``track="sequence"``
+    (default): the card walks the structure's segment sequence
+    (:meth:`TaskStructure.sequence_advance`: a step ends when its end pose is reached, with the
+    bucket fill ``obs["bucket_fill"]`` checked for the steps that fill or empty the bucket; a
+    step back to approach again after an empty dig or a spill); ``reset`` starts at step 0 (every
+    episode starts from the demonstrations' start). ``info["hint_step"]`` is the step.
+
+    ``track="cluster"``: a cluster-to-cluster chain, each cluster with one end pose:
 
     1. *advance*: when the arm has reached the current cluster's end pose
        (:meth:`TaskStructure.reached`), the card moves on to the next cluster of the learned
@@ -53,6 +61,7 @@ class SubgoalHintWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     of the tracker. (A guided novice needs a mode with the pose.)
 
     Args:
+        track: ``"sequence"`` or ``"cluster"`` (see above).
         env: an excavator env (flat ``Dict`` observation with ``end_effector``,
             ``bucket_angle``, ``joint_pos``).
         structure: a fitted :class:`~sa_gym.assist.TaskStructure`.
@@ -64,10 +73,14 @@ class SubgoalHintWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """
 
     def __init__(self, env: gym.Env, structure, mode: str = "pose+levers", window: int = 10,
-                 reidentify: str = "pose", margin: float = 2.0, hint_key: str = "hint"):
+                 reidentify: str = "pose", margin: float = 2.0, hint_key: str = "hint",
+                 track: str = "sequence"):
         gym.utils.RecordConstructorArgs.__init__(self, structure=structure, mode=mode, window=window,
-                                                 reidentify=reidentify, margin=margin, hint_key=hint_key)
+                                                 reidentify=reidentify, margin=margin, hint_key=hint_key,
+                                                 track=track)
         gym.Wrapper.__init__(self, env)
+        if track not in _TRACK:
+            raise ValueError(f"track={track!r} is not supported; use one of {_TRACK}")
         if mode not in _MODES:
             raise ValueError(f"mode={mode!r} is not supported; use one of {_MODES}")
         if reidentify not in _REIDENTIFY:
@@ -78,6 +91,9 @@ class SubgoalHintWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             raise ValueError(f"margin={margin!r} must be >= 0 (nats per sample)")
         if not hasattr(structure, "clusters_"):
             raise ValueError("structure must be a fitted TaskStructure (TaskStructure.from_segmentation(...))")
+        if track == "sequence" and not hasattr(structure, "sequence_clusters_"):
+            raise ValueError("track='sequence' needs a TaskStructure with a segment sequence (rebuild it with "
+                             "TaskStructure.from_segmentation); or use track='cluster'")
         if reidentify == "segmenter" and getattr(structure, "segmenter", None) is None:
             raise ValueError("reidentify='segmenter' needs structure.segmenter (pass segmenter= to "
                              "TaskStructure.from_segmentation); or use reidentify='pose'")
@@ -96,6 +112,8 @@ class SubgoalHintWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.reidentify = reidentify
         self.margin = float(margin)
         self.hint_key = hint_key
+        self.track = track
+        self._step = 0
         ee, ba = base.spaces["end_effector"], base.spaces["bucket_angle"]
         lo = np.concatenate([ee.low, ba.low, -np.ones(4), [0.0]]).astype(np.float32)
         hi = np.concatenate([ee.high, ba.high, np.ones(4), [1.0]]).astype(np.float32)
@@ -116,7 +134,9 @@ class SubgoalHintWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._rows.clear()
         self._poses.append(excavator_pose(obs))
         self._last_obs = obs
-        self._cluster = self._best_cluster(None)
+        self._step = 0
+        if self.track == "cluster":
+            self._cluster = self._best_cluster(None)
         return self._emit(obs, info)
 
     def step(self, action):
@@ -151,6 +171,10 @@ class SubgoalHintWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def _track(self, obs) -> None:
         st = self.structure
         q = np.asarray(obs["joint_pos"], dtype=np.float64)
+        if self.track == "sequence":
+            fill = obs.get("bucket_fill")
+            self._step = st.sequence_advance(self._step, q, None if fill is None else float(np.asarray(fill).reshape(-1)[0]))
+            return
         if st.reached(q, self._cluster):
             self._cluster = st.next_cluster(self._cluster)
             return
@@ -166,7 +190,11 @@ class SubgoalHintWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
 
     def _emit(self, obs, info):
         st = self.structure
-        card = st.flash_card(np.asarray(obs["joint_pos"], dtype=np.float64), self._cluster)
+        q = np.asarray(obs["joint_pos"], dtype=np.float64)
+        if self.track == "sequence":
+            card = st.sequence_card(q, self._step)
+        else:
+            card = st.flash_card(q, self._cluster)
         self._cluster = card.cluster  # the card advanced if the end pose was reached
         self._card = card
         hint = np.zeros(9, dtype=np.float32)
@@ -180,6 +208,7 @@ class SubgoalHintWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         out[self.hint_key] = hint
         info = dict(info)
         info["hint_cluster"] = int(card.cluster)
+        info["hint_step"] = int(self._step) if self.track == "sequence" else -1
         info["hint_target_pose"] = card.target_pose.copy()
         info["hint_levers"] = card.levers.copy()
         info["hint_progress"] = float(card.progress)

@@ -97,3 +97,61 @@ def test_bad_input_raises():
         st.flash_card(np.zeros(3), 7)
     with pytest.raises(RuntimeError, match="from_segmentation"):
         TaskStructure().flash_card(np.zeros(4), 7)
+
+
+def _fill_profile(order, n=20):
+    """Bucket fill along synthetic_demo(order): cluster 3 fills (0 -> 0.8), 5 carries, 7 empties."""
+    f, level = [], 0.0
+    for c in order:
+        for s in np.linspace(0, 1, n + 1)[1:]:
+            if c == 3:
+                f.append(0.8 * s)
+            elif c == 7:
+                f.append(level * (1 - s))
+            else:
+                f.append(level)
+        level = f[-1]
+    return np.array(f)
+
+
+def test_segment_sequence_keeps_repeated_clusters_apart_and_loops_after_emptying():
+    order = [3, 5, 7, 3, 5, 7]
+    lab, poses = synthetic_demo(order)
+    st = TaskStructure.from_segmentation([lab, lab], [poses, poses], fills=[_fill_profile(order)] * 2)
+    assert st.sequence_clusters_.tolist() == order and st.n_steps == 6 and st.n_sequence_demos_ == 2
+    assert st.sequence_kinds().tolist() == [1, 0, -1, 1, 0, -1]
+    assert st.sequence_loop_ == 3  # after the first emptying step
+    for j, c in enumerate(order):
+        np.testing.assert_allclose(st.sequence_end_joint_pos_[j], KEYS_Q[c], atol=1e-6)
+    card = st.sequence_card(KEYS_Q[7], 0)
+    assert card.cluster == 3 and card.next_cluster == 5 and not card.reached
+    np.testing.assert_allclose(card.target_pose, st.sequence_end_poses_[0])
+    # a pose-only step (5): done when its pose is reached
+    assert st.sequence_advance(1, KEYS_Q[3], fill=0.8) == 1
+    assert st.sequence_advance(1, KEYS_Q[5], fill=0.8) == 2
+    # a filling step (3): pose reached with enough fill -> next; with an empty bucket -> back
+    assert st.sequence_advance(3, KEYS_Q[3], fill=0.5) == 4
+    assert st.sequence_advance(3, KEYS_Q[3], fill=0.0) == 2
+    assert st.sequence_advance(0, KEYS_Q[3], fill=0.0) == 0  # nothing before the first step
+    # an emptying step (7): done once the bucket is emptied, wherever the arm is
+    assert st.sequence_advance(2, KEYS_Q[5], fill=0.7) == 2
+    assert st.sequence_advance(2, KEYS_Q[5], fill=0.05) == 3
+    assert st.sequence_advance(5, KEYS_Q[5], fill=0.0) == 3  # the last step loops to the next cycle
+    # a spill while carrying (step 4, loaded at its start): back to the approach before the dig
+    assert st.sequence_advance(4, KEYS_Q[3], fill=0.1) == 2
+    assert st.sequence_advance(4, KEYS_Q[3], fill=0.6) == 4
+    with pytest.raises(ValueError, match="step=6"):
+        st.sequence_advance(6, KEYS_Q[3], fill=0.0)
+    with pytest.raises(ValueError, match="fills must hold"):
+        TaskStructure.from_segmentation(lab, poses, fills=np.zeros(3))
+
+
+def test_segment_sequence_without_fills_advances_on_the_pose_and_uses_the_typical_demo():
+    lab, poses = synthetic_demo([7, 3, 5])
+    lab2, poses2 = synthetic_demo([7, 3])  # a shorter, untypical demonstration
+    st = TaskStructure.from_segmentation([lab, lab2, lab], [poses, poses2, poses])
+    assert st.sequence_clusters_.tolist() == [7, 3, 5] and st.n_sequence_demos_ == 2
+    assert st.sequence_kinds().tolist() == [0, 0, 0]
+    assert st.sequence_advance(1, KEYS_Q[3], fill=0.5) == 2
+    assert st.sequence_advance(2, KEYS_Q[5]) == 0  # no emptying step: loop to the start
+    assert "sequence" in st.summary() and st.summary()["sequence_end_fill"] == [None, None, None]

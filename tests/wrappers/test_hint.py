@@ -28,7 +28,8 @@ def phase_structure(demos):
     labs = [np.asarray(ep.ground_truth["phase_index"][:ep.n_steps], dtype=np.int64) for ep in demos]
     poses = [np.c_[ep.observations["end_effector"][:ep.n_steps], ep.observations["bucket_angle"][:ep.n_steps]]
              for ep in demos]
-    return TaskStructure.from_segmentation(labs, poses)
+    fills = [np.asarray(ep.observations["bucket_fill"][:ep.n_steps], dtype=np.float64).reshape(-1) for ep in demos]
+    return TaskStructure.from_segmentation(labs, poses, fills=fills)
 
 
 @pytest.fixture(scope="module")
@@ -60,22 +61,40 @@ def test_check_env_space_and_pickle(phase_structure):
     np.testing.assert_array_equal(env.step(a)[0]["hint"], clone.step(a)[0]["hint"])
 
 
-def test_hint_follows_the_task_with_a_perfect_structure(phase_structure):
+@pytest.mark.parametrize("track", ["sequence", "cluster"])
+def test_hint_follows_the_task_with_a_perfect_structure(phase_structure, track):
     """With the phases as clusters the card must name the phase the env is in most of the time."""
-    from sa_gym.operators.excavator import ExcavatorExpert
+    from sa_gym.operators.excavator import FIG7_VARIANTS, ExcavatorExpert
 
-    env = SubgoalHintWrapper(ExcavatorTruckLoadingEnv(), phase_structure)
-    op = ExcavatorExpert(cycle_time=23.7)
+    env = SubgoalHintWrapper(ExcavatorTruckLoadingEnv(), phase_structure, track=track)
+    op = ExcavatorExpert(cycle_time=FIG7_VARIANTS["two_cycles_30s"]["cycle_time"])
     obs, info = env.reset(seed=5)
     op.reset(seed=5)
-    agree = []
+    agree, steps = [], []
     for _ in range(400):
         obs, _, term, trunc, info = env.step(op.act(obs, info))
         agree.append(info["hint_cluster"] == info["phase_index"])
+        steps.append(info["hint_step"])
         if term or trunc:
             break
     assert np.mean(agree) > 0.8
+    if track == "sequence":  # the whole two-cycle sequence was walked step by step, then looped
+        assert steps[0] == 0 and max(steps) == phase_structure.n_steps - 1
+        moves = [(a, b) for a, b in zip(steps[:-1], steps[1:]) if a != b]
+        assert all(b == a + 1 or (a == phase_structure.n_steps - 1 and b == phase_structure.sequence_loop_)
+                   for a, b in moves), moves
+    else:
+        assert set(steps) == {-1}
 
+
+def test_sequence_card_sends_an_empty_bucket_back_to_dig(phase_structure):
+    """Fill-aware sequence: at the dig's end pose with an empty bucket the card goes back to the
+    approach (the step before), with a loaded bucket it moves on."""
+    st = phase_structure
+    dig = int(np.flatnonzero(st.sequence_kinds() > 0)[0])
+    q = st.sequence_end_joint_pos_[dig]
+    assert st.sequence_advance(dig, q, fill=0.0) == dig - 1
+    assert st.sequence_advance(dig, q, fill=float(st.sequence_end_fill_[dig])) == dig + 1
 
 def test_modes_share_the_space_and_zero_their_parts(phase_structure):
     out = {}
@@ -106,6 +125,27 @@ def test_key_collision_and_bad_arguments(phase_structure):
         SubgoalHintWrapper(ExcavatorTruckLoadingEnv(), phase_structure, reidentify="segmenter")
     with pytest.raises(ValueError, match="fitted TaskStructure"):
         SubgoalHintWrapper(ExcavatorTruckLoadingEnv(), TaskStructure())
+    with pytest.raises(ValueError, match="track='phases'"):
+        SubgoalHintWrapper(ExcavatorTruckLoadingEnv(), phase_structure, track="phases")
+
+
+def test_guided_novice_ignores_a_blank_card(phase_structure):
+    """Mode "none" zeroes the hint: the guided novice then behaves exactly like the unguided one
+    (with oracle_hint=False), not like one steering to the pose (0, 0, 0, 0)."""
+    runs = []
+    for op in (GuidedExcavatorNovice("novice", oracle_hint=False, seed=4), ExcavatorNovice("novice", seed=4)):
+        env = SubgoalHintWrapper(ExcavatorTruckLoadingEnv(), phase_structure, mode="none")
+        obs, info = env.reset(seed=4)
+        op.reset(seed=4)
+        acts = []
+        for _ in range(300):
+            a = op.act(obs, info)
+            acts.append(a)
+            obs, _, term, trunc, info = env.step(a)
+            if term or trunc:
+                break
+        runs.append(np.array(acts))
+    np.testing.assert_array_equal(runs[0], runs[1])
 
 
 def _episode(op, seed, structure=None, **kw):
@@ -143,7 +183,8 @@ def test_guided_novice_follows_learned_hints(learned_structure):
 
 def test_segmenter_reidentification_runs(learned_structure):
     """The segmenter's own models can score the window (lever-direction features of the stream)."""
-    env = SubgoalHintWrapper(ExcavatorTruckLoadingEnv(), learned_structure, reidentify="segmenter", window=5)
+    env = SubgoalHintWrapper(ExcavatorTruckLoadingEnv(), learned_structure, reidentify="segmenter", window=5,
+                             track="cluster")
     obs, info = env.reset(seed=2)
     for _ in range(20):
         obs, *_, info = env.step(np.array([0.0, -0.5, 0.5, 0.2], np.float32))
