@@ -4,7 +4,9 @@ Prints, from one run on one dataset: DP-GMM model-selection time (target <= 60 s
 classifier fit time vs the SVC baseline (grid search and the single tuned refit separately)
 and their ratio; per-way-point recognition over all candidate components with
 ``TaskRecognizer.recognize`` (median, p95; target median <= 2 ms) and the bare
-``predict_proba`` on as many rows; held-out accuracy against the DP-GMM labels.
+``predict_proba`` on as many rows; held-out accuracy against the DP-GMM labels; VGP-NBC
+segmentation throughput (issue 7: >= 1000 samples/s) on a synthetic stream and on expert
+excavator demonstrations per feature map.
 ``--data paper`` (default) uses the office demonstrations of ``collect_paper_dataset``
 (collected in ~10 s, or ``--demos PATH``); ``--data synthetic`` the synthetic generator.
 All logic lives in ``sa_gym.learning.bench``.
@@ -81,9 +83,22 @@ def main() -> None:
                   f"{bare['median_ms']:.3f} ms, p95 {bare['p95_ms']:.3f} ms")
     print(f"accuracy vs DP-GMM labels: SOGP {r['sogp_accuracy']:.3f}, SVC {r['svm_accuracy']:.3f}"
           f" (SVC argmax proba {r['svm_accuracy_argmax_proba']:.3f})")
+    # online segmentation (issue 7): VGP-NBC throughput, target >= 1000 samples/s
+    from sa_gym.evaluation.segmentation import segmentation_throughput
+    from sa_gym.learning.bench import bench_vgpnbc_stream
+
+    v = bench_vgpnbc_stream(seed=args.seed)
+    print(f"VGP-NBC stream ({v['samples']} samples, 4-D in / 4-D out): {v['online_samples_per_s']:.0f} samples/s "
+          f"online (partial_fit per row), {v['batch_samples_per_s']:.0f} samples/s batch (target >= 1000)")
+    demos = segmentation_throughput()
+    for fmap, d in demos.items():
+        print(f"VGP-NBC on expert excavator demos ({fmap} map): {d['samples']} samples, "
+              f"{d['samples_per_s']:.0f} samples/s (target >= 1000)")
+    r["vgpnbc"] = {"stream": v, "demos": demos}
     if args.json:
-        with open(args.json, "w", encoding="utf-8") as fh:
-            json.dump(r, fh, indent=2, default=str)
+        from sa_gym._io import atomic_write
+
+        atomic_write(args.json, json.dumps(r, indent=2, default=str))
 
 
 if __name__ == "__main__":

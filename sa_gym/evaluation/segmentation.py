@@ -70,6 +70,7 @@ __all__ = [
     "run_segmentation_from_evaluate",
     "segment_demos",
     "segmentation_metrics",
+    "segmentation_throughput",
     "target_checks",
     "target_lines",
     "tune_segmenter",
@@ -165,6 +166,24 @@ def segment_demos(dataset, config: Mapping[str, Any]):
         rows = fs.episode == e
         seg.partial_fit(fs.X[rows], fs.Y[rows])
     return seg, fs, seg.labels_
+
+
+def segmentation_throughput(n_episodes: int = 2, seed: int = 1, variant: str = "two_cycles_50s") -> dict[str, Any]:
+    """VGP-NBC samples/s on recorded expert demonstrations, per feature map of
+    :data:`DEFAULT_SEGMENTERS` (features excluded from the timing: only the online pass)."""
+    ds = collect_expert_demos(variant, n_episodes, seed)
+    out = {}
+    for fmap, cfg in DEFAULT_SEGMENTERS.items():
+        fs = excavator_feature_set(ds, **cfg["features"])
+        seg = make_segmenter(cfg)
+        t0 = time.perf_counter()
+        for e in np.unique(fs.episode):
+            rows = fs.episode == e
+            seg.partial_fit(fs.X[rows], fs.Y[rows])
+        dt = time.perf_counter() - t0
+        out[fmap] = {"samples": int(fs.X.shape[0]), "samples_per_s": float(fs.X.shape[0] / dt),
+                     "n_models": int(seg.n_models_)}
+    return out
 
 
 # ------------------------------------------------------------------------------------ metrics

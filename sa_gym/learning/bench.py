@@ -24,6 +24,8 @@ __all__ = [
     "bench_classifiers",
     "recognition_latency",
     "bench_clustering_and_segmentation",
+    "bench_vgpnbc_stream",
+    "make_segmentation_stream",
     "paper_office_features",
     "recognizer_latency",
     "run_learning_benchmark",
@@ -154,6 +156,53 @@ def bench_clustering_and_segmentation(X, y=None, seed: int = 0, **clusterer_kwar
         "dpgmm_n_jobs": int(kwargs["n_jobs"] or 1),
         "_labels": clu.labels_,
     }
+
+
+def make_segmentation_stream(n: int = 2000, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Smooth 4-D input path; four regimes A, B, C, A of 4-D observations plus noise (the
+    excavator paper's shapes: 4-D pose in, 4-D observation out)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n)
+    w = rng.uniform(0.02, 0.08, 4)
+    X = 0.9 * np.sin(w * t[:, None] + rng.uniform(0, 2 * np.pi, 4))
+    regime = np.minimum(4 * t // n, 3) % 3
+    x0, x1, x2, x3 = X.T
+    maps = [
+        np.c_[x0**2, x1 - x2, np.sin(2 * x3), 0.5 * x0 * x1],
+        np.c_[x0**2 + 0.6, x1 - x2 - 0.5, np.sin(2 * x3) + 0.4, 0.5 * x0 * x1 + 0.5],
+        np.c_[-x0, x2**2, np.cos(2 * x1), x3 - 0.3],
+    ]
+    Y = np.choose(regime[:, None], maps) + 0.1 * rng.normal(size=(n, 4))
+    return X, Y
+
+
+def bench_vgpnbc_stream(n_samples: int = 2000, max_dictionary: int = 30, seed: int = 0, repeats: int = 3):
+    """VGP-NBC throughput (issue 7 target: >= 1000 samples/s = 100x real time at 10 Hz) on
+    :func:`make_segmentation_stream`: ``partial_fit`` one row at a time (the online use) and
+    one ``fit`` call; the best of ``repeats``."""
+    from sklearn.gaussian_process.kernels import RBF
+
+    from sa_gym.learning.vgp_nbc import VGPNBC
+
+    X, Y = make_segmentation_stream(n_samples, seed)
+
+    def model():
+        return VGPNBC(kernel=RBF(1.0), noise=0.01, max_dictionary=max_dictionary)
+
+    best_online = best_batch = np.inf
+    mb = None
+    for _ in range(repeats):
+        m = model()
+        t0 = time.perf_counter()
+        for i in range(len(X)):
+            m.partial_fit(X[i: i + 1], Y[i: i + 1])
+        best_online = min(best_online, time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        mb = model().fit(X, Y)
+        best_batch = min(best_batch, time.perf_counter() - t0)
+    return {"samples": int(len(X)), "online_samples_per_s": len(X) / best_online,
+            "batch_samples_per_s": len(X) / best_batch, "target_samples_per_s": 1000.0,
+            "n_models": int(mb.n_models_), "n_change_points": int(len(mb.change_points_))}
 
 
 def recognizer_latency(recognizer, candidate_features, n_repeats: int = 300, seed: int = 0):

@@ -3,6 +3,8 @@
 import numpy as np
 
 from sa_gym.learning.bench import (
+    bench_vgpnbc_stream,
+    make_segmentation_stream,
     make_synthetic_task_features,
     run_learning_benchmark,
     split_by_trajectory,
@@ -27,3 +29,15 @@ def test_small_benchmark_run_reports_every_figure():
         assert key in r
     assert r["sogp_accuracy"] > 0.7 and r["svm_accuracy"] > 0.7
     assert r["latency_sogp"]["median_ms"] > 0
+
+
+def test_vgpnbc_stream_benchmark_reports_throughput_and_finds_the_regimes():
+    X, Y = make_segmentation_stream(400, seed=0)
+    X2, Y2 = make_segmentation_stream(400, seed=0)
+    np.testing.assert_array_equal(X, X2)
+    np.testing.assert_array_equal(Y, Y2)
+    assert X.shape == Y.shape == (400, 4)
+    r = bench_vgpnbc_stream(n_samples=400, repeats=1)
+    assert r["samples"] == 400 and r["online_samples_per_s"] > 0 and r["batch_samples_per_s"] > 0
+    assert r["target_samples_per_s"] == 1000.0
+    assert r["n_change_points"] >= 2  # the regime changes A -> B -> C -> A are seen
