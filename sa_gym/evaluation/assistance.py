@@ -164,7 +164,8 @@ def fit_assistance_models(config: AssistEvalConfig, progress: bool = False):
 
 # --------------------------------------------------------------------------------------------
 # episodes
-def _make_env(scenario: str, recognizer, policy: str, latency: float, config: AssistEvalConfig):
+def _make_env(scenario: str, recognizer, policy: str, latency: float, config: AssistEvalConfig,
+              arbitration_override=None):
     import gymnasium as gym
 
     import sa_gym  # noqa: F401
@@ -172,6 +173,8 @@ def _make_env(scenario: str, recognizer, policy: str, latency: float, config: As
 
     env = gym.make("sa_gym/IndoorTeleop-v0", scenario=scenario)
     arbitration, safety = POLICY_SPECS[policy]
+    if arbitration is not None and arbitration_override is not None:
+        arbitration = arbitration_override
     if arbitration is not None:
         env = AssistanceWrapper(env, recognizer, arbitration, safety=True if safety else None,
                                 recognize_every=config.recognize_every, max_candidates=config.max_candidates)
@@ -209,14 +212,14 @@ def _run_episode(env, operator, task: str, env_seed: int, op_seed: int) -> dict[
             "steps": steps, "physics_error": perr}
 
 
-def _run_cell(recognizer, operator_name: str, latency: float, policy: str, config: AssistEvalConfig
-              ) -> list[dict[str, Any]]:
+def _run_cell(recognizer, operator_name: str, latency: float, policy: str, config: AssistEvalConfig,
+              arbitration_override=None) -> list[dict[str, Any]]:
     from sa_gym.data.collect import episode_seeds
     from sa_gym.operators import make_operator
 
     rows = []
     for scenario, tasks in config.tasks.items():
-        env = _make_env(scenario, recognizer, policy, latency, config)
+        env = _make_env(scenario, recognizer, policy, latency, config, arbitration_override)
         operator = make_operator(env, profile=operator_name, seed=config.test_seed)
         try:
             for task in tasks:
@@ -229,6 +232,57 @@ def _run_cell(recognizer, operator_name: str, latency: float, policy: str, confi
         finally:
             env.close()
     return rows
+
+
+#: The candidates of :func:`tune_confidence` (``ConfidenceAlpha`` keyword arguments).
+CONFIDENCE_GRID: tuple[dict[str, Any], ...] = tuple(
+    {"measure": m, "low": lo, "high": round(lo + w, 2)}
+    for m in ("probability", "entropy") for lo in (0.1, 0.2, 0.3, 0.5) for w in (0.3, 0.45))
+
+
+def tune_confidence(recognizer, config: AssistEvalConfig | None = None, *, grid=CONFIDENCE_GRID,
+                    operators: tuple[str, ...] = ("novice", "laggy"), latency: float = 0.3,
+                    tuning_seed: int = 2000, n_seeds: int = 3, expert_margin_s: float = 1.0,
+                    progress: bool = True) -> dict[str, Any]:
+    """Choose the ramp of :class:`~sa_gym.assist.arbitration.ConfidenceAlpha` on *tuning* seeds.
+
+    Each candidate of ``grid`` drives the ``"confidence"`` policy for ``operators`` at
+    ``latency`` (the issue's setting) and for the expert, on ``n_seeds`` episodes per task with
+    the seeds of ``tuning_seed`` (never the evaluation's ``test_seed`` nor the demonstrations'
+    ``train_seed``). Objective: the mean success rate of ``operators``, then fewer collisions;
+    a candidate that costs the expert success or more than ``expert_margin_s`` of mean
+    completion time over no assistance is not eligible. Returns the rows (one per candidate,
+    plus the no-assistance reference) and the ``best`` keyword arguments.
+    """
+    from tqdm.auto import tqdm
+
+    from sa_gym.assist.arbitration import ConfidenceAlpha
+
+    base = AssistEvalConfig() if config is None else config
+    if tuning_seed in (base.train_seed, base.test_seed):
+        raise ValueError(f"tuning_seed={tuning_seed!r} must differ from train_seed and test_seed")
+    cfg = replace(base, test_seed=int(tuning_seed), n_seeds=int(n_seeds))
+
+    def run(policy, override):
+        out = {}
+        for op in (*operators, "expert"):
+            rows = _run_cell(recognizer, op, latency, policy, cfg, override)
+            out[op] = {k: float(np.mean([r[k] for r in rows])) for k in ("success", "collisions", "time_s", "alpha")}
+        return out
+
+    ref = run("none", None)
+    rows = []
+    for kw in tqdm(grid, disable=not progress, desc="confidence ramps"):
+        res = run("confidence", ConfidenceAlpha(**kw))
+        helped = float(np.mean([res[o]["success"] for o in operators]))
+        coll = float(np.mean([res[o]["collisions"] for o in operators]))
+        ok = (res["expert"]["success"] >= ref["expert"]["success"]
+              and res["expert"]["time_s"] - ref["expert"]["time_s"] <= expert_margin_s)
+        rows.append({"kwargs": dict(kw), "success": helped, "collisions": coll, "eligible": bool(ok), "per_operator": res})
+    eligible = [r for r in rows if r["eligible"]] or rows
+    best = max(eligible, key=lambda r: (round(r["success"], 6), -r["collisions"]))
+    return {"reference": ref, "rows": rows, "best": best["kwargs"], "tuning_seed": int(tuning_seed),
+            "n_seeds": int(n_seeds), "latency": float(latency), "operators": list(operators)}
 
 
 # --------------------------------------------------------------------------------------------

@@ -20,6 +20,7 @@ from sa_gym.evaluation.assistance import (
     evaluate_assistance,
     fit_assistance_models,
     run_assist_eval,
+    tune_confidence,
 )
 from sa_gym.features import task_features
 from sa_gym.learning import MotionClusterer, SOGPClassifier
@@ -34,15 +35,19 @@ def demos():
 
 
 @pytest.fixture(scope="module")
-def result(demos, tmp_path_factory):
+def recognizer(demos):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        rec = TaskRecognizer(
+        return TaskRecognizer(
             clusterer=MotionClusterer(truncations=(5, 10), n_restarts=1, max_iter=100, random_state=0),
             classifier=SOGPClassifier(capacity=100, n_hyperparameter_samples=150, refresh_every=50, shuffle=True,
                                       random_state=0), random_state=0).fit(task_features(demos).X)
+
+
+@pytest.fixture(scope="module")
+def result(recognizer, tmp_path_factory):
     out = tmp_path_factory.mktemp("assist_eval")
-    return evaluate_assistance(CFG, out_dir=out, recognizer=rec, progress=False), out
+    return evaluate_assistance(CFG, out_dir=out, recognizer=recognizer, progress=False), out
 
 
 def test_outputs_and_cells(result):
@@ -89,6 +94,25 @@ def test_test_episodes_are_not_training_episodes(result, demos):
     train = {ep.seed for ep in demos}
     assert train == {episode_seeds(CFG.train_seed, t, i)[0] for t in ("DC", "OB") for i in range(2)}
     assert not train & {r["env_seed"] for r in res["records"]}
+
+
+def test_tune_confidence_on_tuning_seeds(recognizer):
+    """A ramp with alpha_max=0 is no assistance (same seeds, same rollouts, so the same numbers
+    as the reference); eligibility follows the expert rule; the best is a grid entry; the
+    tuning seed must differ from the evaluation's seeds."""
+    grid = ({"alpha_max": 0.0, "low": 0.1, "high": 0.4}, {"measure": "probability", "low": 0.1, "high": 0.4})
+    res = tune_confidence(recognizer, CFG, grid=grid, operators=("novice",), n_seeds=1, progress=False)
+    ref, rows = res["reference"], res["rows"]
+    assert len(rows) == 2 and res["best"] in [dict(g) for g in grid] and res["tuning_seed"] == 2000
+    for key in ("success", "collisions", "time_s"):
+        assert rows[0]["per_operator"]["novice"][key] == ref["novice"][key]
+        assert rows[0]["per_operator"]["expert"][key] == ref["expert"][key]
+    assert rows[0]["per_operator"]["novice"]["alpha"] == 0.0 and rows[0]["eligible"]
+    e = rows[1]["per_operator"]["expert"]
+    assert rows[1]["eligible"] == (e["success"] >= ref["expert"]["success"]
+                                   and e["time_s"] - ref["expert"]["time_s"] <= 1.0)
+    with pytest.raises(ValueError, match="tuning_seed=1000"):
+        tune_confidence(recognizer, CFG, grid=grid, tuning_seed=CFG.test_seed, progress=False)
 
 
 def test_t_interval_reference():
