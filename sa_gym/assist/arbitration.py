@@ -105,12 +105,20 @@ class ConfidenceAlpha:
         high: confidence from which alpha = alpha_max (> low).
         measure: ``"probability"`` -- the confidence given (the largest cluster probability
             of the chosen component); ``"entropy"`` -- ``1 - normalised entropy``.
+
+    The defaults (``"entropy"``, 0.2, 0.5) were chosen by ``scripts/tune_confidence.py``
+    (:func:`sa_gym.evaluation.assistance.tune_confidence`) among 16 ramps, on tuning seeds kept
+    apart from the evaluation's: novice and laggy operators at 0.3 s latency succeeded in
+    90.5% of the tuning episodes (no assistance 83.3%; the former default ``"probability"``,
+    0.5, 0.95: 83.3%) with 0.79 collisions per episode (no assistance 1.12), at +0.44 s for the
+    expert. With 20-40 motion clusters the largest cluster probability seldom exceeds 0.5, so
+    the former ramp hardly ever assisted.
     """
 
     alpha_max: float = 0.6
-    low: float = 0.5
-    high: float = 0.95
-    measure: str = "probability"
+    low: float = 0.2
+    high: float = 0.5
+    measure: str = "entropy"
     name: str = field(default="confidence", init=False)
 
     def __post_init__(self):

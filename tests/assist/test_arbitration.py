@@ -26,7 +26,7 @@ from sa_gym.assist.arbitration import (
 def test_policies():
     assert NoAssistance()(1.0, 0.0) == 0.0
     assert FixedAlpha(0.3)(0.0, 1.0) == 0.3
-    c = ConfidenceAlpha(alpha_max=0.8, low=0.4, high=0.9)
+    c = ConfidenceAlpha(alpha_max=0.8, low=0.4, high=0.9, measure="probability")
     assert c(0.2, 0.0) == 0.0 and c(0.4, 0.0) == 0.0
     assert c(0.65, 0.0) == pytest.approx(0.4)  # half way up the ramp
     assert c(0.9, 0.0) == pytest.approx(0.8) and c(1.0, 0.0) == pytest.approx(0.8)
@@ -35,6 +35,8 @@ def test_policies():
     assert all(b >= a for a, b in zip(vals, vals[1:]))
     e = ConfidenceAlpha(alpha_max=1.0, low=0.0, high=1.0, measure="entropy")
     assert e(0.99, 0.25) == pytest.approx(0.75)
+    d = ConfidenceAlpha()  # the tuned default: a ramp of 1 - H from 0.2 to 0.5, up to 0.6
+    assert d(1.0, 0.8) == 0.0 and d(0.0, 0.5) == pytest.approx(0.6) and d(0.0, 0.65) == pytest.approx(0.3)
     g = EntropyGated(base=FixedAlpha(0.7), threshold=0.4)
     assert g(0.9, 0.4) == 0.7 and g(0.9, 0.41) == 0.0
     assert EntropyGated(base=c, threshold=0.5)(0.65, 0.1) == pytest.approx(0.4)
