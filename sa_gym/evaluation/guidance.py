@@ -16,7 +16,7 @@ Protocol (:func:`guidance_study`)
    (:func:`~sa_gym.evaluation.segmentation.make_segmenter` on the ``feature_map`` features)
    segments the demonstrations online, one after the other
    (:func:`~sa_gym.evaluation.segmentation.segment_demos`); the labels and poses give a
-   :class:`~sa_gym.assist.TaskStructure` (cluster order, end poses, flash cards).
+   :class:`~sa_gym.assist.TaskStructure` (segment sequence with end poses and fills, flash cards).
    *Pilot selection* (``select=True``): the candidates are
    :data:`~sa_gym.evaluation.segmentation.DEFAULT_SEGMENTERS` of the map and the grid
    :data:`PILOT_GRID` applied to it (:func:`candidate_segmenter_configs`); each candidate structure
@@ -640,6 +640,7 @@ def guidance_study(
                        "median_time": float(np.median([r["completion_time"] for r in pg])),
                        "pilot_success_rate": float(np.mean([r["success"] for r in pg])),
                        "n_models": int(sg.n_models_), "n_clusters": int(st.n_clusters), "order": list(st.order_),
+                       "sequence": st.sequence_clusters_.tolist(),
                        "structure": st}
                 table.append(row)
                 if i == 0:
@@ -780,11 +781,12 @@ def format_markdown(results: Mapping[str, Any]) -> str:
         lines.append(
             f"Flash cards learned without ground truth: {pl['n_demos']} expert demonstrations (`{pl['demo_variant']}`, "
             f"master seed {pl['demo_master_seed']}) segmented online by VGP-NBC (`{pl['feature_map']}` map) -> "
-            f"TaskStructure (order {pl['structure']['order']}) -> SubgoalHintWrapper (mode `{pl['hint']['mode']}`).")
+            f"TaskStructure (segment sequence {pl['structure']['sequence']}, "
+            f"{len(pl['structure']['sequence'])} steps) -> SubgoalHintWrapper (mode `{pl['hint']['mode']}`).")
         if sel:
             lines.append(
-                f"The segmenter setting was chosen among {sel['n_candidates']} candidates (DEFAULT_SEGMENTERS and "
-                f"PILOT_GRID) by {sel['n_tuning']} pilot novices on seeds disjoint from the study's "
+                f"The segmenter setting was chosen among {sel['n_candidates']} candidates (DEFAULT_SEGMENTERS and the "
+                f"map's grid: PILOT_GRID for levers, TUNING_GRIDS otherwise) by {sel['n_tuning']} pilot novices on seeds disjoint from the study's "
                 f"(paired win rate over the three metrics); chosen candidate #{sel['chosen_index']} "
                 f"(`{json.dumps(pl['segmenter_config']['vgpnbc'])}`).")
         else:
@@ -848,7 +850,7 @@ def format_markdown(results: Mapping[str, Any]) -> str:
     sel = pl.get("pilot")
     if sel:
         lines += ["", "## Pilot selection (seeds disjoint from the study)", "",
-                  "| # | objective | pilot median time (s) | pilot success | models | clusters | order | vgpnbc |",
+                  "| # | objective | pilot median time (s) | pilot success | models | clusters | segment sequence | vgpnbc |",
                   "|---|---|---|---|---|---|---|---|"]
         for r in sel["table"][:6] + [r for r in sel["table"] if r["index"] == 0 and r not in sel["table"][:6]]:
             if not np.isfinite(r["objective"]):
@@ -856,7 +858,7 @@ def format_markdown(results: Mapping[str, Any]) -> str:
                 continue
             lines.append(f"| {r['index']}{' (default)' if r['index'] == 0 else ''} | {r['objective']:.2f} | "
                          f"{r['median_time']:.1f} | {r['pilot_success_rate']:.0%} | {r['n_models']} | "
-                         f"{r['n_clusters']} | {r['order']} | `{json.dumps(r['config']['vgpnbc'])}` |")
+                         f"{r['n_clusters']} | {r.get('sequence', r['order'])} | `{json.dumps(r['config']['vgpnbc'])}` |")
         lines.append(f"\nPilot unguided median time: {sel['pilot_unguided_median_time']:.1f} s.")
     if results.get("figures"):
         lines += [""] + [f"![{n}]({n})" for n in results["figures"]]
