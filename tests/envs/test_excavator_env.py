@@ -186,6 +186,21 @@ def test_driving_the_bucket_into_the_ground_is_a_collision_and_an_error():
     assert info["counters"]["collisions"] == 1 and info["counters"]["erroneous_actions"] >= 1
 
 
+def test_pouring_soil_back_onto_the_pile_takes_back_its_dig_reward():
+    """dig reward = net soil dug: what is poured back onto the pile is subtracted, so digging
+    and pouring back cannot be farmed (it is neither a spill nor a load)."""
+    env = ExcavatorTruckLoadingEnv(randomize_scene=False)
+    env.reset(seed=0)  # the arm starts above the pile
+    env.soil.fill = 1.0
+    dig = 0.0
+    for _ in range(30):  # open the bucket over the pile
+        _, r, _, _, info = env.step(np.array([0.0, 0.0, 0.0, 1.0]))
+        dig += info["reward_terms"]["dig"]
+    returned = env.soil.returned
+    assert returned > 0.5 and info["spilled"] == 0.0 and info["truck_load"] == 0.0
+    assert dig == pytest.approx(-returned, rel=1e-12)
+
+
 def test_opening_a_loaded_bucket_away_from_the_truck_spills():
     env = ExcavatorTruckLoadingEnv(randomize_scene=False)
     env.reset(seed=0)

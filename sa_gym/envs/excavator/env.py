@@ -102,7 +102,9 @@ class ExcavatorTruckLoadingEnv(gym.Env):
     ## Rewards
     ``reward == sum(info["reward_terms"].values())``, terms in this order:
 
-    - ``dig``: ``w_dig`` x bucket capacities dug this step (default 1);
+    - ``dig``: ``w_dig`` x net bucket capacities dug this step: dug minus poured back onto the
+      pile (default 1), so digging and pouring the soil back earns nothing (without the
+      subtraction an RL agent learns to farm the dig reward instead of loading the truck);
     - ``load``: ``w_load`` x capacities poured into the truck (default 10);
     - ``spill``: ``-w_spill`` x capacities spilled on the ground (default 5);
     - ``collision``: ``-w_collision`` per step with the arm touching truck or ground (0.1);
@@ -408,7 +410,7 @@ class ExcavatorTruckLoadingEnv(gym.Env):
 
         w_dig, w_load, w_spill, w_coll, w_ctrl, bonus = self._w
         terms = {
-            "dig": w_dig * flows.dug,
+            "dig": w_dig * (flows.dug - flows.returned),
             "load": w_load * flows.to_truck,
             "spill": -w_spill * flows.spilled,
             "collision": -w_coll if (ground or truck) else 0.0,
