@@ -25,10 +25,10 @@ Sizes (:data:`SIZES`): ``"full"`` (the documented protocols), ``"quick"`` (``--q
 stage at a small size, under 10 minutes on 2 cores; the RL budgets are only large enough to
 exercise the pipeline and draw the curves, they cannot show learning) and ``"tiny"`` (tests).
 Expected duration of the full run on 2 cores (measured per stage): demos ~2 min, paper tables
-~5-10 min, segmentation with its tuning search ~3 min, assistance ~1 h, guidance with pilot
-selection ~2 min, RL 2 x 5 seeds x 1e6 excavator steps (measured 11 min unguided, 14 min with
+~5-10 min, segmentation with its tuning search ~3 min, assistance ~11 min, guidance with
+pilot selection ~2 min, RL 2 x 5 seeds x 1e6 excavator steps (measured 11 min unguided, 14 min with
 hints per 1e6-step seed: 1,565 and 1,242 steps/s) ~2 h, plus 2 x 5 seeds x 2e5 indoor steps at
-~900 steps/s (~40 min): about 4 hours in all.
+~900 steps/s (~40 min): about 3 hours in all.
 
 Resumability and file safety:
 

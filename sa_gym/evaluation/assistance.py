@@ -72,6 +72,11 @@ POLICY_SPECS: dict[str, tuple[str | None, bool]] = {
 
 _TASKS = {"office": ("DC", "OI", "WF", "OB"), "cluttered": ("WI", "RD", "GC")}
 _METRICS = ("success", "time_s", "collisions", "contact_s", "path_m", "effort", "alpha")
+#: the range of each metric: a t-interval is clipped to it (a success rate cannot exceed 1,
+#: a count cannot be negative); differences between conditions are not clipped
+_METRIC_RANGE = {"success": (0.0, 1.0), "time_s": (0.0, np.inf), "collisions": (0.0, np.inf),
+                 "contact_s": (0.0, np.inf), "path_m": (0.0, np.inf), "effort": (0.0, np.inf),
+                 "alpha": (0.0, 1.0)}
 
 
 @dataclass(frozen=True)
@@ -107,7 +112,7 @@ class AssistEvalConfig:
 
     @classmethod
     def preset(cls, size: str = "full", **changes) -> "AssistEvalConfig":
-        """``"full"`` (defaults: 6 policies x 12 cells x 5 seeds x 7 tasks, ~1 h on 2 cores),
+        """``"full"`` (defaults: 6 policies x 12 cells x 5 seeds x 7 tasks, ~11 min on 2 cores),
         ``"quick"`` (no assistance / confidence / confidence+safety, 2 seeds, 3 demos per task:
         a few minutes on 2 cores), ``"tiny"`` (smoke test: 1 operator, 1 latency, 2 tasks)."""
         if size == "full":
@@ -321,6 +326,8 @@ def _summarise(records: list[dict], config: AssistEvalConfig) -> tuple[list[dict
                         "physics_errors": int(sum(r["physics_error"] for r in rows))}
                 for m in _METRICS:
                     mean, lo, hi = _t_ci(_per_seed(rows, m, config.n_seeds))
+                    lo_m, hi_m = _METRIC_RANGE[m]
+                    lo, hi = (lo, hi) if np.isnan(lo) else (max(lo, lo_m), min(hi, hi_m))
                     cell[m] = {"mean": mean, "ci95": [lo, hi]}
                 cells.append(cell)
                 if base is not None and pol != "none":

@@ -74,7 +74,11 @@ def test_cells_are_means_over_seeds_with_t_intervals(result):
         lo, hi = stats.t.interval(0.95, len(v) - 1, loc=v.mean(), scale=stats.sem(v)) if v.std() > 0 else (
             v.mean(), v.mean())
         assert cell["collisions"]["mean"] == pytest.approx(v.mean())
-        np.testing.assert_allclose(cell["collisions"]["ci95"], [lo, hi], rtol=1e-9, atol=1e-12)
+        # the t-interval, clipped to the metric's range (a count is never negative)
+        np.testing.assert_allclose(cell["collisions"]["ci95"], [max(lo, 0.0), hi], rtol=1e-9, atol=1e-12)
+        for m in ("success", "alpha"):
+            lo_c, hi_c = cell[m]["ci95"]
+            assert 0.0 <= lo_c <= cell[m]["mean"] <= hi_c <= 1.0
 
 
 def test_claims_are_paired_differences(result):
