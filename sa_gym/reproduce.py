@@ -273,13 +273,13 @@ def _stage_guidance(ctx: StageContext):
 
 
 def _indoor_recognizer(n_episodes: int, seed: int, progress: bool):
-    """A TaskRecognizer fitted on expert doorway-crossing demonstrations (training seed ``seed``)."""
-    from sa_gym.evaluation.assistance import AssistEvalConfig, fit_assistance_models
+    """A TaskRecognizer fitted on expert doorway-crossing demonstrations (training seed ``seed``):
+    :func:`sa_gym.training.default_recognizer`, timed."""
+    from sa_gym.training import default_recognizer
 
-    cfg = AssistEvalConfig.preset("tiny", tasks={"office": ("DC",)}, train_episodes_per_task=int(n_episodes),
-                                  train_seed=seed, test_seed=seed + 1000)
-    rec, _, seconds = fit_assistance_models(cfg, progress=progress)
-    return rec, seconds
+    t0 = time.perf_counter()
+    rec = default_recognizer(seed=int(seed), n_episodes=int(n_episodes))
+    return rec, time.perf_counter() - t0
 
 
 def _curve_plot(path: Path, panels: Sequence[tuple[str, Mapping[str, Mapping]]]) -> None:

@@ -6,6 +6,7 @@ Registering the parser imports neither stable-baselines3 nor torch.
     sa-gym train excavator --guidance hint --seeds 5 --steps 200000 --out runs/exc_hint
     sa-gym train excavator-1cycle --guidance none --seeds 5 --steps 200000 --out runs/exc_none
     sa-gym train indoor --assistance none --seeds 3 --steps 100000 --out runs/indoor
+    sa-gym train indoor --assistance blend --seeds 3 --steps 100000 --out runs/indoor_assisted
     sa-gym train agents/my_recipe.json --env-id sa_gym/WallFollowing-v0 ...
 """
 
@@ -49,13 +50,20 @@ def run_train(args: argparse.Namespace) -> int:
             raise ValueError(f"--structure is for --guidance hint, not --guidance {args.guidance}")
         with open(args.structure, "rb") as f:  # a pickled TaskStructure the user made (trusted file)
             wrapper_kwargs["structure"] = pickle.load(f)
+    assistance_kwargs = {}
+    if args.recognizer is not None:
+        if args.assistance != "blend":
+            raise ValueError(f"--recognizer is for --assistance blend, not --assistance {args.assistance}")
+        with open(args.recognizer, "rb") as f:  # a pickled TaskRecognizer the user made (trusted file)
+            assistance_kwargs["recognizer"] = pickle.load(f)
     env_kwargs = json.loads(args.env_kwargs) if args.env_kwargs else None
     if env_kwargs is not None and not isinstance(env_kwargs, dict):
         raise ValueError(f"--env-kwargs {args.env_kwargs!r} must be a JSON object")
     out = args.out or str(Path("runs") / f"{Path(str(recipe)).stem}_{args.guidance}_{args.assistance}")
     summary = train(recipe, env_id=args.env_id, guidance=args.guidance, assistance=args.assistance, seeds=seeds,
                     total_timesteps=args.steps, out_dir=out, progress=not args.no_progress,
-                    env_kwargs=env_kwargs, wrapper_kwargs=wrapper_kwargs or None, n_envs=args.n_envs,
+                    env_kwargs=env_kwargs, wrapper_kwargs=wrapper_kwargs or None,
+                    assistance_kwargs=assistance_kwargs or None, n_envs=args.n_envs,
                     eval_every=args.eval_every, eval_episodes=args.eval_episodes,
                     vec_env="subproc" if args.subproc else "dummy")
     print(format_summary(summary))
@@ -94,6 +102,9 @@ def add_train_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--structure", default=None, metavar="PKL",
                    help="pickled TaskStructure for --guidance hint (default: learned by VGP-NBC from 3 "
                         "expert demonstrations, sa_gym.training.default_task_structure)")
+    p.add_argument("--recognizer", default=None, metavar="PKL",
+                   help="pickled TaskRecognizer for --assistance blend (default: fitted on 6 expert "
+                        "doorway-crossing demonstrations, sa_gym.training.default_recognizer)")
     p.add_argument("--subproc", action="store_true", help="SubprocVecEnv instead of DummyVecEnv")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run_train)

@@ -56,7 +56,7 @@ def default_task_structure(seed: int = 0, n_demos: int = 3, variant: str = "two_
 
     Learned without ground truth, as in the excavator paper: ``n_demos`` expert
     demonstrations of the Fig. 7 ``variant`` (seeded by ``seed``), segmented online by
-    VGP-NBC with the lever-direction feature map
+    VGP-NBC with the joint-velocity-direction feature map
     (:data:`~sa_gym.evaluation.segmentation.DEFAULT_SEGMENTERS` ``["velocity"]``), turned into
     a :class:`~sa_gym.assist.TaskStructure` (cluster order, end poses, flash cards). About 3 s;
     cached per process. The same structure serves every training seed: it is the teacher's
@@ -77,6 +77,21 @@ def default_task_structure(seed: int = 0, n_demos: int = 3, variant: str = "two_
                                            segmenter=seg, feature_kwargs=config["features"])
 
 
+@functools.lru_cache(maxsize=8)
+def default_recognizer(seed: int = 0, n_episodes: int = 6, scenario: str = "office", tasks: tuple[str, ...] = ("DC",)):
+    """The task recogniser the ``"blend"`` factory uses when none is passed: a
+    :class:`~sa_gym.assist.TaskRecognizer` fitted on ``n_episodes`` expert demonstrations per
+    task of ``tasks`` in ``scenario`` (demonstration seed ``seed``; the bundled indoor recipe
+    trains on doorway crossing in the office). About 10-30 s; cached per process. As for the
+    hint's structure, it is the robot's knowledge, the same for every training seed."""
+    from sa_gym.evaluation.assistance import AssistEvalConfig, fit_assistance_models
+
+    cfg = AssistEvalConfig.preset("tiny", tasks={str(scenario): tuple(tasks)}, train_episodes_per_task=int(n_episodes),
+                                  train_seed=int(seed), test_seed=int(seed) + 1000)
+    rec, _, _ = fit_assistance_models(cfg)
+    return rec
+
+
 def _build_hint(env: gym.Env, structure=None, **kwargs) -> gym.Env:
     from sa_gym.wrappers.hint import SubgoalHintWrapper
 
@@ -91,9 +106,8 @@ def _build_assistance(env: gym.Env, **kwargs) -> gym.Env:
     except ImportError:
         raise ValueError("assistance='blend' needs sa_gym.wrappers.assistance.AssistanceWrapper, which this "
                          "installation does not have; use assistance='none'") from None
-    if "recognizer" not in kwargs:
-        raise ValueError("assistance='blend' needs assistance_kwargs={'recognizer': <a fitted "
-                         "sa_gym.assist.TaskRecognizer>} (plus AssistanceWrapper options such as arbitration)")
+    if kwargs.get("recognizer") is None:
+        kwargs["recognizer"] = default_recognizer()
     return AssistanceWrapper(env, **kwargs)
 
 
@@ -106,7 +120,8 @@ GUIDANCE_WRAPPERS: dict[str, WrapperFactory | None] = {
 }
 
 #: assistance name -> factory (``None``: no wrapper). ``"blend"``: ``AssistanceWrapper``
-#: (kwargs passed through; ``recognizer`` required). Its retention mode is
+#: (kwargs passed through; ``recognizer`` -- default :func:`default_recognizer` --,
+#: ``arbitration``, ...). Its retention mode is
 #: ``arbitration="none"`` (alpha = 0: the agent's command goes through unchanged; the
 #: ``assist`` observation -- recognition output -- is still there, with the same space).
 ASSISTANCE_WRAPPERS: dict[str, WrapperFactory | None] = {

@@ -142,8 +142,6 @@ def test_bad_wrapper_and_seed_input(tmp_path):
         T.make_env(EXC, guidance="oracle")
     with pytest.raises(ValueError, match=r"assistance='x' is not registered; use one of \['blend', 'none'\]"):
         T.make_vec_env(EXC, 1, 0, assistance="x")
-    with pytest.raises(ValueError, match="assistance='blend' needs"):  # a recognizer (or the wrapper module)
-        T.make_env("sa_gym/DoorwayCrossing-v0", assistance="blend", monitor=False)
     with pytest.raises(ValueError, match="guidance='none' builds no wrapper"):
         T.make_env(EXC, wrapper_kwargs={"mode": "none"})
     with pytest.raises(ValueError, match="env_id='sa_gym/Nope-v0' is not registered"):
@@ -386,6 +384,25 @@ def test_real_hint_wrapper_trains_and_retention_zeroes_it(tmp_path):
 
 
 # ------------------------------------------------------------------------------ CLI
+def test_blend_without_a_recognizer_fits_the_default_one(monkeypatch):
+    """assistance='blend' with no recogniser uses sa_gym.training.default_recognizer (expert
+    doorway-crossing demonstrations; here 2 per task to keep the test short)."""
+    from sa_gym.training import envs as envs_mod
+    from sa_gym.wrappers import AssistanceWrapper
+
+    small = envs_mod.default_recognizer(n_episodes=2)
+    assert small is envs_mod.default_recognizer(n_episodes=2)  # cached per process
+    assert small.n_clusters_ >= 2
+    monkeypatch.setattr(envs_mod, "default_recognizer", lambda: small)
+    env = T.make_env("sa_gym/DoorwayCrossing-v0", assistance="blend", monitor=False)
+    wrapper = env
+    while not isinstance(wrapper, AssistanceWrapper):
+        wrapper = wrapper.env
+    assert wrapper.recognizer is small
+    obs, _ = env.reset(seed=0)
+    assert "assist" in obs
+
+
 def test_cli_train(tmp_path, capsys):
     recipe = tmp_path / "tiny.json"
     recipe.write_text(json.dumps(tiny(total_timesteps=64).to_dict()))
@@ -402,6 +419,9 @@ def test_cli_train(tmp_path, capsys):
         parser.parse_args(["train", "excavator", "--guidance", "oracle"])
     args = parser.parse_args(["train", "excavator", "--seeds", "2", "--seed-list", "0,1"])
     with pytest.raises(ValueError, match="either --seeds N or --seed-list"):
+        run_train(args)
+    args = parser.parse_args(["train", "indoor", "--recognizer", str(tmp_path / "r.pkl")])
+    with pytest.raises(ValueError, match="--recognizer is for --assistance blend"):
         run_train(args)
     args = parser.parse_args(["train", "nope_recipe", "--out", str(tmp_path / "n")])
     with pytest.raises(ValueError, match="unknown recipe 'nope_recipe'"):
