@@ -94,6 +94,11 @@ class TaskStructure:
             starts; end_joint_pos_, start_joint_pos_: their joint angles (IK).
         pose_means_, pose_covs_: per-cluster Gaussian of the scaled poses of its samples.
         n_segments_: ``(K,)`` segments per cluster.
+        sequence_clusters_, sequence_end_poses_, sequence_end_joint_pos_: ``(S,)`` cluster and
+            ``(S, 4)`` end poses of the S steps of the segment sequence (module docstring);
+            sequence_start_fill_, sequence_end_fill_: ``(S,)`` mean bucket fills (NaN without
+            fills); sequence_kinds_: ``(S,)`` +1 fills / -1 empties / 0; sequence_loop_: the
+            step after the last one; n_sequence_demos_: demonstrations averaged.
         segmenter: optional fitted segmenter (e.g. :class:`~sa_gym.learning.VGPNBC`) whose
             models index like ``clusters_`` values; feature_kwargs: how its features were made.
     """
@@ -237,6 +242,7 @@ class TaskStructure:
         self.sequence_end_joint_pos_ = np.array([self._ik(p) for p in self.sequence_end_poses_])
         self.sequence_start_pose_ = np.mean([poses[i][0] for i in keep], axis=0)
         self.n_sequence_demos_ = len(keep)
+        self.sequence_kinds_ = np.zeros(n, dtype=np.int64)
         if fills is None:
             self.sequence_start_fill_ = np.full(n, np.nan)
             self.sequence_end_fill_ = np.full(n, np.nan)
@@ -244,8 +250,11 @@ class TaskStructure:
             return
         self.sequence_start_fill_ = np.array([np.mean([fills[i][segs[i][j][1]] for i in keep]) for j in range(n)])
         self.sequence_end_fill_ = np.array([np.mean([fills[i][segs[i][j][2] - 1] for i in keep]) for j in range(n)])
-        kind = self.sequence_kinds()
-        emptying = np.flatnonzero(kind < 0)
+        # a step fills/empties when its fill changes by more than a quarter of the largest fill
+        self._fill_big = 0.25 * max(float(np.max(self.sequence_end_fill_)), 1e-9)
+        d = self.sequence_end_fill_ - self.sequence_start_fill_
+        self.sequence_kinds_ = np.where(d > self._fill_big, 1, np.where(d < -self._fill_big, -1, 0)).astype(np.int64)
+        emptying = np.flatnonzero(self.sequence_kinds_ < 0)
         self.sequence_loop_ = int(emptying[0] + 1) % n if emptying.size else 0
 
     # ------------------------------------------------------------------ segment sequence
@@ -258,11 +267,8 @@ class TaskStructure:
     def sequence_kinds(self) -> np.ndarray:
         """Per step: +1 fills the bucket, -1 empties it, 0 neither (or no fills known). A step
         fills/empties when its fill changes by more than a quarter of the largest fill seen."""
-        d = self.sequence_end_fill_ - self.sequence_start_fill_
-        if not np.all(np.isfinite(d)):
-            return np.zeros(d.shape[0], dtype=np.int64)
-        big = 0.25 * max(float(np.max(self.sequence_end_fill_)), 1e-9)
-        return np.where(d > big, 1, np.where(d < -big, -1, 0)).astype(np.int64)
+        self._check_fitted()
+        return self.sequence_kinds_.copy()
 
     def sequence_advance(self, step: int, joint_pos, fill: float | None = None) -> int:
         """The sequence step after observing ``joint_pos`` (rad) and bucket ``fill`` in
@@ -274,7 +280,7 @@ class TaskStructure:
             raise ValueError(f"step={step!r} must be in [0, {n})")
         q = self._joint(joint_pos)
         reached = float(np.max(np.abs(self.sequence_end_joint_pos_[step] - q))) <= self.reach_tolerance
-        kind = self.sequence_kinds()
+        kind = self.sequence_kinds_
         nxt = step + 1 if step + 1 < n else self.sequence_loop_
         if fill is None or not np.isfinite(self.sequence_end_fill_[step]):
             return nxt if reached else step
@@ -286,7 +292,7 @@ class TaskStructure:
             return step
         if kind[step] < 0:
             return nxt if fill <= f0 + (1 - self.fill_fraction) * (f1 - f0) else step
-        loaded = f0 > 0.25 * max(float(np.max(self.sequence_end_fill_)), 1e-9)
+        loaded = f0 > self._fill_big
         if loaded and fill < 0.25 * f0:  # spilled while carrying: approach and dig again
             fills_before = np.flatnonzero(kind[:step] > 0)
             if fills_before.size:

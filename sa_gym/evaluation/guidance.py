@@ -443,6 +443,11 @@ def candidate_segmenter_configs(feature_map: str = "levers", base: Mapping[str, 
     return out
 
 
+def _fills(demos) -> list[np.ndarray]:
+    """The observed bucket fill of every demonstration step (for the fill-aware sequence)."""
+    return [np.asarray(ep.observations["bucket_fill"][:ep.n_steps], dtype=np.float64).reshape(-1) for ep in demos]
+
+
 def learn_structure(demos, config: Mapping[str, Any], **structure_kwargs):
     """VGP-NBC over the demonstrations (one online stream) -> :class:`~sa_gym.assist.TaskStructure`
     (labels and poses per demonstration; the fitted segmenter and its feature settings kept
@@ -452,9 +457,8 @@ def learn_structure(demos, config: Mapping[str, Any], **structure_kwargs):
 
     seg, fs, lab = segment_demos(demos, config)
     eps = np.unique(fs.episode)
-    fills = [np.asarray(ep.observations["bucket_fill"][:ep.n_steps], dtype=np.float64).reshape(-1) for ep in demos]
     st = TaskStructure.from_segmentation([np.asarray(lab[fs.episode == e], dtype=np.int64) for e in eps],
-                                         [fs.pose[fs.episode == e] for e in eps], fills=fills, segmenter=seg,
+                                         [fs.pose[fs.episode == e] for e in eps], fills=_fills(demos), segmenter=seg,
                                          feature_kwargs=dict(config["features"]), **structure_kwargs)
     return st, seg
 
@@ -676,8 +680,7 @@ def guidance_study(
             [np.asarray(ep.ground_truth["phase_index"][:ep.n_steps], dtype=np.int64) for ep in demos],
             [np.c_[ep.observations["end_effector"][:ep.n_steps], ep.observations["bucket_angle"][:ep.n_steps]]
              for ep in demos],
-            fills=[np.asarray(ep.observations["bucket_fill"][:ep.n_steps], dtype=np.float64).reshape(-1) for ep in demos],
-            **dict(structure_kwargs or {}))
+            fills=_fills(demos), **dict(structure_kwargs or {}))
         pipeline["phase_structure"] = phase_structure.summary()
     pipeline["structure"] = structure.summary()
     pipeline["hint"] = {"mode": hint_mode, **dict(hint_kwargs or {})}

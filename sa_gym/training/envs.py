@@ -62,19 +62,11 @@ def default_task_structure(seed: int = 0, n_demos: int = 3, variant: str = "two_
     cached per process. The same structure serves every training seed: it is the teacher's
     knowledge, not the novice's.
     """
-    import numpy as np
-
-    from sa_gym.assist import TaskStructure
-    from sa_gym.evaluation.segmentation import DEFAULT_SEGMENTERS, collect_expert_demos, segment_demos
+    from sa_gym.evaluation.guidance import learn_structure
+    from sa_gym.evaluation.segmentation import DEFAULT_SEGMENTERS, collect_expert_demos
 
     demos = collect_expert_demos(variant, n_demos, seed=seed)
-    config = DEFAULT_SEGMENTERS["velocity"]
-    seg, fs, lab = segment_demos(demos, config)
-    eps = np.unique(fs.episode)
-    fills = [np.asarray(ep.observations["bucket_fill"][:ep.n_steps], dtype=np.float64).reshape(-1) for ep in demos]
-    return TaskStructure.from_segmentation([lab[fs.episode == e] for e in eps],
-                                           [fs.pose[fs.episode == e] for e in eps], fills=fills,
-                                           segmenter=seg, feature_kwargs=config["features"])
+    return learn_structure(demos, DEFAULT_SEGMENTERS["velocity"])[0]
 
 
 @functools.lru_cache(maxsize=8)

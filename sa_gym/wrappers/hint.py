@@ -140,11 +140,13 @@ class SubgoalHintWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return self._emit(obs, info)
 
     def step(self, action):
-        if self.reidentify == "segmenter" and self._last_obs is not None:
+        window = self.track == "cluster"  # the re-identification window (the sequence needs none)
+        if window and self.reidentify == "segmenter" and self._last_obs is not None:
             self._rows.append(excavator_features(self._last_obs, np.asarray(action, dtype=np.float64),
                                                  **self.structure.feature_kwargs))
         obs, reward, terminated, truncated, info = self.env.step(action)
-        self._poses.append(excavator_pose(obs))
+        if window:
+            self._poses.append(excavator_pose(obs))
         self._last_obs = obs
         self._track(obs)
         obs, info = self._emit(obs, info)
