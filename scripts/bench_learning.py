@@ -84,17 +84,10 @@ def main() -> None:
     print(f"accuracy vs DP-GMM labels: SOGP {r['sogp_accuracy']:.3f}, SVC {r['svm_accuracy']:.3f}"
           f" (SVC argmax proba {r['svm_accuracy_argmax_proba']:.3f})")
     # online segmentation (issue 7): VGP-NBC throughput, target >= 1000 samples/s
-    from sa_gym.evaluation.segmentation import segmentation_throughput
-    from sa_gym.learning.bench import bench_vgpnbc_stream
+    from sa_gym.evaluation.segmentation import throughput_report
 
-    v = bench_vgpnbc_stream(seed=args.seed)
-    print(f"VGP-NBC stream ({v['samples']} samples, 4-D in / 4-D out): {v['online_samples_per_s']:.0f} samples/s "
-          f"online (partial_fit per row), {v['batch_samples_per_s']:.0f} samples/s batch (target >= 1000)")
-    demos = segmentation_throughput()
-    for fmap, d in demos.items():
-        print(f"VGP-NBC on expert excavator demos ({fmap} map): {d['samples']} samples, "
-              f"{d['samples_per_s']:.0f} samples/s (target >= 1000)")
-    r["vgpnbc"] = {"stream": v, "demos": demos}
+    r["vgpnbc"], lines = throughput_report(seed=args.seed)
+    print("\n".join(lines))
     if args.json:
         from sa_gym._io import atomic_write
 

@@ -71,6 +71,7 @@ __all__ = [
     "segment_demos",
     "segmentation_metrics",
     "segmentation_throughput",
+    "throughput_report",
     "target_checks",
     "target_lines",
     "tune_segmenter",
@@ -161,11 +162,16 @@ def segment_demos(dataset, config: Mapping[str, Any]):
     ``labels_`` over the whole stream (rows as in ``feature_set``).
     """
     fs = excavator_feature_set(dataset, **config["features"])
-    seg = make_segmenter(config)
+    seg = _stream(make_segmenter(config), fs)
+    return seg, fs, seg.labels_
+
+
+def _stream(seg, fs):
+    """Feed the feature set's demonstrations to ``seg`` online, one after the other."""
     for e in np.unique(fs.episode):
         rows = fs.episode == e
         seg.partial_fit(fs.X[rows], fs.Y[rows])
-    return seg, fs, seg.labels_
+    return seg
 
 
 def segmentation_throughput(n_episodes: int = 2, seed: int = 1, variant: str = "two_cycles_50s") -> dict[str, Any]:
@@ -177,13 +183,26 @@ def segmentation_throughput(n_episodes: int = 2, seed: int = 1, variant: str = "
         fs = excavator_feature_set(ds, **cfg["features"])
         seg = make_segmenter(cfg)
         t0 = time.perf_counter()
-        for e in np.unique(fs.episode):
-            rows = fs.episode == e
-            seg.partial_fit(fs.X[rows], fs.Y[rows])
+        _stream(seg, fs)
         dt = time.perf_counter() - t0
         out[fmap] = {"samples": int(fs.X.shape[0]), "samples_per_s": float(fs.X.shape[0] / dt),
                      "n_models": int(seg.n_models_)}
     return out
+
+
+def throughput_report(seed: int = 0) -> tuple[dict[str, Any], list[str]]:
+    """Both VGP-NBC throughput benchmarks (:func:`sa_gym.learning.bench.bench_vgpnbc_stream`
+    and :func:`segmentation_throughput`) and their report lines, for the benchmark scripts."""
+    from sa_gym.learning.bench import bench_vgpnbc_stream
+
+    v = bench_vgpnbc_stream(seed=seed)
+    lines = [f"VGP-NBC stream ({v['samples']} samples, 4-D in / 4-D out): {v['online_samples_per_s']:.0f} samples/s "
+             f"online (partial_fit per row), {v['batch_samples_per_s']:.0f} samples/s batch; {v['n_models']} models, "
+             f"{v['n_change_points']} change points (target >= 1000 samples/s)"]
+    demos = segmentation_throughput()
+    lines += [f"VGP-NBC on expert excavator demos ({fmap} map): {d['samples']} samples, "
+              f"{d['samples_per_s']:.0f} samples/s (target >= 1000), {d['n_models']} models" for fmap, d in demos.items()]
+    return {"stream": v, "demos": demos}, lines
 
 
 # ------------------------------------------------------------------------------------ metrics
