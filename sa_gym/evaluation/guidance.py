@@ -422,7 +422,7 @@ def candidate_segmenter_configs(feature_map: str = "levers", base: Mapping[str, 
     time) first, then every combination of ``grid`` (default :data:`PILOT_GRID` for the
     ``levers`` map, the segmentation module's
     :data:`~sa_gym.evaluation.segmentation.TUNING_GRIDS` for another map) applied to its
-    ``vgpnbc`` settings; duplicates removed."""
+    ``vgpnbc`` settings (a ``"features.<name>"`` key sets a feature argument); duplicates removed."""
     from sa_gym.evaluation import segmentation as seg
 
     if feature_map not in seg.DEFAULT_SEGMENTERS:
@@ -434,8 +434,7 @@ def candidate_segmenter_configs(feature_map: str = "levers", base: Mapping[str, 
     out, seen = [base], {_config_key(base)}
     names = sorted(grid)
     for values in itertools.product(*(grid[k] for k in names)):
-        cfg = copy.deepcopy(base)
-        cfg["vgpnbc"].update(dict(zip(names, values)))
+        cfg = seg.with_settings(base, dict(zip(names, values)))
         key = _config_key(cfg)
         if key not in seen:
             seen.add(key)

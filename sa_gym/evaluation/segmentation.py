@@ -93,7 +93,12 @@ GROUND_TRUTH_KEYS: tuple[str, ...] = ("phase_index", "cycle", "target_pose")
 #: seed over every documented VGPNBC choice (set size, eta, min_segment, length scale, noise,
 #: B prior and weight, ALD threshold, dictionary targets and size, locate_change,
 #: threshold_offset, prefer_current, reidentify_by, set_likelihood, seed_new_model,
-#: on_no_change, unlikely_quantile, floors); most choices made no difference there.
+#: on_no_change, unlikely_quantile, floors); most choices made no difference there. One did
+#: for ``velocity``: ``order="test_then_update"`` with ``absorb_unlikely=False`` (a predictive
+#: test; outliers stay out of the current model). With the paper's update-then-test order the
+#: current model absorbs every sample before it is tested, so within a few samples it bends
+#: towards the next phase and the set ``S`` never fills (``lower`` and ``swing_to_truck`` were
+#: one model); kept out, the next phase's samples stay unlikely until ``S`` is full.
 DEFAULT_SEGMENTERS: dict[str, dict[str, Any]] = {
     "paper": {
         "features": {"feature_map": "paper"},
@@ -106,9 +111,10 @@ DEFAULT_SEGMENTERS: dict[str, dict[str, Any]] = {
                    "set_size": 10, "max_dictionary": 50, "seed_new_model": "set", "on_no_change": "slide"},
     },
     "velocity": {
-        "features": {"feature_map": "velocity", "velocity_floor": 0.05},
-        "vgpnbc": {"length_scale": 16.0, "noise": 0.05, "eta": 1.5, "min_segment": 10,
-                   "set_size": 10, "max_dictionary": 50, "seed_new_model": "set"},
+        "features": {"feature_map": "velocity", "velocity_floor": 0.02},
+        "vgpnbc": {"length_scale": 16.0, "noise": 0.05, "eta": 1.0, "min_segment": 10,
+                   "set_size": 10, "max_dictionary": 50, "seed_new_model": "set",
+                   "order": "test_then_update", "absorb_unlikely": False},
     },
 }
 
@@ -117,7 +123,8 @@ TUNING_GRIDS: dict[str, dict[str, Sequence[Any]]] = {
     "paper": {"length_scale": (1.0, 2.0, 4.0), "noise": (1e-3, 1e-2), "eta": (0.5, 2.0),
               "min_segment": (0, 5)},
     "levers": {"length_scale": (8.0, 16.0), "set_size": (10, 12), "eta": (1.0, 1.5), "min_segment": (5, 10)},
-    "velocity": {"length_scale": (8.0, 16.0), "set_size": (10, 12), "eta": (1.0, 1.5), "min_segment": (5, 10)},
+    "velocity": {"length_scale": (16.0, 32.0), "eta": (1.0, 1.5), "features.velocity_floor": (0.02, 0.05),
+                 "min_segment": (5, 10)},
 }
 
 #: The issue's targets (issue 7, "Must be true"), checked by :func:`target_checks`.
@@ -348,6 +355,18 @@ def tuning_objective(agg: Mapping[str, Any]) -> float:
                  + (f1 + agg["ari"] + f1 * reid) / 4.0)
 
 
+def with_settings(config: Mapping[str, Any], settings: Mapping[str, Any]) -> dict[str, Any]:
+    """A copy of a segmenter ``config`` with grid ``settings`` applied: a ``"features.<name>"``
+    key sets a feature argument, any other key a VGPNBC one."""
+    cfg = copy.deepcopy(dict(config))
+    for k, v in settings.items():
+        if k.startswith("features."):
+            cfg["features"][k[len("features."):]] = v
+        else:
+            cfg["vgpnbc"][k] = v
+    return cfg
+
+
 def tune_segmenter(feature_map: str, datasets: Mapping[str, Any], *, grid: Mapping[str, Sequence[Any]] | None = None,
                    tolerance: int = 10, base: Mapping[str, Any] | None = None) -> tuple[dict, list[dict]]:
     """Grid search of the VGP-NBC settings of one map on *tuning* demonstrations.
@@ -370,12 +389,7 @@ def tune_segmenter(feature_map: str, datasets: Mapping[str, Any], *, grid: Mappi
     table = []
     names = sorted(grid)
     for values in itertools.product(*(grid[k] for k in names)):
-        cfg = copy.deepcopy(base)
-        for k, v in zip(names, values):
-            if k.startswith("features."):
-                cfg["features"][k[len("features."):]] = v
-            else:
-                cfg["vgpnbc"][k] = v
+        cfg = with_settings(base, dict(zip(names, values)))
         agg = _aggregate(_evaluate_config(cfg, datasets, tolerance))
         table.append({"params": dict(zip(names, values)), **agg, "objective": tuning_objective(agg), "config": cfg})
     table.sort(key=lambda r: -r["objective"])

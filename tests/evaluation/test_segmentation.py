@@ -9,6 +9,8 @@ import pytest
 
 from sa_gym.evaluation.segmentation import (
     DEFAULT_SEGMENTERS,
+    _aggregate,
+    _evaluate_config,
     TUNING_GRIDS,
     change_point_f1,
     collect_expert_demos,
@@ -21,6 +23,7 @@ from sa_gym.evaluation.segmentation import (
     target_lines,
     tune_segmenter,
     tuning_objective,
+    with_settings,
 )
 from sa_gym.features import EXCAVATOR_FEATURE_MAPS
 
@@ -126,9 +129,28 @@ def test_tune_segmenter_grid_over_features_and_vgpnbc():
     assert {r["config"]["features"]["velocity_floor"] for r in table} == {0.05, 0.5}
     assert best == table[0]["config"] and best["vgpnbc"]["eta"] == 1.0
     # the base config was not modified
-    assert DEFAULT_SEGMENTERS["velocity"]["features"]["velocity_floor"] == 0.05
+    assert DEFAULT_SEGMENTERS["velocity"]["features"]["velocity_floor"] == 0.02
     with pytest.raises(ValueError, match="feature_map='x'"):
         tune_segmenter("x", ds)
+
+
+@pytest.mark.parametrize("seed", [2, 3])
+def test_default_velocity_segmenter_meets_the_three_targets_on_unseen_seeds(seed):
+    # the targets on expert demonstrations the settings were not tuned on (tuning seed 0;
+    # the full evaluation uses seed 1): 2 demonstrations per Fig. 7 variant
+    data = {v: collect_expert_demos(v, 2, seed=seed) for v in ("two_cycles_50s", "two_cycles_30s", "one_cycle_30s")}
+    agg = _aggregate(_evaluate_config(DEFAULT_SEGMENTERS["velocity"], data, tolerance=10))
+    assert target_checks(agg) == {"f1_ge_0.8": True, "n_models_stable_pm1": True, "reidentification_ge_0.9": True}, agg
+    # the paper's update-then-test order on the same data: "lower" merges into other phases
+    paper_order = with_settings(DEFAULT_SEGMENTERS["velocity"], {"order": "update_then_test", "absorb_unlikely": True})
+    assert not all(target_checks(_aggregate(_evaluate_config(paper_order, data, tolerance=10))).values())
+
+
+def test_with_settings_sets_features_and_vgpnbc_keys_on_a_copy():
+    cfg = with_settings(DEFAULT_SEGMENTERS["velocity"], {"features.velocity_floor": 0.5, "eta": 3.0})
+    assert cfg["features"]["velocity_floor"] == 0.5 and cfg["vgpnbc"]["eta"] == 3.0
+    assert DEFAULT_SEGMENTERS["velocity"]["features"]["velocity_floor"] == 0.02
+    assert DEFAULT_SEGMENTERS["velocity"]["vgpnbc"]["eta"] == 1.0
 
 
 @pytest.mark.slow
@@ -141,10 +163,8 @@ def test_full_evaluation_meets_the_targets_it_reached(tmp_path):
     for fmap, r in maps.items():  # the search on the tuning seed re-finds the documented defaults
         assert r["config"] == json.loads(json.dumps(DEFAULT_SEGMENTERS[fmap])), fmap
     vel, lev = maps["velocity"]["summary"], maps["levers"]["summary"]
-    assert vel["checks"]["f1_ge_0.8"] and vel["min_f1"] >= 0.8
-    assert vel["checks"]["n_models_stable_pm1"]
-    assert vel["reidentification_rate"] >= 0.85  # the target (0.9) is not met (short "lower" phase)
-    assert lev["checks"]["n_models_stable_pm1"] and lev["checks"]["reidentification_ge_0.9"]
-    assert lev["min_f1"] >= 0.75 and lev["f1"] >= 0.8  # min F1 target not met (two_cycles_30s)
+    assert vel["all_checks"], vel  # all three targets
+    assert lev["checks"]["f1_ge_0.8"] and lev["checks"]["reidentification_ge_0.9"]
+    assert not lev["checks"]["n_models_stable_pm1"]  # 3 / 6 / 3 models: phases share models
     md = format_markdown(res)
     assert md.count("**PASS**") + md.count("**FAIL**") == 3 * len(maps)
