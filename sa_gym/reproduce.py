@@ -13,8 +13,9 @@ Stages (:data:`STAGES`, run in this order; each writes under ``DIR/<stage>/``):
                       (:func:`~sa_gym.evaluation.assistance.evaluate_assistance`)
 ``guidance``          scripted novices guided vs unguided, Fig. 8
                       (:func:`~sa_gym.evaluation.guidance.guidance_study`)
-``rl``                PPO novices with and without flash-card hints (recipe
-                      ``ppo_excavator_1cycle_shaped``), same seeds and budget, learning curves and
+``rl``                PPO novices with and without flash-card hints (recipe ``ppo_excavator_bc``:
+                      5 expert demonstrations cloned, then PPO), same seeds, demonstrations and
+                      budget, learning curves and
                       the retention test (hint-trained agents evaluated without hints); indoor
                       PPO agents (``ppo_indoor``) with and without assistance (``blend`` with a
                       recogniser fitted on expert demonstrations) when the training library
@@ -90,7 +91,7 @@ SIZES: dict[str, dict[str, dict[str, Any]]] = {
         "segmentation": {"quick": False},
         "assistance": {"preset": "full"},
         "guidance": {"n_novices": 20, "quick": False, "oracle": True},
-        "rl": {"recipe": "ppo_excavator_1cycle_shaped", "seeds": [0, 1, 2, 3, 4], "total_timesteps": 1_000_000,
+        "rl": {"recipe": "ppo_excavator_bc", "seeds": [0, 1, 2, 3, 4], "total_timesteps": 400_000,
                "eval_every": None, "eval_episodes": None, "indoor": True, "indoor_recipe": "ppo_indoor",
                "indoor_timesteps": 200_000, "indoor_seeds": [0, 1, 2, 3, 4], "recognizer_episodes": 6},
     },
@@ -103,7 +104,7 @@ SIZES: dict[str, dict[str, dict[str, Any]]] = {
         "assistance": {"preset": "quick", "operators": ["expert", "novice"], "latencies": [0.0, 0.3],
                        "policies": ["none", "confidence+safety"]},
         "guidance": {"n_novices": 20, "quick": True, "oracle": False},
-        "rl": {"recipe": "ppo_excavator_1cycle_shaped", "seeds": [0], "total_timesteps": 4096,
+        "rl": {"recipe": "ppo_excavator_bc", "seeds": [0], "total_timesteps": 4096,
                "eval_every": 2048, "eval_episodes": 2, "indoor": True, "indoor_recipe": "ppo_indoor",
                "indoor_timesteps": 2048, "indoor_seeds": [0], "recognizer_episodes": 2},
     },
@@ -113,7 +114,7 @@ SIZES: dict[str, dict[str, dict[str, Any]]] = {
         "segmentation": {"quick": True, "n_episodes": 1, "feature_maps": ["paper"], "variants": ["one_cycle_30s"]},
         "assistance": {"preset": "tiny"},
         "guidance": {"n_novices": 2, "quick": True, "oracle": False},
-        "rl": {"recipe": "ppo_excavator_1cycle_shaped", "seeds": [0], "total_timesteps": 2048,
+        "rl": {"recipe": "ppo_excavator_bc", "seeds": [0], "total_timesteps": 2048,
                "eval_every": 2048, "eval_episodes": 1, "indoor": False, "indoor_recipe": "ppo_indoor",
                "indoor_timesteps": 1024, "indoor_seeds": [0], "recognizer_episodes": 1},
     },
@@ -359,27 +360,17 @@ def _stage_rl(ctx: StageContext):
                 p["indoor_recipe"], assistance=assistance, seeds=iseeds,
                 out_dir=ctx.work / f"indoor_{assistance}", **icommon, **kw)
         result["indoor"] = {"recipe": p["indoor_recipe"], "recognizer_fit_seconds": fit_s,
-                            "unassisted": runs["indoor_none"], "assisted": runs["indoor_blend"]}
+                            "unassisted": runs["indoor_none"], "assisted": runs["indoor_blend"],
+                            "assistance_speeds_learning": training.compare_learning_speed(
+                                runs["indoor_blend"], runs["indoor_none"])}
         panels.append(("indoor (PPO)", {"unassisted": runs["indoor_none"], "assisted (blend)": runs["indoor_blend"]}))
     else:
         result["indoor"] = {"skipped": indoor_reason}
 
     _curve_plot(ctx.work / "learning_curves.png", panels)
-    ex_g, ex_u = runs["excavator_hint"]["aggregate"], runs["excavator_none"]["aggregate"]
-    thr = ex_g["success_threshold"]
-
-    def t_mean(a):
-        return a["steps_to_threshold"]["mean"] if a["steps_to_threshold"]["n"] == len(a["seeds"]) else None
-
-    tg, tu = t_mean(ex_g), t_mean(ex_u)
-    if tg is not None and tu is not None:
-        speed = f"guided reached success {thr} after {tg:.0f} steps, unguided after {tu:.0f} (ratio {tg / tu:.2f}; target <= 0.5)."
-    else:
-        speed = (f"success threshold {thr} reached by {ex_g['steps_to_threshold']['n']}/{len(ex_g['seeds'])} guided and "
-                 f"{ex_u['steps_to_threshold']['n']}/{len(ex_u['seeds'])} unguided seeds within "
-                 f"{int(p['total_timesteps'])} steps: whether hints speed learning cannot be told from this budget.")
-    result["hints_speed_learning"] = {"guided_steps_to_threshold": tg, "unguided_steps_to_threshold": tu,
-                                      "ratio": (tg / tu) if tg is not None and tu else None, "statement": speed}
+    speed_cmp = training.compare_learning_speed(runs["excavator_hint"], runs["excavator_none"])
+    speed = speed_cmp["statement"]
+    result["hints_speed_learning"] = speed_cmp
     header = ("| condition | seeds | steps | final success | final return | seeds reaching threshold "
               "(steps) | retention success (no hint / no assistance) | train steps/s |\n|---|---|---|---|---|---|---|---|")
     rows = [_rl_condition_row("excavator, unguided", runs["excavator_none"]),
@@ -395,7 +386,9 @@ def _stage_rl(ctx: StageContext):
           f"switched off.\n\n" + header + "\n" + "\n".join(rows)
           + f"\n\nHints and learning speed: {speed}\n\nIndoor agents: "
           + (f"`{p['indoor_recipe']}` with and without `AssistanceWrapper` blending (recogniser fitted on "
-             f"{p['recognizer_episodes']} expert doorway demonstrations)." if "indoor_none" in runs
+             f"{p['recognizer_episodes']} expert doorway demonstrations); assisted vs unassisted: "
+             + result["indoor"]["assistance_speeds_learning"]["statement"].replace("guided", "assisted")
+             if "indoor_none" in runs
              else f"skipped ({indoor_reason}).")
           + "\n\n![learning curves](learning_curves.png)" + note)
     return result, md

@@ -5,8 +5,11 @@
 * :mod:`~sa_gym.training.envs`: :func:`make_env` / :func:`make_vec_env` with the guidance
   and assistance wrappers taken from the registries :data:`GUIDANCE_WRAPPERS` /
   :data:`ASSISTANCE_WRAPPERS` (factories import their wrapper lazily).
-* :mod:`~sa_gym.training.run`: :func:`train` (N seeds, curves, models, resumable) and
-  :func:`evaluate` (success rate, Fig. 8 metrics, retention without guidance).
+* :mod:`~sa_gym.training.run`: :func:`train` (N seeds, curves, models, resumable),
+  :func:`evaluate` (success rate, Fig. 8 metrics, retention without guidance) and
+  :func:`compare_learning_speed` (steps-to-threshold ratio of two conditions, censored).
+* :mod:`~sa_gym.training.pretrain`: a recipe's ``pretrain`` -- behaviour cloning from a
+  scripted teacher's demonstrations (DART noise) before PPO.
 * :mod:`~sa_gym.training.cli`: ``sa-gym train`` (:func:`add_train_parser`).
 
 Importing this package does not import stable-baselines3 or torch; the functions do.
@@ -26,6 +29,7 @@ from sa_gym.training.envs import (
 from sa_gym.training.recipes import ALGORITHMS, Recipe, available_recipes, load_recipe, recipe_dirs
 from sa_gym.training.run import (
     EVAL_SEED_BASE,
+    compare_learning_speed,
     evaluate,
     fig8_metrics,
     format_summary,
@@ -43,6 +47,7 @@ __all__ = [
     "Recipe",
     "WrapperFactory",
     "available_recipes",
+    "compare_learning_speed",
     "default_recognizer",
     "default_task_structure",
     "evaluate",

@@ -17,7 +17,8 @@ import json
 
 #: short task names -> bundled recipes (anything else is a recipe name or path)
 TASK_RECIPES = {
-    "excavator": "ppo_excavator",
+    "excavator": "ppo_excavator_bc",
+    "excavator-scratch": "ppo_excavator",
     "excavator-1cycle": "ppo_excavator_1cycle",
     "excavator-shaped": "ppo_excavator_1cycle_shaped",
     "indoor": "ppo_indoor",

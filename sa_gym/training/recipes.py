@@ -57,6 +57,8 @@ class Recipe:
         torch_threads: torch CPU threads while training.
         reward_shaping: ``None`` or a :data:`~sa_gym.training.shaping.REWARD_SHAPINGS` key
             (potential-based, with the recipe's ``gamma``).
+        pretrain: ``None`` or behaviour-cloning settings (:mod:`~sa_gym.training.pretrain`:
+            ``teacher`` and the keys of ``PRETRAIN_DEFAULTS``, missing ones filled in).
     """
 
     name: str
@@ -77,6 +79,7 @@ class Recipe:
     success_threshold: float = 0.5
     torch_threads: int = 1
     reward_shaping: str | None = None
+    pretrain: Mapping[str, Any] | None = None
     source: str | None = dataclasses.field(default=None, compare=False)
 
     def __post_init__(self) -> None:
@@ -120,6 +123,11 @@ class Recipe:
         if act is not None and act not in _ACTIVATIONS:
             raise ValueError(f"recipe {self.name!r}: policy_kwargs.activation_fn={act!r} must be one of "
                              f"{list(_ACTIVATIONS)}")
+        if self.pretrain is not None:
+            from sa_gym.training.pretrain import check_pretrain
+
+            object.__setattr__(self, "pretrain", json.loads(json.dumps(
+                check_pretrain(self.pretrain, where=f"recipe {self.name!r}: pretrain"))))
         # deep copies as plain dicts (the dataclass is frozen; the mappings stay private)
         for field in ("env_kwargs", "hyperparameters", "policy_kwargs"):
             object.__setattr__(self, field, json.loads(json.dumps(dict(getattr(self, field)))))

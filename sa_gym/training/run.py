@@ -429,6 +429,52 @@ def steps_to_threshold(rows: Sequence[Mapping[str, Any]], threshold: float) -> i
     return None
 
 
+def compare_learning_speed(guided: Mapping[str, Any], unguided: Mapping[str, Any], target: float = 0.5) -> dict[str, Any]:
+    """Steps-to-threshold ratio guided / unguided of two :func:`train` summaries, with censoring.
+
+    A seed that never reached the threshold counts as its budget (``num_timesteps``): a lower
+    bound on its true steps. So when every guided seed reached it but some unguided ones did
+    not, the ratio of the means is *at most* ``guided mean / censored unguided mean``; in the
+    opposite case it is *at least* the censored ratio. Returns ``ratio`` (exact when every seed
+    of both reached the threshold), ``bound`` (``"exact"``, ``"upper"``, ``"lower"`` or
+    ``None`` when nothing can be said), ``target_met`` (ratio <= ``target``; ``None`` when
+    undetermined) and a one-line ``statement``."""
+    def side(summary):
+        vals, cens = [], []
+        for r in summary["seeds"].values():
+            t = r["steps_to_threshold"]
+            vals.append(t)
+            cens.append(int(r["num_timesteps"]) if t is None else int(t))
+        return vals, float(np.mean(cens)), all(v is not None for v in vals), sum(v is not None for v in vals)
+
+    g, g_mean, g_all, g_n = side(guided)
+    u, u_mean, u_all, u_n = side(unguided)
+    thr = guided["aggregate"]["success_threshold"]
+    counts = f"{g_n}/{len(g)} guided and {u_n}/{len(u)} unguided seeds reached success {thr}"
+    ratio, bound = None, None
+    if g_all and u_all:
+        bound = "exact"
+    elif g_all and u_n < len(u):
+        bound = "upper"
+    elif u_all and g_n < len(g):
+        bound = "lower"
+    if bound is not None and u_mean > 0:
+        ratio = g_mean / u_mean
+    elif bound is not None:  # unguided reached it at step 0 (before any training)
+        ratio = 0.0 if g_mean == 0 else float("inf")
+    if ratio is None:
+        met, text = None, f"{counts}: whether hints speed learning cannot be told from this budget."
+    else:
+        met = {"exact": ratio <= target, "upper": True if ratio <= target else None,
+               "lower": False if ratio > target else None}[bound]
+        rel = {"exact": "", "upper": "at most ", "lower": "at least "}[bound]
+        cens = "" if bound == "exact" else " (seeds that never reached it counted at their budget)"
+        text = (f"{counts}; mean steps guided {g_mean:.0f}, unguided {u_mean:.0f}{cens}: ratio {rel}{ratio:.2f} "
+                f"(target <= {target}).")
+    return {"guided_steps": g, "unguided_steps": u, "guided_mean": g_mean, "unguided_mean": u_mean,
+            "ratio": ratio, "bound": bound, "target": target, "target_met": met, "statement": text}
+
+
 def _aggregate(results: Mapping[int, Mapping[str, Any]], threshold: float) -> dict[str, Any]:
     def stats(values):
         vals = [v for v in values if v is not None]
@@ -546,6 +592,8 @@ def train(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = 
         return make_env(rec.env_id, guidance=guidance, assistance=assistance, wrapper_kwargs=wrapper_kwargs or None,
                         assistance_kwargs=assistance_kwargs or None, monitor=False, **env_args)
 
+    make_demo_env = make_eval  # the teacher demonstrates in the learner's own (wrapped) env
+
     log_formats = ["csv"] + (["tensorboard"] if _tensorboard_available() else [])
     cls = algorithm_class(rec.algorithm)
     results: dict[int, dict] = {}
@@ -570,6 +618,14 @@ def train(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = 
                 model = cls(rec.policy, venv, seed=seed, verbose=0, device="cpu", **algo_kwargs)
                 venv.seed(ENV_SEED_STRIDE * seed)  # the constructor re-seeded the envs with `seed`
                 model.set_logger(configure(str(seed_dir / "logs"), log_formats))
+                pre = None
+                if rec.pretrain is not None:
+                    from sa_gym.training.pretrain import pretrain
+
+                    t_pre = time.perf_counter()
+                    pre = pretrain(model, make_demo_env, rec.pretrain, seed=seed, seed_stride=ENV_SEED_STRIDE,
+                                   gamma=float(rec.hyperparameters.get("gamma", 0.99)))
+                    pre["seconds"] = time.perf_counter() - t_pre
 
                 def evaluate_fn(m):
                     return summarize_episodes(run_episodes(_predict_fn(m, rec.eval_deterministic), make_eval,
@@ -592,6 +648,7 @@ def train(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = 
                 "curve": curve_cb.rows,
                 "final": curve_cb.last,
                 "steps_to_threshold": steps_to_threshold(curve_cb.rows, rec.success_threshold),
+                "pretrain": pre,
                 "model": str(seed_dir / "model.zip"),
                 "logs": str(seed_dir / "logs"),
                 "log_formats": log_formats,
@@ -654,6 +711,6 @@ def format_summary(summary: Mapping[str, Any]) -> str:
     return "\n".join(rows)
 
 
-__all__ = ["CURVE_INFO_KEYS", "EVAL_SEED_BASE", "ENV_SEED_STRIDE", "evaluate", "fig8_metrics", "format_summary",
+__all__ = ["CURVE_INFO_KEYS", "EVAL_SEED_BASE", "ENV_SEED_STRIDE", "compare_learning_speed", "evaluate", "fig8_metrics", "format_summary",
            "run_episodes", "steps_to_threshold", "summarize_episodes", "train"]
 

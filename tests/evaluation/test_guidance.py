@@ -217,3 +217,19 @@ def test_evaluate_cli_dispatches_guidance(monkeypatch, tmp_path):
     assert args.func(args) == 0
     assert seen["out_dir"] == str(tmp_path) and seen["seed"] == 3 and seen["quick"] and not seen["progress"]
     assert seen["n_novices"] == 20
+
+
+def test_candidate_configs_apply_feature_keys_of_the_grid():
+    cands = gd.candidate_segmenter_configs("velocity", grid={"features.velocity_floor": (0.02, 0.2), "eta": (1.0,)})
+    floors = sorted(c["features"]["velocity_floor"] for c in cands)
+    assert floors == [0.02, 0.2] and all("features.velocity_floor" not in c["vgpnbc"] for c in cands)
+
+
+@pytest.mark.slow
+def test_full_study_guided_novices_beat_unguided_on_all_three_metrics(tmp_path):
+    """The issue's target at the reproduce size (20 novices, pilot selection; ~90 s)."""
+    res = gd.guidance_study(tmp_path, n_novices=20, select=True, progress=False, figures=False)
+    gvu = res["stats"]["guided_vs_unguided"]
+    for m in gd.METRICS:
+        assert gvu[m]["x_better"] and gvu[m]["mann_whitney"]["p"] < 0.05, (m, gvu[m]["mann_whitney"])
+    assert res["checks"]["must_be_true"]

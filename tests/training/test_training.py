@@ -95,6 +95,7 @@ def test_bundled_recipes_load_and_document_every_field():
     # the excavator guidance study must not hand the target pose to the unguided agent
     assert not T.load_recipe("ppo_excavator").intent_observation
     assert not T.load_recipe("ppo_excavator_1cycle").intent_observation
+    assert not T.load_recipe("ppo_excavator_bc").intent_observation
     assert T.load_recipe("ppo_indoor").intent_observation
 
 
