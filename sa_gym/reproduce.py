@@ -27,9 +27,10 @@ stage at a small size, under 10 minutes on 2 cores; the RL budgets are only larg
 exercise the pipeline and draw the curves, they cannot show learning) and ``"tiny"`` (tests).
 Expected duration of the full run on 2 cores (measured per stage): demos ~2 min, paper tables
 ~5-10 min, segmentation with its tuning search ~3 min, assistance ~11 min, guidance with
-pilot selection ~2 min, RL 2 x 5 seeds x 1e6 excavator steps (measured 11 min unguided, 14 min with
-hints per 1e6-step seed: 1,565 and 1,242 steps/s) ~2 h, plus 2 x 5 seeds x 2e5 indoor steps at
-~900 steps/s (~40 min): about 3 hours in all.
+pilot selection ~2 min, RL 2 x 5 seeds x 4e5 excavator steps (measured 2.9 min unguided, 3.6 min
+with hints per seed, evaluations included: ~2,600 and ~2,000 training steps/s) ~33 min, plus
+2 x 5 seeds x 2e5 indoor steps (~1,900 steps/s unassisted, ~420 assisted: ~40 min): about
+1 h 45 min in all.
 
 Resumability and file safety:
 
