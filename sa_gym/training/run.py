@@ -580,7 +580,12 @@ def train(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = 
     config = jsonable(config)
     if (out / "config.json").exists():
         old = read_json(out / "config.json")
-        diff = sorted(k for k in set(old) | set(config) if old.get(k) != config.get(k))
+
+        def settings(c):  # the recipe's description is prose: rewording it changes no result
+            return {**c, "recipe": {k: v for k, v in (c.get("recipe") or {}).items() if k != "description"}}
+
+        old_s, new_s = settings(old), settings(config)
+        diff = sorted(k for k in set(old_s) | set(new_s) if old_s.get(k) != new_s.get(k))
         if diff:
             detail = "; ".join(f"{k}: {old.get(k)!r} -> {config.get(k)!r}" for k in diff)[:600]
             raise ValueError(f"out_dir={str(out)!r} holds a run with other settings ({detail}); "

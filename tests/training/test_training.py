@@ -291,6 +291,8 @@ def test_resume_skips_finished_seeds_and_refuses_other_settings(exc_run):
     s = T.train(tiny(), seeds=(0,), out_dir=out, progress=False)
     assert s["seeds"]["0"]["skipped"] is True
     assert (model.stat().st_mtime_ns, model.read_bytes()) == before
+    # a reworded description is no other setting
+    assert T.train(tiny(description="reworded"), seeds=(0,), out_dir=out, progress=False)["seeds"]["0"]["skipped"]
     with pytest.raises(ValueError, match=r"holds a run with other settings \(recipe"):
         T.train(tiny(total_timesteps=256), seeds=(0,), out_dir=out, progress=False)
     with pytest.raises(ValueError, match="other settings.*guidance"):
