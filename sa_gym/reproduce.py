@@ -363,7 +363,7 @@ def _stage_rl(ctx: StageContext):
         result["indoor"] = {"recipe": p["indoor_recipe"], "recognizer_fit_seconds": fit_s,
                             "unassisted": runs["indoor_none"], "assisted": runs["indoor_blend"],
                             "assistance_speeds_learning": training.compare_learning_speed(
-                                runs["indoor_blend"], runs["indoor_none"])}
+                                runs["indoor_blend"], runs["indoor_none"], names=("assisted", "unassisted", "assistance"))}
         panels.append(("indoor (PPO)", {"unassisted": runs["indoor_none"], "assisted (blend)": runs["indoor_blend"]}))
     else:
         result["indoor"] = {"skipped": indoor_reason}
@@ -388,7 +388,7 @@ def _stage_rl(ctx: StageContext):
           + f"\n\nHints and learning speed: {speed}\n\nIndoor agents: "
           + (f"`{p['indoor_recipe']}` with and without `AssistanceWrapper` blending (recogniser fitted on "
              f"{p['recognizer_episodes']} expert doorway demonstrations); assisted vs unassisted: "
-             + result["indoor"]["assistance_speeds_learning"]["statement"].replace("guided", "assisted")
+             + result["indoor"]["assistance_speeds_learning"]["statement"]
              if "indoor_none" in runs
              else f"skipped ({indoor_reason}).")
           + "\n\n![learning curves](learning_curves.png)" + note)

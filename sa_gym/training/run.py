@@ -429,7 +429,8 @@ def steps_to_threshold(rows: Sequence[Mapping[str, Any]], threshold: float) -> i
     return None
 
 
-def compare_learning_speed(guided: Mapping[str, Any], unguided: Mapping[str, Any], target: float = 0.5) -> dict[str, Any]:
+def compare_learning_speed(guided: Mapping[str, Any], unguided: Mapping[str, Any], target: float = 0.5,
+                           names: tuple[str, str, str] = ("guided", "unguided", "hints")) -> dict[str, Any]:
     """Steps-to-threshold ratio guided / unguided of two :func:`train` summaries, with censoring.
 
     A seed that never reached the threshold counts as its budget (``num_timesteps``): a lower
@@ -438,7 +439,8 @@ def compare_learning_speed(guided: Mapping[str, Any], unguided: Mapping[str, Any
     opposite case it is *at least* the censored ratio. Returns ``ratio`` (exact when every seed
     of both reached the threshold), ``bound`` (``"exact"``, ``"upper"``, ``"lower"`` or
     ``None`` when nothing can be said), ``target_met`` (ratio <= ``target``; ``None`` when
-    undetermined) and a one-line ``statement``."""
+    undetermined) and a one-line ``statement`` naming the conditions and the help by ``names``
+    (e.g. ``("assisted", "unassisted", "assistance")``)."""
     def side(summary):
         vals, cens = [], []
         for r in summary["seeds"].values():
@@ -450,7 +452,8 @@ def compare_learning_speed(guided: Mapping[str, Any], unguided: Mapping[str, Any
     g, g_mean, g_all, g_n = side(guided)
     u, u_mean, u_all, u_n = side(unguided)
     thr = guided["aggregate"]["success_threshold"]
-    counts = f"{g_n}/{len(g)} guided and {u_n}/{len(u)} unguided seeds reached success {thr}"
+    a_name, b_name, help_name = names
+    counts = f"{g_n}/{len(g)} {a_name} and {u_n}/{len(u)} {b_name} seeds reached success {thr}"
     ratio, bound = None, None
     if g_all and u_all:
         bound = "exact"
@@ -460,16 +463,20 @@ def compare_learning_speed(guided: Mapping[str, Any], unguided: Mapping[str, Any
         bound = "lower"
     if bound is not None and u_mean > 0:
         ratio = g_mean / u_mean
-    elif bound is not None:  # unguided reached it at step 0 (before any training)
-        ratio = 0.0 if g_mean == 0 else float("inf")
-    if ratio is None:
-        met, text = None, f"{counts}: whether hints speed learning cannot be told from this budget."
+    elif bound is not None:  # every unguided seed was there at step 0, before any training
+        ratio = None if g_mean == 0 else float("inf")
+    if bound is not None and u_mean == 0:
+        met = None if g_mean == 0 else False
+        text = (f"{counts}; every {b_name} seed was at the threshold before any training (step 0), so "
+                f"{help_name} cannot make learning faster here.")
+    elif ratio is None:
+        met, text = None, f"{counts}: whether {help_name} speed learning cannot be told from this budget."
     else:
         met = {"exact": ratio <= target, "upper": True if ratio <= target else None,
                "lower": False if ratio > target else None}[bound]
         rel = {"exact": "", "upper": "at most ", "lower": "at least "}[bound]
         cens = "" if bound == "exact" else " (seeds that never reached it counted at their budget)"
-        text = (f"{counts}; mean steps guided {g_mean:.0f}, unguided {u_mean:.0f}{cens}: ratio {rel}{ratio:.2f} "
+        text = (f"{counts}; mean steps {a_name} {g_mean:.0f}, {b_name} {u_mean:.0f}{cens}: ratio {rel}{ratio:.2f} "
                 f"(target <= {target}).")
     return {"guided_steps": g, "unguided_steps": u, "guided_mean": g_mean, "unguided_mean": u_mean,
             "ratio": ratio, "bound": bound, "target": target, "target_met": met, "statement": text}

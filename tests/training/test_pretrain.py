@@ -124,3 +124,9 @@ def test_compare_learning_speed_exact_and_censored_bounds():
     # unguided learned before any training (step 0): guided cannot be faster
     zero = T.compare_learning_speed(_summary([100]), _summary([0]))
     assert zero["ratio"] == float("inf") and zero["target_met"] is False
+    assert "before any training" in zero["statement"]
+    both = T.compare_learning_speed(_summary([0]), _summary([0]), names=("assisted", "unassisted", "assistance"))
+    assert both["ratio"] is None and both["target_met"] is None
+    assert "every unassisted seed" in both["statement"] and "assistance cannot" in both["statement"]
+    assert "assistance speed learning" in T.compare_learning_speed(
+        _summary([None]), _summary([None]), names=("assisted", "unassisted", "assistance"))["statement"]
