@@ -6,6 +6,9 @@ from __future__ import annotations
 import os
 import tempfile
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 
 def atomic_write(path: str | os.PathLike, data: str | bytes) -> Path:
@@ -24,3 +27,21 @@ def atomic_write(path: str | os.PathLike, data: str | bytes) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def json_numpy(o: Any) -> Any:
+    """``json.dumps(default=...)`` for NumPy scalars and arrays; anything else raises ``TypeError``."""
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def json_numpy_or_repr(o: Any) -> Any:
+    """Like :func:`json_numpy`, but any other object is written as its ``repr`` (settings that
+    hold kernels, profiles and the like)."""
+    try:
+        return json_numpy(o)
+    except TypeError:
+        return repr(o)

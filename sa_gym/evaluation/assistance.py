@@ -47,6 +47,7 @@ from typing import Any
 import numpy as np
 
 from sa_gym._io import atomic_write as _atomic_write
+from sa_gym._io import json_numpy as _json_default
 
 __all__ = [
     "AssistEvalConfig",
@@ -484,12 +485,6 @@ def plot_assistance(result: dict[str, Any], path: str | Path) -> Path:
     return path
 
 
-def _json_default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
 

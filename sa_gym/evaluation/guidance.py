@@ -90,6 +90,7 @@ import numpy as np
 from scipy import stats as _st
 
 from sa_gym._io import atomic_write as _atomic_write
+from sa_gym._io import json_numpy_or_repr as _json_default
 
 __all__ = [
     "METRICS",
@@ -748,12 +749,6 @@ def guidance_study(
 
 
 # ------------------------------------------------------------------------------------ output
-def _json_default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return repr(o)
 
 
 

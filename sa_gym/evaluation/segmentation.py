@@ -48,6 +48,7 @@ from sklearn.gaussian_process.kernels import RBF
 from sklearn.metrics import adjusted_rand_score
 
 from sa_gym._io import atomic_write as _atomic_write
+from sa_gym._io import json_numpy_or_repr as _json_default
 from sa_gym.features import (
     EXCAVATOR_FEATURE_MAPS,
     EXCAVATOR_INPUT_SCALE,
@@ -521,12 +522,6 @@ def _jsonable_config(cfg: Mapping[str, Any]) -> dict[str, Any]:
     return json.loads(json.dumps(cfg, default=_json_default))
 
 
-def _json_default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    return repr(o)
 
 
 
