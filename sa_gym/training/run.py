@@ -22,7 +22,11 @@ training environments (env ``i`` gets ``1000 * s + i`` at its first reset, so di
 seeds never share an episode); every wrapper draws from its env's seeded reset. Evaluations
 use the fixed seeds ``EVAL_SEED_BASE + k`` (never a training seed) and deterministic actions
 (``recipe.eval_deterministic``; sampled actions draw from torch's seeded generator).
-On CPU with one torch thread the same seed gives the same curve (tested).
+A recipe's ``pretrain`` (:mod:`~sa_gym.training.pretrain`) runs after the model is built and
+before the first evaluation, on demonstration seeds of its own; its figures go to
+``result["pretrain"]`` and its environment steps are not counted in the curve's timesteps.
+On CPU with one torch thread the same seed gives the same curve (tested, with and without
+``pretrain``).
 """
 
 from __future__ import annotations
