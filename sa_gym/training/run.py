@@ -472,9 +472,9 @@ def compare_learning_speed(guided: Mapping[str, Any], unguided: Mapping[str, Any
     if bound is not None and u_mean == 0:
         met = None if g_mean == 0 else False
         text = (f"{counts}; every {b_name} seed was at the threshold before any training (step 0), so "
-                f"{help_name} cannot make learning faster here.")
+                f"learning cannot be faster with {help_name} here.")
     elif ratio is None:
-        met, text = None, f"{counts}: whether {help_name} speed learning cannot be told from this budget."
+        met, text = None, f"{counts}: whether learning is faster with {help_name} cannot be told from this budget."
     else:
         met = {"exact": ratio <= target, "upper": True if ratio <= target else None,
                "lower": False if ratio > target else None}[bound]

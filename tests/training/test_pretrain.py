@@ -127,6 +127,6 @@ def test_compare_learning_speed_exact_and_censored_bounds():
     assert "before any training" in zero["statement"]
     both = T.compare_learning_speed(_summary([0]), _summary([0]), names=("assisted", "unassisted", "assistance"))
     assert both["ratio"] is None and both["target_met"] is None
-    assert "every unassisted seed" in both["statement"] and "assistance cannot" in both["statement"]
-    assert "assistance speed learning" in T.compare_learning_speed(
+    assert "every unassisted seed" in both["statement"] and "faster with assistance here" in both["statement"]
+    assert "faster with assistance cannot be told" in T.compare_learning_speed(
         _summary([None]), _summary([None]), names=("assisted", "unassisted", "assistance"))["statement"]
