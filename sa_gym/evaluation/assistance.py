@@ -485,9 +485,6 @@ def plot_assistance(result: dict[str, Any], path: str | Path) -> Path:
     return path
 
 
-
-
-
 # --------------------------------------------------------------------------------------------
 # command line
 def run_assist_eval(args) -> int:

@@ -751,7 +751,6 @@ def guidance_study(
 # ------------------------------------------------------------------------------------ output
 
 
-
 def _fmt(s: Mapping[str, Any], digits: int = 1) -> str:
     if s["median"] is None:
         return "-"

@@ -522,9 +522,6 @@ def _jsonable_config(cfg: Mapping[str, Any]) -> dict[str, Any]:
     return json.loads(json.dumps(cfg, default=_json_default))
 
 
-
-
-
 def target_lines(fmap: str, summary: Mapping[str, Any]) -> list[str]:
     """One explicit ``PASS``/``FAIL`` Markdown line per issue target for one map's summary."""
     c = summary["checks"]

@@ -93,7 +93,7 @@ def collect_teacher_data(make_env: Callable[[], Any], teacher_factory: Callable[
     obs_rows, actions, returns, successes = [], [], [], []
     try:
         low, high = env.action_space.low, env.action_space.high
-        for k, s in enumerate(seeds):
+        for s in seeds:
             teacher = teacher_factory(int(s))
             obs, info = env.reset(seed=int(s))
             teacher.reset(int(s))

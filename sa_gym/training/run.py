@@ -446,36 +446,27 @@ def compare_learning_speed(guided: Mapping[str, Any], unguided: Mapping[str, Any
     undetermined) and a one-line ``statement`` naming the conditions and the help by ``names``
     (e.g. ``("assisted", "unassisted", "assistance")``)."""
     def side(summary):
-        vals, cens = [], []
-        for r in summary["seeds"].values():
-            t = r["steps_to_threshold"]
-            vals.append(t)
-            cens.append(int(r["num_timesteps"]) if t is None else int(t))
-        return vals, float(np.mean(cens)), all(v is not None for v in vals), sum(v is not None for v in vals)
+        runs = summary["seeds"].values()
+        vals = [r["steps_to_threshold"] for r in runs]
+        cens = [int(r["num_timesteps"]) if t is None else int(t) for r, t in zip(runs, vals)]
+        n = sum(v is not None for v in vals)
+        return vals, float(np.mean(cens)), n == len(vals), n
 
     g, g_mean, g_all, g_n = side(guided)
     u, u_mean, u_all, u_n = side(unguided)
     thr = guided["aggregate"]["success_threshold"]
     a_name, b_name, help_name = names
     counts = f"{g_n}/{len(g)} {a_name} and {u_n}/{len(u)} {b_name} seeds reached success {thr}"
-    ratio, bound = None, None
-    if g_all and u_all:
-        bound = "exact"
-    elif g_all and u_n < len(u):
-        bound = "upper"
-    elif u_all and g_n < len(g):
-        bound = "lower"
-    if bound is not None and u_mean > 0:
-        ratio = g_mean / u_mean
-    elif bound is not None:  # every unguided seed was there at step 0, before any training
-        ratio = None if g_mean == 0 else float("inf")
-    if bound is not None and u_mean == 0:
-        met = None if g_mean == 0 else False
+    bound = ("exact" if g_all and u_all else "upper" if g_all else "lower" if u_all else None)
+    ratio, met = None, None
+    if bound is None:
+        text = f"{counts}: whether learning is faster with {help_name} cannot be told from this budget."
+    elif u_mean == 0:  # every unguided seed was there at step 0, before any training
+        ratio, met = (None, None) if g_mean == 0 else (float("inf"), False)
         text = (f"{counts}; every {b_name} seed was at the threshold before any training (step 0), so "
                 f"learning cannot be faster with {help_name} here.")
-    elif ratio is None:
-        met, text = None, f"{counts}: whether learning is faster with {help_name} cannot be told from this budget."
     else:
+        ratio = g_mean / u_mean
         met = {"exact": ratio <= target, "upper": True if ratio <= target else None,
                "lower": False if ratio > target else None}[bound]
         rel = {"exact": "", "upper": "at most ", "lower": "at least "}[bound]
@@ -608,8 +599,6 @@ def train(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = 
         return make_env(rec.env_id, guidance=guidance, assistance=assistance, wrapper_kwargs=wrapper_kwargs or None,
                         assistance_kwargs=assistance_kwargs or None, monitor=False, **env_args)
 
-    make_demo_env = make_eval  # the teacher demonstrates in the learner's own (wrapped) env
-
     log_formats = ["csv"] + (["tensorboard"] if _tensorboard_available() else [])
     cls = algorithm_class(rec.algorithm)
     results: dict[int, dict] = {}
@@ -639,7 +628,8 @@ def train(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = 
                     from sa_gym.training.pretrain import pretrain
 
                     t_pre = time.perf_counter()
-                    pre = pretrain(model, make_demo_env, rec.pretrain, seed=seed, seed_stride=ENV_SEED_STRIDE,
+                    # the teacher demonstrates in the learner's own (wrapped) env
+                    pre = pretrain(model, make_eval, rec.pretrain, seed=seed, seed_stride=ENV_SEED_STRIDE,
                                    gamma=float(rec.hyperparameters.get("gamma", 0.99)))
                     pre["seconds"] = time.perf_counter() - t_pre
 

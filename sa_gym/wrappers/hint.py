@@ -132,10 +132,10 @@ class SubgoalHintWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         obs, info = self.env.reset(seed=seed, options=options)
         self._poses.clear()
         self._rows.clear()
-        self._poses.append(excavator_pose(obs))
         self._last_obs = obs
         self._step = 0
-        if self.track == "cluster":
+        if self.track == "cluster":  # only the cluster chain keeps a re-identification window
+            self._poses.append(excavator_pose(obs))
             self._cluster = self._best_cluster(None)
         return self._emit(obs, info)
 
