@@ -97,7 +97,7 @@ class ExcavatorTruckLoadingEnv(gym.Env):
     step), ``spilled`` / ``truck_load`` (bucket capacities), ``counters`` (see
     :mod:`sa_gym.envs.excavator.counters`: completion time, actions, erroneous actions, per
     cycle), ``reward_terms``, ``success``, ``time``; ``physics_error`` only when the simulation
-    blew up.
+    blew up; after ``step`` also ``u_exec``, the levers applied (float64, clipped to [-1, 1]).
 
     ## Rewards
     ``reward == sum(info["reward_terms"].values())``, terms in this order:
@@ -421,6 +421,7 @@ class ExcavatorTruckLoadingEnv(gym.Env):
         obs = self._observe(q, qd)
         self._last_obs = obs
         info = self._info(q, terms, (ground, truck), flows.spill_event)
+        info["u_exec"] = np.array(u, dtype=np.float64)  # the levers applied this step (after clipping)
         terminated = self._success and self.terminate_on_success
         return obs, float(reward), terminated, False, info
 
@@ -494,6 +495,7 @@ class ExcavatorTruckLoadingEnv(gym.Env):
         q = obs["joint_pos"].astype(np.float64).tolist()
         info = self._info(q, terms, tuple(self._contact), False)
         info["physics_error"] = err
+        info["u_exec"] = np.array(u, dtype=np.float64)
         return obs, float(sum(terms.values())), False, True, info
 
     def _update_key_poses(self) -> None:

@@ -66,7 +66,8 @@ class IndoorTeleopEnv(gym.Env):
     ``intent`` (task code, target id, target type, target point in robot and map frame),
     ``candidates`` (every semantic component: ``ids``, ``types``, ``points`` (M, 2) in the
     robot frame, ``distances`` (M,)), ``collision``, ``success``, ``reward_terms``,
-    ``task_progress``, ``physics_error`` (only when the physics failed).
+    ``task_progress``, ``physics_error`` (only when the physics failed); after ``step`` also
+    ``u_exec``, the command applied (float64, clipped to ``[-1, 1]``).
 
     ## Rewards
     ``reward == sum(info["reward_terms"].values())`` with terms
@@ -420,6 +421,7 @@ class IndoorTeleopEnv(gym.Env):
             terms = {k: 0.0 for k in REWARD_TERMS}
             info = self._info(self._pose(), collision=collided, success=False, terms=terms)
             info["physics_error"] = physics_error
+            info["u_exec"] = u.copy()
             return obs, 0.0, False, True, info
 
         pose = self._pose()
@@ -437,6 +439,7 @@ class IndoorTeleopEnv(gym.Env):
         reward = float(sum(terms.values()))
         obs = self._observe(pose)
         info = self._info(pose, collision=collided, success=success, terms=terms)
+        info["u_exec"] = u.copy()  # the command applied this step (after clipping)
         return obs, reward, bool(success), False, info
 
     def _physics_error(self) -> str:
