@@ -435,12 +435,14 @@ class SparseOnlineGP(RegressorMixin, BaseEstimator):
     (way points at 10 Hz, nearly collinear, constant joystick input) drive cond(K_BB) past
     1e10 long before ``capacity`` is reached. Once the error of gamma = k* - k^T Q k exceeds
     ``novelty_threshold * k*`` the novelty test is decided by rounding, a wrong 1/gamma enters
-    Q, and Q, then C and alpha, diverge (observed on 1724 real task features: diag(Q + C)
-    -9e10 at step 948, 310 basis vectors, no deletion). Since gamma >= 0 in exact arithmetic,
+    Q, and Q, then C and alpha, may diverge (observed on 1724 real task features with one
+    BLAS kernel: diag(Q + C) -9e10 at step 948, 310 basis vectors, no deletion; whether and
+    when it happens depends on the rounding of the BLAS kernel the CPU selects). Since gamma >= 0 in exact arithmetic,
     a computed gamma < -refresh_tolerance * novelty_threshold * k* measures that error: Q is
     then recomputed exactly (O(m^3) Cholesky) before the point is processed, provided the
     recursion changed Q since the last exact refresh (otherwise the point is projected). On
-    the 1724-point case: 22 refreshes at capacity 500 (one periodic), stable, where
+    the 1724-point case: 22 refreshes at capacity 500 (one periodic; the count varies with
+    the rounding), stable, where
     ``refresh_every=100`` alone needed 17 and was not a guarantee.
     After every ``fit``/``partial_fit`` the state is checked (finite, diag(Q + C) > 0) and a
     ``FloatingPointError`` names the remedies if it is broken.

@@ -237,19 +237,18 @@ def _line_trajectories(n_traj=40, length=40, seed=2):
     return np.concatenate(trajs)
 
 
-def test_dense_trajectory_points_do_not_diverge(seed=4):
-    """Regression: nearly dependent way points make cond(K_BB) > 1e15; the pure recursive Q
-    then mis-decides the novelty test and diverges to NaN with no deletion at all. With the
-    adaptive exact refresh (the default) the model stays close to the full GP."""
+def test_dense_trajectory_points_stay_close_to_the_full_gp(seed=4):
+    """Nearly dependent way points make cond(K_BB) > 1e15, where the recursive Q loses its
+    accuracy (how fast depends on the BLAS kernel's rounding). With the adaptive exact refresh
+    (the default) the model stays finite and close to the full GP whatever the rounding: the
+    remaining error is the sparse approximation's (measured 0.002-0.009 in the mean across
+    OpenBLAS kernels, against the bound 0.03 asserted here)."""
     X = _line_trajectories(seed=seed)
     X = X[np.random.default_rng(seed).permutation(len(X))]
     Y = np.sign(np.sin(X[:, :3].sum(axis=1)))[:, None] * np.array([1.0, -1.0])
     kernel = ConstantKernel(0.5) * RBF([1.7, 1.8, 2.1, 0.4, 3.2, 2.0])  # evidence-fit-like
-    # the pure recursion (the former default): overflow, then the post-fit check raises
-    with np.errstate(all="ignore"), pytest.raises(FloatingPointError, match="novelty_threshold"):
-        SparseOnlineGP(kernel, noise=1e-3, capacity=None, refresh_tolerance=None).fit(X, Y)
     model = SparseOnlineGP(kernel, noise=1e-3, capacity=None).fit(X, Y)
-    assert model.n_deleted_ == 0 and model.n_refreshes_ > 1
+    assert model.n_deleted_ == 0
     assert np.all(np.diag(model.Q_ + model.C_) > 0)
     Xt = _line_trajectories(seed=seed) + 0.02 * np.random.default_rng(5).standard_normal(X.shape)
     ref = GaussianProcessRegressor(kernel, alpha=1e-3, optimizer=None).fit(X, Y)
@@ -257,6 +256,47 @@ def test_dense_trajectory_points_do_not_diverge(seed=4):
     mean, std = model.predict(Xt, return_std=True)
     np.testing.assert_allclose(mean, m_ref, atol=0.03)  # sparse approximation of +-1 labels
     np.testing.assert_allclose(std, s_ref, atol=1e-3)
+
+
+def _with_q_error(model, x):
+    """Add to the model's recursive Q an error that raises k(x)^T Q k(x) by 2 k(x, x): the
+    computed novelty of ``x`` is then about -2 k(x, x) whatever the rounding, far below the
+    refresh trigger (-refresh_tolerance * novelty_threshold * k(x, x)). A stand-in, of a known
+    size, for the error the recursion accumulates on an ill-conditioned basis."""
+    k = np.zeros(model._Q.slots)
+    k[: model.n_basis_] = model.kernel_(x, model.basis_vectors_)[0]
+    model._Q.add(np.sqrt(2.0 * float(model.kernel_.diag(x)[0])) * k / (k @ k), 1.0)
+    model._q_dirty = True  # the recursion changed Q since the last exact refresh
+
+
+@pytest.mark.parametrize("refresh_tolerance", [1e-2, None], ids=["adaptive", "pure-recursion"])
+def test_adaptive_refresh_repairs_an_inaccurate_q(refresh_tolerance):
+    """By construction, not by rounding: with an error of known size in Q, the adaptive refresh
+    detects the impossible negative novelty, recomputes Q and takes the point in exactly as the
+    full GP does; the pure recursion mis-decides the novelty test (the point is projected with a
+    wrong e_hat) and its predictions are off by O(1)."""
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-3, 3, (30, 2))
+    y = np.sin(X[:, 0]) + np.cos(X[:, 1])
+    x_new = np.array([[0.25, -0.4]])  # true novelty 0.025 k(x, x): a full update in exact terms
+    y_new = np.sin(x_new[:, 0]) + np.cos(x_new[:, 1])
+    kernel, noise = ConstantKernel(1.0) * RBF([1.0, 1.0]), 0.01
+    Xt = rng.uniform(-3, 3, (50, 2))
+    ref = GaussianProcessRegressor(kernel, alpha=noise, optimizer=None)
+    m_ref, s_ref = ref.fit(np.r_[X, x_new], np.r_[y, y_new]).predict(Xt, return_std=True)
+    model = SparseOnlineGP(kernel, noise=noise, capacity=None, refresh_every=None,
+                           refresh_tolerance=refresh_tolerance).fit(X, y)
+    _with_q_error(model, x_new)
+    refreshes = model.n_refreshes_
+    model.partial_fit(x_new, y_new)
+    mean, std = model.predict(Xt, return_std=True)
+    if refresh_tolerance is None:
+        assert model.n_refreshes_ == refreshes and model.n_basis_ == len(X)  # projected
+        assert np.abs(mean - m_ref).max() > 0.1  # measured 0.85
+    else:
+        assert model.n_refreshes_ == refreshes + 1 and model.n_basis_ == len(X) + 1
+        np.testing.assert_allclose(mean, m_ref, atol=1e-8, rtol=0)
+        np.testing.assert_allclose(std, s_ref, atol=1e-8, rtol=0)
 
 
 def test_bad_refresh_tolerance_raises():
