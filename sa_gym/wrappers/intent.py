@@ -10,6 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sa_gym.envs._contract import check_action
 from sa_gym.envs.indoor.tasks import TASK_CODES
 
 
@@ -24,7 +25,8 @@ class IntentObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs)
 
     A ``Box`` observation becomes ``{"observation": box, ...}``. A key that already exists
     raises ``ValueError`` naming it. The observation is updated from the ``info`` of the same
-    ``reset``/``step`` call.
+    ``reset``/``step`` call. A received action that is not an array of real numbers of the
+    action space's shape or holds NaN or inf raises ``TypeError`` / ``ValueError`` here.
     """
 
     def __init__(self, env: gym.Env, target_range: float = 20.0):
@@ -67,6 +69,7 @@ class IntentObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs)
         entries.update(extra)
         self.observation_space = spaces.Dict(entries)
         self._intent: dict[str, np.ndarray] = {k: np.zeros(s.shape, np.float32) for k, s in extra.items()}
+        self._box_actions = isinstance(env.action_space, spaces.Box)
 
     def _encode(self, info: dict) -> None:
         if self._kind == "indoor":
@@ -89,6 +92,8 @@ class IntentObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs)
         return self.observation(obs), info
 
     def step(self, action):
+        if self._box_actions:
+            check_action(action, self.action_space, "IntentObservation")  # the action itself is passed on
         obs, reward, terminated, truncated, info = self.env.step(action)
         self._encode(info)
         return self.observation(obs), reward, terminated, truncated, info

@@ -17,6 +17,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sa_gym.envs._contract import check_action
+
 #: SeedSequence tags of the channel streams (arbitrary constants, never change them)
 _LATENCY_TAG = 0x5A_C0DE_01
 
@@ -32,11 +34,19 @@ class CommandLatency(gym.Wrapper, gym.utils.RecordConstructorArgs):
     before the first arrival). Hence with ``delay=k`` and no jitter or drop the executed
     command at step ``t`` is ``u_{t-k}`` (zeros for ``t < k``).
 
-    ``info["u_exec"]`` gets the executed command and ``info["u_human"]`` the operator's,
-    unless a wrapper below already set them (its values are kept: the wrapper closest to
-    the environment knows best what was executed). ``info["command_age"]`` is the age in
-    steps of the executed command (-1: nothing arrived yet) and ``info["packet_dropped"]``
-    whether this step's packet was lost.
+    ``info["u_exec"]`` is what the env below reports it applied (the sa_gym envs report the
+    command after their own clipping to the action space) or, when nothing below reports it,
+    the command this wrapper sent down; ``info["u_human"]`` is the operator's command (cast to
+    the action space's dtype) unless a wrapper below already set it (the value closest to the
+    environment is kept: it knows best what was received and executed).
+    ``info["command_age"]`` is the age in steps of the executed command (-1: nothing arrived
+    yet) and ``info["packet_dropped"]`` whether this step's packet was lost.
+
+    An action that is not an array of real numbers of the action space's shape (bool,
+    complex, string), or that holds NaN or inf, raises ``TypeError`` / ``ValueError`` at the
+    step that receives it, before anything is buffered or drawn: the channel is left as it
+    was, so the next valid step continues as if the bad one had never been sent. Finite
+    out-of-range values travel unchanged (the env clips them and reports what it applied).
 
     Args:
         env: an environment with a ``Box`` action space.
@@ -96,9 +106,8 @@ class CommandLatency(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def step(self, action):
         if self._rng is None:
             raise RuntimeError("call reset() before step()")
-        u = np.array(action, dtype=self.action_space.dtype, copy=True)
-        if u.shape != self.action_space.shape:
-            raise ValueError(f"Action dimension mismatch. Expected {self.action_space.shape}, found {u.shape}")
+        # validated before any state changes: a rejected action leaves the channel untouched
+        u = check_action(action, self.action_space, "CommandLatency", dtype=self.action_space.dtype)
         t = self._t
         # draw both numbers every step: the stream does not depend on which branch is taken
         dropped = bool(self._rng.random() < self.drop_prob)
@@ -130,7 +139,9 @@ class ObservationDelay(gym.Wrapper, gym.utils.RecordConstructorArgs):
     ``intent`` with its robot-frame target point, so that they stay consistent with the
     observation) are delayed likewise; reward, termination and every other ``info`` entry
     are current. Place a :class:`~sa_gym.wrappers.DemonstrationRecorder` outside this
-    wrapper to record what the operator saw, inside it to record the true state.
+    wrapper to record what the operator saw, inside it to record the true state. With a
+    ``Box`` action space, a bad action (as for :class:`CommandLatency`) raises at this
+    wrapper before the env steps, and the buffer is left as it was.
 
     Args:
         env: any environment.
@@ -149,6 +160,7 @@ class ObservationDelay(gym.Wrapper, gym.utils.RecordConstructorArgs):
             raise TypeError(f"delayed_info_keys={delayed_info_keys!r} must be a tuple of info key strings")
         self.delayed_info_keys = tuple(delayed_info_keys)
         self._buffer: deque = deque(maxlen=self.delay + 1)
+        self._box_actions = isinstance(env.action_space, spaces.Box)
 
     def _snapshot(self, obs, info) -> tuple[Any, dict]:
         # copies in and out: the caller owns what it is given (gymnasium's env checker)
@@ -164,6 +176,8 @@ class ObservationDelay(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def step(self, action):
         if not self._buffer:
             raise RuntimeError("call reset() before step()")
+        if self._box_actions:
+            check_action(action, self.action_space, "ObservationDelay")  # the action itself is passed on
         obs, reward, terminated, truncated, info = self.env.step(action)
         self._buffer.append(self._snapshot(obs, info))
         old_obs, old_info = copy.deepcopy(self._buffer[0])
