@@ -24,15 +24,29 @@ class DemonstrationRecorder(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Record every episode as a frozen :class:`~sa_gym.data.Episode`; observe, never modify.
 
     ``reset`` and ``step`` return exactly what the wrapped env returned (the same objects):
-    the recorder only reads and copies. Per step it records the observation, the operator's
-    command (the action it receives), the executed command (``info["u_exec"]`` if a wrapper
-    below set it, else the action), reward, terminated / truncated, the candidate components
-    (``info[candidates_key]``: points and distances per observation, ids and types once per
-    episode), the assistance telemetry present in ``info`` (:data:`TELEMETRY_KEYS`), the
-    ``extra_info_keys`` and whatever ``step_callback`` returns. Per episode: the reset seed
-    and options, scenario, env id, operator profile, ``dt``, and the ground-truth intent per
-    observation (``info[k]`` for ``k`` in ``ground_truth_keys``) in the separate
-    ``Episode.ground_truth`` field that learning code must not read.
+    the recorder only reads and copies. Per step it records:
+
+    * ``Episode.actions``: the operator's command, i.e. the action the recorder received,
+      copied *before* it is passed down (nothing below can alter the record), as given:
+      unclipped, undelayed, its own dtype;
+    * ``Episode.executed``: what the environment applied, ``info["u_exec"]`` as reported
+      below: the sa_gym envs report the command they applied after clipping it to their
+      action space, and :class:`~sa_gym.wrappers.CommandLatency` /
+      :class:`~sa_gym.wrappers.AssistanceWrapper` keep that value (they report what they
+      sent down only when the env reports nothing); without any report, the action;
+    * reward, terminated / truncated, the observation;
+    * the candidate components (``info[candidates_key]``: points and distances per
+      observation, ids and types once per episode);
+    * ``Episode.infos``: the telemetry present in ``info`` (:data:`TELEMETRY_KEYS`: e.g.
+      ``u_human``, the command the lowest wrapper reporting it received -- with an
+      ``AssistanceWrapper`` under a ``CommandLatency`` that is the delayed command that
+      reached the robot, not the operator's, which is ``Episode.actions``; ``u_exec`` again),
+      the ``extra_info_keys`` and whatever ``step_callback`` returns.
+
+    Per episode: the reset seed and options, scenario, env id, operator profile, ``dt``, and
+    the ground-truth intent per observation (``info[k]`` for ``k`` in ``ground_truth_keys``)
+    in the separate ``Episode.ground_truth`` field that learning code must not read. A step
+    whose action is refused below (``TypeError`` / ``ValueError``) records nothing.
 
     An episode is closed when it terminates or truncates; a ``reset`` (or ``close``) during
     an episode closes it with ``metadata["interrupted"] = True`` (its flags are kept as the
@@ -110,11 +124,15 @@ class DemonstrationRecorder(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return obs, info
 
     def step(self, action):
+        try:  # the operator's command as sent, before anything below can touch it
+            sent = np.array(action, copy=True)
+        except (TypeError, ValueError):  # not array-like: the env below gives the clear error
+            sent = None
         obs, reward, terminated, truncated, info = self.env.step(action)
         buf = self._cur
         if buf is None:  # the env accepted a step without reset: nothing to attach it to
             return obs, reward, terminated, truncated, info
-        a = np.array(action, copy=True)
+        a = np.array(action, copy=True) if sent is None else sent
         buf.actions.append(a)
         ex = info.get("u_exec")
         buf.executed.append(a if ex is None else np.array(ex, copy=True))

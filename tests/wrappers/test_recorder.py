@@ -134,8 +134,86 @@ def test_without_a_channel_the_executed_command_is_the_action():
     rec = DemonstrationRecorder(gym.make(ENV_ID, max_episode_steps=10))
     _rollout(rec, 10, seed=1)
     ep = rec.episodes[0]
-    np.testing.assert_array_equal(ep.executed, ep.actions)
-    assert "u_exec" not in ep.infos
+    np.testing.assert_array_equal(ep.executed, ep.actions)  # in range: applied as given
+    np.testing.assert_array_equal(ep.infos["u_exec"], ep.executed)  # the env's own report
+
+
+class _Applied(gym.Wrapper):
+    """Right above the bare env: keeps what the env itself says it applied, read from its
+    state (indoor: ``obs["last_command"]``; excavator: the MuJoCo controls it wrote), and
+    its ``info["u_exec"]`` before any wrapper above can touch ``info``."""
+
+    def reset(self, **kw):
+        self.applied, self.reported = [], []
+        return self.env.reset(**kw)
+
+    def step(self, action):
+        out = self.env.step(action)
+        obs, info = out[0], out[4]
+        base = self.env.unwrapped
+        state = obs["last_command"] if "last_command" in obs else base.data.ctrl
+        self.applied.append(np.array(state, copy=True))
+        self.reported.append(np.array(info["u_exec"], copy=True))
+        return out
+
+
+EXEC_ENVS = ["sa_gym/DoorwayCrossing-v0", "sa_gym/ExcavatorTruckLoading-v0"]
+CHANNELS = [None, {"delay": 3}, {"delay": 1, "jitter": 3}, {"drop_prob": 0.6}, {"delay": 2, "jitter": 2, "drop_prob": 0.5}]
+
+
+@pytest.mark.parametrize("channel", CHANNELS, ids=lambda c: "bare" if c is None else ",".join(map(str, c.items())))
+@pytest.mark.parametrize("env_id", EXEC_ENVS)
+def test_executed_is_what_the_env_applied(env_id, channel):
+    """Out-of-range operator commands (|u| up to 3): ``executed`` is what the env applied,
+    step by step (after clipping, delay, jitter and drops), never the operator's command."""
+    spy = _Applied(gym.make(env_id, max_episode_steps=40).env)  # below the TimeLimit: the bare env
+    inner = spy if channel is None else CommandLatency(spy, **channel)
+    rec = DemonstrationRecorder(inner, extra_info_keys=("command_age",))
+    dim = rec.action_space.shape[0]
+    sent = np.random.default_rng(0).uniform(-3, 3, size=(40, dim))
+    rec.reset(seed=2)
+    for u in sent:
+        *_, te, tr, _ = rec.step(u)
+        if te or tr:
+            break
+    rec.close()
+    (ep,) = rec.episodes
+    n = ep.n_steps
+    assert n == len(spy.applied) >= 10
+    applied, reported = np.array(spy.applied), np.array(spy.reported)
+    # the env's report is its state (indoor obs["last_command"] is the float32 of it)
+    np.testing.assert_array_equal(reported.astype(applied.dtype), applied)
+    np.testing.assert_array_equal(ep.executed, reported)
+    assert np.all(np.abs(ep.executed) <= 1.0)
+    # the operator's command column is what was sent: unclipped, undelayed
+    np.testing.assert_array_equal(ep.actions, sent[:n])
+    if channel is not None:
+        np.testing.assert_array_equal(ep.infos["u_human"], sent[:n].astype(np.float32))
+        ages = ep.infos["command_age"]
+        for t in range(n):  # the executed command is the clipped command sent command_age steps before
+            want = np.zeros(dim) if ages[t] < 0 else np.clip(sent[t - ages[t]].astype(np.float32), -1, 1)
+            np.testing.assert_array_equal(ep.executed[t], want)
+    else:
+        np.testing.assert_array_equal(ep.executed, np.clip(sent[:n], -1, 1))
+
+
+def test_the_recorded_command_is_the_operator_s_before_the_env_sees_it():
+    """``DemonstrationRecorder(gym.make("sa_gym/DoorwayCrossing-v0")).step([5, -3, 0])``."""
+    class _Scribbles(gym.Wrapper):  # a wrapper below that writes into the action it is given
+        def step(self, action):
+            out = self.env.step(action)
+            action[:] = 0.0
+            return out
+
+    for inner in (gym.make("sa_gym/DoorwayCrossing-v0"), CommandLatency(gym.make("sa_gym/DoorwayCrossing-v0"))):
+        rec = DemonstrationRecorder(_Scribbles(inner))
+        rec.reset(seed=0)
+        obs, *_ = rec.step(np.array([5.0, -3.0, 0.0]))
+        rec.close()
+        (ep,) = rec.episodes
+        np.testing.assert_array_equal(ep.actions, [[5.0, -3.0, 0.0]])
+        np.testing.assert_array_equal(ep.executed, [[1.0, -1.0, 0.0]])
+        np.testing.assert_array_equal(obs["last_command"], ep.executed[0].astype(np.float32))
 
 
 def test_records_assistance_telemetry_and_callback_fields():
