@@ -5,7 +5,7 @@ Table 1 ("KRLS with ALD sparsification"). Multi-output: the dictionary (and ther
 test, ``K̃⁻¹`` and ``P``) is shared by all outputs; only the weights ``α̃`` have one column per
 output, so a ``D``-output run equals ``D`` single-output runs column by column.
 
-Notation (see also ``ALGORITHMS.md``, section "KRLS")::
+Notation (see also ``docs/algorithms.md``, section "KRLS")::
 
     k = k_D(x_t)            kernel vector against the dictionary
     a = K̃⁻¹ k               ALD coefficients

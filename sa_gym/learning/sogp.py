@@ -58,7 +58,7 @@ def _one_blas_thread(limits: int | None = _BLAS_THREADS):
     return _CONTROLLER.limit(limits=limits, user_api="blas")
 
 
-_VAR_FLOOR = 1e-12  # floor of the latent variance sigma_x^2 (ALGORITHMS.md, step 1)
+_VAR_FLOOR = 1e-12  # floor of the latent variance sigma_x^2 (docs/algorithms.md, SOGP step 1)
 _PREDICT_CHUNK = 4096  # rows of k_B(X) evaluated at once in predict
 
 
@@ -141,16 +141,16 @@ def _validated(est, X) -> np.ndarray:
 class _LazySym:
     """Symmetric (slots x slots) matrix M = M0 + U diag(w) U^T with deferred rank-one updates.
 
-    The per-point SOGP step adds up to five rank-one terms to C and Q (ALGORITHMS.md steps 3
-    and 5). Applied one by one each is a memory-bound pass over an m x m matrix; here they are
-    collected as columns of U (scale folded in, w = +-1) and applied every ``rank`` terms by one
-    BLAS-3 product, so a step costs one symmetric matrix-vector product plus O(m * rank).
+    The per-point SOGP step adds up to five rank-one terms to C and Q (docs/algorithms.md,
+    SOGP steps 3 and 5). Applied one by one each is a memory-bound pass over an m x m matrix;
+    here they are collected as columns of U (scale folded in, w = +-1) and applied every
+    ``rank`` terms by one BLAS-3 product, so a step costs one symmetric matrix-vector product plus O(m * rank).
     Inactive slots are zero rows/columns, so full-size products on contiguous arrays are exact.
 
     Symmetry: every product with M0 (``dsymv``), its diagonal and its columns read the UPPER
     triangle only, so the operator in use is exactly symmetric whatever rounding the GEMM
     flush leaves in the lower triangle; ``block`` returns the symmetric matrix built from the
-    upper triangle (the "symmetrise after each step" rule of ALGORITHMS.md).
+    upper triangle (in place of the usual "symmetrise after each step" safeguard).
     """
 
     def __init__(self, slots: int, rank: int = 64):
@@ -395,7 +395,7 @@ class SparseOnlineGP(RegressorMixin, BaseEstimator):
 
     Each point (x, y) is processed once (``fit`` and ``partial_fit`` stream the rows in the
     given order). With ``k = k_B(x)``, ``k* = k(x, x)`` and sigma_n^2 = ``noise``
-    (Csató & Opper 2002, Sec. 3-4; notation of ``ALGORITHMS.md``):
+    (Csató & Opper 2002, Sec. 3-4; notation of ``docs/algorithms.md``):
 
     1. sigma_x^2 = max(k* + k^T C k, 1e-12); q = (y - k^T alpha) / (sigma_n^2 + sigma_x^2);
        r = -1 / (sigma_n^2 + sigma_x^2).
@@ -437,13 +437,13 @@ class SparseOnlineGP(RegressorMixin, BaseEstimator):
     ``novelty_threshold * k*`` the novelty test is decided by rounding, a wrong 1/gamma enters
     Q, and Q, then C and alpha, may diverge (observed on 1724 real task features with one
     BLAS kernel: diag(Q + C) -9e10 at step 948, 310 basis vectors, no deletion; whether and
-    when it happens depends on the rounding of the BLAS kernel the CPU selects). Since gamma >= 0 in exact arithmetic,
-    a computed gamma < -refresh_tolerance * novelty_threshold * k* measures that error: Q is
-    then recomputed exactly (O(m^3) Cholesky) before the point is processed, provided the
-    recursion changed Q since the last exact refresh (otherwise the point is projected). On
-    the 1724-point case: 22 refreshes at capacity 500 (one periodic; the count varies with
-    the rounding), stable, where
-    ``refresh_every=100`` alone needed 17 and was not a guarantee.
+    when it happens depends on the rounding of the BLAS kernel the CPU selects). Since
+    gamma >= 0 in exact arithmetic, a computed gamma < -refresh_tolerance * novelty_threshold
+    * k* measures that error: Q is then recomputed exactly (O(m^3) Cholesky) before the point
+    is processed, provided the recursion changed Q since the last exact refresh (otherwise the
+    point is projected). On the 1724-point case: 22 refreshes at capacity 500 (one periodic;
+    the count varies with the rounding), stable, where ``refresh_every=100`` alone needed 17
+    and was not a guarantee.
     After every ``fit``/``partial_fit`` the state is checked (finite, diag(Q + C) > 0) and a
     ``FloatingPointError`` names the remedies if it is broken.
 
@@ -721,7 +721,7 @@ class SparseOnlineGP(RegressorMixin, BaseEstimator):
         return int(np.argmin(num / den))
 
     def _delete(self, i: int) -> None:
-        """Remove basis vector i (Csató & Opper 2002, Sec. 4; ALGORITHMS.md step 5).
+        """Remove basis vector i (Csató & Opper 2002, Sec. 4; docs/algorithms.md, SOGP step 5).
 
         The last active slot then moves into slot i (so basis order is not insertion order).
         """

@@ -3,7 +3,7 @@
 Excavator co-robot paper, Section 3.1, Algorithm 1 ("VGP Clustering") and Eq. 3–4, built on
 GP-NBC (Grande, Walsh & How 2014, "Sample efficient reinforcement learning with Gaussian
 processes"; non-Bayesian clustering after Grande's thesis and reference code, see
-``ALGORITHMS.md`` section "GP-NBC"). Each model is a :class:`~sa_gym.learning.krls.KRLS`
+``docs/algorithms.md`` section "GP-NBC and VGP-NBC"). Each model is a :class:`~sa_gym.learning.krls.KRLS`
 dictionary with a :class:`~sa_gym.learning.vgp.VectorGP` on it (separable kernel ``k·B``).
 
 Per sample ``(x_t, y_t)`` (``order="update_then_test"``, the paper's order):
