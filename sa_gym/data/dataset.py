@@ -19,7 +19,7 @@ from __future__ import annotations
 import io
 import json
 import os
-import tempfile
+import struct
 import zipfile
 import zlib
 from collections.abc import Iterable, Iterator, Mapping, Sequence
@@ -28,6 +28,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from sa_gym._io import atomic_write_stream
 
 FORMAT_NAME = "sa_gym.demonstrations"
 #: bump when the layout changes incompatibly; older readers refuse newer files
@@ -318,30 +320,19 @@ class DemoDataset(Sequence):
         deterministically; parent directories are created. Returns the path.
 
         The archive is first written to a temporary file in the same directory, flushed and
-        ``fsync``-ed, then moved over ``path`` with ``os.replace``: a crash or an exception
-        never leaves a half-written ``path`` and leaves an existing file intact.
+        ``fsync``-ed, then moved over ``path`` with ``os.replace``
+        (:func:`sa_gym._io.atomic_write_stream`): a crash or an exception never leaves a
+        half-written ``path`` and leaves an existing file intact; the file's mode follows the
+        umask; temporary files of killed earlier saves are removed.
         """
         path = Path(path)
         if path.is_dir():
             raise IsADirectoryError(f"path={str(path)!r} is a directory; pass a file name such as demos.npz")
-        if not 0 <= int(compresslevel) <= 9:
+        if (isinstance(compresslevel, (bool, np.bool_)) or not isinstance(compresslevel, (int, np.integer))
+                or not 0 <= compresslevel <= 9):
             raise ValueError(f"compresslevel={compresslevel!r} must be an integer in [0, 9]")
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                _write_archive(fh, self, int(compresslevel))
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            try:
-                os.unlink(tmp)
-            except FileNotFoundError:
-                pass
-            raise
-        _fsync_dir(path.parent)
-        return path
+        level = int(compresslevel)
+        return atomic_write_stream(path, lambda fh: _write_archive(fh, self, level))
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> DemoDataset:
@@ -361,12 +352,20 @@ class DemoDataset(Sequence):
         try:
             with zipfile.ZipFile(path, "r") as zf:
                 return _read_archive(zf, path)
-        except (zipfile.BadZipFile, zlib.error) as exc:
+        except (zipfile.BadZipFile, zlib.error, EOFError) as exc:
             raise ValueError(f"{str(path)!r} is not an sa_gym demonstration file: the archive is truncated "
-                             f"or corrupt ({exc}); re-create it with DemoDataset.save") from exc
-        except (EOFError, OSError, KeyError, TypeError) as exc:
-            if isinstance(exc, FileNotFoundError):
+                             f"or corrupt ({type(exc).__name__}: {exc}); re-create it with DemoDataset.save"
+                             ) from exc
+        except ValueError as exc:
+            if str(path) in str(exc):
                 raise
+            raise _corrupt(path, str(exc)) from exc
+        except FileNotFoundError:
+            raise
+        # the zip module's own refusals (RuntimeError: encrypted; NotImplementedError: compression
+        # method) and anything a damaged archive or header can provoke
+        except (OSError, RuntimeError, NotImplementedError, KeyError, TypeError, IndexError,
+                AttributeError, OverflowError, RecursionError, struct.error) as exc:
             raise ValueError(f"{str(path)!r} is not a readable sa_gym demonstration file: the archive is "
                              f"truncated or corrupt ({type(exc).__name__}: {exc})") from exc
 
@@ -457,66 +456,159 @@ def _read_archive(zf: zipfile.ZipFile, path: Path) -> DemoDataset:
     if HEADER_MEMBER not in names:
         raise ValueError(f"{str(path)!r} is not an sa_gym demonstration file (an .npz without the "
                          f"{HEADER_MEMBER!r} header member); save datasets with DemoDataset.save")
-    raw = _read_member(zf, HEADER_MEMBER)
+    raw = _read_member(zf, HEADER_MEMBER, path)
+    if raw.dtype != np.uint8 or raw.ndim != 1:
+        raise _corrupt(path, f"its header member {HEADER_MEMBER!r} is a {raw.dtype} array of shape "
+                       f"{raw.shape}, not UTF-8 bytes")
     try:
         header = json.loads(raw.tobytes().decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:  # JSONDecodeError is a ValueError
         raise ValueError(f"{str(path)!r} is not an sa_gym demonstration file: its header is not valid "
-                         f"JSON ({exc})") from exc
+                         f"UTF-8 JSON ({type(exc).__name__}: {exc})") from exc
     if not isinstance(header, dict) or header.get("format") != FORMAT_NAME:
         raise ValueError(f"{str(path)!r} is not an sa_gym demonstration file (header format "
                          f"{header.get('format') if isinstance(header, dict) else None!r}, expected "
                          f"{FORMAT_NAME!r})")
     version = header.get("schema_version")
-    if not isinstance(version, int) or version < 1:
-        raise ValueError(f"{str(path)!r} has an invalid schema_version={version!r}")
+    if isinstance(version, bool) or not isinstance(version, int) or version < 1:
+        raise ValueError(f"{str(path)!r} has an invalid schema_version={version!r} (expected an integer "
+                         f">= 1); re-create it with DemoDataset.save")
     if version > SCHEMA_VERSION:
         raise ValueError(f"{str(path)!r} was written with schema version {version}, newer than this sa_gym "
                          f"reads ({SCHEMA_VERSION}); upgrade sa_gym (pip install -U sa_gym) to load it")
+    metadata = header.get("metadata")
+    if metadata is not None and not isinstance(metadata, dict):
+        raise _corrupt(path, f"the header's metadata is a {type(metadata).__name__}, not an object")
+    episodes_meta = header.get("episodes")
+    if not isinstance(episodes_meta, list):
+        raise _corrupt(path, f"the header's episodes is {type(episodes_meta).__name__}, not a list")
     episodes = []
-    for i, meta in enumerate(header["episodes"]):
+    listed = {HEADER_MEMBER}
+    for i, meta in enumerate(episodes_meta):
+        _check_episode_meta(meta, i, path)
         prefix = f"ep{i:05d}"
         arrays = meta["arrays"]
+
+        def read(name: str, kinds: str | None = None, field: str = "") -> np.ndarray:
+            listed.add(name)
+            arr = _read_member(zf, name, path)
+            if kinds is not None and arr.dtype.kind not in kinds:
+                raise _corrupt(path, f"episode {i}'s {field} member {name!r} has dtype {arr.dtype}; "
+                               f"expected {_KIND_NAMES[kinds]}")
+            return arr
+
         if arrays["observations"] is None:
-            obs: Any = _read_member(zf, f"{prefix}/observations.npy")
+            obs: Any = read(f"{prefix}/observations.npy")
         else:
-            obs = {k: _read_member(zf, f"{prefix}/observations/{j:03d}.npy")
-                   for j, k in enumerate(arrays["observations"])}
-        kwargs: dict[str, Any] = {name: _read_member(zf, f"{prefix}/{name}.npy") for name in _ARRAY_FIELDS}
+            obs = {k: read(f"{prefix}/observations/{j:03d}.npy") for j, k in enumerate(arrays["observations"])}
+        kwargs: dict[str, Any] = {name: read(f"{prefix}/{name}.npy", _FIELD_KINDS[name], name)
+                                  for name in _ARRAY_FIELDS}
         for group in _GROUP_FIELDS:
-            kwargs[group] = {k: _read_member(zf, f"{prefix}/{group}/{j:03d}.npy")
-                             for j, k in enumerate(arrays[group])}
+            kwargs[group] = {k: read(f"{prefix}/{group}/{j:03d}.npy") for j, k in enumerate(arrays[group])}
         for name in _SCALAR_FIELDS:
             kwargs[name] = meta[name]
-        ep = Episode(observations=obs, **kwargs)
+        try:
+            ep = Episode(observations=obs, **kwargs)
+        except (ValueError, TypeError) as exc:
+            raise _corrupt(path, f"episode {i} is inconsistent ({exc})") from exc
         if ep.n_steps != meta["n_steps"]:
             raise ValueError(f"{str(path)!r} is corrupt: episode {i} has {ep.n_steps} steps, header says "
                              f"{meta['n_steps']}")
         episodes.append(ep)
-    return DemoDataset(episodes, header.get("metadata") or {})
+    unlisted = sorted(names - listed)
+    if unlisted:
+        raise _corrupt(path, f"the archive holds {len(unlisted)} member(s) its header does not list "
+                       f"({', '.join(unlisted[:3])}{', ...' if len(unlisted) > 3 else ''})")
+    try:
+        return DemoDataset(episodes, metadata or {})
+    except (ValueError, TypeError) as exc:
+        raise _corrupt(path, f"its dataset metadata is invalid ({exc})") from exc
 
 
-def _read_member(zf: zipfile.ZipFile, name: str) -> np.ndarray:
-    with zf.open(name) as f:
+#: dtype kinds a loaded member of each fixed array field may have (as Episode stores them)
+_FIELD_KINDS = {"actions": "biufc", "executed": "biufc", "rewards": "biuf", "terminations": "b",
+                "truncations": "b"}
+_KIND_NAMES = {"biufc": "a numeric dtype", "biuf": "a real numeric dtype", "b": "bool"}
+#: deflate expands at most 1032:1 (RFC 1951: 258 bytes per 2-bit code at best); a member
+#: declaring more than this is damaged (or a decompression bomb) and is not read
+_MAX_DEFLATE_RATIO = 1032
+
+
+def _check_episode_meta(meta: Any, i: int, path: Path) -> None:
+    if not isinstance(meta, dict):
+        raise _corrupt(path, f"the header's episode {i} is a {type(meta).__name__}, not an object")
+    missing = [k for k in (*_SCALAR_FIELDS, "n_steps", "arrays") if k not in meta]
+    if missing:
+        raise _corrupt(path, f"the header's episode {i} lacks {missing}")
+    n = meta["n_steps"]
+    if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+        raise _corrupt(path, f"the header's episode {i} has n_steps={n!r}, not a count")
+    arrays = meta["arrays"]
+    if not isinstance(arrays, dict) or any(k not in arrays for k in ("observations", *_GROUP_FIELDS)):
+        raise _corrupt(path, f"the header's episode {i} has no valid array list ({str(arrays):.80})")
+    for key in ("observations", *_GROUP_FIELDS):
+        names = arrays[key]
+        if key == "observations" and names is None:
+            continue
+        if not isinstance(names, list) or not all(isinstance(k, str) for k in names):
+            raise _corrupt(path, f"the header's episode {i} lists {key} as {str(names):.80}, not a list of names")
+
+
+def _corrupt(path: Path, what: str) -> ValueError:
+    return ValueError(f"{str(path)!r} is not a valid sa_gym demonstration file: {what}; re-create it with "
+                      "DemoDataset.save")
+
+
+def _read_member(zf: zipfile.ZipFile, name: str, path: Path) -> np.ndarray:
+    """One ``.npy`` member, checked before anything is allocated or decoded: present, neither
+    encrypted nor in a foreign compression, a plausible declared size, a valid ``.npy``
+    header whose shape matches the data, no Python objects (nothing is ever unpickled)."""
+    try:
+        info = zf.getinfo(name)
+    except KeyError:
+        raise _corrupt(path, f"the archive member {name!r} is missing") from None
+    if info.flag_bits & 0x1:
+        raise _corrupt(path, f"the archive member {name!r} is marked encrypted")
+    if info.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
+        raise _corrupt(path, f"the archive member {name!r} uses compression method {info.compress_type} "
+                       "(sa_gym writes deflate, numpy stored or deflate)")
+    limit = (info.compress_size if info.compress_type == zipfile.ZIP_STORED
+             else _MAX_DEFLATE_RATIO * info.compress_size + 1024)
+    if info.file_size > limit:
+        raise _corrupt(path, f"the archive member {name!r} declares {info.file_size} bytes from "
+                       f"{info.compress_size} compressed bytes, which no valid archive can hold")
+    with zf.open(info) as f:
         data = f.read()  # reads to the end: the CRC check runs here
-    try:
-        return np.lib.format.read_array(io.BytesIO(data), allow_pickle=False)
-    except ValueError as exc:
-        raise ValueError(f"archive member {name!r} is not a valid .npy array ({exc})") from exc
+    if len(data) != info.file_size:
+        raise _corrupt(path, f"the archive member {name!r} holds {len(data)} bytes, its entry says "
+                       f"{info.file_size}")
+    return _parse_npy(data, name, path)
 
 
-def _fsync_dir(directory: Path) -> None:
-    """Make the rename durable (POSIX); a no-op where directories cannot be opened."""
+def _parse_npy(data: bytes, name: str, path: Path) -> np.ndarray:
+    fp = io.BytesIO(data)
     try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
+        version = np.lib.format.read_magic(fp)
+        if version == (1, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_1_0(fp)
+        elif version == (2, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_2_0(fp)
+        else:
+            raise ValueError(f"unsupported .npy format version {version}")
+    except (ValueError, TypeError, SyntaxError, OverflowError, RecursionError) as exc:
+        raise _corrupt(path, f"the archive member {name!r} is not a valid .npy array ({exc})") from exc
+    if dtype.hasobject:
+        raise _corrupt(path, f"the archive member {name!r} holds Python objects (dtype {dtype}), which "
+                       "sa_gym never writes and never unpickles")
+    count = 1
+    for dim in shape:
+        count *= int(dim)
+    offset = fp.tell()
+    if count * dtype.itemsize != len(data) - offset or (count and not dtype.itemsize):
+        raise _corrupt(path, f"the archive member {name!r} declares shape {shape} of {dtype} "
+                       f"({count * dtype.itemsize} bytes) but holds {len(data) - offset} bytes of data")
+    flat = np.frombuffer(data, dtype=dtype, count=count, offset=offset) if count else np.empty(0, dtype)
+    return flat.reshape(shape, order="F" if fortran else "C")
 
 
 # ----------------------------------------------------------------------------------------

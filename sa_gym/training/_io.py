@@ -1,15 +1,16 @@
-"""Atomic file writes (temporary file in the same directory, fsync, ``os.replace``)."""
+"""JSON helpers of the training runner and its atomic writes (thin names over
+:mod:`sa_gym._io`, the package's one atomic writer)."""
 
 from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from sa_gym._io import atomic_write, atomic_write_stream
 
 
 def jsonable(value: Any) -> Any:
@@ -33,25 +34,16 @@ def jsonable(value: Any) -> Any:
 
 
 def atomic_write_bytes(path: str | Path, write) -> Path:
-    """Call ``write(fileobj)`` on a temporary file next to ``path``, then replace ``path``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    """Call ``write(fileobj)`` on a temporary file next to ``path``, then replace ``path``
+    (:func:`sa_gym._io.atomic_write_stream`)."""
+    return atomic_write_stream(path, write)
 
 
 def atomic_write_text(path: str | Path, text: str) -> Path:
-    return atomic_write_bytes(path, lambda f: f.write(text.encode("utf-8")))
+    """Write ``text`` (UTF-8) to ``path`` atomically (:func:`sa_gym._io.atomic_write`)."""
+    if not isinstance(text, str):
+        raise TypeError(f"atomic_write_text(text=...) takes str, got {type(text).__name__}")
+    return atomic_write(path, text)
 
 
 def atomic_write_json(path: str | Path, payload: Any) -> Path:

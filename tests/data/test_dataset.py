@@ -1,6 +1,10 @@
 """DemoDataset files: round trip, determinism, atomic writes, clear errors; Minari I/O."""
 
+import io
+import json
 import os
+import signal
+import struct
 import subprocess
 import sys
 import textwrap
@@ -184,6 +188,227 @@ def test_future_schema_version_is_refused(tmp_path, monkeypatch):
     monkeypatch.undo()
     with pytest.raises(ValueError, match=r"schema version 2, newer than this sa_gym reads \(1\); upgrade"):
         DemoDataset.load(path)
+
+
+# ----------------------------------------------------------------------------------------
+# damaged files: every one is a ValueError naming the path, nothing is ever unpickled
+def _saved(tmp_path):
+    return DemoDataset([_synthetic()], {"source": "test"}).save(tmp_path / "demos.npz")
+
+
+def _rebuild(src, dst, replace=None, drop=()):
+    """Re-zip ``src`` member by member (same order, same compression) into ``dst``, with
+    some members' bytes replaced and some dropped: a damaged member in a valid archive."""
+    replace = replace or {}
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for info in zin.infolist():
+            if info.filename not in drop:
+                zout.writestr(info, replace.get(info.filename, zin.read(info)))
+    return dst
+
+
+def _npy(arr, **kwargs):
+    buf = io.BytesIO()
+    np.save(buf, arr, **kwargs)
+    return buf.getvalue()
+
+
+def _header(path):
+    with zipfile.ZipFile(path) as zf:
+        return json.loads(np.load(io.BytesIO(zf.read(dataset_mod.HEADER_MEMBER))).tobytes())
+
+
+def _with_header(src, dst, header_bytes):
+    return _rebuild(src, dst, {dataset_mod.HEADER_MEMBER: _npy(np.frombuffer(header_bytes, np.uint8))})
+
+
+def _patch_entry(src, dst, member, local_offset, central_offset, fmt, value):
+    """Overwrite one field of ``member``'s local header and central-directory entry."""
+    data = bytearray(src.read_bytes())
+    with zipfile.ZipFile(src) as zf:
+        info = zf.getinfo(member)
+    struct.pack_into(fmt, data, info.header_offset + local_offset, value)
+    name = member.encode()
+    k = data.find(b"PK\x01\x02")
+    while data[k + 46:k + 46 + len(name)] != name:
+        k = data.find(b"PK\x01\x02", k + 4)
+    struct.pack_into(fmt, data, k + central_offset, value)
+    dst.write_bytes(bytes(data))
+    return dst
+
+
+class _Trap:
+    """Unpickling this creates ``marker``: proves whether a loader unpickled."""
+
+    def __init__(self, marker):
+        self.marker = marker
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+def _damages(tmp_path):
+    src = _saved(tmp_path)
+    out = tmp_path / "bad.npz"
+    header = _header(src)
+
+    def header_with(**changes):
+        return _with_header(src, out, json.dumps({**header, **changes}).encode())
+
+    def episode_with(**changes):
+        return header_with(episodes=[{**header["episodes"][0], **changes}])
+
+    return src, out, {
+        # zip-level damage (patched bytes of the real file)
+        "encrypted flag": (lambda: _patch_entry(src, out, "ep00000/actions.npy", 6, 8, "<H", 0x1),
+                           "is marked encrypted"),
+        "unknown compression method": (lambda: _patch_entry(src, out, "ep00000/actions.npy", 8, 10, "<H", 97),
+                                       "uses compression method 97"),
+        "huge declared size": (lambda: _patch_entry(src, out, "ep00000/actions.npy", 22, 24, "<I", 2**32 - 1),
+                               "declares 4294967295 bytes"),
+        "wrong magic": (lambda: out.write_bytes(b"PK\x05\x06" + src.read_bytes()[4:]), "not an .npz/zip archive"),
+        "truncated": (lambda: out.write_bytes(src.read_bytes()[:-100]), "truncated or corrupt"),
+        # member-level damage (a valid archive with a bad member)
+        "member not .npy": (lambda: _rebuild(src, out, {"ep00000/actions.npy": b"not an npy file"}),
+                            r"member 'ep00000/actions.npy' is not a valid \.npy array"),
+        "npy header declares a huge shape": (lambda: _rebuild(src, out, {"ep00000/rewards.npy": _huge_npy()}),
+                                             r"declares shape \(1000000000000,\)"),
+        "npy data shorter than its shape": (
+            lambda: _rebuild(src, out, {"ep00000/rewards.npy": _npy(np.zeros(4))[:-8]}), "holds 24 bytes of data"),
+        "pickled object array": (
+            lambda: _rebuild(src, out, {"ep00000/rewards.npy": _npy(
+                np.array([_Trap(str(tmp_path / "unpickled")), 1, 2, 3], dtype=object), allow_pickle=True)}),
+            "holds Python objects .* never unpickles"),
+        "wrong dtype (flags as floats)": (
+            lambda: _rebuild(src, out, {"ep00000/terminations.npy": _npy(np.zeros(4))}),
+            "terminations member .* has dtype float64; expected bool"),
+        "wrong dtype (actions as strings)": (
+            lambda: _rebuild(src, out, {"ep00000/actions.npy": _npy(np.array([["a", "b"]] * 4))}),
+            "actions member .* expected a numeric dtype"),
+        "wrong shape": (lambda: _rebuild(src, out, {"ep00000/actions.npy": _npy(np.ones((3, 2)))}),
+                        "episode 0 is inconsistent"),
+        "missing member": (lambda: _rebuild(src, out, drop={"ep00000/rewards.npy"}),
+                           "member 'ep00000/rewards.npy' is missing"),
+        "header is not bytes": (lambda: _rebuild(src, out, {dataset_mod.HEADER_MEMBER: _npy(np.zeros(3))}),
+                                "header member .* is a float64 array"),
+        # header damage
+        "non-UTF-8 metadata": (lambda: _with_header(src, out, json.dumps(header).encode().replace(
+            b'"test"', b'"t\xffst"')), "header is not valid UTF-8 JSON"),
+        "deeply nested header": (lambda: _with_header(src, out, b"[" * 200_000 + b"]" * 200_000),
+                                 "header is not valid UTF-8 JSON"),
+        "newer schema version": (lambda: header_with(schema_version=2), "schema version 2, newer"),
+        "schema version 0": (lambda: header_with(schema_version=0), "invalid schema_version=0"),
+        "schema version as text": (lambda: header_with(schema_version="1"), "invalid schema_version='1'"),
+        "schema version as bool": (lambda: header_with(schema_version=True), "invalid schema_version=True"),
+        "episodes not a list": (lambda: header_with(episodes={"0": 1}), "episodes is dict, not a list"),
+        "metadata not an object": (lambda: header_with(metadata=[1]), "metadata is a list, not an object"),
+        "metadata with NaN": (lambda: header_with(metadata={"x": float("nan")}), "dataset metadata is invalid"),
+        "episode entry missing keys": (lambda: header_with(episodes=[{"n_steps": 4}]), "episode 0 lacks"),
+        "negative n_steps": (lambda: episode_with(n_steps=-1), "n_steps=-1, not a count"),
+        "n_steps mismatch": (lambda: episode_with(n_steps=5), "episode 0 has 4 steps, header says 5"),
+        "fewer array names than members": (
+            lambda: episode_with(arrays={**header["episodes"][0]["arrays"], "infos": ["component"]}),
+            r"holds 3 member\(s\) its header does not list \(ep00000/infos/001.npy, "),
+        "array names not a list": (lambda: episode_with(arrays={**header["episodes"][0]["arrays"], "infos": "ab"}),
+                                   "lists infos as ab, not a list of names"),
+        "seed not an int": (lambda: episode_with(seed="x"), "episode 0 is inconsistent"),
+    }
+
+
+def _huge_npy():
+    buf = io.BytesIO()
+    np.lib.format.write_array_header_1_0(buf, {"descr": "<f8", "fortran_order": False, "shape": (10**12,)})
+    return buf.getvalue() + bytes(32)
+
+
+def test_every_damage_is_a_value_error_naming_the_path(tmp_path):
+    src, out, damages = _damages(tmp_path)
+    assert DemoDataset.load(src)[0] == _synthetic()
+    for what, (damage, match) in damages.items():
+        damage()
+        with pytest.raises(ValueError, match=match) as err:
+            DemoDataset.load(out)
+        assert str(out) in str(err.value), what
+    assert not (tmp_path / "unpickled").exists()  # loading never unpickled the trap ...
+    damages["pickled object array"][0]()
+    with zipfile.ZipFile(out) as zf:
+        np.load(io.BytesIO(zf.read("ep00000/rewards.npy")), allow_pickle=True)
+    assert (tmp_path / "unpickled").exists()  # ... which np.load(allow_pickle=True) would have
+
+
+def _assert_loads_or_value_error(path):
+    try:
+        DemoDataset.load(path)
+    except ValueError as exc:
+        assert str(path) in str(exc)
+
+
+def test_flipped_bytes_and_truncations_give_only_value_errors(tmp_path):
+    data = _saved(tmp_path).read_bytes()
+    bad = tmp_path / "bad.npz"
+    rng = np.random.default_rng(0)
+    for k in rng.choice(len(data), size=200, replace=False):
+        flipped = bytearray(data)
+        flipped[k] ^= 0xFF
+        bad.write_bytes(bytes(flipped))
+        _assert_loads_or_value_error(bad)
+    for size in rng.choice(len(data), size=60, replace=False):
+        bad.write_bytes(data[:size])
+        with pytest.raises(ValueError, match="bad.npz"):
+            DemoDataset.load(bad)
+
+
+@pytest.mark.slow
+def test_every_flipped_byte_and_every_truncation_gives_only_value_errors(tmp_path):
+    data = _saved(tmp_path).read_bytes()
+    bad = tmp_path / "bad.npz"
+    for k in range(len(data)):
+        for mask in (0x01, 0xFF):
+            flipped = bytearray(data)
+            flipped[k] ^= mask
+            bad.write_bytes(bytes(flipped))
+            _assert_loads_or_value_error(bad)
+    for size in range(len(data)):
+        bad.write_bytes(data[:size])
+        with pytest.raises(ValueError, match="bad.npz"):
+            DemoDataset.load(bad)
+
+
+def test_saved_file_mode_follows_the_umask(tmp_path):
+    old = os.umask(0o027)
+    try:
+        path = _saved(tmp_path)
+    finally:
+        os.umask(old)
+    assert path.stat().st_mode & 0o777 == 0o640
+
+
+def test_killed_saves_leave_no_temp_files_behind(tmp_path):
+    """A save SIGKILLed mid-write leaves its temp file; the next save (killed or not) removes it."""
+    path = _saved(tmp_path)
+    before = path.read_bytes()
+    script = textwrap.dedent(f"""
+        import os, signal
+        import sa_gym.data.dataset as d
+        real = d._write_archive
+        def write(fh, *a):
+            real(fh, *a)
+            fh.flush()
+            os.kill(os.getpid(), signal.SIGKILL)
+        d._write_archive = write
+        ep = d.Episode(observations=[[0.0], [1.0]], actions=[[0.0]], executed=[[0.0]], rewards=[0.0],
+                       terminations=[0], truncations=[0])
+        d.DemoDataset([ep]).save({str(path)!r})
+    """)
+    for _ in range(3):
+        proc = subprocess.Popen([sys.executable, "-c", script])
+        assert proc.wait() == -signal.SIGKILL
+        leftovers = [n for n in os.listdir(tmp_path) if n != "demos.npz"]
+        assert len(leftovers) == 1 and leftovers[0] == f".demos.npz.{proc.pid}.tmp"
+        assert path.read_bytes() == before
+    DemoDataset([_synthetic()]).save(path)
+    assert os.listdir(tmp_path) == ["demos.npz"]
+    assert DemoDataset.load(path)[0] == _synthetic()
 
 
 def test_summary_counts_and_table():
