@@ -29,7 +29,8 @@ executed; after ``reset`` (nothing recognised yet) ``proba`` is uniform, ``entro
 
 ``info`` (recorded by :class:`~sa_gym.wrappers.DemonstrationRecorder`): ``u_human`` (the
 command received), ``u_auto``, ``u_assist`` (what this wrapper sent down), ``u_exec`` (what
-was executed: ``u_assist`` unless a channel wrapper below already reported it), ``alpha``,
+the env applied as reported below it -- the sa_gym envs report the command after their
+clipping -- else ``u_assist``), ``alpha``,
 ``cluster`` (label), ``component`` (id), ``component_index``, ``entropy``, ``confidence``,
 ``needs_demonstration`` and ``uncertain_steps``.
 
@@ -42,6 +43,11 @@ neither extend nor break the streak). Then record demonstrations of the pattern 
 object and uses what it learnt from the next step on (after a ``refit`` that renumbers the
 clusters, a command model built from the recogniser is rebuilt; a changed number of clusters
 raises, because the observation space was built for K).
+
+A received action that is not an array of 3 real numbers (bool, complex, string) or holds
+NaN or inf raises ``TypeError`` / ``ValueError`` before anything is recognised or counted;
+the wrapper's state (held recognition, step count, uncertainty streak) changes only after the
+env below has stepped, so a refused step leaves no trace.
 
 Where to put it: the assistance runs on the robot, so a teleoperation channel goes OUTSIDE it
 (``CommandLatency(AssistanceWrapper(env, ...))``: the delayed operator command meets fresh
@@ -60,6 +66,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from sa_gym.assist.arbitration import LaserSafety, make_policy
 from sa_gym.assist.autonomy import ClusterCommandModel
+from sa_gym.envs._contract import check_action
 from sa_gym.features import TASK_FEATURE_NAMES
 
 __all__ = ["AssistanceBench", "AssistanceWrapper", "bench_assistance"]
@@ -297,16 +304,13 @@ class AssistanceWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def step(self, action):
         if self._points is None:
             raise RuntimeError("call reset() before step()")
-        u_h = np.asarray(action, dtype=np.float64)
-        if u_h.shape != (3,):
-            raise ValueError(f"Action dimension mismatch. Expected (3,), found {u_h.shape}")
-        if not np.all(np.isfinite(u_h)):
-            raise ValueError(f"action {u_h.tolist()} contains NaN or inf; pass finite joystick values in [-1, 1]")
+        u_h = check_action(action, self.action_space, "AssistanceWrapper")
         u_c = np.clip(u_h, -1.0, 1.0)
         self._sync_recognizer()
-        if self._held is None or self._t % self.recognize_every == 0:
-            self._held = self._recognize(u_c)
-        comp, cluster, proba, conf, ent = self._held
+        held = self._held
+        if held is None or self._t % self.recognize_every == 0:
+            held = self._recognize(u_c)
+        comp, cluster, proba, conf, ent = held
         target = self._points[comp]
         u_auto = self.autonomy.predict(target, cluster_proba=proba)
         alpha = float(self.arbitration(conf, ent))
@@ -321,10 +325,12 @@ class AssistanceWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             if self.safety is not None:
                 u_sent = self.safety(u_sent, self._laser, self._beam_angles)
             u_send = u_sent
+        obs, reward, terminated, truncated, info = self.env.step(u_send)
+        # the state changes only once the env has accepted the step
+        self._held = held
         self._t += 1
         if float(np.max(np.abs(u_c))) >= self.min_command:
             self.uncertain_steps = self.uncertain_steps + 1 if ent > self.demo_entropy else 0
-        obs, reward, terminated, truncated, info = self.env.step(u_send)
         self._perceive(obs, info)
         vec = self._assist
         s = self.assist_slices

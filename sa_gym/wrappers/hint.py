@@ -16,6 +16,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from sa_gym.envs._contract import check_action
 from sa_gym.features import excavator_features, excavator_pose
 
 _MODES = ("pose+levers", "pose", "none")
@@ -59,6 +60,11 @@ class SubgoalHintWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     (target pose and progress; levers zero), ``"none"`` (all zeros). ``info`` always carries
     the telemetry ``hint_cluster``, ``hint_target_pose``, ``hint_levers``, ``hint_progress``
     of the tracker. (A guided novice needs a mode with the pose.)
+
+    A received action that is not an array of real numbers of the action space's shape (bool,
+    complex, string) or holds NaN or inf raises ``TypeError`` / ``ValueError`` before the env
+    steps; the tracker (step, cluster, re-identification window) changes only after the env
+    below has accepted the step, so a refused step leaves no trace.
 
     Args:
         track: ``"sequence"`` or ``"cluster"`` (see above).
@@ -121,6 +127,7 @@ class SubgoalHintWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         entries = dict(base.spaces)
         entries[hint_key] = spaces.Box(lo, hi, dtype=np.float32)
         self.observation_space = spaces.Dict(entries)
+        self._box_actions = isinstance(env.action_space, spaces.Box)
         self._poses: deque = deque(maxlen=self.window)
         self._rows: deque = deque(maxlen=self.window)
         self._last_obs = None
@@ -140,11 +147,15 @@ class SubgoalHintWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return self._emit(obs, info)
 
     def step(self, action):
+        u = check_action(action, self.action_space, "SubgoalHintWrapper") if self._box_actions else action
         window = self.track == "cluster"  # the re-identification window (the sequence needs none)
+        row = None
         if window and self.reidentify == "segmenter" and self._last_obs is not None:
-            self._rows.append(excavator_features(self._last_obs, np.asarray(action, dtype=np.float64),
-                                                 **self.structure.feature_kwargs))
+            row = excavator_features(self._last_obs, np.asarray(u, dtype=np.float64), **self.structure.feature_kwargs)
         obs, reward, terminated, truncated, info = self.env.step(action)
+        # the tracker changes only once the env has accepted the step
+        if row is not None:
+            self._rows.append(row)
         if window:
             self._poses.append(excavator_pose(obs))
         self._last_obs = obs

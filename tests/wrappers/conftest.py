@@ -29,8 +29,8 @@ def bad_actions(dim: int) -> list[tuple[object, type, str]]:
 
 def _outcome(out) -> tuple:
     obs, reward, terminated, truncated, info = out
-    keys = ("u_exec", "u_human", "command_age", "packet_dropped", "alpha", "hint_step", "hint_cluster",
-            "hint_target_pose")
+    keys = ("u_exec", "u_human", "command_age", "packet_dropped", "alpha", "component", "uncertain_steps",
+            "hint_step", "hint_cluster", "hint_target_pose", "hint_levers")
     return obs, reward, terminated, truncated, {k: info[k] for k in keys if k in info}
 
 

@@ -220,6 +220,16 @@ def test_bad_input(recognizer):
         env.step(np.zeros(2))
 
 
+@pytest.mark.parametrize("arbitration", ["none", "confidence"])
+def test_bad_actions_raise_at_the_receiving_step_and_leave_no_trace(recognizer, refusal_check, arbitration):
+    """NaN/inf, bool, complex, strings, wrong shapes: refused before anything is recognised or
+    counted (every other step is a recognition step, so a counted refusal would shift them)."""
+    cmds = np.array([0.4, 0.05, 0.1]) + np.random.default_rng(0).uniform(-0.1, 0.1, size=(30, 3))
+    refusal_check(lambda: AssistanceWrapper(gym.make(ENV_ID), recognizer, arbitration=arbitration, safety=True,
+                                            recognize_every=2),
+                  cmds, "AssistanceWrapper", seed=3, reset_options={"task": "DC"})
+
+
 def _oi_episode(rec, seed=11):
     env = AssistanceWrapper(gym.make(ENV_ID), rec, arbitration="confidence", demo_steps=10)
     operator = make_operator(env, "expert", seed=0)

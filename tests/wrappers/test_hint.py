@@ -181,6 +181,18 @@ def test_guided_novice_follows_learned_hints(learned_structure):
     assert all(g["advances"] >= len(learned_structure.clusters_) for g in guided), [g["advances"] for g in guided]
 
 
+@pytest.mark.parametrize("track, reidentify", [("sequence", "pose"), ("cluster", "segmenter")])
+def test_bad_actions_raise_at_the_receiving_step_and_leave_no_trace(phase_structure, learned_structure,
+                                                                     refusal_check, track, reidentify):
+    """Refused before the env steps; the tracker (with the segmenter: its window of levers)
+    is left as it was."""
+    structure = learned_structure if reidentify == "segmenter" else phase_structure
+    cmds = np.random.default_rng(1).uniform(-0.5, 0.5, size=(30, 4))
+    refusal_check(lambda: SubgoalHintWrapper(ExcavatorTruckLoadingEnv(), structure, track=track,
+                                             reidentify=reidentify, window=5),
+                  cmds, "SubgoalHintWrapper", seed=2)
+
+
 def test_segmenter_reidentification_runs(learned_structure):
     """The segmenter's own models can score the window (lever-direction features of the stream)."""
     env = SubgoalHintWrapper(ExcavatorTruckLoadingEnv(), learned_structure, reidentify="segmenter", window=5,
