@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -47,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from sa_gym._io import atomic_write as _atomic_write
+from sa_gym._io import atomic_write_stream as _atomic_write_stream
 from sa_gym._io import json_numpy as _json_default
 
 __all__ = [
@@ -477,12 +477,10 @@ def plot_assistance(result: dict[str, Any], path: str | Path) -> Path:
             ax.grid(alpha=0.3)
     axes[0, -1].legend(fontsize=7, loc="lower left")
     fig.tight_layout()
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp.png")
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path
+    try:
+        return _atomic_write_stream(path, lambda f: fig.savefig(f, format="png", dpi=110))
+    finally:
+        plt.close(fig)
 
 
 # --------------------------------------------------------------------------------------------

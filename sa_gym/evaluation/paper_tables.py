@@ -51,7 +51,6 @@ from __future__ import annotations
 import itertools
 import json
 import os
-import tempfile
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
@@ -61,6 +60,7 @@ from typing import Any
 import numpy as np
 
 from sa_gym._io import atomic_write as _atomic_write
+from sa_gym._io import atomic_write_stream as _atomic_write_stream
 from sa_gym.features import TaskFeatureSet, task_features
 
 __all__ = [
@@ -684,15 +684,10 @@ def _plot_fig2(path: Path, X, labels, tasks) -> None:
     for ax, title in ((axes[1], "(b) by task type"), (axes[2], "(c) by motion cluster")):
         ax.set(xlabel="x_eta [m]", ylabel="y_eta [m]", title=title, aspect="equal")
     fig.tight_layout()
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".fig2.", suffix=".png")
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
+        _atomic_write_stream(path, lambda f: fig.savefig(f, format="png", dpi=110))
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def _jsonable(o):
