@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sa_gym._io import atomic_write_stream
 from sa_gym.envs.indoor.geometry import Box2D
 from sa_gym.envs.indoor.scenario import Scenario, load_scenario
 from sa_gym.envs.indoor.semantics import scenario_components
@@ -100,10 +101,8 @@ def save_scenario_figure(scenario: str | Scenario, path: str | Path, **kwargs) -
     """Render :func:`plot_scenario` to a PNG (written atomically)."""
     plt = _pyplot()
     ax = plot_scenario(scenario, **kwargs)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.png")
-    ax.figure.savefig(tmp, dpi=150, bbox_inches="tight")
-    plt.close(ax.figure)
-    tmp.replace(path)
-    return path
+    try:
+        return atomic_write_stream(path, lambda f: ax.figure.savefig(f, format="png", dpi=150,
+                                                                     bbox_inches="tight"))
+    finally:
+        plt.close(ax.figure)
