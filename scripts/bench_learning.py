@@ -1,11 +1,11 @@
-"""Benchmark of the task-recognition learners (issue 4), real paper-size data by default.
+"""Benchmark of the task-recognition learners, real paper-size data by default.
 
 Prints, from one run on one dataset: DP-GMM model-selection time (target <= 60 s); SOGP
 classifier fit time vs the SVC baseline (grid search and the single tuned refit separately)
 and their ratio; per-way-point recognition over all candidate components with
 ``TaskRecognizer.recognize`` (median, p95; target median <= 2 ms) and the bare
 ``predict_proba`` on as many rows; held-out accuracy against the DP-GMM labels; VGP-NBC
-segmentation throughput (issue 7: >= 1000 samples/s) on a synthetic stream and on expert
+segmentation throughput (target >= 1000 samples/s) on a synthetic stream and on expert
 excavator demonstrations per feature map.
 ``--data paper`` (default) uses the office demonstrations of ``collect_paper_dataset``
 (collected in ~10 s, or ``--demos PATH``); ``--data synthetic`` the synthetic generator.
@@ -83,7 +83,7 @@ def main() -> None:
                   f"{bare['median_ms']:.3f} ms, p95 {bare['p95_ms']:.3f} ms")
     print(f"accuracy vs DP-GMM labels: SOGP {r['sogp_accuracy']:.3f}, SVC {r['svm_accuracy']:.3f}"
           f" (SVC argmax proba {r['svm_accuracy_argmax_proba']:.3f})")
-    # online segmentation (issue 7): VGP-NBC throughput, target >= 1000 samples/s
+    # online segmentation: VGP-NBC throughput, target >= 1000 samples/s
     from sa_gym.evaluation.segmentation import throughput_report
 
     r["vgpnbc"], lines = throughput_report(seed=args.seed)

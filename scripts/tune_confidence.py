@@ -1,4 +1,4 @@
-"""Choose the confidence ramp of the ``"confidence"`` arbitration on tuning seeds (issue 5).
+"""Choose the confidence ramp of the ``"confidence"`` arbitration on tuning seeds.
 
 Fits the task recogniser exactly as ``sa-gym assist-eval`` does (expert demonstrations, train
 seed 0), then runs :func:`sa_gym.evaluation.assistance.tune_confidence`: every ramp of

@@ -1,6 +1,6 @@
 """``sa-gym evaluate table1|table2|table3|fig2|all``: the paper protocols from the command line.
 
-The lead's ``sa_gym.cli.build_parser`` calls :func:`add_evaluate_parser` with its subparsers;
+``sa_gym.cli.build_parser`` calls :func:`add_evaluate_parser` with its subparsers;
 the handler only parses arguments and calls :mod:`sa_gym.evaluation.paper_tables`.
 
     sa-gym evaluate all --demos demos/paper.npz --out results/ [--quick] [--seed 0]

@@ -117,7 +117,7 @@ __all__ = [
 ]
 
 EXCAVATOR_ID = "sa_gym/ExcavatorTruckLoading-v0"
-#: the Fig. 8 measures, as named in ``results.json`` (issue 8), and their counter keys
+#: the Fig. 8 measures, as named in ``results.json``, and their counter keys
 METRICS: tuple[str, ...] = ("completion_time", "n_actions", "n_errors")
 _COUNTER_KEYS = {"completion_time": "cycle_times", "n_actions": "cycle_actions", "n_errors": "cycle_erroneous"}
 _RUNNING_KEYS = {"completion_time": "current_cycle_time", "n_actions": "current_cycle_actions",

@@ -41,9 +41,9 @@ where the :mod:`sa_gym.assist.recognition` docstring says otherwise):
   model's invariants are reported (``sogp.invariants_ok``).
 - Table 2 uses all collected cluttered trajectories (the paper had 2 per new task type).
 
-Every function returns a plain JSON-able dict following the future ``results.json`` schema
-(issue 8) and, with ``out_dir``, writes ``<name>.json`` (ours + the paper's + run metadata)
-and ``<name>.md`` atomically (temporary file + ``os.replace``).
+Every function returns a plain JSON-able dict following the ``results.json`` schema of
+``sa-gym reproduce`` and, with ``out_dir``, writes ``<name>.json`` (ours + the paper's + run
+metadata) and ``<name>.md`` atomically (temporary file + ``os.replace``).
 """
 
 from __future__ import annotations

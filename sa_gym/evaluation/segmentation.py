@@ -128,7 +128,8 @@ TUNING_GRIDS: dict[str, dict[str, Sequence[Any]]] = {
                  "min_segment": (5, 10)},
 }
 
-#: The issue's targets (issue 7, "Must be true"), checked by :func:`target_checks`.
+#: The segmentation targets (change-point F1, model-count stability, re-identification),
+#: checked by :func:`target_checks`.
 TARGETS: dict[str, float] = {"min_f1": 0.8, "n_models_tolerance": 1, "reidentification_rate": 0.9}
 
 
@@ -552,7 +553,7 @@ def format_markdown(results: Mapping[str, Any]) -> str:
         f"; change-point tolerance {s['tolerance']} samples ({s['tolerance'] / 10:.1f} s); "
         f"expert lever noise {s['lever_noise']}.",
         "",
-        "Issue targets: change-point F1 >= 0.8, number of models stable (+-1) across the variants, "
+        "Targets: change-point F1 >= 0.8, number of models stable (+-1) across the variants, "
         "repeated phases re-identified >= 90 %.",
         "",
         "| map | variant | F1 | precision | recall | ARI | models | re-id rate | key poses found |",
@@ -570,7 +571,7 @@ def format_markdown(results: Mapping[str, Any]) -> str:
         passed = ", ".join(f"{k}: {'yes' if v else 'NO'}" for k, v in sm["checks"].items())
         lines.append(f"| {fmap} | {sm['f1']:.2f} | {sm['min_f1']:.2f} | {sm['ari']:.2f} | {sm['n_models']} | "
                      f"{sm['reidentification_rate']:.2f} | {passed} | {r['throughput_samples_per_s']:.0f} |")
-    lines += ["", "## Issue targets (pass/fail per map)", ""]
+    lines += ["", "## Targets (pass/fail per map)", ""]
     for fmap, r in results["maps"].items():
         sm = r["summary"]
         lines += target_lines(fmap, sm)

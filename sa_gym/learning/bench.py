@@ -1,4 +1,4 @@
-"""Learning benchmark (issue 4): SOGP classifier vs SVC fit time, recognition latency, accuracy,
+"""Learning benchmark: SOGP classifier vs SVC fit time, recognition latency, accuracy,
 DP-GMM model-selection time.
 
 Library side of ``scripts/bench_learning.py``: the script only parses arguments and prints.
@@ -133,7 +133,7 @@ def recognition_latency(model, X, n_candidates: int = 20, n_repeats: int = 300,
 
 
 def bench_clustering_and_segmentation(X, y=None, seed: int = 0, **clusterer_kwargs):
-    """DP-GMM model selection on X, timed (issue 4 target: <= 60 s at paper size).
+    """DP-GMM model selection on X, timed (target: <= 60 s at paper size).
 
     One ``MotionClusterer(random_state=seed, n_jobs=2, **clusterer_kwargs).fit(X)`` over its
     default (truncation, restart) grid, as :func:`sa_gym.learning.dpgmm.bench_model_selection`.
@@ -177,7 +177,7 @@ def make_segmentation_stream(n: int = 2000, seed: int = 0) -> tuple[np.ndarray, 
 
 
 def bench_vgpnbc_stream(n_samples: int = 2000, max_dictionary: int = 30, seed: int = 0, repeats: int = 3):
-    """VGP-NBC throughput (issue 7 target: >= 1000 samples/s = 100x real time at 10 Hz) on
+    """VGP-NBC throughput (target: >= 1000 samples/s = 100x real time at 10 Hz) on
     :func:`make_segmentation_stream`: ``partial_fit`` one row at a time (the online use) and
     one ``fit`` call; the best of ``repeats``."""
     from sklearn.gaussian_process.kernels import RBF

@@ -59,23 +59,21 @@ __all__ = [
     "rollout",
 ]
 
-try:  # the excavator operators live in their own module (another engineer's); re-export them
-    from sa_gym.operators.excavator import (  # noqa: F401
-        FIG7_VARIANTS,
-        NOVICE_PROFILES,
-        ExcavatorExpert,
-        ExcavatorNovice,
-        ExcavatorNoviceProfile,
-        GuidedExcavatorNovice,
-    )
-except ImportError:  # pragma: no cover
-    pass
-else:
-    __all__ += [
-        "ExcavatorExpert",
-        "ExcavatorNovice",
-        "ExcavatorNoviceProfile",
-        "FIG7_VARIANTS",
-        "GuidedExcavatorNovice",
-        "NOVICE_PROFILES",
-    ]
+# the excavator operators (sa_gym.operators.excavator), re-exported
+from sa_gym.operators.excavator import (  # noqa: E402
+    FIG7_VARIANTS,
+    NOVICE_PROFILES,
+    ExcavatorExpert,
+    ExcavatorNovice,
+    ExcavatorNoviceProfile,
+    GuidedExcavatorNovice,
+)
+
+__all__ += [
+    "ExcavatorExpert",
+    "ExcavatorNovice",
+    "ExcavatorNoviceProfile",
+    "FIG7_VARIANTS",
+    "GuidedExcavatorNovice",
+    "NOVICE_PROFILES",
+]

@@ -1,6 +1,6 @@
 """``sa-gym train``: train simulated novices from a recipe (thin: parses, calls :func:`train`).
 
-The lead's ``sa_gym.cli.build_parser`` calls :func:`add_train_parser` with its subparsers.
+``sa_gym.cli.build_parser`` calls :func:`add_train_parser` with its subparsers.
 Registering the parser imports neither stable-baselines3 nor torch.
 
     sa-gym train excavator --guidance hint --seeds 5 --steps 200000 --out runs/exc_hint
