@@ -32,6 +32,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from sa_gym.envs._params import real, reals, set_fields
+
 
 @dataclass(frozen=True)
 class CounterConfig:
@@ -40,6 +42,10 @@ class CounterConfig:
     joint_tolerance: tuple[float, float, float, float] = (0.02, 0.02, 0.02, 0.03)
 
     def __post_init__(self) -> None:
+        set_fields(self, on_threshold=real("CounterConfig.on_threshold", self.on_threshold),
+                   off_threshold=real("CounterConfig.off_threshold", self.off_threshold),
+                   joint_tolerance=reals("CounterConfig.joint_tolerance", self.joint_tolerance, 4, low=0.0,
+                                         fix="radians"))
         if not (0.0 <= self.off_threshold <= self.on_threshold <= 1.0):
             raise ValueError(
                 f"CounterConfig: need 0 <= off_threshold ({self.off_threshold}) <= on_threshold "

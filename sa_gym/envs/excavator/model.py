@@ -58,6 +58,7 @@ from dataclasses import dataclass, field, fields
 import mujoco
 import numpy as np
 
+from sa_gym.envs._params import params, real, reals, set_fields
 from sa_gym.paths import asset_path
 
 JOINT_NAMES: tuple[str, ...] = ("swing", "boom", "stick", "bucket")
@@ -105,19 +106,19 @@ class ExcavatorGeometry:
     bucket_cylinder_rod: tuple[float, float] = (-0.0297, 0.0186)
 
     def __post_init__(self) -> None:
+        checked = {}
         for f in fields(self):
-            v = getattr(self, f.name)
+            v, name = getattr(self, f.name), f"ExcavatorGeometry.{f.name}"
             if f.name.endswith("_range"):
-                if not (len(v) == 2 and all(math.isfinite(x) for x in v) and v[0] < v[1]):
-                    raise ValueError(
-                        f"ExcavatorGeometry.{f.name}={v!r} must be a finite (low, high) pair "
-                        "with low < high"
-                    )
-            elif isinstance(v, tuple):
-                if not (len(v) == 2 and all(math.isfinite(x) for x in v)):
-                    raise ValueError(f"ExcavatorGeometry.{f.name}={v!r} must be a finite (x, z) pair")
-            elif not (math.isfinite(v) and v > 0):
-                raise ValueError(f"ExcavatorGeometry.{f.name}={v!r} must be a positive finite length")
+                lo, hi = reals(name, v, 2, fix="radians")
+                if not lo < hi:
+                    raise ValueError(f"{name}={v!r} must be a finite (low, high) pair with low < high")
+                checked[f.name] = (lo, hi)
+            elif f.name.endswith(("_base", "_rod")):
+                checked[f.name] = reals(name, v, 2, fix="a finite (x, z) pair in metres")
+            else:
+                checked[f.name] = real(name, v, low=0.0, low_open=True, fix="a length in metres")
+        set_fields(self, **checked)
 
     @property
     def joint_ranges(self) -> np.ndarray:
@@ -142,12 +143,17 @@ class HydraulicsParams:
     armature: tuple[float, ...] = (1.0, 1.0, 0.5, 0.2)
 
     def __post_init__(self) -> None:
+        checked = {}
         for name in ("max_speed", "servo_gain", "relief_torque", "armature"):
             v = getattr(self, name)
-            if len(v) != 4 or not all(math.isfinite(x) and x > 0 for x in v):
-                raise ValueError(f"HydraulicsParams.{name}={v!r} must be 4 positive finite numbers")
-        if not (math.isfinite(self.lag) and self.lag > 0):
-            raise ValueError(f"HydraulicsParams.lag={self.lag!r} must be a positive time constant (s)")
+            try:
+                checked[name] = reals(f"HydraulicsParams.{name}", v, 4, low=0.0, low_open=True)
+            except (TypeError, ValueError) as exc:
+                raise type(exc)(f"HydraulicsParams.{name}={v!r} must be 4 positive finite numbers, one per "
+                                f"joint {JOINT_NAMES} ({exc})") from None
+        checked["lag"] = real("HydraulicsParams.lag", self.lag, low=0.0, low_open=True,
+                              fix="a positive time constant (s)")
+        set_fields(self, **checked)
 
 
 @dataclass(frozen=True)
@@ -172,11 +178,13 @@ class SceneLayout:
     bed_top: float = 0.21
 
     def __post_init__(self) -> None:
-        for name in ("pile_distance", "pile_radius", "pile_height", "bed_half_length",
-                     "bed_half_width", "bed_floor", "bed_top"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"SceneLayout.{name}={v!r} must be positive and finite")
+        checked = {name: real(f"SceneLayout.{name}", getattr(self, name), low=0.0, low_open=True, fix="metres")
+                   for name in ("pile_distance", "pile_radius", "pile_height", "bed_half_length",
+                                "bed_half_width", "bed_floor", "bed_top")}
+        checked["pile_angle"] = real("SceneLayout.pile_angle", self.pile_angle, fix="radians")
+        checked["truck_yaw"] = real("SceneLayout.truck_yaw", self.truck_yaw, fix="radians")
+        checked["truck_pos"] = reals("SceneLayout.truck_pos", self.truck_pos, 2, fix="(x, y) in metres")
+        set_fields(self, **checked)
         if self.bed_top <= self.bed_floor:
             raise ValueError(
                 f"SceneLayout.bed_top={self.bed_top} must be above bed_floor={self.bed_floor}"
@@ -207,8 +215,11 @@ class ModelParams:
     timestep: float = 0.02  #: physics step (s); the env steps ``control_dt / timestep`` times
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.timestep) and 0 < self.timestep <= 0.05):
-            raise ValueError(f"ModelParams.timestep={self.timestep!r} must be in (0, 0.05] s")
+        set_fields(self, timestep=real("ModelParams.timestep", self.timestep, low=0.0, high=0.05,
+                                       low_open=True, fix="seconds"))
+        for name, cls in (("geometry", ExcavatorGeometry), ("hydraulics", HydraulicsParams),
+                          ("layout", SceneLayout)):
+            set_fields(self, **{name: params(f"ModelParams.{name}", getattr(self, name), cls)})
 
 
 # --------------------------------------------------------------------------- kinematics

@@ -38,10 +38,11 @@ Transitions (:func:`next_phase`, at most one per step; "reached" = every joint w
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
+from sa_gym.envs._params import real, set_fields
 from sa_gym.envs.excavator.model import ExcavatorGeometry, SceneLayout, joint_angles_from_pose
 
 PHASES: tuple[str, ...] = ("dig", "lift", "swing_to_truck", "dump", "swing_back", "lower")
@@ -75,6 +76,7 @@ class PhaseParams:
     above_pile_back: float = 0.03  #: m, above_pile pin closer to the cab than at dig_start
 
     def __post_init__(self) -> None:
+        set_fields(self, **{f.name: real(f"PhaseParams.{f.name}", getattr(self, f.name)) for f in fields(self)})
         if not (0.0 < self.empty_fill < self.loaded_fill <= 1.0):
             raise ValueError(
                 f"PhaseParams: need 0 < empty_fill ({self.empty_fill}) < loaded_fill "

@@ -33,6 +33,8 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+from sa_gym.envs._params import real, set_fields
+
 
 @dataclass(frozen=True)
 class SoilParams:
@@ -49,11 +51,12 @@ class SoilParams:
     spill_event_volume: float = 0.02  #: bucket capacities; smaller dribbles are not events
 
     def __post_init__(self) -> None:
-        for name in ("bucket_capacity", "bucket_width", "max_cut_depth", "fill_efficiency",
-                     "pour_rate", "spill_event_volume"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"SoilParams.{name}={v!r} must be positive and finite")
+        checked = {name: real(f"SoilParams.{name}", getattr(self, name), low=0.0, low_open=True)
+                   for name in ("bucket_capacity", "bucket_width", "max_cut_depth", "fill_efficiency",
+                                "pour_rate", "spill_event_volume")}
+        checked.update({name: real(f"SoilParams.{name}", getattr(self, name), fix="radians")
+                        for name in ("max_attack_angle", "hold_tilt", "empty_tilt")})
+        set_fields(self, **checked)
         if not (0 < self.max_attack_angle < math.pi / 2):
             raise ValueError(
                 f"SoilParams.max_attack_angle={self.max_attack_angle!r} must be in (0, pi/2) rad"

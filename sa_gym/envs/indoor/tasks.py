@@ -34,6 +34,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from sa_gym.envs._params import real, reals, set_fields
 from sa_gym.envs.indoor.semantics import Component
 
 TASK_NAMES: dict[str, str] = {
@@ -87,6 +88,23 @@ class TaskParams:
     dock_position_tol: float = 0.1
     dock_yaw_tol: float = 0.15
     dock_speed_tol: float = 0.05
+
+    def __post_init__(self) -> None:
+        pos = {"low": 0.0, "low_open": True}
+        checked = {n: real(f"TaskParams.{n}", getattr(self, n), **pos)
+                   for n in ("cross_margin", "inspect_angle", "follow_distance", "bypass_clearance",
+                             "bypass_radius", "dock_position_tol", "dock_speed_tol")}
+        checked["facing_tolerance"] = real("TaskParams.facing_tolerance", self.facing_tolerance, low=0.0,
+                                           high=math.pi, low_open=True, fix="radians")
+        checked["dock_yaw_tol"] = real("TaskParams.dock_yaw_tol", self.dock_yaw_tol, low=0.0,
+                                       high=math.pi / 2, low_open=True, fix="radians (heading mod pi)")
+        for n in ("inspect_band", "follow_band"):
+            band = reals(f"TaskParams.{n}", getattr(self, n), 2, low=0.0)
+            if not band[0] < band[1]:
+                raise ValueError(f"TaskParams.{n}={getattr(self, n)!r} must be (near, far) distances "
+                                 "from the surface with near < far")
+            checked[n] = band
+        set_fields(self, **checked)
 
 
 class TaskState(NamedTuple):
