@@ -35,7 +35,9 @@ from pathlib import Path
 
 import numpy as np
 
+from sa_gym.envs._params import real, reals
 from sa_gym.envs.indoor.geometry import Box2D, Disc2D, Shape2D, clearance
+from sa_gym._io import atomic_write
 from sa_gym.paths import asset_path, assets_dir
 
 #: Robot footprint radius used for clearance checks (matches ``assets/indoor/robot.xml``).
@@ -201,14 +203,28 @@ def _fail(where: str, field_name: str, value, fix: str) -> None:
 
 
 def _check_point(where: str, name: str, p) -> None:
-    if len(p) != 2 or not all(math.isfinite(float(v)) for v in p):
+    try:
+        reals(name, p, 2)
+    except (TypeError, ValueError):
         _fail(where, name, p, "expected two finite numbers [x, y]")
 
 
+def _num(where: str, name: str, value, **bounds) -> None:
+    """A numeric field: a finite real number (not a bool or a string) within ``bounds``."""
+    try:
+        real(name, value, **bounds)
+    except (TypeError, ValueError) as exc:
+        raise type(exc)(f"scenario {where}: invalid {exc}") from None
+
+
 def validate_scenario(sc: Scenario) -> None:
-    """Raise ``ValueError`` naming the field and value of the first inconsistency."""
+    """Raise ``ValueError`` naming the field and value of the first inconsistency (``TypeError``
+    for a value of the wrong kind, such as a string where a number belongs)."""
     where = repr(sc.name)
-    xmin, ymin, xmax, ymax = sc.bounds
+    try:
+        xmin, ymin, xmax, ymax = reals("bounds", sc.bounds, 4)
+    except (TypeError, ValueError):
+        _fail(where, "bounds", sc.bounds, "expected four finite numbers [xmin, ymin, xmax, ymax]")
     if not (xmax > xmin and ymax > ymin):
         _fail(where, "bounds", sc.bounds, "expected [xmin, ymin, xmax, ymax] with max > min")
     ids: set[str] = set()
@@ -229,6 +245,8 @@ def validate_scenario(sc: Scenario) -> None:
     for i, w in enumerate(sc.walls):
         _check_point(where, f"walls[{i}].start", w.start)
         _check_point(where, f"walls[{i}].end", w.end)
+        _num(where, f"walls[{i}].thickness", w.thickness)
+        _num(where, f"walls[{i}].height", w.height)
         if w.length < 0.05:
             _fail(where, f"walls[{i}].end", w.end, "a wall must be at least 0.05 m long")
         if not 0.01 <= w.thickness <= 1.0:
@@ -239,6 +257,8 @@ def validate_scenario(sc: Scenario) -> None:
         if d.wall not in walls:
             _fail(where, f"doorways[{i}].wall", d.wall, f"name one of the walls {sorted(walls)}")
         w = walls[d.wall]
+        _num(where, f"doorways[{i}].width", d.width)
+        _num(where, f"doorways[{i}].offset", d.offset)
         if not 2 * ROBOT_RADIUS + 0.1 <= d.width <= 4.0:
             _fail(where, f"doorways[{i}].width", d.width,
                   f"use {2 * ROBOT_RADIUS + 0.1:.2f}..4.0 m so the robot fits through")
@@ -247,7 +267,13 @@ def validate_scenario(sc: Scenario) -> None:
                   f"the opening must lie within wall {w.id!r} of length {w.length:.2f} m")
     for i, o in enumerate(sc.objects):
         _check_point(where, f"objects[{i}].pos", o.pos)
-        if o.shape not in ("box", "cylinder"):
+        _num(where, f"objects[{i}].yaw", o.yaw, fix="radians")
+        _num(where, f"objects[{i}].height", o.height)
+        if o.shape == "box":
+            _check_point(where, f"objects[{i}].size", o.size)
+        if o.shape == "cylinder":
+            _num(where, f"objects[{i}].radius", o.radius)
+        if not isinstance(o.shape, str) or o.shape not in ("box", "cylinder"):
             _fail(where, f"objects[{i}].shape", o.shape, "use 'box' or 'cylinder'")
         if o.shape == "box" and (len(o.size) != 2 or min(o.size) <= 0.02):
             _fail(where, f"objects[{i}].size", o.size, "half extents [hx, hy] > 0.02 m")
@@ -259,6 +285,11 @@ def validate_scenario(sc: Scenario) -> None:
             _fail(where, f"objects[{i}].pos", o.pos, f"must lie inside bounds {sc.bounds}")
     for i, t in enumerate(sc.docking_tables):
         _check_point(where, f"docking_tables[{i}].pos", t.pos)
+        _check_point(where, f"docking_tables[{i}].size", t.size)
+        _num(where, f"docking_tables[{i}].yaw", t.yaw, fix="radians")
+        _num(where, f"docking_tables[{i}].height", t.height)
+        if not (xmin <= t.pos[0] <= xmax and ymin <= t.pos[1] <= ymax):
+            _fail(where, f"docking_tables[{i}].pos", t.pos, f"must lie inside bounds {sc.bounds}")
         inner = min(t.size) - TABLE_LEG_INSET - 2 * TABLE_LEG_RADIUS
         if inner < ROBOT_RADIUS + 0.03:
             _fail(where, f"docking_tables[{i}].size", t.size,
@@ -269,7 +300,7 @@ def validate_scenario(sc: Scenario) -> None:
                   f"the robot ({ROBOT_HEIGHT} m high) must fit under: use >= {ROBOT_HEIGHT + 0.05} m")
     objs = {o.id: o for o in sc.objects}
     for i, g in enumerate(sc.gaps):
-        if len(g.objects) != 2 or any(o not in objs for o in g.objects) or g.objects[0] == g.objects[1]:
+        if not isinstance(g.objects, (tuple, list)) or len(g.objects) != 2 or any(o not in objs for o in g.objects) or g.objects[0] == g.objects[1]:
             _fail(where, f"gaps[{i}].objects", g.objects, f"name two different objects of {sorted(objs)}")
         width = gap_geometry(objs[g.objects[0]], objs[g.objects[1]])[2]
         if not 2 * ROBOT_RADIUS + 0.1 <= width <= 2.0:
@@ -322,10 +353,12 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
     bounds = data["bounds"]
     if not (isinstance(bounds, list) and len(bounds) == 4):
         raise ValueError(f"scenario {source}: invalid bounds={bounds!r}; expected [xmin, ymin, xmax, ymax]")
-    kwargs: dict = {"name": str(data["name"]), "bounds": tuple(float(b) for b in bounds),
+    kwargs: dict = {"name": str(data["name"]), "bounds": tuple(bounds),
                     "description": str(data.get("description", ""))}
     for kind, (cls, required) in _KINDS.items():
         items = []
+        if not isinstance(data.get(kind, []), list):
+            raise ValueError(f"scenario {source}: {kind} must be a list of objects, got {data[kind]!r}")
         for i, raw in enumerate(data.get(kind, [])):
             if not isinstance(raw, dict):
                 raise ValueError(f"scenario {source}: {kind}[{i}] must be an object, got {raw!r}")
@@ -355,10 +388,16 @@ def bundled_scenarios() -> list[str]:
     return sorted(p.stem for p in (assets_dir() / "indoor" / "scenarios").glob("*.json"))
 
 
-def load_scenario(name_or_path: str | Path | Scenario) -> Scenario:
-    """Load a bundled scenario by name (``"office"``), a JSON file, or pass one through."""
+def load_scenario(name_or_path: str | Path | Scenario | dict) -> Scenario:
+    """Load a bundled scenario by name (``"office"``), a JSON file or a dict in the JSON schema,
+    or pass a :class:`Scenario` through."""
     if isinstance(name_or_path, Scenario):
         return name_or_path
+    if isinstance(name_or_path, dict):
+        return scenario_from_dict(name_or_path)
+    if not isinstance(name_or_path, (str, Path)):
+        raise TypeError(f"scenario={name_or_path!r} ({type(name_or_path).__name__}) must be a bundled "
+                        f"scenario name {bundled_scenarios()}, a path to a .json file, a dict or a Scenario")
     path = Path(name_or_path)
     if path.suffix != ".json":
         if str(name_or_path) not in bundled_scenarios():
@@ -370,7 +409,9 @@ def load_scenario(name_or_path: str | Path | Scenario) -> Scenario:
     if not path.is_file():
         raise FileNotFoundError(f"scenario file {str(path)!r} does not exist")
     try:
-        data = json.loads(path.read_text())
+        data = json.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"scenario {str(path)!r} is not UTF-8 text ({exc}); save it as UTF-8 JSON") from None
     except json.JSONDecodeError as exc:
         raise ValueError(f"scenario {str(path)!r} is not valid JSON: {exc}") from None
     return scenario_from_dict(data, source=repr(str(path)))
@@ -378,11 +419,7 @@ def load_scenario(name_or_path: str | Path | Scenario) -> Scenario:
 
 def save_scenario(sc: Scenario, path: str | Path) -> Path:
     """Write ``sc`` as JSON (atomically: a temporary file renamed into place)."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(sc.to_dict(), indent=2))
-    tmp.replace(path)
-    return path
+    return atomic_write(path, json.dumps(sc.to_dict(), indent=2))
 
 
 # -- random scenarios --------------------------------------------------------------------
