@@ -120,18 +120,39 @@ def from_minari(dataset_id: Any) -> DemoDataset:
     if raw is None:
         return DemoDataset([_foreign_episode(e) for e in ds.iterate_episodes()],
                            {"minari_dataset_id": getattr(getattr(ds, "spec", None), "dataset_id", None)})
-    header = json.loads(raw)
-    if header.get("schema_version", 0) > SCHEMA_VERSION:
-        raise ValueError(f"Minari dataset {dataset_id!r} was exported with sa_gym schema version "
-                         f"{header['schema_version']} > {SCHEMA_VERSION}; upgrade sa_gym to import it")
-    metas = header["episodes"]
-    words = header["vocabulary"]
-    episodes = []
-    for e in sorted(ds.iterate_episodes(), key=lambda e: int(e.id)):
-        data = {"observations": e.observations, "actions": e.actions, "rewards": e.rewards,
-                "terminations": e.terminations, "truncations": e.truncations, "infos": e.infos}
-        episodes.append(episode_from_minari_data(data, metas[int(e.id)], words))
-    return DemoDataset(episodes, header.get("metadata") or {})
+    name = dataset_id if isinstance(dataset_id, str) else getattr(getattr(ds, "spec", None), "dataset_id", ds)
+    try:
+        header = json.loads(raw)
+        if not isinstance(header, dict):
+            raise TypeError(f"the entry is a JSON {type(header).__name__}, not an object")
+        version = header.get("schema_version", 0)
+        if isinstance(version, bool) or not isinstance(version, int):
+            raise TypeError(f"schema_version={version!r} is not an integer")
+    except (ValueError, TypeError, RecursionError) as exc:  # JSONDecodeError is a ValueError
+        raise _damaged(name, exc) from exc
+    if version > SCHEMA_VERSION:
+        raise ValueError(f"Minari dataset {name!r} was exported with sa_gym schema version "
+                         f"{version} > {SCHEMA_VERSION}; upgrade sa_gym to import it")
+    try:
+        metas = header["episodes"]
+        words = header["vocabulary"]
+        if not isinstance(metas, list) or not isinstance(words, list):
+            raise TypeError("'episodes' and 'vocabulary' must be lists")
+        episodes = []
+        for e in sorted(ds.iterate_episodes(), key=lambda e: int(e.id)):
+            data = {"observations": e.observations, "actions": e.actions, "rewards": e.rewards,
+                    "terminations": e.terminations, "truncations": e.truncations, "infos": e.infos}
+            if not 0 <= int(e.id) < len(metas):
+                raise IndexError(f"episode id {int(e.id)} has no entry among {len(metas)} episode entries")
+            episodes.append(episode_from_minari_data(data, metas[int(e.id)], words))
+        return DemoDataset(episodes, header.get("metadata") or {})
+    except (ValueError, TypeError, KeyError, IndexError, AttributeError, RecursionError) as exc:
+        raise _damaged(name, exc) from exc
+
+
+def _damaged(name: Any, exc: BaseException) -> ValueError:
+    return ValueError(f"Minari dataset {name!r} has a damaged sa_gym metadata entry {MINARI_METADATA_KEY!r} "
+                      f"({type(exc).__name__}: {exc}); re-export it with sa_gym.data.to_minari")
 
 
 # ----------------------------------------------------------------------------------------

@@ -477,3 +477,47 @@ def test_minari_conversion_round_trip_without_minari():
             assert len(v) == n + 1 and v.dtype.kind not in "US"
         back = episode_from_minari_data(data, meta, vocab.words)
         assert back == ep, back.differences(ep)
+
+
+def _fake_minari_dataset(ds):
+    """A stand-in for a MinariDataset holding what to_minari would store (minari is optional)."""
+    from types import SimpleNamespace
+
+    from sa_gym.data.minari_io import MINARI_METADATA_KEY
+
+    vocab = _Vocabulary()
+    converted = [episode_to_minari_buffer(ep, i, vocab) for i, ep in enumerate(ds)]
+    header = {"schema_version": dataset_mod.SCHEMA_VERSION, "metadata": ds.metadata, "vocabulary": vocab.words,
+              "episodes": [meta for _, meta in converted]}
+    episodes = [SimpleNamespace(**data) for data, _ in converted]
+    fake = SimpleNamespace(storage=SimpleNamespace(metadata={MINARI_METADATA_KEY: json.dumps(header)}),
+                           iterate_episodes=lambda: iter(episodes), spec=SimpleNamespace(dataset_id="sa_gym/t-v0"))
+    return fake, header
+
+
+def test_damaged_minari_metadata_is_a_value_error_naming_the_dataset(monkeypatch):
+    from sa_gym.data import from_minari
+    from sa_gym.data.minari_io import MINARI_METADATA_KEY
+
+    monkeypatch.setitem(sys.modules, "minari", object())  # from_minari only needs `import minari` to work
+    ds = DemoDataset([_synthetic()], {"source": "test"})
+    fake, header = _fake_minari_dataset(ds)
+    assert from_minari(fake) == ds
+    ep = header["episodes"][0]
+    for what, entry, match in [
+        ("not JSON", "{", "JSONDecodeError"),
+        ("not an object", "[1]", "a JSON list, not an object"),
+        ("schema version as text", {**header, "schema_version": "1"}, "schema_version='1' is not an integer"),
+        ("no episodes", {k: v for k, v in header.items() if k != "episodes"}, "KeyError: 'episodes'"),
+        ("too few episode entries", {**header, "episodes": []}, "episode id 0 has no entry"),
+        ("vocabulary not a list", {**header, "vocabulary": 3}, "must be lists"),
+        ("episode entry missing keys", {**header, "episodes": [{"seed": 1}]}, "KeyError"),
+        ("object dtype", {**header, "episodes": [{**ep, "dtypes": {**ep["dtypes"], "infos": ["|O"] * 4}}]},
+         "cannot store an array of Python objects"),
+    ]:
+        fake.storage.metadata[MINARI_METADATA_KEY] = entry if isinstance(entry, str) else json.dumps(entry)
+        with pytest.raises(ValueError, match=f"Minari dataset 'sa_gym/t-v0' has a damaged sa_gym metadata .*{match}"):
+            from_minari(fake)
+    fake.storage.metadata[MINARI_METADATA_KEY] = json.dumps({**header, "schema_version": 99})
+    with pytest.raises(ValueError, match="exported with sa_gym schema version 99 > 1; upgrade sa_gym"):
+        from_minari(fake)
