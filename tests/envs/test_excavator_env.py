@@ -123,7 +123,6 @@ def test_the_seed_varies_the_scene():
     (np.zeros((2, 4)), r"Expected \(4,\), found \(2, 4\)"),
     (np.array([0.0, np.nan, 0.0, 0.0]), "NaN or inf"),
     (np.array([0.0, 0.0, np.inf, 0.0]), "NaN or inf"),
-    ("up", "action must be"),
 ])
 def test_bad_actions_raise(action, match):
     env = ExcavatorTruckLoadingEnv()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Mapping
 from dataclasses import replace
 from typing import Any
 
@@ -12,6 +13,8 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from sa_gym.envs._contract import check_action
+from sa_gym.envs._params import choice, flag, integer, params, real
 from sa_gym.envs.excavator.counters import CounterConfig, PerformanceCounters
 from sa_gym.envs.excavator.model import (
     ACTUATOR_NAMES,
@@ -40,6 +43,8 @@ from sa_gym.envs.excavator.phases import (
 )
 from sa_gym.envs.excavator.soil import BedRegion, SoilParams, SoilState, soil_step
 
+MAX_CONTROL_DT = 1.0  #: s; longer steps are no longer lever control
+MAX_IMAGE_SIZE = 8192
 _BAD_PHYSICS = (
     ("bad qpos", mujoco.mjtWarning.mjWARN_BADQPOS),
     ("bad qvel", mujoco.mjtWarning.mjWARN_BADQVEL),
@@ -62,7 +67,8 @@ class ExcavatorTruckLoadingEnv(gym.Env):
     ## Action Space
     `Box(-1, 1, (4,), float32)`: the transmitter levers. Lever ``j`` commands the joint
     velocity ``u_j * max_speed_j``, lagged by ``tau = 0.15 s``. Finite out-of-range values are
-    clipped to [-1, 1]; a wrong shape or a NaN/inf raises ``ValueError``.
+    clipped to [-1, 1]; a wrong shape or a NaN/inf raises ``ValueError``, bool, complex or
+    string values raise ``TypeError`` (they are not coerced).
 
     | Num | Lever  | Positive direction       | Joint (XML) | Actuator (XML) | Unit at +1                |
     |-----|--------|--------------------------|-------------|----------------|---------------------------|
@@ -125,7 +131,10 @@ class ExcavatorTruckLoadingEnv(gym.Env):
     ### Truncation
     By the `TimeLimit` of the registration (3000 steps = 300 s at 10 Hz), or at once when the
     physics becomes invalid (NaN/inf or MuJoCo's bad-state warnings): then
-    ``info["physics_error"]`` names the problem and the last valid observation is returned.
+    ``info["physics_error"]`` names the problem and a copy of the last valid observation is
+    returned; the next ``step`` raises ``RuntimeError`` until ``reset``. ``step`` or ``render``
+    before ``reset`` raise ``RuntimeError``; ``reset`` takes no options (any key raises
+    ``ValueError``).
 
     ## Arguments
     ```python
@@ -147,6 +156,12 @@ class ExcavatorTruckLoadingEnv(gym.Env):
     | `render_mode`          | str or None | `None`       | `"rgb_array"` (offscreen `mujoco.Renderer`)         |
     | `width`, `height`      | int         | `480`        | image size                                          |
     | `camera`               | str         | `"overview"` | `"overview"` or `"operator"`                        |
+
+    Every number is checked (``sa_gym.envs._params``): NumPy scalars are accepted, bools and
+    strings raise ``TypeError``, NaN/inf and out-of-range values ``ValueError`` naming the
+    argument (``control_dt`` in (0, 1] s, ``timestep`` in (0, 0.05] s, ``width``/``height``
+    1..8192 pixels; the flags take only ``True``/``False``). The dataclass arguments also take a
+    dict of their fields (unknown keys are refused), as ``--env-kwargs`` JSON gives them.
 
     ## Version History
     * v0: initial version.
@@ -180,49 +195,42 @@ class ExcavatorTruckLoadingEnv(gym.Env):
         height: int = 480,
         camera: str = "overview",
     ) -> None:
-        if not (isinstance(n_cycles, (int, np.integer)) and n_cycles >= 1):
-            raise ValueError(f"n_cycles={n_cycles!r} must be an integer >= 1")
-        if not (math.isfinite(load_per_cycle) and 0 < load_per_cycle <= 1):
-            raise ValueError(
-                f"load_per_cycle={load_per_cycle!r} must be in (0, 1] bucket capacities"
-            )
-        if not (math.isfinite(control_dt) and control_dt > 0):
-            raise ValueError(f"control_dt={control_dt!r} must be a positive number of seconds")
-        n_sub = round(control_dt / timestep) if timestep > 0 else 0
-        if n_sub < 1 or abs(n_sub * timestep - control_dt) > 1e-9:
+        self.n_cycles = integer("n_cycles", n_cycles, low=1, fix="loading cycles")
+        load_per_cycle = real("load_per_cycle", load_per_cycle, low=0.0, high=1.0, low_open=True,
+                              fix="bucket capacities")
+        timestep = real("timestep", timestep, low=0.0, high=0.05, low_open=True, fix="seconds")
+        self.control_dt = real("control_dt", control_dt, low=0.0, high=MAX_CONTROL_DT, low_open=True,
+                               fix="seconds per step")
+        n_sub = round(self.control_dt / timestep)
+        if n_sub < 1 or abs(n_sub * timestep - self.control_dt) > 1e-9:
             raise ValueError(
                 f"control_dt={control_dt} must be a positive multiple of timestep={timestep}; "
                 "e.g. control_dt=0.1 with timestep=0.02"
             )
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(
-                f"render_mode={render_mode!r} is not supported; use None or 'rgb_array'"
-            )
-        if not (math.isfinite(start_noise) and start_noise >= 0):
-            raise ValueError(f"start_noise={start_noise!r} must be >= 0 rad")
-        self.n_cycles = int(n_cycles)
-        self.load_target = self.n_cycles * float(load_per_cycle)
-        self.control_dt = float(control_dt)
-        self.randomize_scene = bool(randomize_scene)
-        self.start_noise = float(start_noise)
-        self.terminate_on_success = bool(terminate_on_success)
-        self._w = (float(w_dig), float(w_load), float(w_spill), float(w_collision),
-                   float(w_control), float(success_bonus))
-        self.geometry = geometry if geometry is not None else ExcavatorGeometry()
-        self.hydraulics = hydraulics if hydraulics is not None else HydraulicsParams()
-        self.nominal_layout = layout if layout is not None else SceneLayout()
-        self.soil_params = soil if soil is not None else SoilParams()
-        self.phase_params = phase_params if phase_params is not None else PhaseParams()
-        self.render_mode = render_mode
-        self.width, self.height, self.camera = int(width), int(height), camera
-        self.metadata = {"render_modes": ["rgb_array"], "render_fps": int(round(1.0 / control_dt))}
+        self.render_mode = choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
+        self.start_noise = real("start_noise", start_noise, low=0.0, fix="rad")
+        self.load_target = self.n_cycles * load_per_cycle
+        self.randomize_scene = flag("randomize_scene", randomize_scene)
+        self.terminate_on_success = flag("terminate_on_success", terminate_on_success)
+        self._w = tuple(real(name, v) for name, v in (
+            ("w_dig", w_dig), ("w_load", w_load), ("w_spill", w_spill), ("w_collision", w_collision),
+            ("w_control", w_control), ("success_bonus", success_bonus)))
+        self.geometry = params("geometry", geometry, ExcavatorGeometry)
+        self.hydraulics = params("hydraulics", hydraulics, HydraulicsParams)
+        self.nominal_layout = params("layout", layout, SceneLayout)
+        self.soil_params = params("soil", soil, SoilParams)
+        self.phase_params = params("phase_params", phase_params, PhaseParams)
+        counter_config = params("counter_config", counter_config, CounterConfig)
+        self.width = integer("width", width, low=1, high=MAX_IMAGE_SIZE, fix="pixels")
+        self.height = integer("height", height, low=1, high=MAX_IMAGE_SIZE, fix="pixels")
+        self.camera = choice("camera", camera, ("overview", "operator"))
+        self.metadata = {"render_modes": ["rgb_array"], "render_fps": max(1, int(round(1.0 / self.control_dt)))}
 
-        self.model = build_model(ModelParams(self.geometry, self.hydraulics, self.nominal_layout,
-                                             float(timestep)))
+        self.model = build_model(ModelParams(self.geometry, self.hydraulics, self.nominal_layout, timestep))
+        self.model.vis.global_.offwidth = max(self.width, self.model.vis.global_.offwidth)
+        self.model.vis.global_.offheight = max(self.height, self.model.vis.global_.offheight)
         self.data = mujoco.MjData(self.model)
         self._n_sub = int(n_sub)
-        if camera not in ("overview", "operator"):
-            raise ValueError(f"camera={camera!r} must be 'overview' or 'operator'")
 
         # names -> ids, once
         m = self.model
@@ -287,6 +295,7 @@ class ExcavatorTruckLoadingEnv(gym.Env):
         self._renderer = None
         self._counters = PerformanceCounters(counter_config)
         self._last_obs = None
+        self._physics_error = None
         self.layout = self.nominal_layout
         self.soil = None
 
@@ -294,6 +303,12 @@ class ExcavatorTruckLoadingEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        if options is not None and not isinstance(options, Mapping):
+            raise TypeError(f"options={options!r} must be None or a dict (the excavator takes no reset options)")
+        if options:
+            raise ValueError(f"reset options {sorted(map(str, options))} are unknown: the excavator takes no "
+                             "reset options; set the scene with the constructor (layout, randomize_scene, "
+                             "start_noise) and pass options=None")
         rng = self.np_random
         lay = self.nominal_layout
         if self.randomize_scene:
@@ -338,6 +353,8 @@ class ExcavatorTruckLoadingEnv(gym.Env):
         return obs, info
 
     def step(self, action):
+        if self.soil is None:
+            raise RuntimeError("call reset() before step()")
         u = self._check_action(action)
         m, d = self.model, self.data
         if self._physics_error is not None:
@@ -428,6 +445,8 @@ class ExcavatorTruckLoadingEnv(gym.Env):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
+        if self.soil is None:
+            raise RuntimeError("call reset() before render(): there is no episode to draw yet")
         if self._renderer is None:
             os.environ.setdefault("MUJOCO_GL", "egl")
             self._renderer = mujoco.Renderer(self.model, height=self.height, width=self.width)
@@ -460,20 +479,8 @@ class ExcavatorTruckLoadingEnv(gym.Env):
         return PHASES[self._phase]
 
     def _check_action(self, action) -> list[float]:
-        try:
-            a = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(
-                f"action must be an array of 4 lever values in [-1, 1], got {action!r}"
-            ) from exc
-        if a.shape != (4,):
-            raise ValueError(
-                f"Action dimension mismatch. Expected (4,), found {a.shape}: pass the levers "
-                "(swing, boom, stick, bucket)"
-            )
-        u = a.tolist()
-        if not math.isfinite(u[0] + u[1] + u[2] + u[3]):
-            raise ValueError(f"action contains NaN or inf: {u}; levers must be finite")
+        """The levers (swing, boom, stick, bucket) as 4 finite floats clipped to [-1, 1]."""
+        u = check_action(action, self.action_space, "ExcavatorTruckLoadingEnv").tolist()
         return [1.0 if x > 1.0 else (-1.0 if x < -1.0 else x) for x in u]
 
     def _physics_warning(self) -> str:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
@@ -10,6 +11,8 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from sa_gym.envs._contract import check_action
+from sa_gym.envs._params import choice, integer, params, real, reals
 from sa_gym.envs.indoor.geometry import clearance, segment_clearance
 from sa_gym.envs.indoor.model import build_model, laser_geomgroup
 from sa_gym.envs.indoor.scenario import ROBOT_RADIUS, Scenario, load_scenario
@@ -24,6 +27,12 @@ from sa_gym.envs.indoor.tasks import (
 )
 
 REWARD_TERMS = ("progress", "collision", "time", "success")
+#: upper limits of the settings (beyond them the env is no longer a teleoperation task)
+MAX_LASER_BEAMS = 10_000
+MAX_SUBSTEPS = 50  #: control steps of at most 1 s (control_hz >= 1 at the 0.02 s timestep)
+MAX_IMAGE_SIZE = 8192
+#: (scenario, spawn_distance, task_params) -> {task: [target ids no start pose was found for]}
+_UNREACHABLE: dict[tuple, dict[str, list[str]]] = {}
 
 
 class IndoorTeleopEnv(gym.Env):
@@ -47,7 +56,8 @@ class IndoorTeleopEnv(gym.Env):
     | 1     | leftward velocity v_y            | ``max_linear_speed`` m/s  |
     | 2     | yaw rate v_omega (counter-clockwise) | ``max_angular_speed`` rad/s |
 
-    Finite values outside ``[-1, 1]`` are clipped; a wrong shape or NaN/inf raises ``ValueError``.
+    Finite values outside ``[-1, 1]`` are clipped; a wrong shape or NaN/inf raises ``ValueError``,
+    bool, complex or string values raise ``TypeError`` (they are not coerced).
 
     ## Observation space
     A flat ``Dict`` (keys sorted by gymnasium):
@@ -79,11 +89,16 @@ class IndoorTeleopEnv(gym.Env):
     ## Starting state
     A seeded random pose with at least 0.2 m of clearance, between ``spawn_distance`` of the
     target, with a clear line of sight to it (to its pre-docking point for docking); the yaw
-    is uniform. ``options={"start_pose": (x, y, yaw)}`` overrides it.
+    is uniform. ``options={"start_pose": (x, y, yaw)}`` overrides it; the centre must be inside
+    the bounds and the hull clear of every wall, object and table leg (else ``ValueError``).
+    Targets for which no such start exists are dropped at construction
+    (``unreachable_targets``); a fixed ``task`` left without one raises ``ValueError`` there.
 
     ## Episode end
-    Terminates on task success. Truncates on a physics failure (``info["physics_error"]``) and
-    at ``max_episode_steps`` of the registration (600 steps = 60 s).
+    Terminates on task success. Truncates on a physics failure (a non-finite state or a new
+    MuJoCo warning: ``info["physics_error"]``, with a copy of the last valid observation; the
+    next ``step`` raises ``RuntimeError`` until ``reset``) and at ``max_episode_steps`` of the
+    registration (600 steps = 60 s). ``step`` or ``render`` before ``reset`` raise ``RuntimeError``.
 
     ## Arguments
     ``scenario`` (bundled name, JSON path or :class:`Scenario`; default ``"office"``),
@@ -94,6 +109,15 @@ class IndoorTeleopEnv(gym.Env):
     ``collision_penalty=0.5``, ``time_penalty=0.01``, ``success_bonus=10.0``,
     ``render_mode`` (``None`` or ``"rgb_array"``), ``width=480``, ``height=480``,
     ``camera="overview"`` (top-down) or ``"chase"``.
+
+    Every number is checked (``sa_gym.envs._params``): NumPy scalars are accepted, bools and
+    strings raise ``TypeError``, NaN/inf and out-of-range values ``ValueError`` naming the
+    argument. Speeds are positive and at most what the drives deliver (2.12 m/s, 6 rad/s);
+    ``control_hz`` must give a whole number of 1..50 physics substeps of 0.02 s (50 / k Hz:
+    50, 25, 16.67, 12.5, 10, ... 1); ``laser_beams`` 1..10000; ``laser_fov`` in (0, 2*pi];
+    ``spawn_distance`` with 0 <= min < max; ``width``/``height`` 1..8192 pixels. ``scenario``
+    may also be a dict in the JSON schema and ``task_params`` a dict of :class:`TaskParams`
+    fields (unknown keys are refused), as ``--env-kwargs`` JSON gives them.
 
     ## Version history
     * v0: initial version.
@@ -124,49 +148,54 @@ class IndoorTeleopEnv(gym.Env):
         height: int = 480,
         camera: str = "overview",
     ):
-        _positive("max_linear_speed", max_linear_speed)
-        _positive("max_angular_speed", max_angular_speed)
-        _positive("control_hz", control_hz)
-        _positive("laser_range", laser_range)
-        if int(laser_beams) != laser_beams or laser_beams < 1:
-            raise ValueError(f"laser_beams={laser_beams!r} must be a positive integer")
-        if not 0.0 < laser_fov <= 2.0 * math.pi:
-            raise ValueError(f"laser_fov={laser_fov!r} must be in (0, 2*pi] radians")
-        if laser_noise_std < 0:
-            raise ValueError(f"laser_noise_std={laser_noise_std!r} must be >= 0")
-        if not (len(spawn_distance) == 2 and 0.0 <= spawn_distance[0] < spawn_distance[1]):
+        positive = {"low": 0.0, "low_open": True}
+        self.max_linear_speed = real("max_linear_speed", max_linear_speed, **positive, fix="m/s")
+        self.max_angular_speed = real("max_angular_speed", max_angular_speed, **positive, fix="rad/s")
+        self.control_hz = real("control_hz", control_hz, **positive, fix="Hz")
+        self.laser_range = real("laser_range", laser_range, **positive, fix="metres")
+        n_beams = integer("laser_beams", laser_beams, low=1, high=MAX_LASER_BEAMS)
+        laser_fov = real("laser_fov", laser_fov, low=0.0, high=2.0 * math.pi, low_open=True, fix="radians (2*pi = all round)")
+        self.laser_noise_std = real("laser_noise_std", laser_noise_std, low=0.0, fix="metres (0 = no noise)")
+        self.spawn_distance = reals("spawn_distance", spawn_distance, 2, low=0.0, fix="metres")
+        if not self.spawn_distance[0] < self.spawn_distance[1]:
             raise ValueError(f"spawn_distance={spawn_distance!r} must be (min, max) with 0 <= min < max")
-        if render_mode not in (None, *self.metadata["render_modes"]):
-            raise ValueError(f"render_mode={render_mode!r} is not supported; use None or 'rgb_array'")
+        self.task_params = params("task_params", task_params, TaskParams)
+        self.progress_scale = real("progress_scale", progress_scale)
+        self.collision_penalty = real("collision_penalty", collision_penalty)
+        self.time_penalty = real("time_penalty", time_penalty)
+        self.success_bonus = real("success_bonus", success_bonus)
+        self.render_mode = choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
+        self.width = integer("width", width, low=1, high=MAX_IMAGE_SIZE, fix="pixels")
+        self.height = integer("height", height, low=1, high=MAX_IMAGE_SIZE, fix="pixels")
+        self.camera = choice("camera", camera, ("overview", "chase"))
 
         self.scenario = load_scenario(scenario)
         self.task = None if task is None else task_code(task)
-        self.max_linear_speed = float(max_linear_speed)
-        self.max_angular_speed = float(max_angular_speed)
-        self.control_hz = float(control_hz)
-        self.laser_range = float(laser_range)
-        self.laser_noise_std = float(laser_noise_std)
-        self.spawn_distance = (float(spawn_distance[0]), float(spawn_distance[1]))
-        self.task_params = task_params or TaskParams()
-        self.progress_scale = float(progress_scale)
-        self.collision_penalty = float(collision_penalty)
-        self.time_penalty = float(time_penalty)
-        self.success_bonus = float(success_bonus)
-        self.render_mode = render_mode
-        self.width, self.height, self.camera = int(width), int(height), camera
 
         # -- physics ---------------------------------------------------------------------
         self.model = build_model(self.scenario)
+        self.model.vis.global_.offwidth = max(self.width, self.model.vis.global_.offwidth)
+        self.model.vis.global_.offheight = max(self.height, self.model.vis.global_.offheight)
         self.data = mujoco.MjData(self.model)
+        self._check_drive_limits()
         dt = self.model.opt.timestep
-        self.n_substeps = max(1, int(round(1.0 / (self.control_hz * dt))))
+        exact = 1.0 / (self.control_hz * dt)
+        self.n_substeps = int(round(exact))
+        if not (1 <= self.n_substeps <= MAX_SUBSTEPS and abs(exact - self.n_substeps) <= 1e-6 * self.n_substeps):
+            rate = 1.0 / dt
+            valid = ", ".join(f"{rate / k:.4g}" for k in range(1, 11))
+            raise ValueError(
+                f"control_hz={control_hz!r} must divide the physics rate {rate:g} Hz (timestep {dt:g} s) into a "
+                f"whole number of 1..{MAX_SUBSTEPS} substeps: use {rate:g} / k Hz, e.g. {valid}, ... "
+                f"down to {rate / MAX_SUBSTEPS:g} Hz"
+            )
         self.dt = self.n_substeps * dt
+        self.metadata = {**self.metadata, "render_fps": max(1, int(round(self.control_hz)))}
         self._robot_body = self.model.body("robot").id
         self._qadr = np.array([self.model.joint(n).qposadr[0] for n in ("robot_x", "robot_y", "robot_yaw")])
         self._vadr = np.array([self.model.joint(n).dofadr[0] for n in ("robot_x", "robot_y", "robot_yaw")])
         self._laser_site = self.model.site("laser").id
         self._laser_z = float(self.model.site_pos[self._laser_site][2])
-        n_beams = int(laser_beams)
         step = laser_fov / n_beams
         self.beam_angles = -laser_fov / 2.0 + step * np.arange(n_beams) if laser_fov < 2 * math.pi else (
             -math.pi + step * np.arange(n_beams)
@@ -176,20 +205,30 @@ class IndoorTeleopEnv(gym.Env):
         self._ray_dist = np.zeros(n_beams)
         self._ray_geom = np.zeros(n_beams, dtype=np.int32)
         self._geomgroup = laser_geomgroup()
-        if camera not in ("overview", "chase"):
-            raise ValueError(f"camera={camera!r} is not a camera of the scene; use 'overview' or 'chase'")
 
         # -- semantics and tasks ---------------------------------------------------------
         self.semantic_map = SemanticMap(self.scenario)
         self._obstacles = self.scenario.obstacles()
         self._obstacle_owner = self._owners()
         self.suitable_targets = self._suitable_targets()
-        self.available_tasks = tuple(t for t in TASK_CODES if self.suitable_targets[t])
         if self.task is not None and not self.suitable_targets[self.task]:
             raise ValueError(
                 f"task={self.task!r} needs a {TASK_TARGET_TYPE[self.task]} component, but scenario "
-                f"{self.scenario.name!r} has none suitable; tasks available: {list(self.available_tasks)}"
+                f"{self.scenario.name!r} has none suitable; tasks available: "
+                f"{[t for t in TASK_CODES if self.suitable_targets[t]]}"
             )
+        self.unreachable_targets = self._drop_unreachable_targets()
+        self.available_tasks = tuple(t for t in TASK_CODES if self.suitable_targets[t])
+        if self.task is not None and not self.suitable_targets[self.task]:
+            raise ValueError(
+                f"task={self.task!r}: no start pose within spawn_distance={self.spawn_distance} of "
+                f"{self.unreachable_targets[self.task]} in scenario {self.scenario.name!r} has clearance and a "
+                f"clear approach; widen spawn_distance or give the target room; tasks available: "
+                f"{list(self.available_tasks)}"
+            )
+        if not self.available_tasks:
+            raise ValueError(f"scenario {self.scenario.name!r} has no component any task can be done on "
+                             f"(reachable from a start within spawn_distance={self.spawn_distance})")
         self._cand_ids = tuple(self.semantic_map.ids)
         self._cand_types = tuple(self.semantic_map.types)
 
@@ -220,6 +259,22 @@ class IndoorTeleopEnv(gym.Env):
         self._phi = 0.0
         self._success = False
         self._warnings = 0
+        self._physics_error = ""
+        self._last_pose = np.zeros(3)
+
+    def _check_drive_limits(self) -> None:
+        """The drives' ``ctrlrange`` bounds the world-frame velocity; a diagonal command needs
+        sqrt(2) x ``max_linear_speed`` on one axis, so faster settings would be cut silently."""
+        lim = self.model.actuator_ctrlrange
+        ids = [self.model.actuator(n).id for n in ("drive_x", "drive_y", "drive_yaw")]
+        v_lim = float(min(lim[ids[0], 1], -lim[ids[0], 0], lim[ids[1], 1], -lim[ids[1], 0])) / math.sqrt(2.0)
+        w_lim = float(min(lim[ids[2], 1], -lim[ids[2], 0]))
+        if self.max_linear_speed > v_lim + 1e-12:
+            raise ValueError(f"max_linear_speed={self.max_linear_speed!r} m/s is more than the drives deliver "
+                             f"diagonally (ctrlrange {v_lim * math.sqrt(2.0):g} m/s per axis); use <= {v_lim:.4g}")
+        if self.max_angular_speed > w_lim + 1e-12:
+            raise ValueError(f"max_angular_speed={self.max_angular_speed!r} rad/s is more than the yaw drive "
+                             f"delivers; use <= {w_lim:g}")
 
     def _bind_views(self) -> None:
         """Views into MjData and the ray buffer used on the hot path (rebuilt after unpickling,
@@ -280,6 +335,32 @@ class IndoorTeleopEnv(gym.Env):
                 out[task].append(c.id)
         return out
 
+    def _drop_unreachable_targets(self) -> dict[str, list[str]]:
+        """Remove from ``suitable_targets`` the targets the reset sampler finds no start pose for
+        (tried once with a fixed generator of its own, cached per scenario and settings), so such
+        a scenario fails at construction rather than at some reset; returns the removed ids."""
+        key = (self.scenario, self.spawn_distance, self.task_params)
+        try:
+            unreachable = _UNREACHABLE.get(key)
+        except TypeError:  # a Scenario built with unhashable values
+            key, unreachable = None, None
+        if unreachable is None:
+            unreachable = {}
+            for task in TASK_CODES:
+                for target in self.suitable_targets[task]:
+                    comp = self.semantic_map.components[self.semantic_map.index[target]]
+                    try:
+                        self._sample_start(task, comp, np.random.default_rng(0))
+                    except RuntimeError:
+                        unreachable.setdefault(task, []).append(target)
+            if key is not None:
+                if len(_UNREACHABLE) >= 64:
+                    _UNREACHABLE.clear()
+                _UNREACHABLE[key] = unreachable
+        for task, ids in unreachable.items():
+            self.suitable_targets[task] = [t for t in self.suitable_targets[task] if t not in ids]
+        return {task: list(ids) for task, ids in unreachable.items()}
+
     def _wall_free_runs(self, c: Component, others: list) -> list[np.ndarray]:
         """For each side of wall ``c``, which points of the band strip (every 0.1 m) are free."""
         s = np.arange(-c.length / 2.0, c.length / 2.0 + 1e-9, 0.1)
@@ -294,6 +375,8 @@ class IndoorTeleopEnv(gym.Env):
     # ------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
+        if options is not None and not isinstance(options, Mapping):
+            raise TypeError(f"options={options!r} must be a dict with keys 'task', 'target', 'start_pose' or None")
         options = dict(options or {})
         unknown = set(options) - {"task", "target", "start_pose"}
         if unknown:
@@ -314,9 +397,7 @@ class IndoorTeleopEnv(gym.Env):
                              f"task {task!r} in scenario {self.scenario.name!r}; choose one of {choices}")
         comp = self.semantic_map.components[self.semantic_map.index[target]]
         if "start_pose" in options:
-            pose = np.asarray(options["start_pose"], dtype=float)
-            if pose.shape != (3,) or not np.all(np.isfinite(pose)):
-                raise ValueError(f"options['start_pose']={options['start_pose']!r} must be three finite numbers (x, y, yaw)")
+            pose = self._check_start_pose(options["start_pose"])
         else:
             pose = self._sample_start(task, comp)
 
@@ -324,6 +405,7 @@ class IndoorTeleopEnv(gym.Env):
         self.data.qpos[self._qadr] = pose
         mujoco.mj_forward(self.model, self.data)
         self._warnings = 0
+        self._physics_error = ""
         self._success = False
         self._last_cmd = np.zeros(3)
         self._target = comp
@@ -334,12 +416,33 @@ class IndoorTeleopEnv(gym.Env):
         info = self._info(pose, collision=False, success=False, terms={k: 0.0 for k in REWARD_TERMS})
         return obs, info
 
-    def _sample_start(self, task: str, comp: Component) -> np.ndarray:
+    def _check_start_pose(self, value) -> np.ndarray:
+        """``options["start_pose"]``: three finite numbers, the centre inside the bounds and the
+        hull (radius ``ROBOT_RADIUS``) clear of every wall, object and table leg."""
+        name = "options['start_pose']"
+        try:
+            pose = np.array(reals(name, value, 3))
+        except ValueError as exc:
+            raise ValueError(f"{exc}; pass (x, y, yaw) in metres and radians") from None
+        xmin, ymin, xmax, ymax = self.scenario.bounds
+        if not (xmin <= pose[0] <= xmax and ymin <= pose[1] <= ymax):
+            raise ValueError(f"{name}={value!r} is outside the bounds {self.scenario.bounds} of scenario "
+                             f"{self.scenario.name!r}; start inside them")
+        gaps = [float(shape.signed_distance(pose[:2])) for shape in self._obstacles]
+        k = int(np.argmin(gaps)) if gaps else 0
+        if gaps and gaps[k] < ROBOT_RADIUS:
+            raise ValueError(f"{name}={value!r} puts the robot (radius {ROBOT_RADIUS} m) into "
+                             f"{self._obstacle_owner[k]!r} ({float(gaps[k]):.3f} m from its surface); start "
+                             f"at least {ROBOT_RADIUS} m from every wall, object and table leg")
+        return pose
+
+    def _sample_start(self, task: str, comp: Component, rng: np.random.Generator | None = None) -> np.ndarray:
+        rng = self.np_random if rng is None else rng
         xmin, ymin, xmax, ymax = self.scenario.bounds
         dmin, dmax = self.spawn_distance
         others = self._obstacles_except(comp.id)
         for _ in range(40):
-            pts = self.np_random.uniform((xmin, ymin), (xmax, ymax), size=(256, 2))
+            pts = rng.uniform((xmin, ymin), (xmax, ymax), size=(256, 2))
             free = clearance(self._obstacles, pts) >= ROBOT_RADIUS + 0.2
             for p in pts[free]:
                 target_pt = self.semantic_map.target_point_map(comp.id, p)
@@ -347,7 +450,7 @@ class IndoorTeleopEnv(gym.Env):
                 if not dmin <= d <= dmax:
                     continue
                 if self._start_ok(task, comp, p, target_pt, others):
-                    yaw = float(self.np_random.uniform(-math.pi, math.pi))
+                    yaw = float(rng.uniform(-math.pi, math.pi))
                     return np.array([p[0], p[1], yaw])
         raise RuntimeError(
             f"could not find a start pose for task {task!r} on {comp.id!r} in scenario "
@@ -392,11 +495,10 @@ class IndoorTeleopEnv(gym.Env):
     def step(self, action):
         if self._task_state is None:
             raise RuntimeError("call reset() before step()")
-        u = np.asarray(action, dtype=np.float64)
-        if u.shape != (3,):
-            raise ValueError(f"Action dimension mismatch. Expected (3,), found {u.shape}")
-        if not np.all(np.isfinite(u)):
-            raise ValueError(f"action {u.tolist()} contains NaN or inf; pass finite joystick values in [-1, 1]")
+        if self._physics_error:
+            raise RuntimeError(f"step() after a physics error ({self._physics_error}) truncated the episode; "
+                               "call reset() first")
+        u = check_action(action, self.action_space, "IndoorTeleopEnv")
         u = np.minimum(np.maximum(u, -1.0), 1.0)
         vx, vy = u[0] * self.max_linear_speed, u[1] * self.max_linear_speed
         wz = u[2] * self.max_angular_speed
@@ -415,11 +517,12 @@ class IndoorTeleopEnv(gym.Env):
                 collided = bool((d.contact.dist[: d.ncon] < 1e-4).any())
         self._last_cmd = u
 
-        physics_error = self._physics_error()
-        if physics_error:
-            obs = self._last_obs
+        physics_error = self._check_physics()
+        if physics_error:  # MuJoCo may have reset the state: report from the last valid step
+            self._physics_error = physics_error
+            obs = {k: v.copy() for k, v in self._last_obs.items()}
             terms = {k: 0.0 for k in REWARD_TERMS}
-            info = self._info(self._pose(), collision=collided, success=False, terms=terms)
+            info = self._info(self._last_pose, collision=collided, success=False, terms=terms)
             info["physics_error"] = physics_error
             info["u_exec"] = u.copy()
             return obs, 0.0, False, True, info
@@ -442,7 +545,7 @@ class IndoorTeleopEnv(gym.Env):
         info["u_exec"] = u.copy()  # the command applied this step (after clipping)
         return obs, reward, bool(success), False, info
 
-    def _physics_error(self) -> str:
+    def _check_physics(self) -> str:
         d = self.data
         if not math.isfinite(float(d.qpos.sum()) + float(d.qvel.sum())):  # any NaN or inf
             return "non-finite state"
@@ -487,6 +590,7 @@ class IndoorTeleopEnv(gym.Env):
             "last_command": self._last_cmd.astype(np.float32),
         }
         self._last_obs = obs
+        self._last_pose = pose
         return obs
 
     def candidates(self, pose: np.ndarray | None = None, points_map: np.ndarray | None = None) -> dict[str, Any]:
@@ -527,6 +631,8 @@ class IndoorTeleopEnv(gym.Env):
     def render(self):
         if self.render_mode != "rgb_array":
             return None
+        if self._task_state is None:
+            raise RuntimeError("call reset() before render(): there is no episode to draw yet")
         if self._renderer is None:
             try:
                 self._renderer = mujoco.Renderer(self.model, self.height, self.width)
@@ -544,11 +650,6 @@ class IndoorTeleopEnv(gym.Env):
             self._renderer.close()
             self._renderer = None
         super().close()
-
-
-def _positive(name: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-        raise ValueError(f"{name}={value!r} must be a positive finite number")
 
 
 def _longest_run(mask: np.ndarray) -> int:
