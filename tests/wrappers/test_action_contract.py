@@ -44,6 +44,34 @@ def test_check_action_refuses_a_finite_value_that_overflows_the_dtype():
         check_action(np.array([1e39, 0.0, 0.0]), BOX3, "CommandLatency", dtype=np.float32)
 
 
+def test_check_action_property_over_random_arrays():
+    """Any real array of the right shape comes back equal as float64; one NaN or inf anywhere,
+    a wrong shape or a non-real dtype raises; nothing else ever happens."""
+    rng = np.random.default_rng(0)
+    dtypes = [np.float16, np.float32, np.float64, np.int8, np.int64, np.uint16, bool, np.complex64]
+    for _ in range(300):
+        shape = (3,) if rng.random() < 0.8 else (int(rng.integers(1, 6)),)  # [] is a float array
+        dtype = dtypes[rng.integers(len(dtypes))]
+        a = rng.normal(0, 10.0 ** rng.integers(0, 4), size=shape).astype(dtype)  # float16-safe magnitudes
+        poison = np.dtype(dtype).kind == "f" and rng.random() < 0.3
+        if poison:
+            a[rng.integers(shape[0])] = rng.choice([np.nan, np.inf, -np.inf])
+        given = a.tolist() if rng.random() < 0.5 else a
+        if np.dtype(dtype).kind in "bc":
+            with pytest.raises(TypeError, match="not coerced"):
+                check_action(given, BOX3, "X")
+        elif shape != (3,):
+            with pytest.raises(ValueError, match="Action dimension mismatch"):
+                check_action(given, BOX3, "X")
+        elif poison:
+            with pytest.raises(ValueError, match="NaN or inf"):
+                check_action(given, BOX3, "X")
+        else:
+            u = check_action(given, BOX3, "X")
+            assert u.dtype == np.float64 and np.isfinite(u).all()
+            np.testing.assert_array_equal(u, a.astype(np.float64))
+
+
 def _commands(dim, n=30, seed=0):
     # inside the range, small enough that no run ends within n steps
     return np.random.default_rng(seed).uniform(-0.3, 0.3, size=(n, dim)).astype(np.float32)
