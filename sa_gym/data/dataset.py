@@ -338,10 +338,17 @@ class DemoDataset(Sequence):
     def load(cls, path: str | os.PathLike) -> DemoDataset:
         """Read a file written by :meth:`save`.
 
+        Nothing in the file is trusted: no member is ever unpickled, and every declared size
+        (zip entry, ``.npy`` shape) is checked against the bytes really there before anything
+        is allocated or decompressed.
+
         Raises:
             FileNotFoundError: no such file.
-            ValueError: the file is not an sa_gym demonstration file (foreign, corrupt or
-                truncated), or its schema version is newer than this sa_gym reads.
+            ValueError: naming the path, for any damaged file: not an sa_gym demonstration
+                file (foreign, corrupt or truncated, encrypted or foreign-compressed members,
+                invalid or object ``.npy`` members, wrong dtypes or shapes, missing or unlisted
+                members, a malformed or non-UTF-8 header), or its schema version is newer
+                than this sa_gym reads.
         """
         path = Path(path)
         with open(path, "rb") as fh:
@@ -452,7 +459,14 @@ def _write_member(zf: zipfile.ZipFile, name: str, arr: np.ndarray, compresslevel
 
 
 def _read_archive(zf: zipfile.ZipFile, path: Path) -> DemoDataset:
-    names = set(zf.namelist())
+    infos = zf.infolist()
+    names = {info.filename for info in infos}
+    if len(names) != len(infos):
+        raise _corrupt(path, "the archive holds two members of the same name")
+    size = path.stat().st_size
+    if sum(info.compress_size for info in infos) > size:
+        raise _corrupt(path, f"its members' declared compressed sizes add up to more than the file's {size} "
+                       "bytes (overlapping or oversized members)")
     if HEADER_MEMBER not in names:
         raise ValueError(f"{str(path)!r} is not an sa_gym demonstration file (an .npz without the "
                          f"{HEADER_MEMBER!r} header member); save datasets with DemoDataset.save")

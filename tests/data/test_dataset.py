@@ -9,6 +9,7 @@ import subprocess
 import sys
 import textwrap
 import time
+import warnings
 import zipfile
 
 import gymnasium as gym
@@ -266,6 +267,11 @@ def _damages(tmp_path):
                                        "uses compression method 97"),
         "huge declared size": (lambda: _patch_entry(src, out, "ep00000/actions.npy", 22, 24, "<I", 2**32 - 1),
                                "declares 4294967295 bytes"),
+        "huge declared compressed size": (
+            lambda: _patch_entry(src, out, "ep00000/actions.npy", 18, 20, "<I", src.stat().st_size),
+            "declared compressed sizes add up to more than the file's"),
+        "two members of one name": (lambda: _duplicate_member(src, out, "ep00000/actions.npy"),
+                                    "two members of the same name"),
         "wrong magic": (lambda: out.write_bytes(b"PK\x05\x06" + src.read_bytes()[4:]), "not an .npz/zip archive"),
         "truncated": (lambda: out.write_bytes(src.read_bytes()[:-100]), "truncated or corrupt"),
         # member-level damage (a valid archive with a bad member)
@@ -313,6 +319,14 @@ def _damages(tmp_path):
                                    "lists infos as ab, not a list of names"),
         "seed not an int": (lambda: episode_with(seed="x"), "episode 0 is inconsistent"),
     }
+
+
+def _duplicate_member(src, dst, member):
+    _rebuild(src, dst)
+    with warnings.catch_warnings(), zipfile.ZipFile(dst, "a") as zf:
+        warnings.simplefilter("ignore")  # zipfile warns about the duplicate name
+        zf.writestr(member, _npy(np.zeros((4, 2))))
+    return dst
 
 
 def _huge_npy():
