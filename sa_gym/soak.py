@@ -271,7 +271,14 @@ def soak_many(
     **kwargs: Any,
 ) -> list[SoakResult]:
     """:func:`soak` every id in turn; with ``json_out`` the results so far are written
-    atomically after each id (an interrupted run keeps the finished ids)."""
+    atomically after each id (an interrupted run keeps the finished ids). Every id is checked
+    before the first one runs."""
+    if isinstance(env_ids, str):
+        raise ValueError(f"env_ids={env_ids!r} must be a sequence of ids, e.g. [{env_ids!r}]")
+    unknown = [e for e in env_ids if e not in gym.registry]
+    if unknown or not env_ids:
+        raise ValueError(f"env_ids={list(env_ids)!r}: " + (f"{unknown} not registered" if unknown else "empty")
+                         + "; see `sa-gym envs` for the ids")
     results: list[SoakResult] = []
     for env_id in env_ids:
         results.append(soak(env_id, **kwargs))

@@ -26,8 +26,11 @@ if __name__ == "__main__":
     parser.add_argument("--json", default=None, metavar="OUT", help="write the results to this JSON file")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args()
-    results = soak_many(tuple(args.ids) if args.ids else ENV_IDS, json_out=args.json, steps=args.steps,
-                        seed=args.seed, every=args.every, warmup=args.warmup, progress=not args.no_progress,
-                        report=lambda line: print(line, flush=True))
+    try:
+        results = soak_many(tuple(args.ids) if args.ids else ENV_IDS, json_out=args.json, steps=args.steps,
+                            seed=args.seed, every=args.every, warmup=args.warmup, progress=not args.no_progress,
+                            report=lambda line: print(line, flush=True))
+    except ValueError as exc:  # bad arguments: a usage error, not a traceback
+        parser.error(str(exc))
     print(format_results(results))
     raise SystemExit(1 if any(r.problems for r in results) else 0)

@@ -97,16 +97,38 @@ def test_soak_rejects_unknown_id():
         soak("sa_gym/Nope-v0", steps=10, progress=False)
 
 
-def test_soak_many_writes_json_after_each_id_and_keeps_it_on_failure(tmp_path):
+def test_soak_many_checks_every_id_before_running(tmp_path):
     out = tmp_path / "soak.json"
-    with pytest.raises(ValueError, match="not registered"):
-        soak_many(["sa_gym/RobotDocking-v0", "sa_gym/Nope-v0"], json_out=out, steps=50, every=25,
-                  progress=False, report=None)
+    with pytest.raises(ValueError, match=r"\['sa_gym/Nope-v0'\] not registered; see `sa-gym envs`"):
+        soak_many(["sa_gym/RobotDocking-v0", "sa_gym/Nope-v0"], json_out=out, steps=10, progress=False)
+    with pytest.raises(ValueError, match=r"env_ids=\[\]: empty"):
+        soak_many([], steps=10)
+    with pytest.raises(ValueError, match=r"env_ids='sa_gym/RobotDocking-v0' must be a sequence of ids"):
+        soak_many("sa_gym/RobotDocking-v0", steps=10)
+    assert not out.exists()
+
+
+def test_soak_many_writes_json_after_each_id_and_keeps_it_when_interrupted(tmp_path, monkeypatch):
+    import sa_gym.soak as soak_mod
+
+    calls = []
+
+    def fake_soak(env_id, **kwargs):
+        calls.append(env_id)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return soak(env_id, **kwargs)
+
+    monkeypatch.setattr(soak_mod, "soak", fake_soak)
+    out = tmp_path / "soak.json"
+    with pytest.raises(KeyboardInterrupt):
+        soak_mod.soak_many(["sa_gym/RobotDocking-v0", "sa_gym/GapCrossing-v0"], json_out=out, steps=50, every=25,
+                           progress=False, report=None)
     rows = json.loads(out.read_text())
     assert [row["env_id"] for row in rows] == ["sa_gym/RobotDocking-v0"]
     assert rows[0]["steps"] == 50 and rows[0]["problems"] == 0
-    assert "| sa_gym/RobotDocking-v0 | 50 |" in format_results([SoakResult(**{k: v for k, v in rows[0].items()
-                                                                              if k != "problems"})])
+    back = SoakResult(**{k: v for k, v in rows[0].items() if k != "problems"})
+    assert "| sa_gym/RobotDocking-v0 | 50 |" in format_results([back])
 
 
 def test_soak_script_runs_and_writes_json(tmp_path):
@@ -118,3 +140,10 @@ def test_soak_script_runs_and_writes_json(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "| sa_gym/GapCrossing-v0 | 60 |" in proc.stdout and "RSS" in proc.stdout
     assert json.loads(out.read_text())[0]["steps"] == 60
+
+
+def test_soak_script_reports_bad_arguments_as_usage_errors():
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "soak.py"), "--ids", "sa_gym/Nope-v0"],
+                          capture_output=True, text=True, check=False)
+    assert proc.returncode == 2 and "not registered; see `sa-gym envs`" in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr
