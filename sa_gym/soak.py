@@ -208,13 +208,15 @@ def soak(
     try:
         obs, info = start_episode()
         while done < steps:
-            action = env.action_space.sample() if policy == "random" else operator.act(obs, info)
+            where = "operator"
             try:
+                action = env.action_space.sample() if policy == "random" else operator.act(obs, info)
+                where = "env"
                 obs, reward, terminated, truncated, info = env.step(action)
             except Exception as exc:  # noqa: BLE001 - a soak records every failure and goes on
                 done += 1
                 res.exceptions += 1
-                note("exceptions", f"{type(exc).__name__}: {exc}")
+                note("exceptions", f"{where}: {type(exc).__name__}: {exc}")
                 if done < steps:
                     obs, info = start_episode()
                 continue
@@ -243,7 +245,9 @@ def soak(
                 next_sample += every
                 if report is not None:
                     bar.clear()
-                    report(line + f", problems {res.problems}")
+                    report(f"{line}, {done / (time.perf_counter() - t0):,.0f} steps/s, non-finite obs/reward/info "
+                           f"{res.nonfinite_obs}/{res.nonfinite_reward}/{res.nonfinite_info}, out of space "
+                           f"{res.out_of_space}, physics errors {res.physics_errors}, exceptions {res.exceptions}")
             if done < steps and (terminated or truncated):
                 obs, info = start_episode()
     finally:

@@ -28,6 +28,7 @@ def test_soak_runs_both_policies_with_resets_and_samples_rss(env_id):
     assert [s for s, _ in r.rss_samples] == [100, 200, 300] and len(lines) == 3
     assert r.rss_warmup_mb == r.rss_samples[0][1] > 0 and r.rss_mb_per_100k is not None
     assert "warm-up done" in lines[0] and "since 100" in lines[1]
+    assert lines[-1].endswith("non-finite obs/reward/info 0/0/0, out of space 0, physics errors 0, exceptions 0")
 
 
 class _FaultyEnv(gym.Env):
@@ -66,8 +67,25 @@ def test_soak_counts_every_kind_of_fault():
     assert (r.nonfinite_obs, r.out_of_space, r.nonfinite_reward, r.nonfinite_info) == (2, 4, 2, 2)
     assert (r.physics_errors, r.exceptions, r.episodes) == (2, 2, 2)
     assert r.problems == 14
-    assert r.examples["exceptions"][0].endswith("RuntimeError: simulated crash")
+    assert r.examples["exceptions"][0] == "step 7: env: RuntimeError: simulated crash"
     assert r.examples["physics_errors"] == ["step 6: mjWARN_BADQACC", "step 13: mjWARN_BADQACC"]
+
+
+def test_soak_records_operator_exceptions(monkeypatch):
+    class Crashing:
+        def reset(self, seed=None):
+            pass
+
+        def act(self, obs, info):
+            raise ZeroDivisionError("operator bug")
+
+    import sa_gym.operators as ops
+
+    monkeypatch.setattr(ops, "make_operator", lambda env, profile="expert": Crashing())
+    r = soak("sa_gym/RobotDocking-v0", steps=4, warmup=1, every=1, policies=("scripted",), progress=False,
+             report=None)
+    assert (r.exceptions, r.episodes) == (4, 4)
+    assert r.examples["exceptions"][0] == "step 1: operator: ZeroDivisionError: operator bug"
 
 
 def test_all_finite_walks_nested_values():
