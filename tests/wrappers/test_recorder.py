@@ -158,7 +158,8 @@ class _Applied(gym.Wrapper):
 
 
 EXEC_ENVS = ["sa_gym/DoorwayCrossing-v0", "sa_gym/ExcavatorTruckLoading-v0"]
-CHANNELS = [None, {"delay": 3}, {"delay": 1, "jitter": 3}, {"drop_prob": 0.6}, {"delay": 2, "jitter": 2, "drop_prob": 0.5}]
+CHANNELS = [None, {"delay": 3}, {"delay": 1, "jitter": 3}, {"drop_prob": 0.6},
+            {"delay": 2, "jitter": 2, "drop_prob": 0.5}]
 
 
 @pytest.mark.parametrize("channel", CHANNELS, ids=lambda c: "bare" if c is None else ",".join(map(str, c.items())))
