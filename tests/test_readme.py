@@ -48,3 +48,14 @@ def test_readme_vector_env_note_plain_id_fails_in_subproc_workers():
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=False)
     assert proc.returncode != 0 and "NamespaceNotFound: Namespace sa_gym not found" in proc.stderr, proc.stderr[-3000:]
     assert "NamespaceNotFound" in README.read_text() and "sa_gym:sa_gym/" in README.read_text()
+
+
+@pytest.mark.slow
+def test_readme_vector_env_note_training_make_vec_env_takes_plain_ids():
+    script = ("from sa_gym.training import make_vec_env\n"
+              "venv = make_vec_env('sa_gym/RobotDocking-v0', n_envs=2, vec_env='subproc')\n"
+              "assert venv.reset()['laser'].shape[0] == 2\n"
+              "venv.close()\n")
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=False)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert 'make_vec_env(..., vec_env="subproc")' in README.read_text()
