@@ -1,0 +1,91 @@
+"""Settings and shared checks of the property-based fuzz suite.
+
+Two hypothesis profiles:
+
+* ``sa_gym-fuzz`` (loaded here, the default): few examples, derandomized and without an
+  example database, so the default run is quick and the same on every run and machine;
+* ``sa_gym-fuzz-deep``: many more, randomized examples, used by the ``@pytest.mark.slow``
+  variants of each property (``pytest -m slow tests/fuzz``).
+
+``deadline=None`` everywhere: building an environment takes ~0.1 s and the first MuJoCo call
+of a process longer, which would trip hypothesis' per-example deadline.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, settings
+
+import sa_gym  # noqa: F401  (registers the ids)
+
+_COMMON = dict(
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
+                           HealthCheck.filter_too_much],
+    print_blob=True,
+)
+settings.register_profile("sa_gym-fuzz", max_examples=12, derandomize=True, database=None, **_COMMON)
+settings.register_profile("sa_gym-fuzz-deep", max_examples=200, database=None, **_COMMON)
+settings.load_profile("sa_gym-fuzz")
+
+#: every id the package registers (the suite covers all of them)
+ENV_IDS = tuple(i for i in gym.registry if i.startswith("sa_gym/"))
+
+
+def nonfinite_paths(tree, path: str = "") -> list[str]:
+    """Where ``tree`` (nested mappings, sequences, arrays, numbers) holds a NaN or inf."""
+    bad: list[str] = []
+    if isinstance(tree, Mapping):
+        for k, v in tree.items():
+            bad += nonfinite_paths(v, f"{path}/{k}")
+    elif isinstance(tree, np.ndarray):
+        if tree.dtype.kind in "fc" and not np.all(np.isfinite(tree)):
+            bad.append(path)
+        elif tree.dtype.kind == "O":
+            for i, v in enumerate(tree.ravel().tolist()):
+                bad += nonfinite_paths(v, f"{path}[{i}]")
+    elif isinstance(tree, (list, tuple)):
+        for i, v in enumerate(tree):
+            bad += nonfinite_paths(v, f"{path}[{i}]")
+    elif isinstance(tree, (float, np.floating, complex, np.complexfloating)):
+        if not np.isfinite(tree):
+            bad.append(path)
+    return bad
+
+
+def assert_clear_error(exc: BaseException, *names: str) -> None:
+    """A clear error is a ValueError or TypeError whose message names what was wrong (one of
+    ``names``, case-insensitive)."""
+    assert isinstance(exc, (ValueError, TypeError)), f"{type(exc).__name__} is not ValueError/TypeError: {exc}"
+    msg = str(exc).lower()
+    assert any(n.lower() in msg for n in names), (
+        f"the error does not name {' or '.join(map(repr, names))}: {type(exc).__name__}: {exc}")
+
+
+def is_real_number(v) -> bool:
+    """A real number that is not a bool (bools are not numbers for a parameter)."""
+    return (isinstance(v, (int, float, np.integer, np.floating))
+            and not isinstance(v, (bool, np.bool_)))
+
+
+def is_finite_number(v) -> bool:
+    return is_real_number(v) and math.isfinite(float(v))
+
+
+@pytest.fixture(scope="session")
+def fuzz_helpers():
+    """The shared checks, for test modules (which cannot import this file)."""
+    class _H:
+        pass
+    h = _H()
+    h.nonfinite_paths = nonfinite_paths
+    h.assert_clear_error = assert_clear_error
+    h.is_real_number = is_real_number
+    h.is_finite_number = is_finite_number
+    h.ENV_IDS = ENV_IDS
+    return h
