@@ -121,7 +121,7 @@ def task_features(
             candidate ids (one scenario: use ``dataset.filter(scenario=...)``).
         command: ``"human"`` — the operator's command (``Episode.actions``); ``"executed"``
             — the command that reached the robot (``Episode.executed``, after latency,
-            drop or assistance blending).
+            drop or assistance blending and the env's clipping).
         eps: zero-input threshold for theta.
 
     Returns:

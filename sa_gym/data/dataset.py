@@ -53,8 +53,9 @@ class Episode:
             joined with ``/``), or one ``(N+1, ...)`` array for a ``Box``; the reset
             observation first, the final observation last.
         actions: ``(N, A)`` the operator's command (the action the recorder received).
-        executed: ``(N, A)`` the command that reached the environment (``info["u_exec"]``
-            when a wrapper below the recorder set it, else the action).
+        executed: ``(N, A)`` the command the environment applied (``info["u_exec"]``: the
+            sa_gym envs report it after clipping, the channel and assistance wrappers keep
+            it; the action when nothing below the recorder reports one).
         rewards: ``(N,)``; ``terminations``, ``truncations``: ``(N,)`` bool.
         infos: ``{key: (N, ...)}`` per-step telemetry read from ``info`` (``u_human``,
             ``u_auto``, ``u_exec``, ``alpha``, ``cluster``, ``component``, ``entropy``, ...,
