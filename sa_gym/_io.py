@@ -100,6 +100,25 @@ def atomic_write_stream(path: str | os.PathLike, write: Callable[[IO[bytes]], An
     return path
 
 
+def save_figure(fig, path: str | os.PathLike, *, close: bool = True, **savefig_kwargs: Any) -> Path:
+    """Save a Matplotlib figure to ``path`` atomically, in the format its suffix names (one of
+    Matplotlib's: ``.png``, ``.pdf``, ``.svg``, ...); ``savefig_kwargs`` go to ``fig.savefig``
+    (e.g. ``dpi``). Closes the figure afterwards unless ``close=False``."""
+    path = Path(path)
+    fmt = path.suffix.lstrip(".").lower()
+    supported = fig.canvas.get_supported_filetypes()
+    if fmt not in supported:
+        raise ValueError(f"cannot save a figure as {str(path)!r}: suffix {path.suffix!r} is not a "
+                         f"Matplotlib format; use one of {sorted('.' + k for k in supported)}")
+    try:
+        return atomic_write_stream(path, lambda f: fig.savefig(f, format=fmt, **savefig_kwargs))
+    finally:
+        if close:
+            import matplotlib.pyplot as plt
+
+            plt.close(fig)
+
+
 def remove_stale_temp_files(path: str | os.PathLike) -> list[Path]:
     """Remove the temporary files of target ``path`` left by writers that were killed before
     they could clean up (their PID no longer runs and nobody holds their lock); returns the

@@ -91,6 +91,7 @@ from scipy import stats as _st
 
 from sa_gym._io import atomic_write as _atomic_write
 from sa_gym._io import json_numpy_or_repr as _json_default
+from sa_gym._io import save_figure
 
 __all__ = [
     "METRICS",
@@ -891,8 +892,7 @@ def _figures(out: Path, results: Mapping[str, Any], conds: Sequence[str]) -> lis
     ax.legend(fontsize=7)
     fig.tight_layout()
     names.append("fig8a_completion_time.png")
-    fig.savefig(out / names[-1], dpi=90)
-    plt.close(fig)
+    save_figure(fig, out / names[-1], dpi=90)
     # (b) actions and erroneous actions
     fig, axes = plt.subplots(1, 2, figsize=(8, 4))
     for ax, m in zip(axes, ("n_actions", "n_errors")):
@@ -901,8 +901,7 @@ def _figures(out: Path, results: Mapping[str, Any], conds: Sequence[str]) -> lis
         ax.set_title(f"Fig. 8b: {_LABELS[m]}", fontsize=10)
     fig.tight_layout()
     names.append("fig8b_actions_errors.png")
-    fig.savefig(out / names[-1], dpi=90)
-    plt.close(fig)
+    save_figure(fig, out / names[-1], dpi=90)
     # (c) per cycle, guided vs unguided (oracle for reference)
     cc = [c for c in conds if c in ("guided", "unguided", "oracle")]
     fig, axes = plt.subplots(1, 3, figsize=(12, 4))
@@ -919,8 +918,7 @@ def _figures(out: Path, results: Mapping[str, Any], conds: Sequence[str]) -> lis
         ax.tick_params(axis="x", labelrotation=45)
     fig.tight_layout()
     names.append("fig8c_cycles.png")
-    fig.savefig(out / names[-1], dpi=90)
-    plt.close(fig)
+    save_figure(fig, out / names[-1], dpi=90)
     return names
 
 

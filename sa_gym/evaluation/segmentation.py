@@ -49,6 +49,7 @@ from sklearn.metrics import adjusted_rand_score
 
 from sa_gym._io import atomic_write as _atomic_write
 from sa_gym._io import json_numpy_or_repr as _json_default
+from sa_gym._io import save_figure
 from sa_gym.features import (
     EXCAVATOR_FEATURE_MAPS,
     EXCAVATOR_INPUT_SCALE,
@@ -631,8 +632,7 @@ def _figures(out: Path, runs, data, variants) -> list[str]:
         axes[2].set_xlabel("time (tenths of a second)")
         fig.tight_layout()
         name = f"fig5_{fmap}.png"
-        fig.savefig(out / name, dpi=90)
-        plt.close(fig)
+        save_figure(fig, out / name, dpi=90)
         names.append(name)
         # Fig. 7: the three variants and the cluster end poses found
         fig, axes = plt.subplots(len(variants) + 1, 1, figsize=(9, 2.3 * (len(variants) + 1)))
@@ -659,8 +659,7 @@ def _figures(out: Path, runs, data, variants) -> list[str]:
         ax.set_title("cluster end poses (circles) vs the task's key poses (x)", fontsize=9)
         fig.tight_layout()
         name = f"fig7_{fmap}.png"
-        fig.savefig(out / name, dpi=90)
-        plt.close(fig)
+        save_figure(fig, out / name, dpi=90)
         names.append(name)
     return names
 
