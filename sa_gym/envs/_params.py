@@ -39,7 +39,7 @@ def _range_text(low, high, low_open: bool, high_open: bool) -> str:
         return f"{'>' if low_open else '>='} {low:g}"
     if high is not None:
         return f"{'<' if high_open else '<='} {high:g}"
-    return "finite"
+    return ""
 
 
 def real(name: str, value: Any, *, low: float | None = None, high: float | None = None,
@@ -49,16 +49,16 @@ def real(name: str, value: Any, *, low: float | None = None, high: float | None 
     ``fix`` is appended to the message (units, or what the setting means).
     """
     hint = f"; {fix}" if fix else ""
+    rng = _range_text(low, high, low_open, high_open)
     if not _is_real(value):
-        raise TypeError(f"{name}={value!r} ({type(value).__name__}) must be a real number "
-                        f"{_range_text(low, high, low_open, high_open)}{hint}")
+        raise TypeError(f"{name}={value!r} ({type(value).__name__}) must be a real number"
+                        f"{' ' + rng if rng else ''}{hint}")
     try:
         x = float(value)
     except OverflowError:  # an int beyond the float range
         x = math.inf
     if not math.isfinite(x):
-        raise ValueError(f"{name}={value!r} must be a finite number "
-                         f"{_range_text(low, high, low_open, high_open)}{hint}")
+        raise ValueError(f"{name}={value!r} must be a finite number{' ' + rng if rng else ''}{hint}")
     if (low is not None and (x < low or (low_open and x == low))) or (
             high is not None and (x > high or (high_open and x == high))):
         raise ValueError(f"{name}={value!r} must be {_range_text(low, high, low_open, high_open)}{hint}")

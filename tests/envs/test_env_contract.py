@@ -17,7 +17,7 @@ from sa_gym.envs.excavator.model import ExcavatorGeometry, HydraulicsParams, Mod
 from sa_gym.envs.excavator.phases import PhaseParams
 from sa_gym.envs.excavator.soil import SoilParams
 from sa_gym.envs.indoor import IndoorTeleopEnv, TaskParams
-from sa_gym.envs.indoor.scenario import load_scenario, scenario_from_dict
+from sa_gym.envs.indoor.scenario import load_scenario, random_scenario, scenario_from_dict
 from sa_gym.paths import asset_path
 
 INDOOR_REALS = ("max_linear_speed", "max_angular_speed", "control_hz", "laser_range", "laser_fov",
@@ -77,6 +77,7 @@ def test_valid_control_rates(hz, n):
     ({"laser_beams": 10**7}, ValueError, "laser_beams"),
     ({"laser_fov": 7.0}, ValueError, r"laser_fov=7\.0 must be in \(0, 6\.28319\]"),
     ({"laser_range": 0.0}, ValueError, "laser_range=0.0"),
+    ({"laser_range": 3.4e38}, ValueError, r"laser_range=3\.4e\+38 must be in \(0, 1000\]"),  # a float32 bound
     ({"laser_noise_std": -0.1}, ValueError, r"laser_noise_std=-0\.1 must be >= 0"),
     ({"spawn_distance": (math.nan, 4.0)}, ValueError, r"spawn_distance\[0\]=nan"),
     ({"spawn_distance": (3.0, 1.0)}, ValueError, r"spawn_distance=\(3\.0, 1\.0\) must be \(min, max\)"),
@@ -275,6 +276,18 @@ def test_non_utf8_scenario_file_names_the_file(tmp_path):
         load_scenario(path)
 
 
+@pytest.mark.parametrize("kwargs, error, match", [
+    ({"size": (math.nan, 8.0)}, ValueError, r"size\[0\]=nan"),
+    ({"n_objects": "5"}, TypeError, "n_objects='5'"),
+    ({"n_objects": -1}, ValueError, "n_objects=-1"),
+    ({"gap": "yes"}, TypeError, "gap='yes'"),
+    ({"max_tries": 0}, ValueError, "max_tries=0"),
+])
+def test_random_scenario_arguments_are_checked(kwargs, error, match):
+    with pytest.raises(error, match=match):
+        random_scenario(0, **kwargs)
+
+
 def test_a_scenario_dict_is_accepted_as_the_scenario_setting():
     env = IndoorTeleopEnv(scenario=_scenario("cluttered"), task="RD")
     assert env.scenario == load_scenario("cluttered")
@@ -359,6 +372,9 @@ def test_excavator_accepts_numpy_scalars():
     (lambda: SoilParams(max_attack_angle=math.nan), "SoilParams.max_attack_angle=nan"),
     (lambda: PhaseParams(dig_bucket_angle=math.nan), "PhaseParams.dig_bucket_angle=nan"),
     (lambda: CounterConfig(on_threshold=math.nan), "CounterConfig.on_threshold=nan"),
+    (lambda: ExcavatorGeometry(boom_length=1e39), r"ExcavatorGeometry\.boom_length=1e\+39 must be in \(0, 100\]"),
+    (lambda: ExcavatorGeometry(swing_range=(-1e39, 1.0)), r"swing_range\[0\]=-1e\+39"),
+    (lambda: HydraulicsParams(max_speed=(1e39, 1.0, 1.0, 1.0)), r"HydraulicsParams\.max_speed=.*100"),
 ])
 def test_excavator_parameter_dataclasses_refuse_non_finite_values(make, match):
     with pytest.raises(ValueError, match=match):

@@ -64,6 +64,10 @@ from sa_gym.paths import asset_path
 JOINT_NAMES: tuple[str, ...] = ("swing", "boom", "stick", "bucket")
 ACTUATOR_NAMES: tuple[str, ...] = ("swing_motor", "boom_valve", "stick_valve", "bucket_valve")
 CYLINDER_NAMES: tuple[str, ...] = ("boom_cylinder", "stick_cylinder", "bucket_cylinder")
+#: upper limits of lengths (m) and joint speeds (rad/s): beyond them the float32 observation
+#: bounds overflow long before the model means anything
+MAX_LENGTH = 100.0
+MAX_SPEED = 100.0
 #: geoms of the arm that may collide (all of class ``arm_collision``)
 ARM_COLLISION_GEOMS: tuple[str, ...] = ("boom_collision", "stick_collision", "bucket_collision")
 #: truck geoms that collide with the arm
@@ -110,14 +114,15 @@ class ExcavatorGeometry:
         for f in fields(self):
             v, name = getattr(self, f.name), f"ExcavatorGeometry.{f.name}"
             if f.name.endswith("_range"):
-                lo, hi = reals(name, v, 2, fix="radians")
+                lo, hi = reals(name, v, 2, low=-2 * math.pi, high=2 * math.pi, fix="radians")
                 if not lo < hi:
                     raise ValueError(f"{name}={v!r} must be a finite (low, high) pair with low < high")
                 checked[f.name] = (lo, hi)
             elif f.name.endswith(("_base", "_rod")):
-                checked[f.name] = reals(name, v, 2, fix="a finite (x, z) pair in metres")
+                checked[f.name] = reals(name, v, 2, low=-MAX_LENGTH, high=MAX_LENGTH,
+                                        fix="a finite (x, z) pair in metres")
             else:
-                checked[f.name] = real(name, v, low=0.0, low_open=True, fix="a length in metres")
+                checked[f.name] = real(name, v, low=0.0, low_open=True, high=MAX_LENGTH, fix="a length in metres")
         set_fields(self, **checked)
 
     @property
@@ -147,7 +152,8 @@ class HydraulicsParams:
         for name in ("max_speed", "servo_gain", "relief_torque", "armature"):
             v = getattr(self, name)
             try:
-                checked[name] = reals(f"HydraulicsParams.{name}", v, 4, low=0.0, low_open=True)
+                checked[name] = reals(f"HydraulicsParams.{name}", v, 4, low=0.0, low_open=True,
+                                      high=MAX_SPEED if name == "max_speed" else None)
             except (TypeError, ValueError) as exc:
                 raise type(exc)(f"HydraulicsParams.{name}={v!r} must be 4 positive finite numbers, one per "
                                 f"joint {JOINT_NAMES} ({exc})") from None
@@ -178,12 +184,14 @@ class SceneLayout:
     bed_top: float = 0.21
 
     def __post_init__(self) -> None:
-        checked = {name: real(f"SceneLayout.{name}", getattr(self, name), low=0.0, low_open=True, fix="metres")
+        checked = {name: real(f"SceneLayout.{name}", getattr(self, name), low=0.0, low_open=True, high=MAX_LENGTH,
+                              fix="metres")
                    for name in ("pile_distance", "pile_radius", "pile_height", "bed_half_length",
                                 "bed_half_width", "bed_floor", "bed_top")}
         checked["pile_angle"] = real("SceneLayout.pile_angle", self.pile_angle, fix="radians")
         checked["truck_yaw"] = real("SceneLayout.truck_yaw", self.truck_yaw, fix="radians")
-        checked["truck_pos"] = reals("SceneLayout.truck_pos", self.truck_pos, 2, fix="(x, y) in metres")
+        checked["truck_pos"] = reals("SceneLayout.truck_pos", self.truck_pos, 2, low=-MAX_LENGTH, high=MAX_LENGTH,
+                                     fix="(x, y) in metres")
         set_fields(self, **checked)
         if self.bed_top <= self.bed_floor:
             raise ValueError(

@@ -29,6 +29,7 @@ from sa_gym.envs.indoor.tasks import (
 REWARD_TERMS = ("progress", "collision", "time", "success")
 #: upper limits of the settings (beyond them the env is no longer a teleoperation task)
 MAX_LASER_BEAMS = 10_000
+MAX_LASER_RANGE = 1000.0  #: m
 MAX_SUBSTEPS = 50  #: control steps of at most 1 s (control_hz >= 1 at the 0.02 s timestep)
 MAX_IMAGE_SIZE = 8192
 #: (scenario, spawn_distance, task_params) -> {task: [target ids no start pose was found for]}
@@ -114,10 +115,11 @@ class IndoorTeleopEnv(gym.Env):
     strings raise ``TypeError``, NaN/inf and out-of-range values ``ValueError`` naming the
     argument. Speeds are positive and at most what the drives deliver (2.12 m/s, 6 rad/s);
     ``control_hz`` must give a whole number of 1..50 physics substeps of 0.02 s (50 / k Hz:
-    50, 25, 16.67, 12.5, 10, ... 1); ``laser_beams`` 1..10000; ``laser_fov`` in (0, 2*pi];
-    ``spawn_distance`` with 0 <= min < max; ``width``/``height`` 1..8192 pixels. ``scenario``
-    may also be a dict in the JSON schema and ``task_params`` a dict of :class:`TaskParams`
-    fields (unknown keys are refused), as ``--env-kwargs`` JSON gives them.
+    50, 25, 16.67, 12.5, 10, ... 1); ``laser_beams`` 1..10000; ``laser_range`` at most 1000 m;
+    ``laser_fov`` in (0, 2*pi]; ``spawn_distance`` with 0 <= min < max; ``width``/``height``
+    1..8192 pixels. ``scenario`` may also be a dict in the JSON schema and ``task_params`` a
+    dict of :class:`TaskParams` fields (unknown keys are refused), as ``--env-kwargs`` JSON
+    gives them.
 
     ## Version history
     * v0: initial version.
@@ -152,7 +154,7 @@ class IndoorTeleopEnv(gym.Env):
         self.max_linear_speed = real("max_linear_speed", max_linear_speed, **positive, fix="m/s")
         self.max_angular_speed = real("max_angular_speed", max_angular_speed, **positive, fix="rad/s")
         self.control_hz = real("control_hz", control_hz, **positive, fix="Hz")
-        self.laser_range = real("laser_range", laser_range, **positive, fix="metres")
+        self.laser_range = real("laser_range", laser_range, **positive, high=MAX_LASER_RANGE, fix="metres")
         n_beams = integer("laser_beams", laser_beams, low=1, high=MAX_LASER_BEAMS)
         laser_fov = real("laser_fov", laser_fov, low=0.0, high=2.0 * math.pi, low_open=True, fix="radians (2*pi = all round)")
         self.laser_noise_std = real("laser_noise_std", laser_noise_std, low=0.0, fix="metres (0 = no noise)")

@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sa_gym.envs._params import real, reals
+from sa_gym.envs._params import flag, integer, real, reals
 from sa_gym.envs.indoor.geometry import Box2D, Disc2D, Shape2D, clearance
 from sa_gym._io import atomic_write
 from sa_gym.paths import asset_path, assets_dir
@@ -380,7 +380,8 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
     except ValueError as exc:
         raise ValueError(f"{exc} (in {source})") from None
     except TypeError as exc:  # a non-numeric value where a number belongs
-        raise ValueError(f"scenario {source}: {exc}") from None
+        msg = str(exc)
+        raise ValueError(f"{msg} (in {source})" if msg.startswith("scenario ") else f"scenario {source}: {msg}") from None
 
 
 def bundled_scenarios() -> list[str]:
@@ -439,10 +440,13 @@ def random_scenario(
     Same ``seed``, same scenario. Objects keep at least a robot diameter of clearance from
     each other and from the walls so every free region stays reachable.
     """
-    rng = np.random.default_rng(seed)
-    w, h = size
+    w, h = reals("size", size, 2, high=1000.0, fix="(width, height) in metres")
     if w < 6.0 or h < 5.0:
         raise ValueError(f"size={size!r} is too small for a random scenario; use at least (6.0, 5.0)")
+    n_objects = integer("n_objects", n_objects, low=0, high=1000)
+    max_tries = integer("max_tries", max_tries, low=1)
+    docking_table, gap = flag("docking_table", docking_table), flag("gap", gap)
+    rng = np.random.default_rng(seed)
     split = float(rng.uniform(0.4, 0.6) * w)
     walls = [
         Wall("south", (0.0, 0.0), (w, 0.0)),
