@@ -445,8 +445,14 @@ class IndoorTeleopEnv(gym.Env):
         others = self._obstacles_except(comp.id)
         for _ in range(40):
             pts = rng.uniform((xmin, ymin), (xmax, ymax), size=(256, 2))
-            free = clearance(self._obstacles, pts) >= ROBOT_RADIUS + 0.2
-            for p in pts[free]:
+            # a vectorised, slightly wider distance pre-filter (the exact test follows), then clearance
+            tps = (np.broadcast_to(np.asarray(comp.point, dtype=float), pts.shape) if comp.point is not None
+                   else comp.shape.nearest_point(pts))
+            approx = np.hypot(tps[:, 0] - pts[:, 0], tps[:, 1] - pts[:, 1])
+            cand = pts[(approx >= dmin - 1e-6) & (approx <= dmax + 1e-6)]
+            if len(cand):
+                cand = cand[clearance(self._obstacles, cand) >= ROBOT_RADIUS + 0.2]
+            for p in cand:
                 target_pt = self.semantic_map.target_point_map(comp.id, p)
                 d = float(np.linalg.norm(target_pt - p))
                 if not dmin <= d <= dmax:
