@@ -230,10 +230,10 @@ def soak(
             if info.get("physics_error"):
                 res.physics_errors += 1
                 note("physics_errors", str(info["physics_error"]))
-            if done % 1000 == 0:
-                bar.update(1000)
+            if done - bar.n >= 1000:
+                bar.update(done - bar.n)
                 bar.set_postfix(problems=res.problems, rss=f"{rss_mb():.0f}MB", refresh=False)
-            if done == next_sample:
+            if done >= next_sample:  # >=: a step that raised skips this check
                 mb = rss_mb()
                 if not res.rss_samples:
                     res.rss_warmup_mb = mb

@@ -62,8 +62,9 @@ class _FaultyEnv(gym.Env):
 
 def test_soak_counts_every_kind_of_fault():
     # 14 steps: episode 1 runs steps 1-7 (7 raises), episode 2 steps 1-7 again.
-    r = soak("faulty", steps=14, every=5, warmup=5, policies=("random",), progress=False, report=None,
+    r = soak("faulty", steps=14, every=7, warmup=7, policies=("random",), progress=False, report=None,
              make_env=_FaultyEnv)
+    assert [s for s, _ in r.rss_samples] == [8]  # step 7 raised: sampled at the next step; 14 raised too
     assert (r.nonfinite_obs, r.out_of_space, r.nonfinite_reward, r.nonfinite_info) == (2, 4, 2, 2)
     assert (r.physics_errors, r.exceptions, r.episodes) == (2, 2, 2)
     assert r.problems == 14
@@ -84,7 +85,7 @@ def test_soak_records_operator_exceptions(monkeypatch):
     monkeypatch.setattr(ops, "make_operator", lambda env, profile="expert": Crashing())
     r = soak("sa_gym/RobotDocking-v0", steps=4, warmup=1, every=1, policies=("scripted",), progress=False,
              report=None)
-    assert (r.exceptions, r.episodes) == (4, 4)
+    assert (r.exceptions, r.episodes) == (4, 4) and r.rss_samples == []  # no step completed
     assert r.examples["exceptions"][0] == "step 1: operator: ZeroDivisionError: operator bug"
 
 
