@@ -42,6 +42,7 @@ from typing import Any
 
 import numpy as np
 
+from sa_gym._lock import lock_directory
 from sa_gym.training._io import atomic_write_bytes, atomic_write_json, atomic_write_text, jsonable, read_json
 from sa_gym.training.envs import ASSISTANCE_WRAPPERS, GUIDANCE_WRAPPERS, lookup, make_env, make_vec_env
 from sa_gym.training.recipes import Recipe, algorithm_class, algorithm_kwargs, load_recipe
@@ -523,7 +524,8 @@ def train(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = 
           out_dir: str | Path = "runs/train", progress: bool = True, env_kwargs: Mapping[str, Any] | None = None,
           wrapper_kwargs: Mapping[str, Any] | None = None, assistance_kwargs: Mapping[str, Any] | None = None,
           n_envs: int | None = None, eval_every: int | None = None, eval_episodes: int | None = None,
-          vec_env: str = "dummy", retention: bool = True) -> dict[str, Any]:
+          vec_env: str = "dummy", retention: bool = True,
+          record_dir: str | Path | None = None) -> dict[str, Any]:
     """Train one recipe on several seeds; save models, learning curves and logs; summarize.
 
     Args:
@@ -543,15 +545,19 @@ def train(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = 
         vec_env: ``"dummy"`` or ``"subproc"`` (:func:`make_vec_env`).
         retention: with a guidance/assistance wrapper that has a retention mode, also evaluate
             each final model without the help (``result["retention"]``).
+        record_dir: the folder named in the JSON files (``out_dir``, ``model``, ``logs``;
+            default ``out_dir``): for a run built in a scratch folder and moved to
+            ``record_dir`` afterwards, so that every recorded path exists once it is in place.
+
+    One run per ``out_dir``: the lock ``out_dir/.sa_gym.lock`` (:mod:`sa_gym._lock`) is held
+    while training; a second run on the same folder raises
+    :class:`~sa_gym._lock.DirectoryBusyError` before touching anything.
 
     Returns:
         The JSON-able summary also written to ``out_dir/summary.json``: settings, one result
         per seed (curve, final evaluation, retention, steps_to_threshold, steps/s) and the
         aggregate over seeds.
     """
-    import torch
-    from tqdm.auto import tqdm
-
     rec = load_recipe(recipe)
     changes: dict[str, Any] = {}
     if env_id is not None:
@@ -580,120 +586,127 @@ def train(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = 
               "wrapper_kwargs": jsonable(wrapper_kwargs), "assistance_kwargs": jsonable(assistance_kwargs),
               "eval_seeds": eval_seeds}
     config = jsonable(config)
-    if (out / "config.json").exists():
-        old = read_json(out / "config.json")
+    shown = out if record_dir is None else Path(record_dir)  # the folder the JSON files name
+    with lock_directory(out):  # one run per out_dir: no interleaved logs, no clobbered models
+        import torch
+        from tqdm.auto import tqdm
 
-        def settings(c):  # the recipe's description is prose: rewording it changes no result
-            return {**c, "recipe": {k: v for k, v in (c.get("recipe") or {}).items() if k != "description"}}
+        if (out / "config.json").exists():
+            old = read_json(out / "config.json")
 
-        old_s, new_s = settings(old), settings(config)
-        diff = sorted(k for k in set(old_s) | set(new_s) if old_s.get(k) != new_s.get(k))
-        if diff:
-            detail = "; ".join(f"{k}: {old.get(k)!r} -> {config.get(k)!r}" for k in diff)[:600]
-            raise ValueError(f"out_dir={str(out)!r} holds a run with other settings ({detail}); "
-                             "use another out_dir or delete it")
-    else:
-        atomic_write_json(out / "config.json", config)
+            def settings(c):  # the recipe's description is prose: rewording it changes no result
+                return {**c, "recipe": {k: v for k, v in (c.get("recipe") or {}).items() if k != "description"}}
 
-    def make_eval():
-        return make_env(rec.env_id, guidance=guidance, assistance=assistance, wrapper_kwargs=wrapper_kwargs or None,
-                        assistance_kwargs=assistance_kwargs or None, monitor=False, **env_args)
+            old_s, new_s = settings(old), settings(config)
+            diff = sorted(k for k in set(old_s) | set(new_s) if old_s.get(k) != new_s.get(k))
+            if diff:
+                detail = "; ".join(f"{k}: {old.get(k)!r} -> {config.get(k)!r}" for k in diff)[:600]
+                raise ValueError(f"out_dir={str(out)!r} holds a run with other settings ({detail}); "
+                                 "use another out_dir or delete it")
+        else:
+            atomic_write_json(out / "config.json", config)
 
-    log_formats = ["csv"] + (["tensorboard"] if _tensorboard_available() else [])
-    cls = algorithm_class(rec.algorithm)
-    results: dict[int, dict] = {}
-    bar = tqdm(seeds, desc=f"{rec.name} guidance={guidance} assistance={assistance}", unit="seed",
-               disable=not progress, dynamic_ncols=True)
-    threads = torch.get_num_threads()
-    try:
-        torch.set_num_threads(rec.torch_threads)
-        for seed in bar:
-            seed_dir = out / f"seed_{seed}"
-            if (seed_dir / "model.zip").exists():
-                results[seed] = {**read_json(seed_dir / "result.json"), "skipped": True}
-                continue
-            if (seed_dir / "logs").exists():  # an interrupted attempt: start the seed afresh
-                shutil.rmtree(seed_dir / "logs")
-            from stable_baselines3.common.logger import configure
+        def make_eval():
+            return make_env(rec.env_id, guidance=guidance, assistance=assistance, wrapper_kwargs=wrapper_kwargs or None,
+                            assistance_kwargs=assistance_kwargs or None, monitor=False, **env_args)
 
-            venv = make_vec_env(rec.env_id, rec.n_envs, ENV_SEED_STRIDE * seed, guidance, assistance,
-                                wrapper_kwargs=wrapper_kwargs or None, assistance_kwargs=assistance_kwargs or None,
-                                vec_env=vec_env, **env_args)
-            try:
-                model = cls(rec.policy, venv, seed=seed, verbose=0, device="cpu", **algo_kwargs)
-                venv.seed(ENV_SEED_STRIDE * seed)  # the constructor re-seeded the envs with `seed`
-                model.set_logger(configure(str(seed_dir / "logs"), log_formats))
-                pre = None
-                if rec.pretrain is not None:
-                    from sa_gym.training.pretrain import pretrain
+        log_formats = ["csv"] + (["tensorboard"] if _tensorboard_available() else [])
+        cls = algorithm_class(rec.algorithm)
+        results: dict[int, dict] = {}
+        bar = tqdm(seeds, desc=f"{rec.name} guidance={guidance} assistance={assistance}", unit="seed",
+                   disable=not progress, dynamic_ncols=True)
+        threads = torch.get_num_threads()
+        try:
+            torch.set_num_threads(rec.torch_threads)
+            for seed in bar:
+                seed_dir = out / f"seed_{seed}"
+                if (seed_dir / "model.zip").exists():
+                    results[seed] = {**read_json(seed_dir / "result.json"), "skipped": True,
+                                     "model": str(shown / seed_dir.name / "model.zip"),
+                                     "logs": str(shown / seed_dir.name / "logs")}
+                    continue
+                if (seed_dir / "logs").exists():  # an interrupted attempt: start the seed afresh
+                    shutil.rmtree(seed_dir / "logs")
+                from stable_baselines3.common.logger import configure
 
-                    t_pre = time.perf_counter()
-                    # the teacher demonstrates in the learner's own (wrapped) env
-                    pre = pretrain(model, make_eval, rec.pretrain, seed=seed, seed_stride=ENV_SEED_STRIDE,
-                                   gamma=float(rec.hyperparameters.get("gamma", 0.99)))
-                    pre["seconds"] = time.perf_counter() - t_pre
+                venv = make_vec_env(rec.env_id, rec.n_envs, ENV_SEED_STRIDE * seed, guidance, assistance,
+                                    wrapper_kwargs=wrapper_kwargs or None, assistance_kwargs=assistance_kwargs or None,
+                                    vec_env=vec_env, **env_args)
+                try:
+                    model = cls(rec.policy, venv, seed=seed, verbose=0, device="cpu", **algo_kwargs)
+                    venv.seed(ENV_SEED_STRIDE * seed)  # the constructor re-seeded the envs with `seed`
+                    model.set_logger(configure(str(seed_dir / "logs"), log_formats))
+                    pre = None
+                    if rec.pretrain is not None:
+                        from sa_gym.training.pretrain import pretrain
 
-                def evaluate_fn(m):
-                    return summarize_episodes(run_episodes(_predict_fn(m, rec.eval_deterministic), make_eval,
-                                                           eval_seeds))
+                        t_pre = time.perf_counter()
+                        # the teacher demonstrates in the learner's own (wrapped) env
+                        pre = pretrain(model, make_eval, rec.pretrain, seed=seed, seed_stride=ENV_SEED_STRIDE,
+                                       gamma=float(rec.hyperparameters.get("gamma", 0.99)))
+                        pre["seconds"] = time.perf_counter() - t_pre
 
-                curve_cb, callbacks = _make_callbacks(evaluate_fn, rec.eval_every,
-                                                      lambda rows, d=seed_dir: _write_curve(d, rows),
-                                                      rec.total_timesteps, progress, f"seed {seed}")
-                t0 = time.perf_counter()
-                model.learn(total_timesteps=rec.total_timesteps, callback=callbacks)
-                wall = time.perf_counter() - t0
-            finally:
-                venv.close()
-            result = {
-                "seed": seed,
-                "num_timesteps": int(model.num_timesteps),
-                "wall_seconds": wall,
-                "eval_seconds": curve_cb.eval_seconds,
-                "steps_per_second": model.num_timesteps / max(wall - curve_cb.eval_seconds, 1e-9),
-                "curve": curve_cb.rows,
-                "final": curve_cb.last,
-                "steps_to_threshold": steps_to_threshold(curve_cb.rows, rec.success_threshold),
-                "pretrain": pre,
-                "model": str(seed_dir / "model.zip"),
-                "logs": str(seed_dir / "logs"),
-                "log_formats": log_formats,
-            }
-            g_off = g_factory.retention_kwargs if g_factory is not None else None
-            a_off = a_factory.retention_kwargs if a_factory is not None else None
-            off = [kind for kind, o in (("guidance", g_off), ("assistance", a_off)) if o is not None]
-            if retention and off:
-                result["retention"] = evaluate(
-                    model, rec.env_id, guidance=guidance, assistance=assistance, seeds=eval_seeds,
-                    wrapper_kwargs={**wrapper_kwargs, **(g_off or {})},
-                    assistance_kwargs={**assistance_kwargs, **(a_off or {})}, env_kwargs=rec.env_kwargs,
-                    intent_observation=rec.intent_observation, max_episode_steps=rec.max_episode_steps,
-                    reward_shaping=rec.reward_shaping or "none", shaping_kwargs=shaping_kwargs,
-                    deterministic=rec.eval_deterministic)
-                result["retention"]["retention"] = off
-            settings = {"algorithm": rec.algorithm, "recipe": rec.name, "env_id": rec.env_id,
-                        "env_kwargs": rec.env_kwargs, "max_episode_steps": rec.max_episode_steps,
-                        "intent_observation": rec.intent_observation, "reward_shaping": rec.reward_shaping,
-                        "shaping_kwargs": shaping_kwargs, "guidance": guidance,
-                        "assistance": assistance, "wrapper_kwargs": jsonable(wrapper_kwargs),
-                        "assistance_kwargs": jsonable(assistance_kwargs), "seed": seed,
-                        "num_timesteps": int(model.num_timesteps)}
-            atomic_write_json(seed_dir / "result.json", result)
-            atomic_write_json(seed_dir / "model.json", settings)
-            atomic_write_bytes(seed_dir / "model.zip", lambda f, m=model: m.save(f))  # last: marks the seed done
-            results[seed] = jsonable(result)
-            if progress:
-                bar.set_postfix(success=f"{result['final']['success_rate']:.2f}")
-    finally:
-        torch.set_num_threads(threads)
-        bar.close()
-    summary = {"out_dir": str(out), "recipe": rec.name, "env_id": rec.env_id, "guidance": guidance,
-               "assistance": assistance, "total_timesteps": rec.total_timesteps, "n_envs": rec.n_envs,
-               "eval_seeds": eval_seeds, "log_formats": log_formats,
-               "seeds": {str(s): results[s] for s in seeds},
-               "aggregate": _aggregate(results, rec.success_threshold)}
-    atomic_write_json(out / "summary.json", summary)
-    return jsonable(summary)
+                    def evaluate_fn(m):
+                        return summarize_episodes(run_episodes(_predict_fn(m, rec.eval_deterministic), make_eval,
+                                                               eval_seeds))
+
+                    curve_cb, callbacks = _make_callbacks(evaluate_fn, rec.eval_every,
+                                                          lambda rows, d=seed_dir: _write_curve(d, rows),
+                                                          rec.total_timesteps, progress, f"seed {seed}")
+                    t0 = time.perf_counter()
+                    model.learn(total_timesteps=rec.total_timesteps, callback=callbacks)
+                    wall = time.perf_counter() - t0
+                finally:
+                    venv.close()
+                result = {
+                    "seed": seed,
+                    "num_timesteps": int(model.num_timesteps),
+                    "wall_seconds": wall,
+                    "eval_seconds": curve_cb.eval_seconds,
+                    "steps_per_second": model.num_timesteps / max(wall - curve_cb.eval_seconds, 1e-9),
+                    "curve": curve_cb.rows,
+                    "final": curve_cb.last,
+                    "steps_to_threshold": steps_to_threshold(curve_cb.rows, rec.success_threshold),
+                    "pretrain": pre,
+                    "model": str(shown / seed_dir.name / "model.zip"),
+                    "logs": str(shown / seed_dir.name / "logs"),
+                    "log_formats": log_formats,
+                }
+                g_off = g_factory.retention_kwargs if g_factory is not None else None
+                a_off = a_factory.retention_kwargs if a_factory is not None else None
+                off = [kind for kind, o in (("guidance", g_off), ("assistance", a_off)) if o is not None]
+                if retention and off:
+                    result["retention"] = evaluate(
+                        model, rec.env_id, guidance=guidance, assistance=assistance, seeds=eval_seeds,
+                        wrapper_kwargs={**wrapper_kwargs, **(g_off or {})},
+                        assistance_kwargs={**assistance_kwargs, **(a_off or {})}, env_kwargs=rec.env_kwargs,
+                        intent_observation=rec.intent_observation, max_episode_steps=rec.max_episode_steps,
+                        reward_shaping=rec.reward_shaping or "none", shaping_kwargs=shaping_kwargs,
+                        deterministic=rec.eval_deterministic)
+                    result["retention"]["retention"] = off
+                settings = {"algorithm": rec.algorithm, "recipe": rec.name, "env_id": rec.env_id,
+                            "env_kwargs": rec.env_kwargs, "max_episode_steps": rec.max_episode_steps,
+                            "intent_observation": rec.intent_observation, "reward_shaping": rec.reward_shaping,
+                            "shaping_kwargs": shaping_kwargs, "guidance": guidance,
+                            "assistance": assistance, "wrapper_kwargs": jsonable(wrapper_kwargs),
+                            "assistance_kwargs": jsonable(assistance_kwargs), "seed": seed,
+                            "num_timesteps": int(model.num_timesteps)}
+                atomic_write_json(seed_dir / "result.json", result)
+                atomic_write_json(seed_dir / "model.json", settings)
+                atomic_write_bytes(seed_dir / "model.zip", lambda f, m=model: m.save(f))  # last: marks the seed done
+                results[seed] = jsonable(result)
+                if progress:
+                    bar.set_postfix(success=f"{result['final']['success_rate']:.2f}")
+        finally:
+            torch.set_num_threads(threads)
+            bar.close()
+        summary = {"out_dir": str(shown), "recipe": rec.name, "env_id": rec.env_id, "guidance": guidance,
+                   "assistance": assistance, "total_timesteps": rec.total_timesteps, "n_envs": rec.n_envs,
+                   "eval_seeds": eval_seeds, "log_formats": log_formats,
+                   "seeds": {str(s): results[s] for s in seeds},
+                   "aggregate": _aggregate(results, rec.success_threshold)}
+        atomic_write_json(out / "summary.json", summary)
+        return jsonable(summary)
 
 
 def format_summary(summary: Mapping[str, Any]) -> str:

@@ -299,6 +299,34 @@ def test_resume_skips_finished_seeds_and_refuses_other_settings(exc_run):
         T.train(tiny(), guidance="hint", seeds=(0,), out_dir=out, progress=False)
 
 
+def test_recorded_paths_exist_and_follow_record_dir(exc_run, tmp_path):
+    import shutil
+
+    out, summary = exc_run
+    res = summary["seeds"]["0"]
+    assert Path(summary["out_dir"]) == out and Path(res["model"]).is_file() and Path(res["logs"]).is_dir()
+    # a run resumed in a scratch folder that is moved into place afterwards records the final folder
+    scratch, final = tmp_path / "scratch", tmp_path / "final"
+    shutil.copytree(out, scratch)
+    s = T.train(tiny(), seeds=(0,), out_dir=scratch, record_dir=final, progress=False)
+    os.replace(scratch, final)
+    for data in (s, json.loads((final / "summary.json").read_text())):
+        r = data["seeds"]["0"]
+        assert r["skipped"] and data["out_dir"] == str(final)
+        assert r["model"] == str(final / "seed_0" / "model.zip") and Path(r["model"]).is_file()
+        assert r["logs"] == str(final / "seed_0" / "logs") and Path(r["logs"]).is_dir()
+
+
+def test_second_train_on_one_out_dir_is_refused(exc_run):
+    from sa_gym._lock import DirectoryBusyError, lock_directory
+
+    out, _ = exc_run
+    with lock_directory(out, command="sa-gym train excavator"):
+        with pytest.raises(DirectoryBusyError, match=rf"PID {os.getpid()} .*sa-gym train excavator"):
+            T.train(tiny(), seeds=(0,), out_dir=out, progress=False)
+    assert T.train(tiny(), seeds=(0,), out_dir=out, progress=False)["seeds"]["0"]["skipped"]
+
+
 def test_interrupted_seed_is_retrained(tmp_path):
     """A seed folder without model.zip (a run killed mid-seed) is trained again from scratch."""
     T.train(tiny(), seeds=(0,), out_dir=tmp_path, progress=False)
