@@ -14,8 +14,13 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import errno
+import os
+import signal
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from pathlib import Path
 
 
 def _cmd_envs(args: argparse.Namespace) -> int:
@@ -36,6 +41,8 @@ def _cmd_rollout(args: argparse.Namespace) -> int:
     from sa_gym.rollout import rollout_summary, run_rollouts
 
     env_kwargs = {}
+    if args.save_frame and Path(args.save_frame).suffix.lower() == ".png":
+        check_writable(args.save_frame)
     if args.scenario:
         env_kwargs["scenario"] = args.scenario
     if args.task:
@@ -68,6 +75,7 @@ def _cmd_collect(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.suffix != ".npz":
         raise ValueError(f"--out {args.out!r} must end in .npz (a compressed demonstration file)")
+    check_writable(out)  # before minutes of recording, not after
     if args.scenario is None and args.tasks is None:
         # the paper's collection: DC/OI/WF/OB on office, WI/RD/GC on cluttered
         ds = collect_paper_dataset(seed=args.seed, episodes_per_task=args.episodes, profile=args.profile,
@@ -85,6 +93,8 @@ def _cmd_collect(args: argparse.Namespace) -> int:
 def _cmd_map(args: argparse.Namespace) -> int:
     from sa_gym.envs.indoor.mapview import save_scenario_figure
 
+    if Path(args.out).suffix.lower() != ".png":
+        raise ValueError(f"--out {args.out!r} must end in .png (the map is written as a PNG image)")
     print(f"map written to {save_scenario_figure(args.scenario, args.out, labels=not args.no_labels)}")
     return 0
 
@@ -94,6 +104,72 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     print(format_bench(bench_envs(seconds=args.seconds, include_references=not args.no_references)))
     return 0
+
+
+def check_writable(path: str | os.PathLike) -> None:
+    """Raise the ``OSError`` that writing the file ``path`` would raise (its folder is created;
+    a probe file is written there and removed)."""
+    import tempfile
+
+    parent = Path(path).parent
+    parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryFile(dir=parent):
+        pass
+
+
+def describe_os_error(exc: OSError, outputs: Sequence[str | os.PathLike | None] = ()) -> str:
+    """One line for an operating-system error: the user's path and the reason. ``outputs`` are
+    the paths the user gave for output; an error on a file in one of them (or on a temporary
+    file beside one) names the user's path, not the file."""
+    reason = exc.strerror or str(exc)
+    if exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        reason += " (free some space or write elsewhere)"
+    paths = _error_paths(exc)
+    out = _output_of(exc, outputs)
+    if out is None and not paths and outputs:  # e.g. ENOSPC from write(): no file named
+        out = next((Path(o) for o in outputs if o is not None), None)
+    if out is not None:
+        return f"{out}: {reason}"
+    return f"{paths[0]}: {reason}" if paths else reason
+
+
+def _error_paths(exc: OSError) -> list[str]:
+    return [os.fsdecode(p) for p in (exc.filename, exc.filename2) if p is not None]
+
+
+def _output_of(exc: OSError, outputs: Sequence[str | os.PathLike | None]) -> Path | None:
+    """The output path (of ``outputs``) that the error's file is, is in, or is a temporary
+    file beside; ``None`` when the error names no such file."""
+    for out in (Path(o) for o in outputs if o is not None):
+        out_abs = Path(os.path.abspath(out))
+        beside = (f".{out_abs.name}.", f"{out_abs.name}.")  # temporary files of atomic writes
+        for p in _error_paths(exc):
+            p_abs = Path(os.path.abspath(p))
+            if p_abs == out_abs or out_abs in p_abs.parents or p_abs in out_abs.parents or (
+                    p_abs.parent == out_abs.parent and p_abs.name.startswith(beside)):
+                return out  # the output, a file in it, a folder on its way or a temporary file
+    return None
+
+
+@contextlib.contextmanager
+def terminate_as_interrupt() -> Iterator[list[int]]:
+    """Inside the block, SIGTERM raises ``KeyboardInterrupt`` (the run cleans up and says how to
+    resume, as after Ctrl-C); the yielded list receives the signal number."""
+    received: list[int] = []
+
+    def handler(signum, frame):
+        received.append(signum)
+        raise KeyboardInterrupt
+
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread: leave signals alone
+        yield received
+        return
+    try:
+        yield received
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def format_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
@@ -106,7 +182,10 @@ def format_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    import sa_gym
+
     parser = argparse.ArgumentParser(prog="sa-gym", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--version", action="version", version=f"sa-gym {sa_gym.__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("envs", help="list the registered environment ids")
@@ -164,21 +243,52 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: commands whose output directory (``--out``) is locked here for the whole command
+#: (``train`` and ``reproduce`` lock theirs in the library functions)
+LOCKED_OUTPUT_DIRS = ("evaluate", "assist-eval")
+#: commands that resume when run again after an interruption
+RESUMABLE = ("train", "reproduce")
+#: arguments that name something the command writes
+_OUTPUT_ARGS = ("out", "save_frame", "demos")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    from sa_gym._lock import DirectoryBusyError, command_line, lock_directory
+    from sa_gym._workers import watched_workers
+
+    argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "command", None) == "map" and args.out is None:
-        from pathlib import Path
-
         args.out = f"{Path(args.scenario).stem}.png"
+    outputs = [getattr(args, k, None) for k in _OUTPUT_ARGS]
     try:
-        return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError, ImportError) as exc:
+        with contextlib.ExitStack() as stack:
+            signalled = stack.enter_context(terminate_as_interrupt())
+            if args.command in LOCKED_OUTPUT_DIRS:
+                stack.enter_context(lock_directory(args.out))
+            stack.enter_context(watched_workers())
+            return int(args.func(args) or 0)
+    except DirectoryBusyError as exc:
+        print(f"sa-gym {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except FileNotFoundError as exc:
+        if _output_of(exc, outputs) is None:  # a missing input: a bad argument
+            print(f"sa-gym {args.command}: error: {exc}", file=sys.stderr)
+            return 2
+        print(f"sa-gym {args.command}: error: {describe_os_error(exc, outputs)}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        print(f"sa-gym {args.command}: error: {describe_os_error(exc, outputs)}", file=sys.stderr)
+        return 1
+    except (ValueError, ImportError) as exc:
         print(f"sa-gym {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+        again = (f"; run the same command again to resume: {command_line('sa-gym', argv)}"
+                 if args.command in RESUMABLE else "")
+        print(f"interrupted{again}", file=sys.stderr)
+        return 128 + signalled[0] if signalled else 130
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -48,9 +48,18 @@ Resumability and file safety:
   is never silently overwritten by a quick one. Use another ``out_dir`` to keep both.
 * A failing stage writes ``DIR/<stage>/error.txt`` (message and traceback); the stages that do
   not depend on it still run (``paper_tables`` depends on ``demos``: a missing ``demos`` is
-  run first, a failed one skips it); the CLI exits with status 1.
+  run first, a failed one skips it); the CLI exits with status 1. A failing ``force`` rerun of
+  a *finished* stage keeps the finished ``DIR/<stage>/`` (the new one is built beside it and
+  swapped in only when it has finished); its traceback is in ``DIR/.<stage>.partial/error.txt``.
 * ``DIR/results.json`` and ``DIR/report.md`` are rebuilt from the stage folders at the end of
-  every run (also after an interruption), atomically.
+  every run (also after an interruption), atomically. Paths recorded in them (and in the RL
+  stage's ``summary.json`` / ``result.json`` files) are relative to ``DIR`` and name files
+  that exist once the stage is in place.
+* One run per ``DIR``: :func:`reproduce` holds the lock ``DIR/.sa_gym.lock``
+  (:mod:`sa_gym._lock`) for the whole run; a second run on the same folder fails at once with
+  :class:`~sa_gym._lock.DirectoryBusyError` (the CLI: exit status 1, the other run's PID). A
+  lock left by a killed run is taken over. joblib workers started by the stages watch their
+  parent and exit within a second of its death (:mod:`sa_gym._workers`).
 """
 
 from __future__ import annotations
@@ -76,6 +85,8 @@ from typing import Any
 import numpy as np
 
 from sa_gym._io import atomic_write as _atomic_write
+from sa_gym._lock import DirectoryBusyError, command_line, lock_directory
+from sa_gym._workers import watched_workers
 
 SCHEMA_VERSION = 1
 MARKER = "done.json"
@@ -333,9 +344,13 @@ def _stage_rl(ctx: StageContext):
     common = dict(total_timesteps=int(p["total_timesteps"]), progress=ctx.progress,
                   eval_every=p.get("eval_every"), eval_episodes=p.get("eval_episodes"))
     runs: dict[str, dict] = {}
+    # the runs are built in ctx.work and moved to DIR/rl/ afterwards: their JSON files record
+    # the final paths, relative to DIR like every path in results.json
+    final = Path("rl")
     for guidance in ("none", "hint"):
         runs[f"excavator_{guidance}"] = training.train(
-            p["recipe"], guidance=guidance, seeds=seeds, out_dir=ctx.work / f"excavator_{guidance}", **common)
+            p["recipe"], guidance=guidance, seeds=seeds, out_dir=ctx.work / f"excavator_{guidance}",
+            record_dir=final / f"excavator_{guidance}", **common)
     result: dict[str, Any] = {"recipe": p["recipe"], "seeds": seeds, "total_timesteps": int(p["total_timesteps"]),
                               "excavator": {"unguided": runs["excavator_none"], "guided": runs["excavator_hint"]}}
     panels = [("excavator (PPO)", {"unguided": runs["excavator_none"], "hint (guided)": runs["excavator_hint"]})]
@@ -359,7 +374,8 @@ def _stage_rl(ctx: StageContext):
             kw = {"assistance_kwargs": {"recognizer": rec}} if assistance == "blend" else {}
             runs[f"indoor_{assistance}"] = training.train(
                 p["indoor_recipe"], assistance=assistance, seeds=iseeds,
-                out_dir=ctx.work / f"indoor_{assistance}", **icommon, **kw)
+                out_dir=ctx.work / f"indoor_{assistance}", record_dir=final / f"indoor_{assistance}",
+                **icommon, **kw)
         result["indoor"] = {"recipe": p["indoor_recipe"], "recognizer_fit_seconds": fit_s,
                             "unassisted": runs["indoor_none"], "assisted": runs["indoor_blend"],
                             "assistance_speeds_learning": training.compare_learning_speed(
@@ -458,12 +474,37 @@ def _parse_stages(stages) -> list[str]:
     return [s for s in STAGES if s in stages]
 
 
+def _recover(out: Path, name: str) -> None:
+    """Finish a swap that a crash interrupted: ``DIR/.<stage>.old`` is the previous stage folder
+    while the new one moves in; it goes back unless ``DIR/<stage>/`` holds a finished stage."""
+    final, old = out / name, out / f".{name}.old"
+    shutil.rmtree(out / f".{name}.failed", ignore_errors=True)  # an error folder not swapped in
+    if not old.exists():
+        return
+    if _read_json(final / MARKER) is None:
+        if final.exists():
+            shutil.rmtree(final)
+        os.replace(old, final)
+    else:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def _swap_in(new: Path, final: Path, old: Path) -> None:
+    """Put the folder ``new`` in the place of ``final``; the previous ``final`` waits in ``old``
+    (deleted by the caller once the new folder is complete, restored by :func:`_recover`)."""
+    shutil.rmtree(old, ignore_errors=True)
+    if final.exists():
+        os.replace(final, old)
+    os.replace(new, final)
+
+
 def _run_one(name: str, out: Path, cfg: dict, size: str, seed: int, params: Mapping, progress: bool) -> dict:
-    final, work = out / name, out / f".{name}.partial"
+    final, work, old = out / name, out / f".{name}.partial", out / f".{name}.old"
     work_cfg = _read_json(work / ".config.json") if work.exists() else None
     if work.exists() and (work_cfg != cfg or not STAGES[name].resume_work):
         shutil.rmtree(work)
     work.mkdir(parents=True, exist_ok=True)
+    (work / ERROR).unlink(missing_ok=True)  # a previous attempt's traceback
     _write_json(work / ".config.json", cfg)
     t0 = time.perf_counter()
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")
@@ -480,23 +521,24 @@ def _run_one(name: str, out: Path, cfg: dict, size: str, seed: int, params: Mapp
         duration = time.perf_counter() - t0
         text = (f"stage {name!r} failed after {duration:.1f} s: {type(exc).__name__}: {exc}\n\n"
                 + traceback.format_exc())
-        old = out / f".{name}.old"
-        if final.exists():
-            shutil.rmtree(old, ignore_errors=True)
-            os.replace(final, old)
-        final.mkdir(parents=True, exist_ok=True)
-        _atomic_write(final / ERROR, text)
+        first = text.splitlines()[0]
+        if _read_json(final / MARKER) is not None:  # a forced rerun failed: the finished stage stays
+            _atomic_write(work / ERROR, text)
+            return {"status": "failed", "duration_s": duration,
+                    "error": f"{first} (the finished {name}/ from before is kept; traceback in "
+                             f".{name}.partial/{ERROR})"}
+        failed = out / f".{name}.failed"
+        shutil.rmtree(failed, ignore_errors=True)
+        failed.mkdir(parents=True)
+        _atomic_write(failed / ERROR, text)
+        _swap_in(failed, final, old)
         shutil.rmtree(old, ignore_errors=True)
-        return {"status": "failed", "duration_s": duration, "error": text.splitlines()[0]}
-    old = out / f".{name}.old"
-    shutil.rmtree(old, ignore_errors=True)
-    if final.exists():
-        os.replace(final, old)
-    os.replace(work, final)
-    shutil.rmtree(old, ignore_errors=True)
+        return {"status": "failed", "duration_s": duration, "error": first}
+    _swap_in(work, final, old)
     marker = {**cfg, "status": "done", "started": started, "duration_s": duration,
               "files": sorted(p.name for p in final.iterdir() if not p.name.startswith("."))}
-    _write_json(final / MARKER, marker)  # LAST: marks the stage finished
+    _write_json(final / MARKER, marker)  # marks the stage finished
+    shutil.rmtree(old, ignore_errors=True)  # LAST: the previous stage folder
     return {"status": "done", "duration_s": duration}
 
 
@@ -521,6 +563,7 @@ def reproduce(out_dir: str | os.PathLike = "results", quick: bool = False, seed:
 
     Raises:
         ValueError: bad arguments, or a finished stage with other settings without ``force``.
+        DirectoryBusyError: another live run holds ``out_dir`` (nothing was touched).
         KeyboardInterrupt: re-raised after the report is rebuilt (the interrupted stage has no
             marker; re-running resumes).
     """
@@ -538,6 +581,14 @@ def reproduce(out_dir: str | os.PathLike = "results", quick: bool = False, seed:
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     configs = {n: _stage_config(n, size, seed, {**SIZES[size][n], **dict(params.get(n, {}))}) for n in STAGES}
+    with lock_directory(out), watched_workers():  # one run per out_dir; no orphaned workers
+        return _reproduce_locked(out, configs, size, seed, selected, force, progress)
+
+
+def _reproduce_locked(out: Path, configs: Mapping[str, dict], size: str, seed: int, selected: list[str],
+                      force: bool, progress: bool) -> dict[str, Any]:
+    for n in STAGES:
+        _recover(out, n)
 
     def finished(n):
         m = _read_json(out / n / MARKER)
@@ -706,15 +757,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="sa-gym")
     sub = parser.add_subparsers(dest="command", required=True)
     add_reproduce_parser(sub)
-    args = parser.parse_args(["reproduce", *(sys.argv[1:] if argv is None else argv)])
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = parser.parse_args(["reproduce", *argv])
+    from sa_gym.cli import describe_os_error, terminate_as_interrupt
+
     try:
-        return args.func(args)
+        with terminate_as_interrupt() as signalled:
+            return args.func(args)
     except ValueError as exc:
         print(f"sa-gym reproduce: error: {exc}", file=sys.stderr)
         return 2
+    except DirectoryBusyError as exc:
+        print(f"sa-gym reproduce: error: {exc}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        print(f"sa-gym reproduce: error: {describe_os_error(exc, [args.out])}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
-        print("interrupted; run the same command again to resume", file=sys.stderr)
-        return 130
+        print(f"interrupted; run the same command again to resume: {command_line('sa-gym reproduce', argv)}",
+              file=sys.stderr)
+        return 128 + signalled[0] if signalled else 130
 
 
 if __name__ == "__main__":  # pragma: no cover

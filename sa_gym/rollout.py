@@ -47,6 +47,8 @@ def run_rollouts(
         raise ValueError(f"policy={policy!r} must be 'random' or 'scripted'")
     if env_id not in gym.registry:
         raise ValueError(f"env_id={env_id!r} is not registered; see `sa-gym envs` for the ids")
+    if save_frame and Path(save_frame).suffix.lower() != ".png":
+        raise ValueError(f"save_frame={str(save_frame)!r} must end in .png (the frame is written as a PNG image)")
     kwargs = dict(env_kwargs or {})
     if save_frame:
         kwargs["render_mode"] = "rgb_array"
@@ -113,17 +115,21 @@ def _progress(total: int, enabled: bool, desc: str):
 
 
 def _write_png(path: Path, frame: np.ndarray) -> None:
-    """Write an RGB frame as PNG (atomically), with matplotlib or imageio if present."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp.png")
+    """Write an RGB frame as PNG (atomically), with imageio or matplotlib."""
+    import io
+
+    from sa_gym._io import atomic_write
+
     try:
         import imageio.v3 as iio
 
-        iio.imwrite(tmp, frame)
+        data = iio.imwrite("<bytes>", frame, extension=".png")
     except ImportError:
         try:
             import matplotlib.image as mpimg
         except ImportError as exc:
             raise ImportError('writing a PNG needs matplotlib: pip install "sa_gym[plots]"') from exc
-        mpimg.imsave(tmp, frame)
-    tmp.replace(path)
+        buf = io.BytesIO()
+        mpimg.imsave(buf, frame, format="png")
+        data = buf.getvalue()
+    atomic_write(path, data)

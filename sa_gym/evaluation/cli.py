@@ -26,8 +26,10 @@ def load_or_collect_demos(path: str | Path, seed: int = 0, progress: bool = True
         raise ValueError(f"--demos {str(path)!r} must be a .npz demonstration file")
     if path.exists():
         return DemoDataset.load(path)
+    from sa_gym.cli import check_writable
+
+    check_writable(path)  # before the collection, not after
     ds = collect_paper_dataset(seed=seed, progress=progress)
-    path.parent.mkdir(parents=True, exist_ok=True)
     ds.save(path)
     print(f"collected {len(ds)} episodes ({ds.total_steps} way points) into {path}")
     return ds
