@@ -513,13 +513,16 @@ def _read_archive(zf: zipfile.ZipFile, path: Path) -> DemoDataset:
             return arr
 
         if arrays["observations"] is None:
-            obs: Any = read(f"{prefix}/observations.npy")
+            obs: Any = read(f"{prefix}/observations.npy", _ANY_KINDS, "observations")
         else:
-            obs = {k: read(f"{prefix}/observations/{j:03d}.npy") for j, k in enumerate(arrays["observations"])}
+            obs = {k: read(f"{prefix}/observations/{j:03d}.npy", _ANY_KINDS, f"observations[{k!r}]")
+                   for j, k in enumerate(arrays["observations"])}
         kwargs: dict[str, Any] = {name: read(f"{prefix}/{name}.npy", _FIELD_KINDS[name], name)
                                   for name in _ARRAY_FIELDS}
         for group in _GROUP_FIELDS:
-            kwargs[group] = {k: read(f"{prefix}/{group}/{j:03d}.npy") for j, k in enumerate(arrays[group])}
+            kinds = _GROUP_KINDS.get(group, _ANY_KINDS)
+            kwargs[group] = {k: read(f"{prefix}/{group}/{j:03d}.npy", kinds, f"{group}[{k!r}]")
+                             for j, k in enumerate(arrays[group])}
         for name in _SCALAR_FIELDS:
             kwargs[name] = meta[name]
         try:
@@ -543,7 +546,12 @@ def _read_archive(zf: zipfile.ZipFile, path: Path) -> DemoDataset:
 #: dtype kinds a loaded member of each fixed array field may have (as Episode stores them)
 _FIELD_KINDS = {"actions": "biufc", "executed": "biufc", "rewards": "biuf", "terminations": "b",
                 "truncations": "b"}
-_KIND_NAMES = {"biufc": "a numeric dtype", "biuf": "a real numeric dtype", "b": "bool"}
+#: observations, infos and ground truth: numbers, booleans or strings (what save accepts);
+#: candidates (points, distances, presence masks) are numbers or booleans
+_ANY_KINDS = "biufcUS"
+_GROUP_KINDS = {"candidates": "biuf"}
+_KIND_NAMES = {"biufc": "a numeric dtype", "biuf": "a real numeric or boolean dtype", "b": "bool",
+               _ANY_KINDS: "numbers, booleans or strings"}
 #: deflate expands at most 1032:1 (RFC 1951: 258 bytes per 2-bit code at best); a member
 #: declaring more than this is damaged (or a decompression bomb) and is not read
 _MAX_DEFLATE_RATIO = 1032

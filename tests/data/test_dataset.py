@@ -291,6 +291,12 @@ def _damages(tmp_path):
         "wrong dtype (actions as strings)": (
             lambda: _rebuild(src, out, {"ep00000/actions.npy": _npy(np.array([["a", "b"]] * 4))}),
             "actions member .* expected a numeric dtype"),
+        "wrong dtype (observations as a record)": (
+            lambda: _rebuild(src, out, {"ep00000/observations.npy": _npy(np.zeros((5, 3), [("a", "f8")]))}),
+            r"observations member .* expected numbers, booleans or strings"),
+        "wrong dtype (an info as raw bytes)": (
+            lambda: _rebuild(src, out, {"ep00000/infos/000.npy": _npy(np.zeros(4, "V8"))}),
+            r"infos\[.*\] member .* expected numbers, booleans or strings"),
         "wrong shape": (lambda: _rebuild(src, out, {"ep00000/actions.npy": _npy(np.ones((3, 2)))}),
                         "episode 0 is inconsistent"),
         "missing member": (lambda: _rebuild(src, out, drop={"ep00000/rewards.npy"}),
