@@ -13,7 +13,9 @@ of a process longer, which would trip hypothesis' per-example deadline.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import resource
 from collections.abc import Mapping
 
 import gymnasium as gym
@@ -77,6 +79,22 @@ def is_finite_number(v) -> bool:
     return is_real_number(v) and math.isfinite(float(v))
 
 
+@contextlib.contextmanager
+def memory_cap(extra: int = 2 << 30):
+    """Cap this process's address space at its current size + ``extra`` bytes while the block
+    runs, so that an input which makes the code allocate without bound raises MemoryError here
+    instead of waking the kernel's OOM killer on a shared machine."""
+    with open("/proc/self/statm") as fh:
+        size = int(fh.read().split()[0]) * resource.getpagesize()
+    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    cap = size + extra if hard == resource.RLIM_INFINITY else min(hard, size + extra)
+    resource.setrlimit(resource.RLIMIT_AS, (cap, hard))
+    try:
+        yield
+    finally:
+        resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
+
+
 @pytest.fixture(scope="session")
 def fuzz_helpers():
     """The shared checks, for test modules (which cannot import this file)."""
@@ -88,4 +106,5 @@ def fuzz_helpers():
     h.is_real_number = is_real_number
     h.is_finite_number = is_finite_number
     h.ENV_IDS = ENV_IDS
+    h.memory_cap = memory_cap
     return h

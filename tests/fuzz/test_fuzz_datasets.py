@@ -239,20 +239,21 @@ def member_edits(draw):
     return Case(rezip(members), kind)
 
 
-def _load(data: bytes):
+def _load(data: bytes, helpers):
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "damaged.npz"
         path.write_bytes(data)
         try:
-            return path, DemoDataset.load(path)
+            with helpers.memory_cap():  # a huge declared size must not be allocated
+                return path, DemoDataset.load(path)
         except Exception as exc:  # noqa: BLE001 - the property is about which exception
             return path, exc
 
 
-def _property(case, must_fail: bool):
+def _property(case, must_fail: bool, helpers):
     data, kind = case.data, case.what
     sys.__dict__.pop("_sa_gym_fuzz_unpickled", None)
-    path, result = _load(data)
+    path, result = _load(data, helpers)
     assert not getattr(sys, "_sa_gym_fuzz_unpickled", False), f"{kind}: loading unpickled an object"
     if isinstance(result, BaseException):
         assert isinstance(result, ValueError), f"{kind}: {type(result).__name__}: {result}"
@@ -262,31 +263,31 @@ def _property(case, must_fail: bool):
     assert result == DATASET, f"{kind}: the damaged file loaded as a different dataset ({result.__repr__()})"
 
 
-def test_recorded_dataset_round_trips():
+def test_recorded_dataset_round_trips(fuzz_helpers):
     """The undamaged file loads back equal (the reference of the properties below)."""
-    path, result = _load(BYTES)
+    path, result = _load(BYTES, fuzz_helpers)
     assert result == DATASET and len(DATASET) == 3
 
 
 @given(case=byte_damage())
 @settings(max_examples=60)
-def test_damaged_bytes(case):
-    _property(case, must_fail=False)
+def test_damaged_bytes(case, fuzz_helpers):
+    _property(case, must_fail=False, helpers=fuzz_helpers)
 
 
 @deep
 @given(case=byte_damage())
-def test_damaged_bytes_deep(case):
-    _property(case, must_fail=False)
+def test_damaged_bytes_deep(case, fuzz_helpers):
+    _property(case, must_fail=False, helpers=fuzz_helpers)
 
 
 @given(case=member_edits())
 @settings(max_examples=60)
-def test_edited_members(case):
-    _property(case, must_fail=True)
+def test_edited_members(case, fuzz_helpers):
+    _property(case, must_fail=True, helpers=fuzz_helpers)
 
 
 @deep
 @given(case=member_edits())
-def test_edited_members_deep(case):
-    _property(case, must_fail=True)
+def test_edited_members_deep(case, fuzz_helpers):
+    _property(case, must_fail=True, helpers=fuzz_helpers)

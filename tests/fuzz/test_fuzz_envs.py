@@ -586,7 +586,8 @@ def _kwargs_property(env_id, data, helpers):
             warnings.simplefilter("ignore")  # gymnasium's checker warnings are not the subject
             # the class itself, with the id's registered kwargs: gym.make handles a
             # ``render_mode`` itself before the env sees it (gymnasium's own checks)
-            env = cls(**{**gym.registry[env_id].kwargs, name: value})
+            with helpers.memory_cap():
+                env = cls(**{**gym.registry[env_id].kwargs, name: value})
     except FileNotFoundError as exc:
         assert name == "scenario" and str(value) in str(exc), f"{name}={value!r}: {exc}"
         return
@@ -601,7 +602,8 @@ def _kwargs_property(env_id, data, helpers):
             unknown = set(value) - {f.name for f in dataclasses.fields(cls_)}
             assert not unknown, f"{name}={value!r}: unknown key(s) {sorted(unknown)} accepted silently"
         if _substeps_ok(env):
-            obs, info = env.reset(seed=0)
+            with helpers.memory_cap():
+                obs, info = env.reset(seed=0)
             check_result(env, obs, 0.0, info, helpers)
             env.action_space.seed(0)
             for _ in range(2):

@@ -188,7 +188,8 @@ def load_document(doc) -> tuple[Path, Scenario | BaseException]:
 
 def _load_property(case, helpers):
     doc, verdict, names = case
-    path, result = load_document(doc)
+    with helpers.memory_cap():
+        path, result = load_document(doc)
     if isinstance(result, BaseException):
         assert verdict != "accept", f"a valid document raised {type(result).__name__}: {result}"
         # a bad mutation must be named; for the others any clear scenario error will do
@@ -225,8 +226,9 @@ def _env_property(case, helpers):
     if sc is None:
         return
     try:
-        env = IndoorTeleopEnv(scenario=sc)
-        obs, info = env.reset(seed=seed)
+        with helpers.memory_cap():  # a huge map must not allocate without bound
+            env = IndoorTeleopEnv(scenario=sc)
+            obs, info = env.reset(seed=seed)
     except Exception as exc:  # noqa: BLE001
         assert verdict != "accept", f"a bundled scenario raised {type(exc).__name__}: {exc}"
         helpers.assert_clear_error(exc, "scenario", *names)
@@ -235,7 +237,8 @@ def _env_property(case, helpers):
     assert not bad and env.observation_space.contains(obs), f"reset gave non-finite/out-of-space values {bad}"
     rng = np.random.default_rng(seed)
     for _ in range(3):
-        obs, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, 3))
+        with helpers.memory_cap():
+            obs, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, 3))
         bad = helpers.nonfinite_paths({"obs": obs, "reward": reward, "info": info})
         assert not bad and env.observation_space.contains(obs), f"step gave non-finite/out-of-space values {bad}"
         if terminated or truncated:
