@@ -1,4 +1,5 @@
-"""File writing shared by the whole package: one atomic writer.
+"""File writing shared by the whole package: one atomic writer (plus :func:`save_figure`,
+:func:`check_writable` and :func:`format_table`, the Markdown tables of every report).
 
 Every file sa_gym writes goes through :func:`atomic_write_stream` (:func:`atomic_write` for text
 and bytes calls it). The rules:
@@ -29,7 +30,7 @@ import errno
 import os
 import re
 import stat
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -117,6 +118,29 @@ def save_figure(fig, path: str | os.PathLike, *, close: bool = True, **savefig_k
             import matplotlib.pyplot as plt
 
             plt.close(fig)
+
+
+def check_writable(path: str | os.PathLike) -> None:
+    """Raise the ``OSError`` that writing the file ``path`` would raise, before long work that
+    ends in writing it (its folder is created; a probe file is written there and removed)."""
+    import tempfile
+
+    parent = Path(path).parent
+    parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryFile(dir=parent):
+        pass
+
+
+def format_table(header: Sequence[str], rows: Sequence[Sequence[Any]]) -> str:
+    """A Markdown table (readable in a terminal, pasteable into a report)."""
+    widths = [max(len(str(h)), *(len(str(r[i])) for r in rows)) if rows else len(str(h))
+              for i, h in enumerate(header)]
+
+    def line(cells):
+        return "| " + " | ".join(str(c).ljust(w) for c, w in zip(cells, widths)) + " |"
+
+    sep = "|" + "|".join("-" * (w + 2) for w in widths) + "|"
+    return "\n".join([line(header), sep, *(line(r) for r in rows)])
 
 
 def remove_stale_temp_files(path: str | os.PathLike) -> list[Path]:

@@ -24,16 +24,15 @@ if __name__ == "__main__":
     args = parser.parse_args()
     print(format_bench(bench_envs(tuple(args.ids) if args.ids else None, seconds=args.seconds)))
 
-    from sa_gym.wrappers import bench_recording
+    from sa_gym.bench import bench_assistance, bench_recording
 
     print("\nrecording overhead (DemonstrationRecorder vs bare, same run):")
     for env_id in ("sa_gym/IndoorTeleop-v0", "sa_gym/RobotDocking-v0"):
         r = bench_recording(env_id, steps=args.recording_steps)
-        print(f"  {env_id}: bare {r.bare_steps_per_s:,.0f} steps/s, recorded {r.recorded_steps_per_s:,.0f} "
+        print(f"  {env_id}: bare {r.bare_steps_per_s:,.0f} steps/s, recorded {r.wrapped_steps_per_s:,.0f} "
               f"steps/s, ratio {r.ratio:.2f}")
 
     from sa_gym.evaluation.assistance import AssistEvalConfig, fit_assistance_models
-    from sa_gym.wrappers.assistance import bench_assistance
 
     cfg = AssistEvalConfig.preset("tiny", tasks={"office": ("DC", "OI", "WF", "OB")}, train_episodes_per_task=2)
     recognizer, _, fit_s = fit_assistance_models(cfg)
@@ -42,4 +41,4 @@ if __name__ == "__main__":
         r = bench_assistance(recognizer, steps=args.recording_steps // 3, **kwargs)
         label = ", ".join(f"{k}={v}" for k, v in kwargs.items()) or "defaults"
         print(f"  sa_gym/IndoorTeleop-v0 ({label}): bare {r.bare_steps_per_s:,.0f} steps/s, assisted "
-              f"{r.assisted_steps_per_s:,.0f} steps/s, ratio {r.ratio:.2f}")
+              f"{r.wrapped_steps_per_s:,.0f} steps/s, ratio {r.ratio:.2f}")

@@ -9,7 +9,7 @@ segmentation throughput (target >= 1000 samples/s) on a synthetic stream and on 
 excavator demonstrations per feature map.
 ``--data paper`` (default) uses the office demonstrations of ``collect_paper_dataset``
 (collected in ~10 s, or ``--demos PATH``); ``--data synthetic`` the synthetic generator.
-All logic lives in ``sa_gym.learning.bench``.
+All logic lives in ``sa_gym.bench.learning``.
 
     python scripts/bench_learning.py [--data paper|synthetic] [--demos PATH] [--seed 0]
 """
@@ -20,7 +20,7 @@ import argparse
 import json
 from dataclasses import dataclass
 
-from sa_gym.learning.bench import run_learning_benchmark, run_paper_benchmark
+from sa_gym.bench.learning import run_learning_benchmark, run_paper_benchmark
 
 
 @dataclass
@@ -84,7 +84,7 @@ def main() -> None:
     print(f"accuracy vs DP-GMM labels: SOGP {r['sogp_accuracy']:.3f}, SVC {r['svm_accuracy']:.3f}"
           f" (SVC argmax proba {r['svm_accuracy_argmax_proba']:.3f})")
     # online segmentation: VGP-NBC throughput, target >= 1000 samples/s
-    from sa_gym.evaluation.segmentation import throughput_report
+    from sa_gym.bench.segmentation import throughput_report
 
     r["vgpnbc"], lines = throughput_report(seed=args.seed)
     print("\n".join(lines))

@@ -6,7 +6,7 @@ recognition benchmark. Run: ``python scripts/bench_segmentation.py``.
 
 from __future__ import annotations
 
-from sa_gym.evaluation.segmentation import throughput_report
+from sa_gym.bench.segmentation import throughput_report
 
 if __name__ == "__main__":
     print("\n".join(throughput_report()[1]))

@@ -269,6 +269,18 @@ class TaskRecognizer(BaseEstimator):
         return X
 
     # ------------------------------------------------------------------ fitting
+    @classmethod
+    def from_demonstrations(cls, dataset, *, target: str = "ground_truth", **params) -> TaskRecognizer:
+        """A recogniser fitted on recorded demonstrations (a :class:`~sa_gym.data.DemoDataset`
+        of the indoor envs): the task features of every way point towards the ``target``
+        component (``"ground_truth"``: the component the operator worked on, as in the paper's
+        training), grouped by trajectory. ``params`` are constructor arguments (e.g.
+        ``random_state``)."""
+        from sa_gym.features import task_features
+
+        feats = task_features(dataset, target)
+        return cls(**params).fit(feats.X, groups=feats.episode)
+
     def fit(self, X, cluster_labels=None, groups=None):
         """Cluster ``X`` (unless ``cluster_labels`` are given) and fit the classifier.
 

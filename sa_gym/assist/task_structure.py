@@ -42,15 +42,16 @@ deadband ``|q*_j - q_j| <= lever_deadband``.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from sa_gym.envs.excavator.model import ExcavatorGeometry, joint_angles_from_pose
 from sa_gym.features import EXCAVATOR_INPUT_SCALE
 
-__all__ = ["FlashCard", "TaskStructure"]
+__all__ = ["FlashCard", "TaskStructure", "bucket_fills"]
 
 
 @dataclass(frozen=True)
@@ -76,6 +77,12 @@ class FlashCard:
     levers: np.ndarray
     progress: float
     reached: bool
+
+
+def bucket_fills(demos) -> list[np.ndarray]:
+    """The observed bucket fill (``obs["bucket_fill"]``) of every step of every excavator
+    demonstration: the ``fills`` of :meth:`TaskStructure.from_segmentation`."""
+    return [np.asarray(ep.observations["bucket_fill"][:ep.n_steps], dtype=np.float64).reshape(-1) for ep in demos]
 
 
 class TaskStructure:
@@ -128,6 +135,24 @@ class TaskStructure:
         self.feature_kwargs: dict = {}
 
     # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_demonstrations(cls, demos, config: Mapping[str, Any] | None = None, **kwargs) -> TaskStructure:
+        """Learn the structure from recorded excavator demonstrations without labels, as in the
+        excavator paper: one segmenter runs online over the demonstrations, one after the other
+        (:func:`~sa_gym.assist.segmentation.segment_demos` with ``config``, by default
+        ``DEFAULT_SEGMENTERS["velocity"]``); its labels, the poses and the observed bucket
+        fills become the structure (:meth:`from_segmentation`), which keeps the fitted
+        segmenter and its feature settings for re-identification (``structure.segmenter``).
+        ``kwargs`` are constructor arguments."""
+        from sa_gym.assist.segmentation import DEFAULT_SEGMENTERS, segment_demos
+
+        config = DEFAULT_SEGMENTERS["velocity"] if config is None else config
+        seg, fs, lab = segment_demos(demos, config)
+        eps = np.unique(fs.episode)
+        return cls.from_segmentation([np.asarray(lab[fs.episode == e], dtype=np.int64) for e in eps],
+                                     [fs.pose[fs.episode == e] for e in eps], fills=bucket_fills(demos), segmenter=seg,
+                                     feature_kwargs=dict(config["features"]), **kwargs)
+
     @classmethod
     def from_segmentation(
         cls,

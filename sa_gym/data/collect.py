@@ -18,6 +18,9 @@ PAPER_COLLECTION: dict[str, tuple[str, ...]] = {
     "cluttered": ("WI", "RD", "GC"),
 }
 _INDOOR_ID = "sa_gym/IndoorTeleop-v0"
+_EXCAVATOR_ID = "sa_gym/ExcavatorTruckLoading-v0"
+#: ground truth recorded with every excavator demonstration (hidden from the learner)
+EXCAVATOR_GROUND_TRUTH_KEYS: tuple[str, ...] = ("phase_index", "cycle", "target_pose")
 
 OperatorFactory = Callable[..., Any]
 EnvWrapper = Callable[[gym.Env], gym.Env]
@@ -79,7 +82,7 @@ def collect_demonstrations(
     """
     from tqdm.auto import tqdm
 
-    from sa_gym.wrappers.recorder import DemonstrationRecorder
+    from sa_gym.data.recorder import DemonstrationRecorder
 
     if isinstance(episodes_per_task, bool) or int(episodes_per_task) != episodes_per_task or episodes_per_task < 1:
         raise ValueError(f"episodes_per_task={episodes_per_task!r} must be a positive integer")
@@ -187,4 +190,36 @@ def _make_env(env_id_or_scenario: Any, env_kwargs: Mapping[str, Any] | None, max
     return gym.make(_INDOOR_ID, scenario=env_id_or_scenario, **kwargs)
 
 
-__all__ = ["PAPER_COLLECTION", "collect_demonstrations", "collect_paper_dataset", "episode_seeds"]
+def collect_excavator_demos(variant: str, n_episodes: int, seed: int, *, lever_noise: float = 0.0,
+                            progress: bool = False) -> DemoDataset:
+    """Expert excavator demonstrations of one Fig. 7 variant (``FIG7_VARIANTS``: pace and
+    number of cycles), with the phases as hidden ground truth (:data:`EXCAVATOR_GROUND_TRUTH_KEYS`)."""
+    from sa_gym.operators.excavator import FIG7_VARIANTS, ExcavatorExpert
+
+    if variant not in FIG7_VARIANTS:
+        raise ValueError(f"variant={variant!r} is not a Fig. 7 variant; choose one of {sorted(FIG7_VARIANTS)}")
+    v = FIG7_VARIANTS[variant]
+
+    def factory(env, profile, seed):
+        return ExcavatorExpert(cycle_time=v["cycle_time"], lever_noise=lever_noise, seed=seed)
+
+    return collect_demonstrations(
+        _EXCAVATOR_ID, tasks=None, episodes_per_task=int(n_episodes), profile="expert", seed=int(seed),
+        progress=progress, operator_factory=factory, env_kwargs=dict(v["env_kwargs"]),
+        recorder_kwargs={"ground_truth_keys": EXCAVATOR_GROUND_TRUTH_KEYS, "extra_info_keys": ("success",)},
+    )
+
+
+
+def collect_expert_demonstrations(tasks: Mapping[str, Sequence[str]] | None = None, episodes_per_task: int = 12,
+                                  seed: int = 0, *, progress: bool = False) -> DemoDataset:
+    """Expert indoor demonstrations of several scenarios in one dataset: ``tasks`` maps a
+    scenario to its task types (default :data:`PAPER_COLLECTION`); each scenario is collected
+    by :func:`collect_demonstrations` with the same seed, in the order given."""
+    tasks = PAPER_COLLECTION if tasks is None else tasks
+    parts = [collect_demonstrations(scenario, tuple(t), episodes_per_task, "expert", seed, progress=progress)
+             for scenario, t in tasks.items()]
+    return DemoDataset([ep for p in parts for ep in p])
+
+__all__ = ["EXCAVATOR_GROUND_TRUTH_KEYS", "PAPER_COLLECTION", "collect_demonstrations", "collect_excavator_demos",
+           "collect_expert_demonstrations", "collect_paper_dataset", "episode_seeds"]

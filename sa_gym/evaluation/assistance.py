@@ -94,7 +94,7 @@ class AssistEvalConfig:
         train_seed, test_seed: seeds of the demonstrations and of the test episodes (must differ).
         recognize_every, max_candidates: :class:`~sa_gym.wrappers.AssistanceWrapper` options.
         n_jobs: worker processes over the cells (joblib; results do not depend on it).
-        bench_steps: steps of :func:`~sa_gym.wrappers.bench_assistance` in the same run (0: skip).
+        bench_steps: steps of :func:`~sa_gym.bench.bench_assistance` in the same run (0: skip).
     """
 
     operators: tuple[str, ...] = ("expert", "novice", "laggy", "noisy")
@@ -155,16 +155,12 @@ def fit_assistance_models(config: AssistEvalConfig, progress: bool = False):
     """Record expert demonstrations (recorder) and fit the :class:`~sa_gym.assist.TaskRecognizer`
     on their ground-truth-target task features. Returns ``(recognizer, dataset, seconds)``."""
     from sa_gym.assist import TaskRecognizer
-    from sa_gym.data.collect import collect_demonstrations
-    from sa_gym.data.dataset import DemoDataset
-    from sa_gym.features import task_features
+    from sa_gym.data.collect import collect_expert_demonstrations
 
     t0 = time.perf_counter()
-    parts = [collect_demonstrations(scenario, tasks, config.train_episodes_per_task, "expert", config.train_seed,
-                                    progress=progress) for scenario, tasks in config.tasks.items()]
-    ds = DemoDataset([ep for p in parts for ep in p])
-    feats = task_features(ds, "ground_truth")
-    rec = TaskRecognizer(random_state=config.train_seed).fit(feats.X, groups=feats.episode)
+    ds = collect_expert_demonstrations(config.tasks, config.train_episodes_per_task, config.train_seed,
+                                       progress=progress)
+    rec = TaskRecognizer.from_demonstrations(ds, random_state=config.train_seed)
     return rec, ds, time.perf_counter() - t0
 
 
@@ -381,10 +377,10 @@ def evaluate_assistance(config: AssistEvalConfig | None = None, out_dir: str | P
     cells, claims = _summarise(records, config)
     bench = None
     if config.bench_steps:
-        from sa_gym.wrappers import bench_assistance
+        from sa_gym.bench import bench_assistance
 
         b = bench_assistance(recognizer, steps=config.bench_steps, repeats=2)
-        bench = {"bare_steps_per_s": b.bare_steps_per_s, "assisted_steps_per_s": b.assisted_steps_per_s,
+        bench = {"bare_steps_per_s": b.bare_steps_per_s, "assisted_steps_per_s": b.wrapped_steps_per_s,
                  "ratio": b.ratio, "steps": config.bench_steps}
     cfg = asdict(config)
     cfg["tasks"] = {k: list(v) for k, v in config.tasks.items()}

@@ -444,24 +444,13 @@ def candidate_segmenter_configs(feature_map: str = "levers", base: Mapping[str, 
     return out
 
 
-def _fills(demos) -> list[np.ndarray]:
-    """The observed bucket fill of every demonstration step (for the fill-aware sequence)."""
-    return [np.asarray(ep.observations["bucket_fill"][:ep.n_steps], dtype=np.float64).reshape(-1) for ep in demos]
-
-
 def learn_structure(demos, config: Mapping[str, Any], **structure_kwargs):
-    """VGP-NBC over the demonstrations (one online stream) -> :class:`~sa_gym.assist.TaskStructure`
-    (labels and poses per demonstration; the fitted segmenter and its feature settings kept
-    for re-identification). Returns ``(structure, segmenter)``."""
+    """:meth:`TaskStructure.from_demonstrations <sa_gym.assist.TaskStructure.from_demonstrations>`
+    with the segmenter settings ``config``; returns ``(structure, segmenter)``."""
     from sa_gym.assist import TaskStructure
-    from sa_gym.evaluation.segmentation import segment_demos
 
-    seg, fs, lab = segment_demos(demos, config)
-    eps = np.unique(fs.episode)
-    st = TaskStructure.from_segmentation([np.asarray(lab[fs.episode == e], dtype=np.int64) for e in eps],
-                                         [fs.pose[fs.episode == e] for e in eps], fills=_fills(demos), segmenter=seg,
-                                         feature_kwargs=dict(config["features"]), **structure_kwargs)
-    return st, seg
+    st = TaskStructure.from_demonstrations(demos, config, **structure_kwargs)
+    return st, st.segmenter
 
 
 def pilot_objective(guided: Sequence[Mapping[str, Any]], unguided: Sequence[Mapping[str, Any]]) -> float:
@@ -676,12 +665,13 @@ def guidance_study(
         if pipeline["given_structure"]:
             raise ValueError("phase_diagnostic=True needs the demonstrations; do not pass structure=")
         from sa_gym.assist import TaskStructure
+        from sa_gym.assist.task_structure import bucket_fills
 
         phase_structure = TaskStructure.from_segmentation(
             [np.asarray(ep.ground_truth["phase_index"][:ep.n_steps], dtype=np.int64) for ep in demos],
             [np.c_[ep.observations["end_effector"][:ep.n_steps], ep.observations["bucket_angle"][:ep.n_steps]]
              for ep in demos],
-            fills=_fills(demos), **dict(structure_kwargs or {}))
+            fills=bucket_fills(demos), **dict(structure_kwargs or {}))
         pipeline["phase_structure"] = phase_structure.summary()
     pipeline["structure"] = structure.summary()
     pipeline["hint"] = {"mode": hint_mode, **dict(hint_kwargs or {})}

@@ -28,7 +28,7 @@ Protocol (:func:`evaluate_segmentation`):
 The segmenter settings of each map are chosen by :func:`tune_segmenter` on the tuning seed
 (a small grid, targets-first objective :func:`tuning_objective`); ``quick`` runs skip the
 search and use :data:`DEFAULT_SEGMENTERS` (the result of the same search, see its comment).
-The Markdown states each issue target (:data:`TARGETS`) as an explicit PASS/FAIL line per map.
+The Markdown states each target (:data:`TARGETS`) as an explicit PASS/FAIL line per map.
 """
 
 from __future__ import annotations
@@ -44,16 +44,16 @@ from typing import Any
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
-from sklearn.gaussian_process.kernels import RBF
 from sklearn.metrics import adjusted_rand_score
 
 from sa_gym._io import atomic_write as _atomic_write
 from sa_gym._io import json_numpy_or_repr as _json_default
 from sa_gym._io import save_figure
+from sa_gym.assist.segmentation import DEFAULT_SEGMENTERS, make_segmenter, segment_demos, stream_demonstrations
+from sa_gym.data.collect import EXCAVATOR_GROUND_TRUTH_KEYS, collect_excavator_demos
 from sa_gym.features import (
     EXCAVATOR_FEATURE_MAPS,
     EXCAVATOR_INPUT_SCALE,
-    excavator_feature_set,
 )
 
 __all__ = [
@@ -72,8 +72,6 @@ __all__ = [
     "run_segmentation_from_evaluate",
     "segment_demos",
     "segmentation_metrics",
-    "segmentation_throughput",
-    "throughput_report",
     "target_checks",
     "target_lines",
     "tune_segmenter",
@@ -82,43 +80,10 @@ __all__ = [
 
 EXCAVATOR_ID = "sa_gym/ExcavatorTruckLoading-v0"
 #: ground truth recorded with every demonstration (hidden from the learner)
-GROUND_TRUTH_KEYS: tuple[str, ...] = ("phase_index", "cycle", "target_pose")
-
-#: Segmenter settings per feature map: ``features`` go to
-#: :func:`~sa_gym.features.excavator_features`, ``vgpnbc`` to :class:`~sa_gym.learning.VGPNBC`
-#: (``length_scale`` becomes ``kernel=RBF(length_scale)`` on the scaled inputs). These are
-#: the winners of :func:`tune_segmenter` over :data:`TUNING_GRIDS` with
-#: :func:`tuning_objective` on ``tuning_seed=0`` (6 demonstrations per variant, the size of
-#: the evaluation); the evaluation seeds were not used to choose them. The non-grid settings of
-#: ``levers`` and ``velocity`` (``lever_floor`` / ``velocity_floor``, ``noise``,
-#: ``seed_new_model``, ``on_no_change``) come from a wider coordinate search on the same tuning
-#: seed over every documented VGPNBC choice (set size, eta, min_segment, length scale, noise,
-#: B prior and weight, ALD threshold, dictionary targets and size, locate_change,
-#: threshold_offset, prefer_current, reidentify_by, set_likelihood, seed_new_model,
-#: on_no_change, unlikely_quantile, floors); most choices made no difference there. One did
-#: for ``velocity``: ``order="test_then_update"`` with ``absorb_unlikely=False`` (a predictive
-#: test; outliers stay out of the current model). With the paper's update-then-test order the
-#: current model absorbs every sample before it is tested, so within a few samples it bends
-#: towards the next phase and the set ``S`` never fills (``lower`` and ``swing_to_truck`` were
-#: one model); kept out, the next phase's samples stay unlikely until ``S`` is full.
-DEFAULT_SEGMENTERS: dict[str, dict[str, Any]] = {
-    "paper": {
-        "features": {"feature_map": "paper"},
-        "vgpnbc": {"length_scale": 4.0, "noise": 1e-2, "eta": 0.5, "min_segment": 0,
-                   "set_size": 10, "max_dictionary": 50},
-    },
-    "levers": {
-        "features": {"feature_map": "levers", "lever_normalize": "direction", "lever_floor": 0.1},
-        "vgpnbc": {"length_scale": 8.0, "noise": 0.05, "eta": 1.0, "min_segment": 10,
-                   "set_size": 10, "max_dictionary": 50, "seed_new_model": "set", "on_no_change": "slide"},
-    },
-    "velocity": {
-        "features": {"feature_map": "velocity", "velocity_floor": 0.02},
-        "vgpnbc": {"length_scale": 16.0, "noise": 0.05, "eta": 1.0, "min_segment": 10,
-                   "set_size": 10, "max_dictionary": 50, "seed_new_model": "set",
-                   "order": "test_then_update", "absorb_unlikely": False},
-    },
-}
+GROUND_TRUTH_KEYS = EXCAVATOR_GROUND_TRUTH_KEYS
+#: the builders live in the library (re-exported here, where they were first defined)
+collect_expert_demos = collect_excavator_demos
+_stream = stream_demonstrations
 
 #: The search grids of :func:`tune_segmenter` (24 combinations for ``paper``, 16 for the others).
 TUNING_GRIDS: dict[str, dict[str, Sequence[Any]]] = {
@@ -132,87 +97,6 @@ TUNING_GRIDS: dict[str, dict[str, Sequence[Any]]] = {
 #: The segmentation targets (change-point F1, model-count stability, re-identification),
 #: checked by :func:`target_checks`.
 TARGETS: dict[str, float] = {"min_f1": 0.8, "n_models_tolerance": 1, "reidentification_rate": 0.9}
-
-
-# ------------------------------------------------------------------------------------ data
-def collect_expert_demos(variant: str, n_episodes: int, seed: int, *, lever_noise: float = 0.0,
-                         progress: bool = False):
-    """Expert demonstrations of one Fig. 7 variant, with the phases as hidden ground truth."""
-    from sa_gym.data.collect import collect_demonstrations
-    from sa_gym.operators.excavator import FIG7_VARIANTS, ExcavatorExpert
-
-    if variant not in FIG7_VARIANTS:
-        raise ValueError(f"variant={variant!r} is not a Fig. 7 variant; choose one of {sorted(FIG7_VARIANTS)}")
-    v = FIG7_VARIANTS[variant]
-
-    def factory(env, profile, seed):
-        return ExcavatorExpert(cycle_time=v["cycle_time"], lever_noise=lever_noise, seed=seed)
-
-    return collect_demonstrations(
-        EXCAVATOR_ID, tasks=None, episodes_per_task=int(n_episodes), profile="expert", seed=int(seed),
-        progress=progress, operator_factory=factory, env_kwargs=dict(v["env_kwargs"]),
-        recorder_kwargs={"ground_truth_keys": GROUND_TRUTH_KEYS, "extra_info_keys": ("success",)},
-    )
-
-
-# ------------------------------------------------------------------------------------ segmenting
-def make_segmenter(config: Mapping[str, Any]):
-    """A fresh :class:`~sa_gym.learning.VGPNBC` from a ``config["vgpnbc"]`` dict."""
-    from sa_gym.learning import VGPNBC
-
-    params = dict(config["vgpnbc"])
-    ls = params.pop("length_scale", 1.0)
-    return VGPNBC(kernel=RBF(float(ls)), **params)
-
-
-def segment_demos(dataset, config: Mapping[str, Any]):
-    """Run one segmenter online over the demonstrations of ``dataset``, one after the other.
-
-    Returns ``(segmenter, feature_set, labels)``: ``labels`` is the segmenter's final
-    ``labels_`` over the whole stream (rows as in ``feature_set``).
-    """
-    fs = excavator_feature_set(dataset, **config["features"])
-    seg = _stream(make_segmenter(config), fs)
-    return seg, fs, seg.labels_
-
-
-def _stream(seg, fs):
-    """Feed the feature set's demonstrations to ``seg`` online, one after the other."""
-    for e in np.unique(fs.episode):
-        rows = fs.episode == e
-        seg.partial_fit(fs.X[rows], fs.Y[rows])
-    return seg
-
-
-def segmentation_throughput(n_episodes: int = 2, seed: int = 1, variant: str = "two_cycles_50s") -> dict[str, Any]:
-    """VGP-NBC samples/s on recorded expert demonstrations, per feature map of
-    :data:`DEFAULT_SEGMENTERS` (features excluded from the timing: only the online pass)."""
-    ds = collect_expert_demos(variant, n_episodes, seed)
-    out = {}
-    for fmap, cfg in DEFAULT_SEGMENTERS.items():
-        fs = excavator_feature_set(ds, **cfg["features"])
-        seg = make_segmenter(cfg)
-        t0 = time.perf_counter()
-        _stream(seg, fs)
-        dt = time.perf_counter() - t0
-        out[fmap] = {"samples": int(fs.X.shape[0]), "samples_per_s": float(fs.X.shape[0] / dt),
-                     "n_models": int(seg.n_models_)}
-    return out
-
-
-def throughput_report(seed: int = 0) -> tuple[dict[str, Any], list[str]]:
-    """Both VGP-NBC throughput benchmarks (:func:`sa_gym.learning.bench.bench_vgpnbc_stream`
-    and :func:`segmentation_throughput`) and their report lines, for the benchmark scripts."""
-    from sa_gym.learning.bench import bench_vgpnbc_stream
-
-    v = bench_vgpnbc_stream(seed=seed)
-    lines = [f"VGP-NBC stream ({v['samples']} samples, 4-D in / 4-D out): {v['online_samples_per_s']:.0f} samples/s "
-             f"online (partial_fit per row), {v['batch_samples_per_s']:.0f} samples/s batch; {v['n_models']} models, "
-             f"{v['n_change_points']} change points (target >= 1000 samples/s)"]
-    demos = segmentation_throughput()
-    lines += [f"VGP-NBC on expert excavator demos ({fmap} map): {d['samples']} samples, "
-              f"{d['samples_per_s']:.0f} samples/s (target >= 1000), {d['n_models']} models" for fmap, d in demos.items()]
-    return {"stream": v, "demos": demos}, lines
 
 
 # ------------------------------------------------------------------------------------ metrics

@@ -57,7 +57,6 @@ __all__ = [
     "DPGMMPosterior",
     "DPGMMPrior",
     "MotionClusterer",
-    "bench_model_selection",
     "dpgmm_e_step",
     "dpgmm_elbo",
     "elbo_sklearn_offset",
@@ -789,17 +788,3 @@ def _expected_weights(post: DPGMMPosterior, stick_truncation: str) -> np.ndarray
         ev = ev.copy()
         ev[-1] = 1.0
     return ev * np.concatenate([[1.0], np.cumprod(1.0 - ev[:-1])])
-
-
-def bench_model_selection(X, repeats: int = 1, **kwargs) -> float:
-    """Seconds for one full model selection ``MotionClusterer(**kwargs).fit(X)`` (best of
-    ``repeats``), for ``scripts/bench_learning.py``. Defaults: the default grid,
-    ``n_jobs=2``, ``random_state=0``."""
-    kwargs.setdefault("random_state", 0)
-    kwargs.setdefault("n_jobs", 2)
-    best = math.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        MotionClusterer(**kwargs).fit(X)
-        best = min(best, time.perf_counter() - t0)
-    return best

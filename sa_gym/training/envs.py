@@ -57,16 +57,17 @@ def default_task_structure(seed: int = 0, n_demos: int = 3, variant: str = "two_
     Learned without ground truth, as in the excavator paper: ``n_demos`` expert
     demonstrations of the Fig. 7 ``variant`` (seeded by ``seed``), segmented online by
     VGP-NBC with the joint-velocity-direction feature map
-    (:data:`~sa_gym.evaluation.segmentation.DEFAULT_SEGMENTERS` ``["velocity"]``), turned into
+    (:data:`~sa_gym.assist.segmentation.DEFAULT_SEGMENTERS` ``["velocity"]``), turned into
     a :class:`~sa_gym.assist.TaskStructure` (cluster order, end poses, flash cards). About 3 s;
     cached per process. The same structure serves every training seed: it is the teacher's
     knowledge, not the novice's.
     """
-    from sa_gym.evaluation.guidance import learn_structure
-    from sa_gym.evaluation.segmentation import DEFAULT_SEGMENTERS, collect_expert_demos
+    from sa_gym.assist import TaskStructure
+    from sa_gym.assist.segmentation import DEFAULT_SEGMENTERS
+    from sa_gym.data.collect import collect_excavator_demos
 
-    demos = collect_expert_demos(variant, n_demos, seed=seed)
-    return learn_structure(demos, DEFAULT_SEGMENTERS["velocity"])[0]
+    demos = collect_excavator_demos(variant, n_demos, seed=seed)
+    return TaskStructure.from_demonstrations(demos, DEFAULT_SEGMENTERS["velocity"])
 
 
 @functools.lru_cache(maxsize=8)
@@ -76,12 +77,11 @@ def default_recognizer(seed: int = 0, n_episodes: int = 6, scenario: str = "offi
     task of ``tasks`` in ``scenario`` (demonstration seed ``seed``; the bundled indoor recipe
     trains on doorway crossing in the office). About 10-30 s; cached per process. As for the
     hint's structure, it is the robot's knowledge, the same for every training seed."""
-    from sa_gym.evaluation.assistance import AssistEvalConfig, fit_assistance_models
+    from sa_gym.assist import TaskRecognizer
+    from sa_gym.data.collect import collect_expert_demonstrations
 
-    cfg = AssistEvalConfig.preset("tiny", tasks={str(scenario): tuple(tasks)}, train_episodes_per_task=int(n_episodes),
-                                  train_seed=int(seed), test_seed=int(seed) + 1000)
-    rec, _, _ = fit_assistance_models(cfg)
-    return rec
+    demos = collect_expert_demonstrations({str(scenario): tuple(tasks)}, int(n_episodes), int(seed))
+    return TaskRecognizer.from_demonstrations(demos, random_state=int(seed))
 
 
 def _build_hint(env: gym.Env, structure=None, **kwargs) -> gym.Env:

@@ -2,7 +2,7 @@
 
 from sa_gym.wrappers.intent import IntentObservation
 from sa_gym.wrappers.latency import CommandLatency, ObservationDelay
-from sa_gym.wrappers.recorder import TELEMETRY_KEYS, DemonstrationRecorder, bench_recording
+from sa_gym.data.recorder import TELEMETRY_KEYS, DemonstrationRecorder  # lives with the datasets
 from sa_gym.wrappers.hint import SubgoalHintWrapper
 
 __all__ = [
@@ -11,10 +11,10 @@ __all__ = [
     "IntentObservation",
     "ObservationDelay",
     "TELEMETRY_KEYS",
-    "bench_recording",
     "SubgoalHintWrapper",
 ]
 
-from sa_gym.wrappers.assistance import AssistanceWrapper, bench_assistance  # noqa: E402
+from sa_gym.wrappers.assistance import AssistanceWrapper  # noqa: E402
 
-__all__ += ["AssistanceWrapper", "bench_assistance"]
+__all__ += ["AssistanceWrapper"]
+

@@ -57,7 +57,7 @@ sensor data), and a recorder outside both (its action is then the operator's com
 from __future__ import annotations
 
 import numbers
-from typing import Any, NamedTuple
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -69,7 +69,7 @@ from sa_gym.assist.autonomy import ClusterCommandModel
 from sa_gym.envs._contract import check_action
 from sa_gym.features import TASK_FEATURE_NAMES
 
-__all__ = ["AssistanceBench", "AssistanceWrapper", "bench_assistance"]
+__all__ = ["AssistanceWrapper"]
 
 _N_FEATURES = len(TASK_FEATURE_NAMES)
 
@@ -357,37 +357,3 @@ class AssistanceWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def needs_demonstration(self) -> bool:
         """True while the entropy has stayed above ``demo_entropy`` for ``demo_steps`` steps."""
         return self.uncertain_steps >= self.demo_steps
-
-
-# ----------------------------------------------------------------------------------------
-# benchmark
-class AssistanceBench(NamedTuple):
-    """Steps per second of the bare and of the assisted environment (same process)."""
-
-    bare_steps_per_s: float
-    assisted_steps_per_s: float
-
-    @property
-    def ratio(self) -> float:
-        """assisted / bare throughput (1.0 = no overhead; the target is >= 0.3)."""
-        return self.assisted_steps_per_s / self.bare_steps_per_s
-
-
-def bench_assistance(recognizer, env_id: str = "sa_gym/IndoorTeleop-v0", steps: int = 2000, *, seed: int = 0,
-                     repeats: int = 3, chunk: int = 100, env_kwargs: dict[str, Any] | None = None,
-                     **wrapper_kwargs: Any) -> AssistanceBench:
-    """Steps/s of ``gym.make(env_id)`` bare and wrapped in an :class:`AssistanceWrapper`
-    (``wrapper_kwargs``, default confidence-based arbitration, no safety), driven by the same
-    seeded random actions.
-
-    The two environments run side by side in the same process, alternating chunks of
-    ``chunk`` steps (a change of machine load hits both alike); each rate is total steps over
-    the summed time of its chunks, the best of ``repeats`` runs.
-    """
-    from sa_gym.bench import paired_steps_per_second
-
-    bare, assisted = paired_steps_per_second(
-        env_id, lambda env: AssistanceWrapper(env, recognizer, **wrapper_kwargs), steps, seed=seed,
-        repeats=repeats, chunk=chunk, env_kwargs=env_kwargs)
-    return AssistanceBench(bare, assisted)
-

@@ -259,7 +259,7 @@ def test_non_finite_probabilities_raise_a_clear_error():
 def test_a_prefit_classifier_through_frozen_estimator_and_latency_helper(fitted):
     from sklearn.frozen import FrozenEstimator
 
-    from sa_gym.learning.bench import recognizer_latency
+    from sa_gym.bench.learning import recognizer_latency
 
     X, y = _training()
     inner = fitted["svm"].classifier_

@@ -16,7 +16,6 @@ from sklearn.utils.estimator_checks import parametrize_with_checks
 from sa_gym.learning.dpgmm import (
     DPGMMPosterior,
     MotionClusterer,
-    bench_model_selection,
     dpgmm_e_step,
     dpgmm_elbo,
     elbo_sklearn_offset,
@@ -316,11 +315,6 @@ def test_pickle_round_trip(two_blobs):
 def test_progress_bar(two_blobs, capsys):
     MotionClusterer(truncations=(1, 4), n_restarts=1, progress=True, random_state=0).fit(two_blobs)
     assert "DP-GMM" in capsys.readouterr().err
-
-
-def test_bench_model_selection_returns_seconds(two_blobs):
-    sec = bench_model_selection(two_blobs, truncations=(1, 4), n_restarts=1, n_jobs=1)
-    assert isinstance(sec, float) and sec > 0
 
 
 # ------------------------------------------------------------------ bad input

@@ -9,7 +9,8 @@ from gymnasium.utils.env_checker import check_env
 
 import sa_gym  # noqa: F401
 from sa_gym.data import DemoDataset
-from sa_gym.wrappers import CommandLatency, DemonstrationRecorder, bench_recording
+from sa_gym.bench import bench_recording
+from sa_gym.wrappers import CommandLatency, DemonstrationRecorder
 
 ENV_ID = "sa_gym/ObjectBypass-v0"
 

@@ -2,7 +2,8 @@
 
 import numpy as np
 
-from sa_gym.learning.bench import (
+from sa_gym.bench.learning import (
+    bench_model_selection,
     bench_vgpnbc_stream,
     make_segmentation_stream,
     make_synthetic_task_features,
@@ -41,3 +42,9 @@ def test_vgpnbc_stream_benchmark_reports_throughput_and_finds_the_regimes():
     assert r["samples"] == 400 and r["online_samples_per_s"] > 0 and r["batch_samples_per_s"] > 0
     assert r["target_samples_per_s"] == 1000.0
     assert r["n_change_points"] >= 2  # the regime changes A -> B -> C -> A are seen
+
+
+def test_bench_model_selection_returns_seconds():
+    X = np.random.default_rng(0).normal(size=(200, 2)) + np.repeat([[0.0, 0.0], [5.0, 5.0]], 100, axis=0)
+    sec = bench_model_selection(X, truncations=(1, 4), n_restarts=1, n_jobs=1)
+    assert isinstance(sec, float) and sec > 0

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import gymnasium as gym
 
 import sa_gym
+from sa_gym._io import format_table
 
 #: reference envs measured in the same run (targets: indoor ids >= 0.5x PointMaze_UMaze-v3,
 #: the excavator >= 0.5x Reacher-v5; Ant-v5 is printed for scale)
@@ -147,8 +148,6 @@ def paired_steps_per_second(env_id: str, wrap, steps: int = 2000, *, seed: int =
 
 
 def format_bench(rows: list[BenchRow]) -> str:
-    from sa_gym.cli import format_table
-
     body = [(r.env_id, f"{r.steps_per_s:,.0f}", r.reference or "-", f"{r.ratio:.2f}x" if r.ratio else "-")
             for r in rows]
     return format_table(("env", "steps/s", "reference", "ratio"), body)

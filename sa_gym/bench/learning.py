@@ -1,7 +1,9 @@
 """Learning benchmark: SOGP classifier vs SVC fit time, recognition latency, accuracy,
 DP-GMM model-selection time.
 
-Library side of ``scripts/bench_learning.py``: the script only parses arguments and prints.
+Library side of ``scripts/bench_learning.py`` (the script only parses arguments and prints);
+the learners themselves (``sa_gym.learning``) need neither gymnasium nor MuJoCo, this module
+records demonstrations and may.
 :func:`run_paper_benchmark` runs on the REAL office features of the paper's collection
 (``collect_paper_dataset``: 11,032 way points with our operators; Gao et al. 2016 had 14,471),
 with DP-GMM cluster labels as classes and per-way-point recognition over all 23 candidates;
@@ -11,14 +13,17 @@ or any (X, y, groups).
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
 
+from sa_gym.learning.dpgmm import MotionClusterer
 from sa_gym.learning.sogp import SOGPClassifier
 from sa_gym.learning.svm import SVMBaseline
 
 __all__ = [
+    "bench_model_selection",
     "make_synthetic_task_features",
     "split_by_trajectory",
     "bench_classifiers",
@@ -140,7 +145,6 @@ def bench_clustering_and_segmentation(X, y=None, seed: int = 0, **clusterer_kwar
     ``y`` is unused (kept for the shared signature; the VGP-NBC segmentation throughput can be
     added here). Returns the figures and, under ``"_labels"``, the cluster labels.
     """
-    from sa_gym.learning.dpgmm import MotionClusterer
 
     kwargs = {"random_state": seed, "n_jobs": 2, **clusterer_kwargs}
     t0 = time.perf_counter()
@@ -287,3 +291,17 @@ def run_learning_benchmark(n: int = 14_500, n_clusters: int = 16, seed: int = 0,
     clustering.pop("_labels")
     result["clustering"] = clustering
     return result
+
+
+def bench_model_selection(X, repeats: int = 1, **kwargs) -> float:
+    """Seconds for one full DP-GMM model selection ``MotionClusterer(**kwargs).fit(X)`` (best
+    of ``repeats``), for ``scripts/bench_learning.py``. Defaults: the default grid,
+    ``n_jobs=2``, ``random_state=0``."""
+    kwargs.setdefault("random_state", 0)
+    kwargs.setdefault("n_jobs", 2)
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        MotionClusterer(**kwargs).fit(X)
+        best = min(best, time.perf_counter() - t0)
+    return best
