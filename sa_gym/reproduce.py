@@ -51,6 +51,8 @@ Resumability and file safety:
   run first, a failed one skips it); the CLI exits with status 1. A failing ``force`` rerun of
   a *finished* stage keeps the finished ``DIR/<stage>/`` (the new one is built beside it and
   swapped in only when it has finished); its traceback is in ``DIR/.<stage>.partial/error.txt``.
+  A full or read-only disk (``ENOSPC``, ``EDQUOT``, ``EROFS``) stops the whole run instead:
+  the ``OSError`` is re-raised after the stage's ``error.txt`` is written (when it can be).
 * ``DIR/results.json`` and ``DIR/report.md`` are rebuilt from the stage folders at the end of
   every run (also after an interruption), atomically. Paths recorded in them (and in the RL
   stage's ``summary.json`` / ``result.json`` files) are relative to ``DIR`` and name files
@@ -65,6 +67,7 @@ Resumability and file safety:
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import importlib.metadata
 import json
@@ -91,6 +94,8 @@ from sa_gym._workers import watched_workers
 SCHEMA_VERSION = 1
 MARKER = "done.json"
 ERROR = "error.txt"
+#: operating-system errors that end the whole run (every later stage would fail the same way)
+_FATAL_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
 
 # --------------------------------------------------------------------------------------------
 # sizes
@@ -498,6 +503,23 @@ def _swap_in(new: Path, final: Path, old: Path) -> None:
     os.replace(new, final)
 
 
+def _record_failure(name: str, out: Path, text: str, duration: float) -> dict:
+    """Write a failed stage's traceback; return its run status."""
+    final, work, old = out / name, out / f".{name}.partial", out / f".{name}.old"
+    first = text.splitlines()[0]
+    if _read_json(final / MARKER) is not None:  # a forced rerun failed: the finished stage stays
+        _atomic_write(work / ERROR, text)
+        return {"status": "failed", "duration_s": duration,
+                "error": f"{first} (the finished {name}/ from before is kept; traceback in .{name}.partial/{ERROR})"}
+    failed = out / f".{name}.failed"
+    shutil.rmtree(failed, ignore_errors=True)
+    failed.mkdir(parents=True)
+    _atomic_write(failed / ERROR, text)
+    _swap_in(failed, final, old)
+    shutil.rmtree(old, ignore_errors=True)
+    return {"status": "failed", "duration_s": duration, "error": first}
+
+
 def _run_one(name: str, out: Path, cfg: dict, size: str, seed: int, params: Mapping, progress: bool) -> dict:
     final, work, old = out / name, out / f".{name}.partial", out / f".{name}.old"
     work_cfg = _read_json(work / ".config.json") if work.exists() else None
@@ -521,19 +543,15 @@ def _run_one(name: str, out: Path, cfg: dict, size: str, seed: int, params: Mapp
         duration = time.perf_counter() - t0
         text = (f"stage {name!r} failed after {duration:.1f} s: {type(exc).__name__}: {exc}\n\n"
                 + traceback.format_exc())
-        first = text.splitlines()[0]
-        if _read_json(final / MARKER) is not None:  # a forced rerun failed: the finished stage stays
-            _atomic_write(work / ERROR, text)
-            return {"status": "failed", "duration_s": duration,
-                    "error": f"{first} (the finished {name}/ from before is kept; traceback in "
-                             f".{name}.partial/{ERROR})"}
-        failed = out / f".{name}.failed"
-        shutil.rmtree(failed, ignore_errors=True)
-        failed.mkdir(parents=True)
-        _atomic_write(failed / ERROR, text)
-        _swap_in(failed, final, old)
-        shutil.rmtree(old, ignore_errors=True)
-        return {"status": "failed", "duration_s": duration, "error": first}
+        fatal = isinstance(exc, OSError) and exc.errno in _FATAL_ERRNOS
+        try:
+            status = _record_failure(name, out, text, duration)
+        except OSError:
+            if not fatal:
+                raise
+        if fatal:  # a full or read-only disk fails every later stage too: stop the run
+            raise
+        return status
     _swap_in(work, final, old)
     marker = {**cfg, "status": "done", "started": started, "duration_s": duration,
               "files": sorted(p.name for p in final.iterdir() if not p.name.startswith("."))}

@@ -394,6 +394,20 @@ def test_full_or_read_only_disk_names_the_users_path_not_the_temp_file(tmp_path,
     assert reason in err and ".tmp" not in err
 
 
+def test_full_disk_inside_a_stage_stops_the_run_in_one_line(tmp_path, capsys, fakes, monkeypatch):
+    def full(ctx):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(ctx.work / "fig5.png"))
+
+    monkeypatch.setitem(rp.STAGE_FUNCS, "segmentation", full)
+    out = tmp_path / "results"
+    assert main(["reproduce", "--out", str(out), "--size", "tiny", "--no-progress"]) == 1
+    err = _one_line_error(capsys, out)
+    assert "No space left on device" in err and ".partial" not in err
+    assert fakes == ["demos", "paper_tables"]  # the later stages were not started to fail the same way
+    assert "No space left" in (out / "segmentation" / "error.txt").read_text()
+    assert (out / "demos" / "done.json").exists() and not (out / _lock.LOCK_NAME).exists()
+
+
 def test_describe_os_error():
     tmp = "/data/run/.results.json.abc.tmp"
     assert describe_os_error(OSError(errno.ENOSPC, "No space left on device", tmp), ["/data/run/results.json"]) == \
