@@ -240,6 +240,9 @@ def test_indoor_mujoco_warning_truncates_then_needs_a_reset():
     (lambda d: d["walls"][0].update(thickness=None), ValueError, r"walls\[0\]\.thickness=None"),
     (lambda d: d["doorways"][0].update(width="wide"), ValueError, r"doorways\[0\]\.width='wide'"),
     (lambda d: d.update(walls={"id": "w"}), ValueError, "walls must be a list"),
+    (lambda d: d["walls"][2].update(end=[14.0, 1.15e17]), ValueError, r"walls\[2\]\.end=.*within \+-1000 m"),
+    (lambda d: d.update(bounds=[0, 0, 14, 1.15e17]), ValueError, r"bounds=.*within \+-1000 m"),
+    (lambda d: d["objects"][1].update(radius=1e17), ValueError, r"objects\[1\]\.radius=1e\+17 must be <= 1000"),
 ])
 def test_scenario_fields_are_checked_on_load(mutate, error, match):
     d = _scenario("office")

@@ -5,7 +5,8 @@ scenarios/*.json``) with validation that names the bad field and value, or drawn
 :func:`random_scenario`. :mod:`sa_gym.envs.indoor.model` turns it into a MuJoCo model;
 :mod:`sa_gym.envs.indoor.semantics` extracts its semantic components.
 
-JSON schema (lengths in metres, angles in radians, map frame)::
+JSON schema (lengths in metres, angles in radians, map frame; every coordinate and size
+within +-``MAX_COORDINATE`` = 1000 m)::
 
     {
       "name": "office",
@@ -47,6 +48,8 @@ ROBOT_HEIGHT = 0.35
 #: Table legs: radius and inset from the table top's corners.
 TABLE_LEG_RADIUS = 0.03
 TABLE_LEG_INSET = 0.04
+#: every coordinate and size of a scenario lies within +-this many metres (an indoor map)
+MAX_COORDINATE = 1000.0
 
 
 @dataclass(frozen=True)
@@ -204,9 +207,9 @@ def _fail(where: str, field_name: str, value, fix: str) -> None:
 
 def _check_point(where: str, name: str, p) -> None:
     try:
-        reals(name, p, 2)
+        reals(name, p, 2, low=-MAX_COORDINATE, high=MAX_COORDINATE)
     except (TypeError, ValueError):
-        _fail(where, name, p, "expected two finite numbers [x, y]")
+        _fail(where, name, p, f"expected two finite numbers [x, y] within +-{MAX_COORDINATE:g} m")
 
 
 def _num(where: str, name: str, value, **bounds) -> None:
@@ -222,9 +225,10 @@ def validate_scenario(sc: Scenario) -> None:
     for a value of the wrong kind, such as a string where a number belongs)."""
     where = repr(sc.name)
     try:
-        xmin, ymin, xmax, ymax = reals("bounds", sc.bounds, 4)
+        xmin, ymin, xmax, ymax = reals("bounds", sc.bounds, 4, low=-MAX_COORDINATE, high=MAX_COORDINATE)
     except (TypeError, ValueError):
-        _fail(where, "bounds", sc.bounds, "expected four finite numbers [xmin, ymin, xmax, ymax]")
+        _fail(where, "bounds", sc.bounds,
+              f"expected four finite numbers [xmin, ymin, xmax, ymax] within +-{MAX_COORDINATE:g} m")
     if not (xmax > xmin and ymax > ymin):
         _fail(where, "bounds", sc.bounds, "expected [xmin, ymin, xmax, ymax] with max > min")
     ids: set[str] = set()
@@ -272,7 +276,7 @@ def validate_scenario(sc: Scenario) -> None:
         if o.shape == "box":
             _check_point(where, f"objects[{i}].size", o.size)
         if o.shape == "cylinder":
-            _num(where, f"objects[{i}].radius", o.radius)
+            _num(where, f"objects[{i}].radius", o.radius, high=MAX_COORDINATE)
         if not isinstance(o.shape, str) or o.shape not in ("box", "cylinder"):
             _fail(where, f"objects[{i}].shape", o.shape, "use 'box' or 'cylinder'")
         if o.shape == "box" and (len(o.size) != 2 or min(o.size) <= 0.02):
