@@ -22,6 +22,8 @@ import sys
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
+from sa_gym._io import check_writable, format_table  # noqa: F401 (both part of this module's API)
+
 
 def _cmd_envs(args: argparse.Namespace) -> int:
     import gymnasium as gym
@@ -106,17 +108,6 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def check_writable(path: str | os.PathLike) -> None:
-    """Raise the ``OSError`` that writing the file ``path`` would raise (its folder is created;
-    a probe file is written there and removed)."""
-    import tempfile
-
-    parent = Path(path).parent
-    parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryFile(dir=parent):
-        pass
-
-
 def describe_os_error(exc: OSError, outputs: Sequence[str | os.PathLike | None] = ()) -> str:
     """One line for an operating-system error: the user's path and the reason. ``outputs`` are
     the paths the user gave for output; an error on a file in one of them (or on a temporary
@@ -170,15 +161,6 @@ def terminate_as_interrupt() -> Iterator[list[int]]:
         yield received
     finally:
         signal.signal(signal.SIGTERM, previous)
-
-
-def format_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
-    """A Markdown table (readable in a terminal, pasteable into a report)."""
-    widths = [max(len(str(h)), *(len(str(r[i])) for r in rows)) if rows else len(str(h))
-              for i, h in enumerate(header)]
-    line = lambda cells: "| " + " | ".join(str(c).ljust(w) for c, w in zip(cells, widths)) + " |"  # noqa: E731
-    sep = "|" + "|".join("-" * (w + 2) for w in widths) + "|"
-    return "\n".join([line(header), sep, *(line(r) for r in rows)])
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -26,7 +26,7 @@ def load_or_collect_demos(path: str | Path, seed: int = 0, progress: bool = True
         raise ValueError(f"--demos {str(path)!r} must be a .npz demonstration file")
     if path.exists():
         return DemoDataset.load(path)
-    from sa_gym.cli import check_writable
+    from sa_gym._io import check_writable
 
     check_writable(path)  # before the collection, not after
     ds = collect_paper_dataset(seed=seed, progress=progress)
