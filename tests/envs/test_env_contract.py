@@ -77,6 +77,7 @@ def test_valid_control_rates(hz, n):
     ({"laser_beams": 10**7}, ValueError, "laser_beams"),
     ({"laser_fov": 7.0}, ValueError, r"laser_fov=7\.0 must be in \(0, 6\.28319\]"),
     ({"laser_range": 0.0}, ValueError, "laser_range=0.0"),
+    ({"success_bonus": 1e308}, ValueError, r"success_bonus=1e\+308 must be in \[-1e\+06, 1e\+06\]"),
     ({"laser_range": 3.4e38}, ValueError, r"laser_range=3\.4e\+38 must be in \(0, 1000\]"),  # a float32 bound
     ({"laser_noise_std": -0.1}, ValueError, r"laser_noise_std=-0\.1 must be >= 0"),
     ({"spawn_distance": (math.nan, 4.0)}, ValueError, r"spawn_distance\[0\]=nan"),
@@ -330,6 +331,8 @@ def test_excavator_non_finite_settings_are_refused_by_name(name, value):
     ({"control_dt": 0.07}, ValueError, "control_dt=0.07 must be a positive multiple of timestep"),
     ({"timestep": 0.0}, ValueError, "timestep=0.0"),
     ({"w_dig": "1"}, TypeError, "w_dig='1'"),
+    ({"w_load": -1e300}, ValueError, r"w_load=-1e\+300 must be in \[-1e\+06, 1e\+06\]"),
+    ({"phase_params": {"dig_entry": 1e300}}, ValueError, r"PhaseParams\.dig_entry=1e\+300 must be in \[-100, 100\]"),
     ({"randomize_scene": "no"}, TypeError, "randomize_scene='no' .* must be True or False"),
     ({"terminate_on_success": 1}, TypeError, "terminate_on_success=1"),
     ({"width": 2.5}, ValueError, "width=2.5"),

@@ -45,6 +45,7 @@ from sa_gym.envs.excavator.soil import BedRegion, SoilParams, SoilState, soil_st
 
 MAX_CONTROL_DT = 1.0  #: s; longer steps are no longer lever control
 MAX_IMAGE_SIZE = 8192
+MAX_REWARD_WEIGHT = 1e6  #: sums of reward terms stay finite
 _BAD_PHYSICS = (
     ("bad qpos", mujoco.mjtWarning.mjWARN_BADQPOS),
     ("bad qvel", mujoco.mjtWarning.mjWARN_BADQVEL),
@@ -159,9 +160,10 @@ class ExcavatorTruckLoadingEnv(gym.Env):
 
     Every number is checked (``sa_gym.envs._params``): NumPy scalars are accepted, bools and
     strings raise ``TypeError``, NaN/inf and out-of-range values ``ValueError`` naming the
-    argument (``control_dt`` in (0, 1] s, ``timestep`` in (0, 0.05] s, ``width``/``height``
-    1..8192 pixels; the flags take only ``True``/``False``). The dataclass arguments also take a
-    dict of their fields (unknown keys are refused), as ``--env-kwargs`` JSON gives them.
+    argument (reward weights within +-1e6, ``control_dt`` in (0, 1] s, ``timestep`` in
+    (0, 0.05] s, ``width``/``height`` 1..8192 pixels; the flags take only ``True``/``False``).
+    The dataclass arguments also take a dict of their fields (unknown keys are refused), as
+    ``--env-kwargs`` JSON gives them.
 
     ## Version History
     * v0: initial version.
@@ -212,7 +214,7 @@ class ExcavatorTruckLoadingEnv(gym.Env):
         self.load_target = self.n_cycles * load_per_cycle
         self.randomize_scene = flag("randomize_scene", randomize_scene)
         self.terminate_on_success = flag("terminate_on_success", terminate_on_success)
-        self._w = tuple(real(name, v) for name, v in (
+        self._w = tuple(real(name, v, low=-MAX_REWARD_WEIGHT, high=MAX_REWARD_WEIGHT) for name, v in (
             ("w_dig", w_dig), ("w_load", w_load), ("w_spill", w_spill), ("w_collision", w_collision),
             ("w_control", w_control), ("success_bonus", success_bonus)))
         self.geometry = params("geometry", geometry, ExcavatorGeometry)

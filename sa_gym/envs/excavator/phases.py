@@ -76,7 +76,9 @@ class PhaseParams:
     above_pile_back: float = 0.03  #: m, above_pile pin closer to the cab than at dig_start
 
     def __post_init__(self) -> None:
-        set_fields(self, **{f.name: real(f"PhaseParams.{f.name}", getattr(self, f.name)) for f in fields(self)})
+        set_fields(self, **{f.name: real(f"PhaseParams.{f.name}", getattr(self, f.name), low=-100.0, high=100.0,
+                                         fix="metres, radians or fill fractions")
+                            for f in fields(self)})
         if not (0.0 < self.empty_fill < self.loaded_fill <= 1.0):
             raise ValueError(
                 f"PhaseParams: need 0 < empty_fill ({self.empty_fill}) < loaded_fill "

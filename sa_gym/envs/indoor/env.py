@@ -32,6 +32,7 @@ MAX_LASER_BEAMS = 10_000
 MAX_LASER_RANGE = 1000.0  #: m
 MAX_SUBSTEPS = 50  #: control steps of at most 1 s (control_hz >= 1 at the 0.02 s timestep)
 MAX_IMAGE_SIZE = 8192
+MAX_REWARD_WEIGHT = 1e6
 #: (scenario, spawn_distance, task_params) -> {task: [target ids no start pose was found for]}
 _UNREACHABLE: dict[tuple, dict[str, list[str]]] = {}
 
@@ -113,13 +114,13 @@ class IndoorTeleopEnv(gym.Env):
 
     Every number is checked (``sa_gym.envs._params``): NumPy scalars are accepted, bools and
     strings raise ``TypeError``, NaN/inf and out-of-range values ``ValueError`` naming the
-    argument. Speeds are positive and at most what the drives deliver (2.12 m/s, 6 rad/s);
-    ``control_hz`` must give a whole number of 1..50 physics substeps of 0.02 s (50 / k Hz:
-    50, 25, 16.67, 12.5, 10, ... 1); ``laser_beams`` 1..10000; ``laser_range`` at most 1000 m;
-    ``laser_fov`` in (0, 2*pi]; ``spawn_distance`` with 0 <= min < max; ``width``/``height``
-    1..8192 pixels. ``scenario`` may also be a dict in the JSON schema and ``task_params`` a
-    dict of :class:`TaskParams` fields (unknown keys are refused), as ``--env-kwargs`` JSON
-    gives them.
+    argument. Reward weights lie within +-1e6; speeds are positive and at most what the
+    drives deliver (2.12 m/s, 6 rad/s); ``control_hz`` must give a whole number of 1..50
+    physics substeps of 0.02 s (50 / k Hz: 50, 25, 16.67, 12.5, 10, ... 1); ``laser_beams``
+    1..10000; ``laser_range`` at most 1000 m; ``laser_fov`` in (0, 2*pi]; ``spawn_distance``
+    with 0 <= min < max; ``width``/``height`` 1..8192 pixels. ``scenario`` may also be a dict
+    in the JSON schema and ``task_params`` a dict of :class:`TaskParams` fields (unknown keys
+    are refused), as ``--env-kwargs`` JSON gives them.
 
     ## Version history
     * v0: initial version.
@@ -162,10 +163,11 @@ class IndoorTeleopEnv(gym.Env):
         if not self.spawn_distance[0] < self.spawn_distance[1]:
             raise ValueError(f"spawn_distance={spawn_distance!r} must be (min, max) with 0 <= min < max")
         self.task_params = params("task_params", task_params, TaskParams)
-        self.progress_scale = real("progress_scale", progress_scale)
-        self.collision_penalty = real("collision_penalty", collision_penalty)
-        self.time_penalty = real("time_penalty", time_penalty)
-        self.success_bonus = real("success_bonus", success_bonus)
+        weight = {"low": -MAX_REWARD_WEIGHT, "high": MAX_REWARD_WEIGHT}  # sums of terms stay finite
+        self.progress_scale = real("progress_scale", progress_scale, **weight)
+        self.collision_penalty = real("collision_penalty", collision_penalty, **weight)
+        self.time_penalty = real("time_penalty", time_penalty, **weight)
+        self.success_bonus = real("success_bonus", success_bonus, **weight)
         self.render_mode = choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
         self.width = integer("width", width, low=1, high=MAX_IMAGE_SIZE, fix="pixels")
         self.height = integer("height", height, low=1, high=MAX_IMAGE_SIZE, fix="pixels")
