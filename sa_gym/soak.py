@@ -48,6 +48,11 @@ class SoakResult:
     rss_samples: list[tuple[int, float]] = field(default_factory=list)
     #: least-squares slope of RSS over the samples after warm-up, in MB per 100k steps
     rss_mb_per_100k: float | None = None
+    #: the same for the anonymous (private) part of the RSS: heap growth, what a leak makes;
+    #: file-backed pages (shared libraries) are dropped and re-read with the page cache
+    anon_warmup_mb: float | None = None
+    anon_samples: list[tuple[int, float]] = field(default_factory=list)
+    anon_mb_per_100k: float | None = None
     nonfinite_obs: int = 0
     nonfinite_reward: int = 0
     nonfinite_info: int = 0
@@ -64,11 +69,16 @@ class SoakResult:
                 + self.physics_errors + self.exceptions)
 
 
-def rss_mb() -> float:
-    """Resident set size of this process in MB (``/proc/self/statm``; peak RSS elsewhere)."""
+def rss_mb(anonymous: bool = False) -> float:
+    """Resident set size of this process in MB (``/proc/self/statm``; peak RSS elsewhere).
+
+    ``anonymous=True``: only the anonymous (non file-backed) resident pages (Linux; elsewhere
+    the same as the total).
+    """
     try:
         with open("/proc/self/statm") as f:
-            pages = int(f.read().split()[1])
+            fields = f.read().split()
+        pages = int(fields[1]) - (int(fields[2]) if anonymous else 0)
         return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
     except (OSError, ValueError, IndexError):  # pragma: no cover - non-Linux
         import resource
@@ -234,14 +244,16 @@ def soak(
                 bar.update(done - bar.n)
                 bar.set_postfix(problems=res.problems, rss=f"{rss_mb():.0f}MB", refresh=False)
             if done >= next_sample:  # >=: a step that raised skips this check
-                mb = rss_mb()
+                mb, anon = rss_mb(), rss_mb(anonymous=True)
                 if not res.rss_samples:
-                    res.rss_warmup_mb = mb
-                    line = f"{env_id}: {done:,} steps (warm-up done): RSS {mb:.1f} MB"
+                    res.rss_warmup_mb, res.anon_warmup_mb = mb, anon
+                    line = f"{env_id}: {done:,} steps (warm-up done): RSS {mb:.1f} MB, anonymous {anon:.1f} MB"
                 else:
-                    prev = res.rss_samples[-1][1]
-                    line = f"{env_id}: {done:,} steps: RSS {mb:.1f} MB ({mb - prev:+.2f} MB since {res.rss_samples[-1][0]:,})"
+                    (prev_step, prev), prev_anon = res.rss_samples[-1], res.anon_samples[-1][1]
+                    line = (f"{env_id}: {done:,} steps: RSS {mb:.1f} MB ({mb - prev:+.2f} MB since {prev_step:,}), "
+                            f"anonymous {anon:.1f} MB ({anon - prev_anon:+.2f} MB)")
                 res.rss_samples.append((done, mb))
+                res.anon_samples.append((done, anon))
                 next_sample += every
                 if report is not None:
                     bar.clear()
@@ -257,6 +269,7 @@ def soak(
     res.seconds = time.perf_counter() - t0
     res.steps_per_s = done / res.seconds if res.seconds > 0 else float("nan")
     res.rss_mb_per_100k = _slope_per_100k(res.rss_samples)
+    res.anon_mb_per_100k = _slope_per_100k(res.anon_samples)
     return res
 
 
@@ -299,12 +312,17 @@ def write_json(results: Sequence[SoakResult], path: str | os.PathLike) -> Path:
 
 def format_results(results: Sequence[SoakResult]) -> str:
     """One Markdown table row per id."""
-    head = ("| id | steps | episodes | steps/s | RSS MB at warm-up | MB per 100k | non-finite obs/reward/info "
-            "| out of space | physics errors | exceptions |\n|---|---|---|---|---|---|---|---|---|---|")
+    head = ("| id | steps | episodes | steps/s | RSS MB at warm-up (anonymous) | MB per 100k (anonymous) "
+            "| non-finite obs/reward/info | out of space | physics errors | exceptions |\n"
+            "|---|---|---|---|---|---|---|---|---|---|")
+
+    def mb(x, fmt):
+        return "-" if x is None else format(x, fmt)
+
     rows = []
     for r in results:
-        slope = "-" if r.rss_mb_per_100k is None else f"{r.rss_mb_per_100k:+.2f}"
-        warm = "-" if r.rss_warmup_mb is None else f"{r.rss_warmup_mb:.1f}"
+        warm = f"{mb(r.rss_warmup_mb, '.1f')} ({mb(r.anon_warmup_mb, '.1f')})"
+        slope = f"{mb(r.rss_mb_per_100k, '+.2f')} ({mb(r.anon_mb_per_100k, '+.2f')})"
         rows.append(f"| {r.env_id} | {r.steps:,} | {r.episodes:,} | {r.steps_per_s:,.0f} | {warm} | {slope} "
                     f"| {r.nonfinite_obs}/{r.nonfinite_reward}/{r.nonfinite_info} | {r.out_of_space} "
                     f"| {r.physics_errors} | {r.exceptions} |")

@@ -27,6 +27,8 @@ def test_soak_runs_both_policies_with_resets_and_samples_rss(env_id):
     assert r.problems == 0, r.examples
     assert [s for s, _ in r.rss_samples] == [100, 200, 300] and len(lines) == 3
     assert r.rss_warmup_mb == r.rss_samples[0][1] > 0 and r.rss_mb_per_100k is not None
+    assert [s for s, _ in r.anon_samples] == [100, 200, 300] and r.anon_mb_per_100k is not None
+    assert 0 < r.anon_warmup_mb <= r.rss_warmup_mb + 1.0  # sampled a moment later: allow a little growth
     assert "warm-up done" in lines[0] and "since 100" in lines[1]
     assert lines[-1].endswith("non-finite obs/reward/info 0/0/0, out of space 0, physics errors 0, exceptions 0")
 
