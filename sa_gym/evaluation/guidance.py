@@ -97,7 +97,6 @@ __all__ = [
     "METRICS",
     "CONDITIONS",
     "PILOT_GRID",
-    "add_guidance_parser",
     "candidate_segmenter_configs",
     "cliffs_delta",
     "cohens_d",
@@ -922,16 +921,3 @@ def run_guidance_from_evaluate(args) -> int:
     print(format_markdown(res))
     print(f"written to {Path(args.out) / 'guidance.json'} and {Path(args.out) / 'guidance.md'}")
     return 0
-
-
-def add_guidance_parser(subparsers) -> Any:
-    """Add ``guidance [--out DIR] [--novices N] [--seed S] [--quick]`` to an argparse
-    ``subparsers`` object; the handler is :func:`run_guidance_from_evaluate` (``func``)."""
-    p = subparsers.add_parser("guidance", help="guidance study with scripted novices (excavator paper Fig. 8)")
-    p.add_argument("--out", default="results/guidance", help="output directory (JSON, Markdown, PNG)")
-    p.add_argument("--novices", type=int, default=20, help="number of seeded novices (>= 20 for the claim)")
-    p.add_argument("--seed", type=int, default=0, help="master seed")
-    p.add_argument("--quick", action="store_true", help="2 demonstrations, no pilot selection")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    p.set_defaults(func=run_guidance_from_evaluate)
-    return p

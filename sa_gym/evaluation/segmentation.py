@@ -60,7 +60,6 @@ __all__ = [
     "DEFAULT_SEGMENTERS",
     "TARGETS",
     "TUNING_GRIDS",
-    "add_segmentation_parser",
     "change_point_f1",
     "format_markdown",
     "key_poses_found",
@@ -68,7 +67,6 @@ __all__ = [
     "evaluate_segmentation",
     "make_segmenter",
     "reidentification_rate",
-    "run_segmentation_cli",
     "run_segmentation_from_evaluate",
     "segment_demos",
     "segmentation_metrics",
@@ -549,29 +547,6 @@ def _figures(out: Path, runs, data, variants) -> list[str]:
 
 
 # ------------------------------------------------------------------------------------ CLI
-def add_segmentation_parser(subparsers) -> Any:
-    """Add ``segmentation [--out DIR] [--quick]`` to an argparse ``subparsers`` object (e.g.
-    the one of ``sa-gym evaluate``); the handler is ``run_segmentation_cli`` (``func``)."""
-    p = subparsers.add_parser("segmentation", help="VGP-NBC segmentation of expert excavator demonstrations "
-                                                   "(Fig. 5, Fig. 7, change-point F1, ARI, re-identification)")
-    p.add_argument("--out", default="results/segmentation", help="output directory (JSON, Markdown, PNG)")
-    p.add_argument("--quick", action="store_true", help="small sizes, no tuning search")
-    p.add_argument("--episodes", type=int, default=None, help="evaluation demonstrations per variant")
-    p.add_argument("--seed", type=int, default=1, help="evaluation master seed (tuning uses --tuning-seed)")
-    p.add_argument("--tuning-seed", type=int, default=0, help="tuning master seed")
-    p.set_defaults(func=run_segmentation_cli)
-    return p
-
-
-def run_segmentation_cli(args) -> int:
-    """Handler of :func:`add_segmentation_parser`: runs and prints the Markdown summary."""
-    res = evaluate_segmentation(args.out, quick=args.quick, n_episodes=args.episodes, eval_seed=args.seed,
-                                tuning_seed=args.tuning_seed, progress=True)
-    print(format_markdown(res))
-    print(f"written to {args.out}")
-    return 0
-
-
 def run_segmentation_from_evaluate(args) -> int:
     """Handler for ``sa-gym evaluate segmentation`` (:mod:`sa_gym.evaluation.cli`): ``--out``,
     ``--quick``, ``--seed`` (tuning seed ``seed``, evaluation seed ``seed + 1``), ``--no-progress``."""

@@ -618,8 +618,6 @@ class SparseOnlineGP(RegressorMixin, BaseEstimator):
         kdiag = kern.diag(X)
         fast_row = _rbf_row_function(kern)
         noise, eps = self._noise, self._eps
-        if not hasattr(self, "_refresh_tol"):  # a model pickled before refresh_tolerance
-            self._refresh_tol, self._q_dirty, self.n_refreshes_ = 1e-2, True, 0
         tol = self._refresh_tol * eps
         lookahead = self._lookahead
         Cm, Qm = self._C, self._Q
