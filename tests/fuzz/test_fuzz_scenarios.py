@@ -256,3 +256,67 @@ def test_scenario_envs(case, fuzz_helpers):
 @given(case=runnable_documents())
 def test_scenario_envs_deep(case, fuzz_helpers):
     _env_property(case, fuzz_helpers)
+
+
+# ---------------------------------------------------------------------------------------
+# random_scenario arguments
+BAD_COMMON = st.sampled_from([math.nan, math.inf, -math.inf, "3", None, True, False, 1 + 0j, [1.0]])
+
+
+@st.composite
+def random_scenario_args(draw):
+    """One argument of ``random_scenario`` set to a drawn value, with the oracle's verdict."""
+    name = draw(st.sampled_from(["seed", "size", "n_objects", "docking_table", "gap", "max_tries"]))
+    if name == "seed":
+        v = draw(st.one_of(st.none(), st.integers(0, 2**32), st.integers(0, 99).map(np.int64),
+                           st.integers(-5, -1), st.floats(0.5, 9.5), BAD_COMMON))
+        good = v is None or (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 0)
+        return {name: v}, "accept" if good else "bad"
+    if name == "size":
+        v = draw(st.one_of(st.tuples(st.floats(6.0, 30.0), st.floats(5.0, 30.0)),
+                           st.tuples(st.floats(-10, 5.9), st.floats(-10, 4.9)),
+                           st.tuples(BAD_COMMON, st.just(8.0)), st.tuples(st.just(10.0), BAD_COMMON),
+                           st.sampled_from([(10.0,), (10.0, 8.0, 1.0), 10.0, "10x8"])))
+        good = (isinstance(v, tuple) and len(v) == 2 and all(isinstance(x, float) and math.isfinite(x) for x in v)
+                and v[0] >= 6.0 and v[1] >= 5.0)
+        return {name: v}, "accept" if good else "bad"
+    if name == "n_objects":
+        v = draw(st.one_of(st.integers(0, 5), st.integers(-5, -1), st.floats(0.5, 4.5), BAD_COMMON))
+        good = isinstance(v, int) and not isinstance(v, bool) and v >= 0
+        return {name: v}, "accept" if good else "bad"
+    if name in ("docking_table", "gap"):
+        v = draw(st.one_of(st.booleans(), st.sampled_from([np.True_, "no", "False", 2, None, 1.0])))
+        return {name: v}, "accept" if isinstance(v, (bool, np.bool_)) else "bad"
+    v = draw(st.one_of(st.integers(1, 100), st.integers(-5, 0), st.floats(0.5, 9.5), BAD_COMMON))
+    good = isinstance(v, int) and not isinstance(v, bool) and v >= 1
+    return {name: v}, "accept" if good else "bad"
+
+
+def _random_scenario_property(case, seed, helpers):
+    from sa_gym.envs.indoor.scenario import random_scenario
+
+    kwargs, verdict = case
+    kwargs = {"seed": seed, **kwargs}
+    try:
+        with helpers.memory_cap():
+            sc = random_scenario(**kwargs)
+    except Exception as exc:  # noqa: BLE001
+        assert verdict != "accept", f"random_scenario({kwargs}) raised {type(exc).__name__}: {exc}"
+        helpers.assert_clear_error(exc, *[k for k in kwargs if k != "seed" or "seed" in case[0]])
+        return
+    assert verdict != "bad", f"random_scenario({kwargs}) accepted a bad argument silently"
+    assert not _finite_numbers(sc.to_dict())
+    if "seed" in case[0] and kwargs["seed"] is not None:  # one seed, one scenario
+        assert random_scenario(**kwargs) == sc
+
+
+@given(case=random_scenario_args(), seed=st.integers(0, 2**16))
+@settings(max_examples=15)
+def test_random_scenario_arguments(case, seed, fuzz_helpers):
+    _random_scenario_property(case, seed, fuzz_helpers)
+
+
+@deep
+@given(case=random_scenario_args(), seed=st.integers(0, 2**16))
+def test_random_scenario_arguments_deep(case, seed, fuzz_helpers):
+    _random_scenario_property(case, seed, fuzz_helpers)
