@@ -139,7 +139,7 @@ class ClusterCommandModel(BaseEstimator):
         self.weights_ = np.asarray(weights, dtype=np.float64)
         self.means_ = means
         self.covariances_ = cov
-        self.gmr_ = GaussianMixtureRegressor(self.weights_, means, cov, self.input_dims, self.output_dims)
+        self.gmr_ = GaussianMixtureRegressor(self.weights_, means, cov, self.input_dims, self.output_dims).fit()
         self.source_ = source
         self.n_features_in_ = _N_FEATURES
         self._index = {c.item() if hasattr(c, "item") else c: i for i, c in enumerate(self.classes_)}

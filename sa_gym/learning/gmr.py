@@ -16,8 +16,9 @@ by a given cluster (one-hot) or by cluster probabilities from a classifier (e.g.
 classifier), which is how the autonomous command ``E[u | x_eta, y_eta, cluster]`` of the
 assistance wrapper is produced.
 
-:class:`GaussianMixtureRegressor` is a fixed model built from given Gaussians (it is not
-trained from data, so it has no ``fit``); it pickles and is cheap to construct.
+:class:`GaussianMixtureRegressor` is a scikit-learn regressor: either a fixed model built from
+given Gaussians (``fit()`` only conditions them) or a mixture learnt on the joint ``[X, y]`` by
+``fit(X, y)``; it pickles and is cheap to fit from given Gaussians.
 """
 
 from __future__ import annotations
@@ -28,6 +29,9 @@ from numbers import Integral
 import numpy as np
 from scipy.linalg import solve_triangular
 from scipy.special import logsumexp
+from sklearn.base import BaseEstimator, RegressorMixin
+from sklearn.mixture import GaussianMixture
+from sklearn.utils.validation import check_is_fitted, validate_data
 
 __all__ = ["GaussianMixtureRegressor"]
 
@@ -53,27 +57,146 @@ def _as_dims(dims, n_features: int, name: str) -> np.ndarray:
     return arr.astype(int)
 
 
-class GaussianMixtureRegressor:
+class GaussianMixtureRegressor(RegressorMixin, BaseEstimator):
     """Conditional mean and covariance of output variables given input variables under a
     Gaussian mixture (Calinon et al. 2007, Eqs. 2-4; see the module docstring).
 
+    Two ways to a fitted model (``__init__`` only stores the parameters):
+
+    * **Given Gaussians** (``weights``, ``means``, ``covariances``, ``input_dims``,
+      ``output_dims``; or :meth:`from_mixture`): ``fit()`` validates them and conditions the
+      mixture; nothing is learnt. ``fit(X, y)`` does the same and only checks that ``X`` has
+      ``len(input_dims)`` and ``y`` ``len(output_dims)`` columns (a fixed model scored on data).
+    * **Learnt**: with the Gaussians left ``None``, ``fit(X, y)`` fits a full-covariance
+      ``sklearn.mixture.GaussianMixture`` of ``n_components`` over the joint ``[X, y]``
+      (``reg_covar``, ``max_iter``, ``n_init``, ``random_state``), inputs = the columns of ``X``.
+
+    ``predict`` (``score`` = R² of the conditional mean), ``responsibilities``,
+    ``log_marginal_components`` and ``predict_components`` take ``X`` of shape
+    ``(n_samples, d_x)``, the input variables in the order of ``input_dims``.
+
     Parameters
     ----------
-    weights : (K,) nonnegative mixture weights (renormalised to sum to 1).
-    means : (K, D) component means over the joint variables.
-    covariances : (K, D, D) symmetric positive-definite component covariances.
-    input_dims : sequence of int, indices of the conditioning variables ``x`` (length d_x).
+    weights : (K,) nonnegative mixture weights (renormalised to sum to 1), or None.
+    means : (K, D) component means over the joint variables, or None.
+    covariances : (K, D, D) symmetric positive-definite component covariances, or None.
+    input_dims : sequence of int, indices of the conditioning variables ``x`` (length d_x);
+        given Gaussians only.
     output_dims : sequence of int, indices of the predicted variables ``y`` (length d_y),
-        disjoint from ``input_dims``.
+        disjoint from ``input_dims``; given Gaussians only.
+    n_components : int or None, default=None
+        Number of Gaussians: learnt (None means 1), or, with given Gaussians, None or K.
+    reg_covar, max_iter, n_init, random_state :
+        Of the learnt ``GaussianMixture`` (defaults 1e-6, 100, 1, None).
 
     Attributes
     ----------
-    n_components, n_inputs, n_outputs : int
+    weights_, means_, covariances_ : the joint mixture, (K,), (K, D), (K, D, D).
+    input_dims_, output_dims_ : (d_x,), (d_y,) int arrays.
+    n_components_, n_inputs_, n_outputs_, n_features_in_ (= d_x) : int
     gain_ : (K, d_y, d_x) ``Sigma^{yx} inv(Sigma^{xx})``; ``offset_`` : (K, d_y);
     conditional_covariances_ : (K, d_y, d_y) ``Sigma_k^{y|x}`` (independent of ``x``).
+    n_iter_, converged_ : EM iterations and convergence of the learnt mixture (0, True for
+        given Gaussians).
     """
 
-    def __init__(self, weights, means, covariances, input_dims, output_dims):
+    def __init__(self, weights=None, means=None, covariances=None, input_dims=None,
+                 output_dims=None, n_components=None, reg_covar=1e-6, max_iter=100, n_init=1,
+                 random_state=None):
+        self.weights = weights
+        self.means = means
+        self.covariances = covariances
+        self.input_dims = input_dims
+        self.output_dims = output_dims
+        self.n_components = n_components
+        self.reg_covar = reg_covar
+        self.max_iter = max_iter
+        self.n_init = n_init
+        self.random_state = random_state
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.target_tags.multi_output = True
+        return tags
+
+    # ------------------------------------------------------------------ fitting
+    def fit(self, X=None, y=None):
+        """Condition the given Gaussians, or learn a joint mixture on ``[X, y]`` (class doc).
+
+        Returns self.
+        """
+        given = [g is not None for g in (self.weights, self.means, self.covariances)]
+        if any(given) and not all(given):
+            raise ValueError(
+                "weights, means and covariances must be given together (a fixed mixture) or "
+                "all left None (the mixture is learnt by fit(X, y)); got only "
+                f"{[n for n, g in zip(('weights', 'means', 'covariances'), given) if g]}."
+            )
+        if all(given):
+            self._condition(self.weights, self.means, self.covariances, self.input_dims,
+                            self.output_dims)
+            self.n_iter_, self.converged_ = 0, True  # nothing learnt
+            self._y_1d = False
+            if X is None and y is None:
+                if hasattr(self, "feature_names_in_"):
+                    del self.feature_names_in_
+                self.n_features_in_ = self.n_inputs_
+                return self
+            if X is None or y is None:
+                raise ValueError("pass both X and y to fit (they are only checked), or neither.")
+            X, Y, self._y_1d = self._fit_data(X, y)
+            if X.shape[1] != self.n_inputs_ or Y.shape[1] != self.n_outputs_:
+                raise ValueError(
+                    f"X has {X.shape[1]} columns and y {Y.shape[1]}, but the given Gaussians "
+                    f"have input_dims {self.input_dims_.tolist()} and output_dims "
+                    f"{self.output_dims_.tolist()}: pass X of shape (n, {self.n_inputs_}) and "
+                    f"y of shape (n, {self.n_outputs_})."
+                )
+            return self
+        for name in ("input_dims", "output_dims"):
+            if getattr(self, name) is not None:
+                raise ValueError(
+                    f"{name}={getattr(self, name)!r} needs given Gaussians (weights, means, "
+                    f"covariances); a mixture learnt by fit(X, y) conditions on the columns of "
+                    f"X: leave {name}=None."
+                )
+        if X is None:
+            raise ValueError(
+                "fit needs X and y to learn the mixture (no Gaussians were given); pass "
+                "fit(X, y) or give weights, means, covariances, input_dims, output_dims."
+            )
+        X, Y, y_1d = self._fit_data(X, y)
+        K = 1 if self.n_components is None else self.n_components
+        if not isinstance(K, Integral) or isinstance(K, bool) or K < 1:
+            raise ValueError(f"n_components must be None or an int >= 1, got {K!r}.")
+        if X.shape[0] < K:
+            raise ValueError(
+                f"n_components={K} needs at least {K} samples to learn the mixture, got "
+                f"n_samples = {X.shape[0]}; lower n_components or pass more samples."
+            )
+        Z = np.hstack([X, Y])
+        gm = GaussianMixture(n_components=K, covariance_type="full", reg_covar=self.reg_covar,
+                             max_iter=self.max_iter, n_init=self.n_init,
+                             random_state=self.random_state).fit(Z)
+        dx = X.shape[1]
+        self._condition(gm.weights_, gm.means_, gm.covariances_, np.arange(dx),
+                        np.arange(dx, Z.shape[1]))
+        self.n_iter_, self.converged_ = int(gm.n_iter_), bool(gm.converged_)
+        self._y_1d = y_1d
+        return self
+
+    def _fit_data(self, X, y):
+        if y is None:
+            raise ValueError(
+                f"{type(self).__name__} requires y to be passed, but the target y is None; "
+                "pass y of shape (n_samples,) or (n_samples, n_outputs)."
+            )
+        X, Y = validate_data(self, X, y, multi_output=True, y_numeric=True, dtype=np.float64)
+        y_1d = Y.ndim == 1
+        return X, (Y[:, None] if y_1d else Y), y_1d
+
+    def _condition(self, weights, means, covariances, input_dims, output_dims) -> None:
+        """Validate the Gaussians and precompute the per-component conditionals (Eqs. 2-3)."""
         means = np.asarray(means, dtype=float)
         if means.ndim != 2:
             raise ValueError(f"means must have shape (K, D), got {means.shape}.")
@@ -94,6 +217,11 @@ class GaussianMixtureRegressor:
             raise ValueError(f"weights must be nonnegative with a positive sum, got {weights}.")
         if not np.allclose(covariances, np.swapaxes(covariances, 1, 2), rtol=1e-8, atol=1e-12):
             raise ValueError("covariances must be symmetric.")
+        if input_dims is None or output_dims is None:
+            raise ValueError(
+                "input_dims and output_dims must be given with the Gaussians (indices of the "
+                f"conditioning and predicted variables among the {D} joint variables)."
+            )
         ix = _as_dims(input_dims, D, "input_dims")
         iy = _as_dims(output_dims, D, "output_dims")
         if np.intersect1d(ix, iy).size:
@@ -101,16 +229,22 @@ class GaussianMixtureRegressor:
                 f"input_dims {ix.tolist()} and output_dims {iy.tolist()} overlap; they must be "
                 "disjoint."
             )
+        n = self.n_components
+        if n is not None and n != K and self.means is not None:
+            raise ValueError(
+                f"n_components={n!r} but the given Gaussians have K = {K} components; pass "
+                f"n_components=None or {K}."
+            )
 
-        self.weights = weights / weights.sum()
-        self.means = means
-        self.covariances = covariances
-        self.input_dims = ix
-        self.output_dims = iy
-        self.n_components, self.n_inputs, self.n_outputs = K, ix.size, iy.size
+        self.weights_ = weights / weights.sum()
+        self.means_ = means
+        self.covariances_ = covariances
+        self.input_dims_ = ix
+        self.output_dims_ = iy
+        self.n_components_, self.n_inputs_, self.n_outputs_ = K, ix.size, iy.size
 
         with np.errstate(divide="ignore"):
-            self._log_weights = np.log(self.weights)
+            self._log_weights = np.log(self.weights_)
         self._chol_xx = np.empty((K, ix.size, ix.size))
         self.gain_ = np.empty((K, iy.size, ix.size))
         self.offset_ = np.empty((K, iy.size))
@@ -139,7 +273,8 @@ class GaussianMixtureRegressor:
     def from_mixture(cls, mixture, input_dims, output_dims, components=None):
         """Build from any fitted object with ``weights_``, ``means_``, ``covariances_`` (full),
         e.g. :class:`~sa_gym.learning.dpgmm.MotionClusterer` (original units) or
-        ``sklearn.mixture.GaussianMixture``. ``components`` selects a subset of components."""
+        ``sklearn.mixture.GaussianMixture``. ``components`` selects a subset of components.
+        Returns the fitted (conditioned) model."""
         for attr in ("weights_", "means_", "covariances_"):
             if not hasattr(mixture, attr):
                 raise TypeError(
@@ -154,25 +289,22 @@ class GaussianMixtureRegressor:
         if components is not None:
             components = np.asarray(components, dtype=int)
             w, m, c = w[components], m[components], c[components]
-        return cls(w, m, c, input_dims, output_dims)
+        return cls(w, m, c, input_dims, output_dims, n_components=len(w)).fit()
 
     # ------------------------------------------------------------------ helpers
-    def _check_X(self, X) -> tuple[np.ndarray, bool]:
-        X = np.asarray(X, dtype=float)
-        single = X.ndim == 1
-        if single:
-            X = X[None, :]
-        if X.ndim != 2 or X.shape[1] != self.n_inputs:
-            raise ValueError(
-                f"X must have shape (n_samples, {self.n_inputs}) (the input_dims "
-                f"{self.input_dims.tolist()}), got {np.shape(X)}."
-            )
-        if not np.all(np.isfinite(X)):
-            raise ValueError("X contains NaN or inf.")
-        return X, single
+    def _check_X(self, X) -> np.ndarray:
+        """``validate_data(self, X, reset=False)``: a finite 2-D array ``(n, d_x)``. A finite
+        2-D float64 ndarray of the fitted width, fitted without feature names, skips sklearn's
+        checks (the per-step path of the assistance wrapper)."""
+        check_is_fitted(self, "gain_")
+        if (type(X) is np.ndarray and X.dtype == np.float64 and X.ndim == 2 and X.shape[0] > 0
+                and X.shape[1] == self.n_features_in_ and not hasattr(self, "feature_names_in_")
+                and np.isfinite(X).all()):
+            return X
+        return validate_data(self, X, reset=False, dtype=np.float64)
 
     def _weights_for(self, X, cluster, cluster_proba) -> np.ndarray:
-        n, K = X.shape[0], self.n_components
+        n, K = X.shape[0], self.n_components_
         if cluster is not None and cluster_proba is not None:
             raise ValueError("Give at most one of cluster and cluster_proba.")
         if cluster is not None:
@@ -207,16 +339,16 @@ class GaussianMixtureRegressor:
     # ------------------------------------------------------------------ API
     def log_marginal_components(self, X) -> np.ndarray:
         """``ln w_k + ln N(x | mu_k^x, Sigma_k^{xx})``, shape (n, K) (Cholesky, no inverse)."""
-        X, _ = self._check_X(X)
-        out = np.empty((X.shape[0], self.n_components))
-        for k in range(self.n_components):
+        X = self._check_X(X)
+        out = np.empty((X.shape[0], self.n_components_))
+        for k in range(self.n_components_):
             L = self._chol_xx[k]
-            z = solve_triangular(L, (X - self.means[k, self.input_dims]).T, lower=True)
+            z = solve_triangular(L, (X - self.means_[k, self.input_dims_]).T, lower=True)
             out[:, k] = (
                 self._log_weights[k]
                 - 0.5 * np.sum(z * z, axis=0)
                 - np.sum(np.log(np.diag(L)))
-                - 0.5 * self.n_inputs * _LOG_2PI
+                - 0.5 * self.n_inputs_ * _LOG_2PI
             )
         return out
 
@@ -227,7 +359,7 @@ class GaussianMixtureRegressor:
 
     def predict_components(self, X):
         """Per-component conditional means (n, K, d_y) and covariances (K, d_y, d_y)."""
-        X, _ = self._check_X(X)
+        X = self._check_X(X)
         mu = np.einsum("kyx,nx->nky", self.gain_, X) + self.offset_[None, :, :]
         return mu, self.conditional_covariances_.copy()
 
@@ -236,21 +368,23 @@ class GaussianMixtureRegressor:
 
         Parameters
         ----------
-        X : (n, d_x) or (d_x,) input variables, in the order of ``input_dims``.
+        X : (n, d_x) input variables, in the order of ``input_dims`` (one point: ``x[None]``).
         cluster : int or (n,) int, condition on one component (replaces ``h_k`` by one-hot).
         cluster_proba : (n, K) or (K,) probabilities that replace ``h_k`` (renormalised),
             e.g. a classifier's ``predict_proba`` over the same clusters.
 
         Returns
         -------
-        mean : (n, d_y) (or (d_y,) for a 1-D ``X``); cov : (n, d_y, d_y) (or (d_y, d_y)).
+        mean : (n, d_y) (``(n,)`` if learnt by ``fit(X, y)`` on a 1-D ``y``);
+        cov : (n, d_y, d_y).
         """
-        X, single = self._check_X(X)
+        X = self._check_X(X)
         H = self._weights_for(X, cluster, cluster_proba)
         mu_k, cov_k = self.predict_components(X)
         mean = np.einsum("nk,nky->ny", H, mu_k)
+        out = mean[:, 0] if self._y_1d else mean
         if not return_cov:
-            return mean[0] if single else mean
+            return out
         dev = mu_k - mean[:, None, :]
         cov = np.einsum("nk,kab->nab", H, cov_k) + np.einsum("nk,nka,nkb->nab", H, dev, dev)
-        return (mean[0], cov[0]) if single else (mean, cov)
+        return out, cov

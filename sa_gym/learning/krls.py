@@ -28,9 +28,9 @@ from __future__ import annotations
 import numbers
 
 import numpy as np
-from sklearn.base import BaseEstimator
+from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.gaussian_process.kernels import RBF, Kernel
-from sklearn.utils.validation import check_is_fitted
+from sklearn.utils.validation import check_array, check_is_fitted, validate_data
 
 __all__ = ["KRLS"]
 
@@ -74,7 +74,48 @@ def check_xy(X, Y, *, n_features: int | None = None, n_outputs: int | None = Non
     return X, Y, y_was_1d
 
 
-class KRLS(BaseEstimator):
+def validate_X(est, X, *, reset: bool) -> np.ndarray:
+    """``validate_data(est, X, reset=reset, dtype=float64)``: a dense, finite, non-empty 2-D
+    numeric array of the fitted width (sets ``n_features_in_`` when ``reset``). A finite 2-D
+    float64 ndarray of the fitted width, fitted without feature names, skips sklearn's checks
+    (the per-sample streaming path: they cost more than one KRLS update)."""
+    if (not reset and type(X) is np.ndarray and X.dtype == np.float64 and X.ndim == 2
+            and X.shape[0] > 0 and X.shape[1] == getattr(est, "n_features_in_", -1)
+            and not hasattr(est, "feature_names_in_") and np.isfinite(X).all()):
+        return X
+    return validate_data(est, X, reset=reset, dtype=np.float64)
+
+
+def validate_Y(est, Y, n_samples: int, *, n_outputs: int | None = None) -> tuple[np.ndarray, bool]:
+    """Targets paired with ``n_samples`` validated inputs: a finite numeric array of shape
+    ``(n_samples,)`` or ``(n_samples, n_outputs)``; returns the 2-D array and whether ``Y``
+    was 1-D."""
+    if Y is None:
+        raise ValueError(
+            f"{type(est).__name__} requires y to be passed, but the target y is None; pass the "
+            "targets Y of shape (n_samples,) or (n_samples, n_outputs)."
+        )
+    if type(Y) is np.ndarray and Y.dtype == np.float64 and Y.ndim in (1, 2) and np.isfinite(Y).all():
+        pass  # fast path (streaming), the same checks as below
+    else:
+        Y = check_array(Y, ensure_2d=False, dtype=np.float64, input_name="Y")
+    y_was_1d = Y.ndim == 1
+    if y_was_1d:
+        Y = Y[:, None]
+    if Y.shape[0] != n_samples:
+        raise ValueError(
+            f"X and Y have different numbers of samples: X has {n_samples} rows, "
+            f"Y has {Y.shape[0]}; pass one target row per input row."
+        )
+    if n_outputs is not None and Y.shape[1] != n_outputs:
+        raise ValueError(
+            f"Y has {Y.shape[1]} columns but the model was fitted with {n_outputs}; "
+            "pass arrays of the same width as the first call."
+        )
+    return Y, y_was_1d
+
+
+class KRLS(RegressorMixin, BaseEstimator):
     """Kernel recursive least squares (Engel, Mannor & Meir 2004) with a shared dictionary.
 
     Parameters
@@ -114,6 +155,9 @@ class KRLS(BaseEstimator):
     P_ : ndarray of shape (m, m)
         ``(AᵀA)⁻¹`` of the closed form.
     n_features_in_, n_outputs_, n_samples_seen_ : int
+
+    Inputs are validated as scikit-learn does (dense, finite, 2-D, the fitted width);
+    ``score`` is the R² of :meth:`predict` (``RegressorMixin``).
     """
 
     def __init__(
@@ -157,14 +201,8 @@ class KRLS(BaseEstimator):
         """Continue the recursion with the rows of ``X, Y`` in order."""
         self._validate_params()
         fitted = hasattr(self, "alpha_")
-        X, Y, y1d = check_xy(
-            X,
-            Y,
-            n_features=self.n_features_in_ if fitted else None,
-            n_outputs=self.n_outputs_ if fitted else None,
-        )
-        if X.shape[0] == 0:
-            raise ValueError("X and Y are empty; pass at least one sample.")
+        X = validate_X(self, X, reset=not fitted)
+        Y, y1d = validate_Y(self, Y, X.shape[0], n_outputs=self.n_outputs_ if fitted else None)
         if not fitted:
             self._y_1d = y1d
         kern = self._kernel()
@@ -182,7 +220,7 @@ class KRLS(BaseEstimator):
     def predict(self, X) -> np.ndarray:
         """Return ``k_D(X) α̃`` (shape ``(n, n_outputs)``, or ``(n,)`` if fitted on 1-D y)."""
         check_is_fitted(self, "alpha_")
-        X = _as_2d_float(X, "X", n_cols=self.n_features_in_)
+        X = validate_X(self, X, reset=False)
         out = self._kernel()(X, self.dictionary_) @ self.alpha_
         return out[:, 0] if self._y_1d else out
 
@@ -191,6 +229,11 @@ class KRLS(BaseEstimator):
         """KRLS predictions at the dictionary inputs, ``K̃ α̃`` (smoothed dictionary targets)."""
         check_is_fitted(self, "alpha_")
         return self.gram_ @ self.alpha_
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.target_tags.multi_output = True
+        return tags
 
     # ------------------------------------------------------------------ recursion
     def _kernel(self) -> Kernel:

@@ -241,10 +241,23 @@ class SVMBaseline(ClassifierMixin, BaseEstimator):
         return validate_data(self, X, reset=False, dtype=np.float64)
 
     def predict(self, X):
-        return self.pipeline_.predict(self._X(X))
+        X = self._X(X)  # before self.pipeline_ is looked up: NotFittedError when unfitted
+        return self.pipeline_.predict(X)
 
     def predict_proba(self, X):
-        return self.pipeline_.predict_proba(self._X(X))
+        X = self._X(X)
+        return self.pipeline_.predict_proba(X)
+
+    def __setstate__(self, state):
+        super().__setstate__(state)
+        # A model loaded memory-mapped read-only (joblib.load(..., mmap_mode="r")) holds
+        # read-only arrays; LIBSVM's predict_proba refuses them ("buffer source array is
+        # read-only"): give the fitted SVC writable copies.
+        if "pipeline_" in state:
+            svc = self._svc()
+            for name, value in list(vars(svc).items()):
+                if isinstance(value, np.ndarray) and not value.flags.writeable:
+                    setattr(svc, name, value.copy())
 
     def decision_function(self, X):
         X = self._X(X)

@@ -48,11 +48,11 @@ from __future__ import annotations
 import numbers
 
 import numpy as np
-from sklearn.base import BaseEstimator
+from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.gaussian_process.kernels import RBF, Kernel
 from sklearn.utils.validation import check_is_fitted
 
-from sa_gym.learning.krls import KRLS, _as_2d_float, check_xy
+from sa_gym.learning.krls import KRLS, check_xy, validate_X, validate_Y
 
 __all__ = ["VectorGP"]
 
@@ -66,7 +66,7 @@ def _sym_eig(M: np.ndarray):
     return w, U
 
 
-class VectorGP(BaseEstimator):
+class VectorGP(RegressorMixin, BaseEstimator):
     """Vector-valued GP regression with a separable kernel ``k(x, x')·B`` (paper Eq. 1–3).
 
     Parameters
@@ -93,8 +93,12 @@ class VectorGP(BaseEstimator):
 
     Attributes
     ----------
-    X_train_, y_train_ : training inputs and targets.
+    X_train_, y_train_ : training inputs and targets (``y_train_`` is 2-D, ``(m, D)``).
     B_ : (D, D) output covariance used; noise_cov_ : (D, D) ``Σ_n``; mean_ : (D,) ``μ₀``.
+    n_features_in_, n_outputs_ : int
+
+    Inputs are validated as scikit-learn does; fitted on a 1-D ``Y`` (one output),
+    :meth:`predict` returns a 1-D mean. ``score`` is the R² of the predictive mean.
     """
 
     def __init__(
@@ -119,12 +123,13 @@ class VectorGP(BaseEstimator):
 
     # ------------------------------------------------------------------ fitting
     def fit(self, X, Y) -> "VectorGP":
-        """Condition the GP on ``(X, Y)`` (Eq. 1–2). ``Y`` of shape ``(m, D)``."""
-        X, Y, _ = check_xy(X, Y)
-        if X.shape[0] == 0:
-            raise ValueError("X and Y are empty; pass at least one sample.")
+        """Condition the GP on ``(X, Y)`` (Eq. 1–2). ``Y`` of shape ``(m, D)`` or ``(m,)``."""
+        X = validate_X(self, X, reset=True)
+        Y, y_1d = validate_Y(self, Y, X.shape[0])
+        self._check_params(Y.shape[1])
         gram = self._kernel()(X)
         self._fit_gram(X, Y, gram)
+        self._y_1d = y_1d
         return self
 
     def fit_dictionary(self, krls: KRLS, targets: str = "fitted") -> "VectorGP":
@@ -139,6 +144,8 @@ class VectorGP(BaseEstimator):
         if targets not in ("fitted", "observed"):
             raise ValueError(f"targets must be 'fitted' or 'observed', got {targets!r}.")
         Y = krls.dictionary_fitted_ if targets == "fitted" else krls.dictionary_targets_
+        if hasattr(self, "feature_names_in_"):  # of an earlier fit on a DataFrame
+            del self.feature_names_in_
         self._fit_gram(krls.dictionary_, Y, krls.gram_)
         return self
 
@@ -245,6 +252,7 @@ class VectorGP(BaseEstimator):
         self.noise_cov_ = noise_cov
         self.n_features_in_ = X.shape[1]
         self.n_outputs_ = D
+        self._y_1d = False
         self._lam = lam
         self._V, self._Vinv, self._A, self._logdetV = V, Vinv, A, logdetV
         self._Ainv, self._shared = Ainv, shared
@@ -253,7 +261,7 @@ class VectorGP(BaseEstimator):
     # ------------------------------------------------------------------ prediction
     def _check_X(self, X) -> np.ndarray:
         check_is_fitted(self, "B_")
-        return _as_2d_float(X, "X", n_cols=self.n_features_in_)
+        return validate_X(self, X, reset=False)
 
     def _rotated(self, Ks: np.ndarray, kss_diag: np.ndarray):
         """Rotated predictive means (n, D) and latent variances (n, D) from k(X*, X)."""
@@ -267,7 +275,7 @@ class VectorGP(BaseEstimator):
         return mz, np.maximum(var, 0.0)
 
     def predict(self, X, return_cov: bool = False, include_noise: bool = False):
-        """Predictive mean ``μ(X*)`` (Eq. 2), shape ``(n, D)``.
+        """Predictive mean ``μ(X*)`` (Eq. 2), shape ``(n, D)`` (``(n,)`` if fitted on a 1-D Y).
 
         With ``return_cov=True`` also the per-point ``D × D`` covariances ``(n, D, D)`` of the
         latent ``f(x*)`` (Eq. 2), plus ``Σ_n`` when ``include_noise=True``.
@@ -277,11 +285,18 @@ class VectorGP(BaseEstimator):
         Ks = kern(X, self.X_train_)
         mz, var = self._rotated(Ks, kern.diag(X))
         mu = self.mean_ + mz @ self._Vinv
+        if getattr(self, "_y_1d", False):  # (absent from a model pickled before it existed)
+            mu = mu[:, 0]
         if not return_cov:
             return mu
         c = var + (1.0 if include_noise else 0.0)
         cov = np.einsum("di,nd,dj->nij", self._Vinv, c, self._Vinv)
         return mu, cov
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.target_tags.multi_output = True
+        return tags
 
     def predict_joint(self, X, include_noise: bool = False):
         """Mean ``vec(μ(X*))`` and the full ``nD × nD`` covariance, output-major ordering.

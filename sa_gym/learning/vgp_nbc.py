@@ -39,15 +39,16 @@ from __future__ import annotations
 
 import copy
 import numbers
+import warnings
 from collections import deque
 
 import numpy as np
 from scipy.stats import chi2
-from sklearn.base import BaseEstimator
+from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.gaussian_process.kernels import RBF, Kernel
 from sklearn.utils.validation import check_is_fitted
 
-from sa_gym.learning.krls import KRLS, check_xy
+from sa_gym.learning.krls import KRLS, check_xy, validate_X, validate_Y
 from sa_gym.learning.vgp import VectorGP
 
 __all__ = ["VGPNBC"]
@@ -94,8 +95,15 @@ class _Model:
         return self.gp
 
 
-class VGPNBC(BaseEstimator):
+class VGPNBC(RegressorMixin, BaseEstimator):
     """Online vector-valued GP non-Bayesian clustering (excavator paper, Algorithm 1).
+
+    ``fit(X, Y)`` / ``partial_fit`` segment the stream of pairs (inputs ``X``, observations
+    ``Y``); the segmentation is ``labels_`` (:meth:`fit_segment` returns it) and
+    :meth:`segment` gives the most likely model of new pairs. As a scikit-learn regressor,
+    :meth:`predict` is the predictive mean of the current model (the primitive the stream ends
+    in) and ``score`` its R², so model selection (``cross_val_score``, ``GridSearchCV``) scores
+    how well the last primitive is learnt.
 
     Parameters
     ----------
@@ -327,24 +335,31 @@ class VGPNBC(BaseEstimator):
             delattr(self, attr)
         return self.partial_fit(X, Y)
 
-    def fit_predict(self, X, Y) -> np.ndarray:
-        """``fit(X, Y)`` and return ``labels_``."""
+    def fit_segment(self, X, Y) -> np.ndarray:
+        """``fit(X, Y)`` and return the segmentation ``labels_``."""
         return self.fit(X, Y).labels_
 
+    def fit_predict(self, X, Y) -> np.ndarray:
+        """Deprecated: ``fit_segment(X, Y)`` (``predict`` is the regression mean, not labels)."""
+        warnings.warn(
+            "VGPNBC.fit_predict(X, Y) is deprecated and will be removed: it returns the "
+            "segmentation labels_, use fit_segment(X, Y).", FutureWarning, stacklevel=2)
+        return self.fit_segment(X, Y)
+
     def partial_fit(self, X, Y) -> "VGPNBC":
-        """Continue the stream with the rows of ``X`` (inputs) and ``Y`` (observations)."""
+        """Continue the stream with the rows of ``X`` (inputs) and ``Y`` (observations).
+
+        An empty chunk ``(0, n_features)`` of a started stream changes nothing.
+        """
         self._validate_params()
         started = hasattr(self, "n_samples_seen_")
-        X, Y, _ = check_xy(
-            X,
-            Y,
-            n_features=self.n_features_in_ if started else None,
-            n_outputs=self.n_outputs_ if started else None,
-        )
-        if X.shape[0] == 0:
+        if started and np.ndim(X) == 2 and np.shape(X)[0] == 0 and np.shape(Y)[:1] == (0,):
             return self
+        X = validate_X(self, X, reset=not started)
+        Y, y_1d = validate_Y(self, Y, X.shape[0], n_outputs=self.n_outputs_ if started else None)
         if not started:
             self._start(X.shape[1], Y.shape[1])
+            self._y_1d = y_1d
         for i in range(X.shape[0]):
             self._step(X[i], Y[i])
         return self
@@ -390,9 +405,31 @@ class VGPNBC(BaseEstimator):
         X, Y, _ = check_xy(X, Y, n_features=self.n_features_in_, n_outputs=self.n_outputs_)
         return np.column_stack([gp.log_likelihood(X, Y, kind="point") for gp in self.models_])
 
-    def predict(self, X, Y) -> np.ndarray:
+    def segment(self, X, Y) -> np.ndarray:
         """Most likely model of each ``(x, y)`` pair (argmax of :meth:`score_models`)."""
         return np.argmax(self.score_models(X, Y), axis=1)
+
+    def predict(self, X, Y=None) -> np.ndarray:
+        """Predictive mean of the current model ``models_[current_model_]`` at ``X``.
+
+        Shape ``(n, n_outputs)``, or ``(n,)`` when fitted on a 1-D ``Y``. (``predict(X, Y)``,
+        the segmentation of pairs, is deprecated: use :meth:`segment`.)
+        """
+        if Y is not None:
+            warnings.warn(
+                "VGPNBC.predict(X, Y) is deprecated and will be removed: predict(X) is the "
+                "current model's mean; the most likely model of each (x, y) pair is "
+                "segment(X, Y).", FutureWarning, stacklevel=2)
+            return self.segment(X, Y)
+        check_is_fitted(self, "n_samples_seen_")
+        X = validate_X(self, X, reset=False)
+        mean = self._models[self.current_model_].refresh().predict(X)
+        return mean[:, 0] if getattr(self, "_y_1d", False) else mean
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.target_tags.multi_output = True
+        return tags
 
     # ------------------------------------------------------------------ internals
     def _kern(self) -> Kernel:

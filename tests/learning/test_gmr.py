@@ -5,6 +5,7 @@ import pickle
 import numpy as np
 import pytest
 from scipy.stats import multivariate_normal
+from sklearn.exceptions import NotFittedError
 from sklearn.mixture import GaussianMixture
 
 from sa_gym.learning.gmr import GaussianMixtureRegressor
@@ -36,7 +37,7 @@ def two_components():
 def test_single_gaussian_matches_closed_form():
     rng = np.random.default_rng(0)
     mu, S = rng.normal(size=5), random_spd(rng, 5)
-    g = GaussianMixtureRegressor([1.0], mu[None], S[None], IX, IY)
+    g = GaussianMixtureRegressor([1.0], mu[None], S[None], IX, IY).fit()
     X = rng.normal(size=(7, 2)) * 2
     mean, cov = g.predict(X, return_cov=True)
     for x, m, c in zip(X, mean, cov):
@@ -54,15 +55,15 @@ def test_conditional_matches_monte_carlo_slice():
     S = np.array([[1.0, 0.6, 0.2], [0.6, 2.0, -0.5], [0.2, -0.5, 1.5]])
     Z = rng.multivariate_normal(mu, S, size=400_000)
     sel = np.abs(Z[:, 0] - 0.5) < 0.02
-    g = GaussianMixtureRegressor([1.0], mu[None], S[None], [0], [1, 2])
-    m, c = g.predict([0.5], return_cov=True)
+    g = GaussianMixtureRegressor([1.0], mu[None], S[None], [0], [1, 2]).fit()
+    m, c = (a[0] for a in g.predict([[0.5]], return_cov=True))
     np.testing.assert_allclose(m, Z[sel, 1:].mean(axis=0), atol=0.05)
     np.testing.assert_allclose(c, np.cov(Z[sel, 1:].T), atol=0.1)
 
 
 def test_responsibilities_match_scipy(two_components):
     w, means, covs = two_components
-    g = GaussianMixtureRegressor(w, means, covs, IX, IY)
+    g = GaussianMixtureRegressor(w, means, covs, IX, IY).fit()
     rng = np.random.default_rng(2)
     X = rng.normal(size=(6, 2)) * 20 + 20
     dens = np.stack(
@@ -78,10 +79,10 @@ def test_responsibilities_match_scipy(two_components):
 
 def test_mixture_near_each_component_equals_it(two_components):
     w, means, covs = two_components
-    g = GaussianMixtureRegressor(w, means, covs, IX, IY)
+    g = GaussianMixtureRegressor(w, means, covs, IX, IY).fit()
     for k in range(2):
         x = means[k, IX] + 0.3
-        m, c = g.predict(x, return_cov=True)
+        m, c = (a[0] for a in g.predict(x[None], return_cov=True))
         m_ref, c_ref = conditional_reference(means[k], covs[k], IX, IY, x)
         np.testing.assert_allclose(m, m_ref, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(c, c_ref, rtol=1e-9, atol=1e-9)
@@ -89,7 +90,7 @@ def test_mixture_near_each_component_equals_it(two_components):
 
 def test_given_cluster_or_one_hot_probabilities(two_components):
     w, means, covs = two_components
-    g = GaussianMixtureRegressor(w, means, covs, IX, IY)
+    g = GaussianMixtureRegressor(w, means, covs, IX, IY).fit()
     X = np.array([[20.0, 20.0], [0.0, 1.0], [40.0, 39.0]])  # also ambiguous points
     for k in range(2):
         onehot = np.eye(2)[k]
@@ -103,15 +104,15 @@ def test_given_cluster_or_one_hot_probabilities(two_components):
             np.testing.assert_allclose(c, c_ref, rtol=1e-9, atol=1e-9)
     # per-point clusters
     m = g.predict(X, cluster=np.array([0, 1, 1]))
-    np.testing.assert_allclose(m[1], g.predict(X[1], cluster=1))
+    np.testing.assert_allclose(m[1], g.predict(X[1:2], cluster=1)[0])
 
 
 def test_mixed_probabilities_law_of_total_covariance(two_components):
     w, means, covs = two_components
-    g = GaussianMixtureRegressor(w, means, covs, IX, IY)
+    g = GaussianMixtureRegressor(w, means, covs, IX, IY).fit()
     x = np.array([10.0, 12.0])
     p = np.array([0.25, 0.75])
-    m, c = g.predict(x, return_cov=True, cluster_proba=p * 4)  # renormalised
+    m, c = (a[0] for a in g.predict(x[None], return_cov=True, cluster_proba=p * 4))  # renormalised
     refs = [conditional_reference(means[k], covs[k], IX, IY, x) for k in range(2)]
     m_ref = sum(p[k] * refs[k][0] for k in range(2))
     second = sum(p[k] * (refs[k][1] + np.outer(refs[k][0], refs[k][0])) for k in range(2))
@@ -121,7 +122,7 @@ def test_mixed_probabilities_law_of_total_covariance(two_components):
 
 def test_predict_components_and_far_points_are_stable(two_components):
     w, means, covs = two_components
-    g = GaussianMixtureRegressor(w, means, covs, IX, IY)
+    g = GaussianMixtureRegressor(w, means, covs, IX, IY).fit()
     X = np.array([[1e4, -1e4], [-5e3, 3e3]])
     H = g.responsibilities(X)
     assert np.all(np.isfinite(H)) and np.allclose(H.sum(axis=1), 1.0)
@@ -133,8 +134,8 @@ def test_predict_components_and_far_points_are_stable(two_components):
 
 def test_zero_weight_component_is_ignored(two_components):
     w, means, covs = two_components
-    g = GaussianMixtureRegressor([1.0, 0.0], means, covs, IX, IY)
-    x = means[1, IX]  # at the zero-weight component's mean
+    g = GaussianMixtureRegressor([1.0, 0.0], means, covs, IX, IY).fit()
+    x = means[1, IX][None]  # at the zero-weight component's mean
     np.testing.assert_allclose(g.predict(x), g.predict(x, cluster=0))
 
 
@@ -162,7 +163,7 @@ def test_from_mixture_sklearn_and_motion_clusterer():
 
 
 def test_pickle_round_trip(two_components):
-    g = GaussianMixtureRegressor(*two_components, IX, IY)
+    g = GaussianMixtureRegressor(*two_components, IX, IY).fit()
     g2 = pickle.loads(pickle.dumps(g))
     X = np.array([[1.0, 2.0], [39.0, 41.0]])
     for a, b in zip(g2.predict(X, return_cov=True), g.predict(X, return_cov=True)):
@@ -187,8 +188,9 @@ def test_bad_construction(two_components, kw, err, match):
     w, means, covs = two_components
     args = dict(weights=w, means=means, covariances=covs, input_dims=IX, output_dims=IY)
     args.update(kw)
+    model = GaussianMixtureRegressor(**args)  # __init__ only stores the parameters
     with pytest.raises(err, match=match):
-        GaussianMixtureRegressor(**args)
+        model.fit()
 
 
 def test_bad_covariances(two_components):
@@ -196,30 +198,99 @@ def test_bad_covariances(two_components):
     bad = covs.copy()
     bad[1][np.ix_(IX, IX)] = [[1.0, 2.0], [2.0, 1.0]]  # indefinite input block
     with pytest.raises(ValueError, match="not positive definite"):
-        GaussianMixtureRegressor(w, means, bad, IX, IY)
+        GaussianMixtureRegressor(w, means, bad, IX, IY).fit()
     nan = covs.copy()
     nan[0, 0, 0] = np.nan
     with pytest.raises(ValueError, match="NaN"):
-        GaussianMixtureRegressor(w, means, nan, IX, IY)
+        GaussianMixtureRegressor(w, means, nan, IX, IY).fit()
     asym = covs.copy()
     asym[0, 0, 1] += 1.0
     with pytest.raises(ValueError, match="symmetric"):
-        GaussianMixtureRegressor(w, means, asym, IX, IY)
+        GaussianMixtureRegressor(w, means, asym, IX, IY).fit()
 
 
 def test_bad_queries(two_components):
     g = GaussianMixtureRegressor(*two_components, IX, IY)
-    with pytest.raises(ValueError, match=r"shape \(n_samples, 2\)"):
+    with pytest.raises(NotFittedError, match="not fitted yet"):
+        g.predict([[0.0, 0.0]])
+    g.fit()
+    with pytest.raises(ValueError, match="X has 5 features, but GaussianMixtureRegressor is expecting 2"):
         g.predict(np.zeros((3, 5)))
+    with pytest.raises(ValueError, match="Reshape your data"):
+        g.predict([0.0, 0.0])  # one point is X[None]: a 1-D X is ambiguous
     with pytest.raises(ValueError, match="NaN"):
-        g.predict([np.nan, 0.0])
+        g.predict([[np.nan, 0.0]])
     with pytest.raises(ValueError, match="cluster out of range"):
-        g.predict([0.0, 0.0], cluster=2)
+        g.predict([[0.0, 0.0]], cluster=2)
     with pytest.raises(TypeError, match="cluster must be an int"):
-        g.predict([0.0, 0.0], cluster=0.5)
+        g.predict([[0.0, 0.0]], cluster=0.5)
     with pytest.raises(ValueError, match="cluster_proba must have shape"):
         g.predict(np.zeros((3, 2)), cluster_proba=np.ones((3, 3)))
     with pytest.raises(ValueError, match="positive sum"):
-        g.predict([0.0, 0.0], cluster_proba=[0.0, 0.0])
+        g.predict([[0.0, 0.0]], cluster_proba=[0.0, 0.0])
     with pytest.raises(ValueError, match="at most one"):
-        g.predict([0.0, 0.0], cluster=0, cluster_proba=[1.0, 0.0])
+        g.predict([[0.0, 0.0]], cluster=0, cluster_proba=[1.0, 0.0])
+
+
+def test_learnt_mixture_is_the_conditional_of_a_joint_gaussian_mixture():
+    """Without given Gaussians, fit(X, y) learns a full-covariance GaussianMixture on [X, y]
+    and conditions it on the columns of X (Calinon et al. 2007)."""
+    rng = np.random.default_rng(6)
+    X = np.r_[rng.normal(size=(150, 2)), rng.normal(size=(150, 2)) + 5]
+    y = np.c_[2 * X[:, 0] - X[:, 1], np.sin(X[:, 1])] + 0.1 * rng.normal(size=(300, 2))
+    g = GaussianMixtureRegressor(n_components=2, random_state=0).fit(X, y)
+    gm = GaussianMixture(2, covariance_type="full", reg_covar=1e-6, random_state=0)
+    ref = GaussianMixtureRegressor.from_mixture(gm.fit(np.c_[X, y]), [0, 1], [2, 3])
+    np.testing.assert_allclose(g.means_, gm.means_, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(g.predict(X), ref.predict(X), rtol=1e-10, atol=1e-10)
+    assert g.n_features_in_ == 2 and g.n_components_ == 2 and g.n_iter_ >= 1
+    assert g.input_dims_.tolist() == [0, 1] and g.output_dims_.tolist() == [2, 3]
+    # the output linear in x within each cluster is recovered (measured R^2 0.999)
+    from sklearn.metrics import r2_score
+    assert r2_score(y[:, 0], g.predict(X)[:, 0]) > 0.95
+    one = GaussianMixtureRegressor(n_components=2, random_state=0).fit(X, y[:, 0])
+    assert one.predict(X).shape == (300,)
+
+
+def test_init_only_stores_and_fit_with_data_checks_a_fixed_model(two_components):
+    w, means, covs = two_components
+    g = GaussianMixtureRegressor(w, means, covs, IX, IY)
+    assert not [a for a in vars(g) if a.endswith("_")]  # nothing computed in __init__
+    assert g.get_params()["weights"] is w
+    ref = GaussianMixtureRegressor(w, means, covs, IX, IY).fit()
+    g.fit(np.zeros((4, 2)), np.zeros((4, 3)))  # fixed Gaussians: the data is only checked
+    np.testing.assert_array_equal(g.gain_, ref.gain_)
+    np.testing.assert_array_equal(g.weights_, w / w.sum())
+    with pytest.raises(ValueError, match="X has 3 columns and y 3, but the given Gaussians"):
+        g.fit(np.zeros((4, 3)), np.zeros((4, 3)))
+    with pytest.raises(ValueError, match="pass both X and y"):
+        g.fit(np.zeros((4, 2)))
+
+
+@pytest.mark.parametrize(
+    "kw, data, match",
+    [
+        (dict(weights=[1.0]), False, "must be given together"),
+        (dict(input_dims=[0]), True, "input_dims=.* needs given Gaussians"),
+        (dict(), False, "fit needs X and y to learn the mixture"),
+        (dict(n_components=0), True, "n_components must be None or an int >= 1"),
+        (dict(n_components=True), True, "n_components must be None or an int >= 1"),
+        (dict(n_components=9), True, "needs at least 9 samples"),
+    ],
+)
+def test_bad_learnt_mode(kw, data, match):
+    rng = np.random.default_rng(0)
+    X, y = rng.normal(size=(5, 2)), rng.normal(size=5)
+    g = GaussianMixtureRegressor(**kw)
+    with pytest.raises(ValueError, match=match):
+        g.fit(X, y) if data else g.fit()
+    with pytest.raises(ValueError, match="requires y to be passed"):
+        GaussianMixtureRegressor().fit(X)
+
+
+def test_bad_given_mode(two_components):
+    w, means, covs = two_components
+    with pytest.raises(ValueError, match="n_components=3 but the given Gaussians have K = 2"):
+        GaussianMixtureRegressor(w, means, covs, IX, IY, n_components=3).fit()
+    with pytest.raises(ValueError, match="input_dims and output_dims must be given"):
+        GaussianMixtureRegressor(w, means, covs).fit()

@@ -118,8 +118,18 @@ def test_bad_input():
     with pytest.raises(ValueError, match="X contains NaN"):
         KRLS().fit(Xn, Y)
     m = KRLS().fit(X, Y)
-    with pytest.raises(ValueError, match="X has 3 columns"):
+    with pytest.raises(ValueError, match="X has 3 features, but KRLS is expecting 2"):
         m.partial_fit(np.c_[X, X[:, :1]], Y)
+    with pytest.raises(ValueError, match="Y has 2 columns but the model was fitted with 3"):
+        m.partial_fit(X, Y[:, :2])
+    with pytest.raises(ValueError, match="Reshape your data"):
+        KRLS().fit(X[:, 0], Y)  # a 1-D X is refused (it was read as one column)
+    with pytest.raises(ValueError, match="requires y to be passed"):
+        KRLS().fit(X, None)
+    with pytest.raises(ValueError, match="Complex data not supported"):
+        KRLS().fit(X + 1j, Y)
+    with pytest.raises(ValueError, match="0 sample"):
+        KRLS().fit(X[:0], Y[:0])
     with pytest.raises(ValueError, match="ald_threshold"):
         KRLS(ald_threshold=-1).fit(X, Y)
     with pytest.raises(ValueError, match="dictionary_policy"):

@@ -132,3 +132,20 @@ def test_bad_input():
     Yn[0, 0] = np.inf
     with pytest.raises(ValueError, match="Y contains NaN or inf"):
         gp.log_likelihood(Xs, Yn)
+
+
+def test_one_output_1d_targets_and_r2_score():
+    """A 1-D Y is one output: predict returns 1-D (as scikit-learn regressors do) and equals
+    the (m, 1) fit; score is the R^2 of the mean."""
+    X, Y, Xs, _, _ = _data(m=30, D=1, seed=4)
+    y = np.sin(3 * X[:, 0]) + X[:, 1]
+    flat = VectorGP(kernel=KERN, noise=1e-3).fit(X, y)
+    column = VectorGP(kernel=KERN, noise=1e-3).fit(X, y[:, None])
+    assert flat.predict(Xs).shape == (6,) and column.predict(Xs).shape == (6, 1)
+    np.testing.assert_allclose(flat.predict(Xs), column.predict(Xs)[:, 0], rtol=0, atol=1e-12)
+    from sklearn.metrics import r2_score
+    assert flat.score(X, y) == pytest.approx(r2_score(y, flat.predict(X)), rel=1e-12)
+    with pytest.raises(ValueError, match="Reshape your data"):
+        flat.predict(Xs[0])
+    with pytest.raises(ValueError, match="X has 3 features, but VectorGP is expecting 2"):
+        flat.predict(np.c_[Xs, Xs[:, :1]])

@@ -4,7 +4,9 @@ import pickle
 
 import numpy as np
 import pytest
+from sklearn.exceptions import NotFittedError
 from sklearn.gaussian_process.kernels import RBF
+from sklearn.metrics import r2_score
 
 from sa_gym.learning.vgp_nbc import VGPNBC
 
@@ -31,7 +33,7 @@ def reference_model(**kw):
 
 
 def _parabola_ok(model, X, Y):
-    labels = model.fit_predict(X, Y)
+    labels = model.fit_segment(X, Y)
     cps = model.change_points_
     near = all(np.any(np.abs(cps - c) <= TOL) for c in (100, 200))
     first = labels[50]
@@ -68,7 +70,7 @@ def test_vector_piecewise_changes_and_reidentification():
     for seed in range(5):
         X, Y = piecewise(seed)
         m = VGPNBC(kernel=RBF(1.0), noise=0.01, max_dictionary=30)
-        labels = m.fit_predict(X, Y)
+        labels = m.fit_segment(X, Y)
         cps = m.change_points_
         near = all(np.any(np.abs(cps - c) <= TOL) for c in (100, 200, 300))
         seg = [np.bincount(labels[i * 100 + TOL:(i + 1) * 100]).argmax() for i in range(4)]
@@ -97,7 +99,7 @@ def test_streaming_chunks_equal_fit_and_determinism():
     np.testing.assert_array_equal(clone.labels_, part.labels_)
     scores = part.score_models(X[:5], Y[:5])
     assert scores.shape == (5, part.n_models_)
-    np.testing.assert_array_equal(part.predict(X[:5], Y[:5]), scores.argmax(1))
+    np.testing.assert_array_equal(part.segment(X[:5], Y[:5]), scores.argmax(1))
 
 
 @pytest.mark.parametrize(
@@ -122,6 +124,32 @@ def test_options_run_and_stay_consistent(options):
     assert len(m.models_) == m.n_models_
 
 
+def test_predict_is_the_current_model_mean_and_segment_the_labelling():
+    """predict(X) is the regression of the primitive the stream ends in (scikit-learn's
+    meaning: score is its R^2); segment(X, Y) labels pairs with the most likely model."""
+    X, Y = piecewise(3)  # regimes A, B, C, A
+    m = VGPNBC(kernel=RBF(1.0), noise=0.01, max_dictionary=30).fit(X, Y)
+    current = m.models_[m.current_model_]
+    np.testing.assert_allclose(m.predict(X[:20]), current.predict(X[:20]), rtol=0, atol=1e-12)
+    assert m.predict(X).shape == (400, 4)
+    # the stream ends in regime A (re-identified): its model explains A, not B (measured
+    # R^2 0.89 and -1.8)
+    assert r2_score(Y[315:], m.predict(X[315:])) > 0.7
+    assert r2_score(Y[115:200], m.predict(X[115:200])) < 0.0
+    np.testing.assert_array_equal(m.segment(X[:5], Y[:5]), m.score_models(X[:5], Y[:5]).argmax(1))
+    # the former two-argument forms still work, with a FutureWarning naming the new methods
+    with pytest.warns(FutureWarning, match=r"segment\(X, Y\)"):
+        np.testing.assert_array_equal(m.predict(X[:5], Y[:5]), m.segment(X[:5], Y[:5]))
+    with pytest.warns(FutureWarning, match=r"use fit_segment\(X, Y\)"):
+        labels = VGPNBC(kernel=RBF(1.0), noise=0.01, max_dictionary=30).fit_predict(X, Y)
+    np.testing.assert_array_equal(labels, m.labels_)
+    one = VGPNBC(kernel=RBF(1.0), noise=0.01).fit(X[:60], Y[:60, 0])  # a 1-D Y
+    assert one.predict(X[:7]).shape == (7,)
+    seen = m.n_samples_seen_
+    m.partial_fit(np.zeros((0, 2)), np.zeros((0, 4)))  # an empty chunk of a running stream
+    assert m.n_samples_seen_ == seen
+
+
 def test_bad_input():
     X, Y = piecewise(0)
     with pytest.raises(ValueError, match="different numbers of samples"):
@@ -133,7 +161,7 @@ def test_bad_input():
     m = VGPNBC().fit(X[:20], Y[:20])
     with pytest.raises(ValueError, match="Y has 3 columns but the model was fitted with 4"):
         m.partial_fit(X[20:30], Y[20:30, :3])
-    with pytest.raises(ValueError, match="X has 3 columns"):
+    with pytest.raises(ValueError, match="X has 3 features, but VGPNBC is expecting 2"):
         m.partial_fit(np.c_[X[20:30], X[20:30, :1]], Y[20:30])
     with pytest.raises(ValueError, match="domain must be one of"):
         VGPNBC(domain="ratio").fit(X, Y)
@@ -145,3 +173,15 @@ def test_bad_input():
         VGPNBC(domain="linear", eta=-1.0).fit(X, Y)
     with pytest.raises(ValueError, match="likelihood_tolerance"):
         VGPNBC(likelihood_tolerance="low").fit(X, Y)
+    with pytest.raises(NotFittedError, match="not fitted yet"):
+        VGPNBC().predict(X)
+    with pytest.raises(ValueError, match="Reshape your data"):
+        VGPNBC().fit(X[:, 0], Y)  # a 1-D X is refused (it was read as one column)
+    with pytest.raises(ValueError, match="0 sample"):
+        VGPNBC().fit(X[:0], Y[:0])
+    with pytest.raises(ValueError, match="requires y to be passed"):
+        VGPNBC().fit(X, None)
+    with pytest.raises(ValueError, match="Input X contains NaN"):
+        m.predict(Xn[:10])
+    with pytest.raises(ValueError, match="X has 3 features"):
+        m.predict(np.c_[X[:5], X[:5, :1]])
