@@ -78,6 +78,7 @@ def _cmd_collect(args: argparse.Namespace) -> int:
     if out.suffix != ".npz":
         raise ValueError(f"--out {args.out!r} must end in .npz (a compressed demonstration file)")
     check_writable(out)  # before minutes of recording, not after
+    check_free_space(out)
     if args.scenario is None and args.tasks is None:
         # the paper's collection: DC/OI/WF/OB on office, WI/RD/GC on cluttered
         ds = collect_paper_dataset(seed=args.seed, episodes_per_task=args.episodes, profile=args.profile,
@@ -106,6 +107,16 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     print(format_bench(bench_envs(seconds=args.seconds, include_references=not args.no_references)))
     return 0
+
+
+def check_free_space(path: str | os.PathLike, min_free: int = 2**20) -> None:
+    """``OSError(ENOSPC)`` naming ``path`` when less than ``min_free`` bytes are free in its
+    folder: a full disk is found before a long recording (an almost full one only when the
+    file is written)."""
+    import shutil
+
+    if shutil.disk_usage(Path(path).parent).free < min_free:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
 
 
 def describe_os_error(exc: OSError, outputs: Sequence[str | os.PathLike | None] = ()) -> str:

@@ -408,6 +408,22 @@ def test_full_disk_inside_a_stage_stops_the_run_in_one_line(tmp_path, capsys, fa
     assert (out / "demos" / "done.json").exists() and not (out / _lock.LOCK_NAME).exists()
 
 
+def test_collect_on_a_full_disk_fails_before_recording(tmp_path, capsys, monkeypatch):
+    import shutil
+    from collections import namedtuple
+
+    import sa_gym.data.collect as collect
+
+    def never(*a, **k):
+        raise AssertionError("recorded on a full disk")
+
+    monkeypatch.setattr(collect, "collect_demonstrations", never)
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: namedtuple("usage", "total used free")(10**9, 10**9, 0))
+    out = tmp_path / "d.npz"
+    assert main(["collect", "--scenario", "cluttered", "--tasks", "GC", "--out", str(out), "--no-progress"]) == 1
+    assert "No space left on device" in _one_line_error(capsys, out) and not out.exists()
+
+
 def test_describe_os_error():
     tmp = "/data/run/.results.json.abc.tmp"
     assert describe_os_error(OSError(errno.ENOSPC, "No space left on device", tmp), ["/data/run/results.json"]) == \
