@@ -41,7 +41,11 @@ def watch_parent(interval: float = WATCH_INTERVAL) -> None:
 @contextlib.contextmanager
 def watched_workers() -> Iterator[None]:
     """Inside the block, ``joblib.Parallel`` with the (default) loky backend starts workers
-    that watch their parent (:func:`watch_parent`). Without joblib it does nothing."""
+    that watch their parent (:func:`watch_parent`). Without joblib it does nothing.
+
+    The block names loky explicitly, so a ``Parallel(prefer="threads")`` with ``n_jobs > 1``
+    inside it runs in processes too (sequential calls, ``n_jobs=1``, are unaffected; the
+    package's own parallel loops use processes anyway)."""
     try:
         from joblib import parallel_config
     except ImportError:  # pragma: no cover - joblib comes with scikit-learn
