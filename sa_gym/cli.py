@@ -126,6 +126,8 @@ def describe_os_error(exc: OSError, outputs: Sequence[str | os.PathLike | None] 
     reason = exc.strerror or str(exc)
     if exc.errno in (errno.ENOSPC, errno.EDQUOT):
         reason += " (free some space or write elsewhere)"
+    elif exc.errno in (errno.EEXIST, errno.ENOTDIR):
+        reason += " (a file stands where a folder is needed)"
     paths = _error_paths(exc)
     out = _output_of(exc, outputs)
     if out is None and not paths and outputs:  # e.g. ENOSPC from write(): no file named
@@ -144,7 +146,7 @@ def _output_of(exc: OSError, outputs: Sequence[str | os.PathLike | None]) -> Pat
     file beside; ``None`` when the error names no such file."""
     for out in (Path(o) for o in outputs if o is not None):
         out_abs = Path(os.path.abspath(out))
-        beside = (f".{out_abs.name}.", f"{out_abs.name}.")  # temporary files of atomic writes
+        beside = (f".{out_abs.name}.", f"{out_abs.name}.", "tmp")  # temporary files, probes
         for p in _error_paths(exc):
             p_abs = Path(os.path.abspath(p))
             if p_abs == out_abs or out_abs in p_abs.parents or p_abs in out_abs.parents or (

@@ -433,6 +433,11 @@ def test_describe_os_error():
     assert describe_os_error(OSError(errno.ENOSPC, "No space left on device"), ["out"]).startswith("out: No space")
     assert describe_os_error(OSError(errno.EACCES, "Permission denied", "/etc/x"), ["/data"]) == \
         "/etc/x: Permission denied"
+    # the probe file of a writability check beside an output file
+    assert describe_os_error(OSError(errno.EACCES, "Permission denied", "/ro/tmpab12cd"), ["/ro/d.npz"]) == \
+        "/ro/d.npz: Permission denied"
+    assert describe_os_error(FileExistsError(errno.EEXIST, "File exists", "out"), ["out"]) == \
+        "out: File exists (a file stands where a folder is needed)"
 
 
 def test_output_suffixes_are_refused_not_ignored(tmp_path, capsys):
