@@ -110,11 +110,12 @@ def test_task_params_dict_is_converted_and_unknown_keys_are_refused():
 
 @pytest.mark.parametrize("kwargs, error, match", [
     ({"cross_margin": math.nan}, ValueError, "TaskParams.cross_margin=nan"),
-    ({"follow_distance": 0.0}, ValueError, "TaskParams.follow_distance=0.0 must be > 0"),
+    ({"follow_distance": 0.0}, ValueError, r"TaskParams\.follow_distance=0\.0 must be in \(0, 100\]"),
     ({"dock_yaw_tol": 4.0}, ValueError, "TaskParams.dock_yaw_tol=4.0"),
     ({"facing_tolerance": "wide"}, TypeError, "TaskParams.facing_tolerance='wide'"),
     ({"inspect_band": (1.3, 0.45)}, ValueError, r"TaskParams\.inspect_band=.*near < far"),
     ({"follow_band": (0.3, math.inf)}, ValueError, r"TaskParams\.follow_band\[1\]=inf"),
+    ({"inspect_band": (0.0, 1e300)}, ValueError, r"TaskParams\.inspect_band\[1\]=1e\+300 must be in \[0, 100\]"),
 ])
 def test_task_params_are_checked(kwargs, error, match):
     with pytest.raises(error, match=match):
@@ -346,6 +347,9 @@ def test_excavator_non_finite_settings_are_refused_by_name(name, value):
     ({"counter_config": {"joint_tolerance": [0.1, 0.1, math.nan, 0.1]}}, ValueError,
      r"CounterConfig\.joint_tolerance\[2\]=nan"),
     ({"geometry": {"boom_length": "long"}}, TypeError, "ExcavatorGeometry.boom_length='long'"),
+    ({"geometry": {"boom_length": 1e-9}}, ValueError, r"ExcavatorGeometry\.boom_length=1e-09 must be in \[0\.001, 100\]"),
+    ({"layout": {"bed_floor": 0.01}}, ValueError, r"SceneLayout\.bed_floor=0\.01 must be above 0\.02 m"),
+    ({"layout": {"pile_height": 0.005}}, ValueError, r"layout=.*with randomize_scene=True.*pile_height=-0\.005"),
 ])
 def test_excavator_bad_settings_name_value_and_fix(kwargs, error, match):
     with pytest.raises(error, match=match):
@@ -359,6 +363,11 @@ def test_excavator_dict_settings_become_their_dataclasses():
     assert env.nominal_layout.truck_pos == (0.0, 0.55)
     obs, _ = env.reset(seed=0)
     assert env.observation_space.contains(env.step(np.zeros(4))[0])
+
+
+def test_a_layout_at_the_limit_is_fine_without_randomisation():
+    env = ExcavatorTruckLoadingEnv(layout={"pile_height": 0.005}, randomize_scene=False)
+    assert env.reset(seed=0)[1]["phase"] == "lower"
 
 
 def test_excavator_accepts_numpy_scalars():
@@ -378,7 +387,7 @@ def test_excavator_accepts_numpy_scalars():
     (lambda: SoilParams(max_attack_angle=math.nan), "SoilParams.max_attack_angle=nan"),
     (lambda: PhaseParams(dig_bucket_angle=math.nan), "PhaseParams.dig_bucket_angle=nan"),
     (lambda: CounterConfig(on_threshold=math.nan), "CounterConfig.on_threshold=nan"),
-    (lambda: ExcavatorGeometry(boom_length=1e39), r"ExcavatorGeometry\.boom_length=1e\+39 must be in \(0, 100\]"),
+    (lambda: ExcavatorGeometry(boom_length=1e39), r"ExcavatorGeometry\.boom_length=1e\+39 must be in \[0\.001, 100\]"),
     (lambda: ExcavatorGeometry(swing_range=(-1e39, 1.0)), r"swing_range\[0\]=-1e\+39"),
     (lambda: HydraulicsParams(max_speed=(1e39, 1.0, 1.0, 1.0)), r"HydraulicsParams\.max_speed=.*100"),
 ])

@@ -46,6 +46,9 @@ from sa_gym.envs.excavator.soil import BedRegion, SoilParams, SoilState, soil_st
 MAX_CONTROL_DT = 1.0  #: s; longer steps are no longer lever control
 MAX_IMAGE_SIZE = 8192
 MAX_REWARD_WEIGHT = 1e6  #: sums of reward terms stay finite
+#: per-reset variation with ``randomize_scene``: pile height, pile distance (m), pile angle (rad),
+#: truck position (m, per axis), each uniform in +-value
+_SCENE_JITTER = (0.01, 0.02, 0.08, 0.02)
 _BAD_PHYSICS = (
     ("bad qpos", mujoco.mjtWarning.mjWARN_BADQPOS),
     ("bad qvel", mujoco.mjtWarning.mjWARN_BADQVEL),
@@ -228,7 +231,22 @@ class ExcavatorTruckLoadingEnv(gym.Env):
         self.camera = choice("camera", camera, ("overview", "operator"))
         self.metadata = {"render_modes": ["rgb_array"], "render_fps": max(1, int(round(1.0 / self.control_dt)))}
 
-        self.model = build_model(ModelParams(self.geometry, self.hydraulics, self.nominal_layout, timestep))
+        if self.randomize_scene:  # the extremes of the per-reset variation must be valid layouts too
+            jh, jd, _, jt = _SCENE_JITTER
+            lay, tp = self.nominal_layout, self.nominal_layout.truck_pos
+            for sign in (-1.0, 1.0):
+                try:
+                    replace(lay, pile_height=lay.pile_height + sign * jh, pile_distance=lay.pile_distance + sign * jd,
+                            truck_pos=(tp[0] + sign * jt, tp[1] + sign * jt))
+                except ValueError as exc:
+                    raise ValueError(f"layout={lay!r} with randomize_scene=True: the seeded variation (pile height "
+                                     f"+-{jh}, distance +-{jd}, truck +-{jt} m) leaves the valid range ({exc}); move "
+                                     "the layout away from the limit or pass randomize_scene=False") from None
+        try:
+            self.model = build_model(ModelParams(self.geometry, self.hydraulics, self.nominal_layout, timestep))
+        except ValueError as exc:  # MuJoCo's compiler refuses a degenerate element
+            raise ValueError(f"the excavator model does not compile with geometry={self.geometry!r}, "
+                             f"layout={self.nominal_layout!r}: {exc}; change the degenerate dimension") from None
         self.model.vis.global_.offwidth = max(self.width, self.model.vis.global_.offwidth)
         self.model.vis.global_.offheight = max(self.height, self.model.vis.global_.offheight)
         self.data = mujoco.MjData(self.model)
@@ -315,13 +333,14 @@ class ExcavatorTruckLoadingEnv(gym.Env):
         lay = self.nominal_layout
         if self.randomize_scene:
             tp = lay.truck_pos
+            jh, jd, ja, jt = _SCENE_JITTER
             lay = replace(
                 lay,
-                pile_height=lay.pile_height + float(rng.uniform(-0.01, 0.01)),
-                pile_distance=lay.pile_distance + float(rng.uniform(-0.02, 0.02)),
-                pile_angle=lay.pile_angle + float(rng.uniform(-0.08, 0.08)),
-                truck_pos=(tp[0] + float(rng.uniform(-0.02, 0.02)),
-                           tp[1] + float(rng.uniform(-0.02, 0.02))),
+                pile_height=lay.pile_height + float(rng.uniform(-jh, jh)),
+                pile_distance=lay.pile_distance + float(rng.uniform(-jd, jd)),
+                pile_angle=lay.pile_angle + float(rng.uniform(-ja, ja)),
+                truck_pos=(tp[0] + float(rng.uniform(-jt, jt)),
+                           tp[1] + float(rng.uniform(-jt, jt))),
             )
         self.layout = lay
         m, d = self.model, self.data

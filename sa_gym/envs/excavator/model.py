@@ -67,6 +67,7 @@ CYLINDER_NAMES: tuple[str, ...] = ("boom_cylinder", "stick_cylinder", "bucket_cy
 #: upper limits of lengths (m) and joint speeds (rad/s): beyond them the float32 observation
 #: bounds overflow long before the model means anything
 MAX_LENGTH = 100.0
+MIN_LENGTH = 1e-3  #: shorter links and scene sizes degenerate the model (a geom of zero size)
 MAX_SPEED = 100.0
 #: geoms of the arm that may collide (all of class ``arm_collision``)
 ARM_COLLISION_GEOMS: tuple[str, ...] = ("boom_collision", "stick_collision", "bucket_collision")
@@ -122,7 +123,7 @@ class ExcavatorGeometry:
                 checked[f.name] = reals(name, v, 2, low=-MAX_LENGTH, high=MAX_LENGTH,
                                         fix="a finite (x, z) pair in metres")
             else:
-                checked[f.name] = real(name, v, low=0.0, low_open=True, high=MAX_LENGTH, fix="a length in metres")
+                checked[f.name] = real(name, v, low=MIN_LENGTH, high=MAX_LENGTH, fix="a length in metres")
         set_fields(self, **checked)
 
     @property
@@ -184,7 +185,7 @@ class SceneLayout:
     bed_top: float = 0.21
 
     def __post_init__(self) -> None:
-        checked = {name: real(f"SceneLayout.{name}", getattr(self, name), low=0.0, low_open=True, high=MAX_LENGTH,
+        checked = {name: real(f"SceneLayout.{name}", getattr(self, name), low=MIN_LENGTH, high=MAX_LENGTH,
                               fix="metres")
                    for name in ("pile_distance", "pile_radius", "pile_height", "bed_half_length",
                                 "bed_half_width", "bed_floor", "bed_top")}
@@ -193,6 +194,9 @@ class SceneLayout:
         checked["truck_pos"] = reals("SceneLayout.truck_pos", self.truck_pos, 2, low=-MAX_LENGTH, high=MAX_LENGTH,
                                      fix="(x, y) in metres")
         set_fields(self, **checked)
+        if self.bed_floor <= 0.02:
+            raise ValueError(f"SceneLayout.bed_floor={self.bed_floor!r} must be above 0.02 m (the truck's chassis "
+                             "fills the space under the bed)")
         if self.bed_top <= self.bed_floor:
             raise ValueError(
                 f"SceneLayout.bed_top={self.bed_top} must be above bed_floor={self.bed_floor}"

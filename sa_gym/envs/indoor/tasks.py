@@ -90,7 +90,7 @@ class TaskParams:
     dock_speed_tol: float = 0.05
 
     def __post_init__(self) -> None:
-        pos = {"low": 0.0, "low_open": True}
+        pos = {"low": 0.0, "low_open": True, "high": 100.0}  # metres, radians (inspect_angle), m/s
         checked = {n: real(f"TaskParams.{n}", getattr(self, n), **pos)
                    for n in ("cross_margin", "inspect_angle", "follow_distance", "bypass_clearance",
                              "bypass_radius", "dock_position_tol", "dock_speed_tol")}
@@ -99,7 +99,7 @@ class TaskParams:
         checked["dock_yaw_tol"] = real("TaskParams.dock_yaw_tol", self.dock_yaw_tol, low=0.0,
                                        high=math.pi / 2, low_open=True, fix="radians (heading mod pi)")
         for n in ("inspect_band", "follow_band"):
-            band = reals(f"TaskParams.{n}", getattr(self, n), 2, low=0.0)
+            band = reals(f"TaskParams.{n}", getattr(self, n), 2, low=0.0, high=100.0, fix="metres")
             if not band[0] < band[1]:
                 raise ValueError(f"TaskParams.{n}={getattr(self, n)!r} must be (near, far) distances "
                                  "from the surface with near < far")
