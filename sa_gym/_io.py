@@ -1,5 +1,6 @@
-"""File writing shared by the whole package: one atomic writer (plus :func:`save_figure`,
-:func:`check_writable` and :func:`format_table`, the Markdown tables of every report).
+"""File writing shared by the whole package: one atomic writer, one JSON rule (:func:`to_json`:
+NumPy types as Python ones, NaN and inf as ``null``), :func:`save_figure`,
+:func:`check_writable` and :func:`format_table` (the Markdown tables of every report).
 
 Every file sa_gym writes goes through :func:`atomic_write_stream` (:func:`atomic_write` for text
 and bytes calls it). The rules:
@@ -27,10 +28,12 @@ and bytes calls it). The rules:
 from __future__ import annotations
 
 import errno
+import json
+import math
 import os
 import re
 import stat
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -286,6 +289,43 @@ def _fsync_dir(directory: Path) -> None:
         pass
     finally:
         os.close(fd)
+
+
+def to_json(obj: Any, *, fallback: Callable[[Any], Any] = repr) -> Any:
+    """``obj`` as plain JSON data, by the package's one rule: mappings become objects with
+    string keys; lists, tuples, sets and NumPy arrays become lists; NumPy scalars become Python
+    numbers and booleans; a non-finite float (NaN, +-inf) becomes ``None`` (JSON has no NaN);
+    paths become strings; anything else becomes ``fallback(obj)`` (default ``repr``: settings
+    that hold kernels or profiles)."""
+    if isinstance(obj, Mapping):
+        return {str(k): to_json(v, fallback=fallback) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple, set, frozenset)):
+        return [to_json(v, fallback=fallback) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_json(obj.tolist(), fallback=fallback)
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    if obj is None or isinstance(obj, str):
+        return obj
+    if isinstance(obj, os.PathLike):
+        return os.fspath(obj)
+    return fallback(obj)
+
+
+def dumps_json(obj: Any, *, indent: int | None = 2, sort_keys: bool = False,
+               fallback: Callable[[Any], Any] = repr) -> str:
+    """:func:`to_json` of ``obj`` as strict JSON text (never ``NaN``), ending in a newline."""
+    return json.dumps(to_json(obj, fallback=fallback), indent=indent, sort_keys=sort_keys, allow_nan=False) + "\n"
+
+
+def write_json(path: str | os.PathLike, obj: Any, **kwargs: Any) -> Path:
+    """Write :func:`dumps_json` of ``obj`` to ``path`` atomically."""
+    return atomic_write(path, dumps_json(obj, **kwargs))
 
 
 def json_numpy(o: Any) -> Any:

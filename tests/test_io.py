@@ -10,6 +10,7 @@ import textwrap
 import threading
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from sa_gym._io import atomic_write, atomic_write_stream, remove_stale_temp_files
@@ -233,3 +234,15 @@ def test_two_threads_writing_one_target_use_two_temp_files(tmp_path):
     pid = os.getpid()
     assert names[0] == names[1] == sorted([f".summary.json.{pid}.tmp", f".summary.json-1.{pid}.tmp"])
     assert os.listdir(tmp_path) == ["summary.json"] and path.read_text() in ("one", "two")
+
+
+def test_one_json_rule_for_numpy_and_non_finite_values():
+    from sa_gym._io import dumps_json, to_json
+
+    obj = {"nan": float("nan"), "np_nan": np.float64("nan"), "inf": -np.inf, 3: np.int64(4),
+           "arr": np.array([1.5, np.nan]), "flag": np.bool_(True), "t": (1, 2), "p": Path("a/b")}
+    assert to_json(obj) == {"nan": None, "np_nan": None, "inf": None, "3": 4, "arr": [1.5, None],
+                            "flag": True, "t": [1, 2], "p": "a/b"}
+    text = dumps_json(obj)
+    assert "NaN" not in text and "Infinity" not in text and text.endswith("\n")
+    assert to_json(object, fallback=lambda v: "<x>") == "<x>"

@@ -36,7 +36,6 @@ and collisions against latency per operator, Agg backend) -- written atomically.
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -47,7 +46,7 @@ import numpy as np
 
 from sa_gym._io import atomic_write as _atomic_write
 from sa_gym._io import atomic_write_stream as _atomic_write_stream
-from sa_gym._io import json_numpy as _json_default
+from sa_gym._io import dumps_json
 
 __all__ = [
     "AssistEvalConfig",
@@ -389,7 +388,7 @@ def evaluate_assistance(config: AssistEvalConfig | None = None, out_dir: str | P
     if out_dir is not None:
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        _atomic_write(out / "assist_eval.json", json.dumps(result, indent=1, default=_json_default))
+        _atomic_write(out / "assist_eval.json", dumps_json(result, indent=1))
         _atomic_write(out / "assist_eval.md", format_assistance(result) + "\n")
         plot_assistance(result, out / "assist_eval.png")
     return result

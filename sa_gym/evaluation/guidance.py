@@ -90,7 +90,7 @@ import numpy as np
 from scipy import stats as _st
 
 from sa_gym._io import atomic_write as _atomic_write
-from sa_gym._io import json_numpy_or_repr as _json_default
+from sa_gym._io import dumps_json
 from sa_gym._io import save_figure
 
 __all__ = [
@@ -733,7 +733,7 @@ def guidance_study(
         out.mkdir(parents=True, exist_ok=True)
         if figures:
             results["figures"] = _figures(out, results, conds)
-        _atomic_write(out / "guidance.json", json.dumps(results, indent=2, default=_json_default))
+        _atomic_write(out / "guidance.json", dumps_json(results))
         _atomic_write(out / "guidance.md", format_markdown(results))
     return results
 

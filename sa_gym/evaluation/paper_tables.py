@@ -49,7 +49,6 @@ metadata) and ``<name>.md`` atomically (temporary file + ``os.replace``).
 from __future__ import annotations
 
 import itertools
-import json
 import os
 import time
 from collections.abc import Mapping, Sequence
@@ -61,6 +60,7 @@ import numpy as np
 
 from sa_gym._io import atomic_write as _atomic_write
 from sa_gym._io import atomic_write_stream as _atomic_write_stream
+from sa_gym._io import dumps_json, to_json
 from sa_gym.features import TaskFeatureSet, task_features
 
 __all__ = [
@@ -690,24 +690,8 @@ def _plot_fig2(path: Path, X, labels, tasks) -> None:
         plt.close(fig)
 
 
-def _jsonable(o):
-    if isinstance(o, dict):
-        return {str(k): _jsonable(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_jsonable(v) for v in o]
-    if isinstance(o, np.ndarray):
-        return _jsonable(o.tolist())
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, np.floating):
-        return float(o)
-    if isinstance(o, float) and not np.isfinite(o):
-        return None
-    return o
-
-
 def _dumps(obj) -> str:
-    return json.dumps(_jsonable(obj), indent=2, allow_nan=False) + "\n"
+    return dumps_json(obj, indent=2)
 
 
 
@@ -719,6 +703,6 @@ def _write(out_dir, name: str, payload: Mapping, markdown: str) -> None:
 
 def _meta(dataset, cfg: EvalConfig, seed: int, feats: _Features) -> dict:
     cfg_d = asdict(cfg)
-    return {"seed": int(seed), "config": _jsonable(cfg_d),
+    return {"seed": int(seed), "config": to_json(cfg_d),
             "n_points_office": int(feats.gt.X.shape[0]),
-            "collection": _jsonable(getattr(dataset, "metadata", {}).get("collection"))}
+            "collection": to_json(getattr(dataset, "metadata", {}).get("collection"))}

@@ -47,7 +47,7 @@ from scipy.optimize import linear_sum_assignment
 from sklearn.metrics import adjusted_rand_score
 
 from sa_gym._io import atomic_write as _atomic_write
-from sa_gym._io import json_numpy_or_repr as _json_default
+from sa_gym._io import dumps_json, to_json
 from sa_gym._io import save_figure
 from sa_gym.assist.segmentation import DEFAULT_SEGMENTERS, make_segmenter, segment_demos, stream_demonstrations
 from sa_gym.data.collect import EXCAVATOR_GROUND_TRUTH_KEYS, collect_excavator_demos
@@ -397,13 +397,13 @@ def evaluate_segmentation(
         out.mkdir(parents=True, exist_ok=True)
         if figures:
             results["figures"] = _figures(out, runs, data, variants)
-        _atomic_write(out / "segmentation.json", json.dumps(results, indent=2, default=_json_default))
+        _atomic_write(out / "segmentation.json", dumps_json(results))
         _atomic_write(out / "segmentation.md", format_markdown(results))
     return results
 
 
 def _jsonable_config(cfg: Mapping[str, Any]) -> dict[str, Any]:
-    return json.loads(json.dumps(cfg, default=_json_default))
+    return to_json(cfg)
 
 
 def target_lines(fmap: str, summary: Mapping[str, Any]) -> list[str]:

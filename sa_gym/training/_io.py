@@ -4,33 +4,18 @@
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 
-from sa_gym._io import atomic_write, atomic_write_stream
+from sa_gym._io import atomic_write, atomic_write_stream, to_json
 
 
 def jsonable(value: Any) -> Any:
-    """``value`` with numpy scalars/arrays as Python numbers/lists, non-finite floats as
-    ``None`` and anything else non-JSON as ``"<TypeName>"`` (for fingerprints and reports)."""
-    if isinstance(value, dict):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return jsonable(value.tolist())
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    if value is None or isinstance(value, str):
-        return value
-    return f"<{type(value).__name__}>"
+    """:func:`sa_gym._io.to_json` of ``value`` (NumPy types as Python ones, non-finite floats as
+    ``None``), anything else non-JSON as ``"<TypeName>"``: stable across processes, so run
+    fingerprints and reports never hold a memory address."""
+    return to_json(value, fallback=lambda v: f"<{type(v).__name__}>")
 
 
 def atomic_write_bytes(path: str | Path, write) -> Path:
