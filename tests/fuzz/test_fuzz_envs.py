@@ -574,33 +574,42 @@ def _substeps_ok(env) -> bool:
     return n <= 500 and beams <= 20_000
 
 
-def _kwargs_property(env_id, data, helpers):
+#: parameters whose valid values depend on each other: two nominal values may not fit together
+JOINT = ({"control_dt", "timestep"},)
+
+
+def _kwargs_property(env_id, data, helpers, n_params=1):
     cls = env_class(env_id)
     names = [p for p in inspect.signature(cls.__init__).parameters if p != "self"]
     assert set(names) == set(param_table(env_id)), "the fuzz spec table must list every parameter"
-    name = data.draw(st.sampled_from(names))
-    value = data.draw(kwarg_values(env_id, name))
-    verdict = classify(env_id, name, value)
+    chosen = data.draw(st.lists(st.sampled_from(names), min_size=n_params, max_size=n_params, unique=True))
+    kwargs = {name: data.draw(kwarg_values(env_id, name)) for name in chosen}
+    verdicts = {name: classify(env_id, name, v) for name, v in kwargs.items()}
+    bad = [n for n, v in verdicts.items() if v == "bad"]
+    nominal = all(v == "nominal" for v in verdicts.values()) and not any(j <= set(chosen) for j in JOINT)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # gymnasium's checker warnings are not the subject
             # the class itself, with the id's registered kwargs: gym.make handles a
             # ``render_mode`` itself before the env sees it (gymnasium's own checks)
             with helpers.memory_cap():
-                env = cls(**{**gym.registry[env_id].kwargs, name: value})
+                env = cls(**{**gym.registry[env_id].kwargs, **kwargs})
     except FileNotFoundError as exc:
-        assert name == "scenario" and str(value) in str(exc), f"{name}={value!r}: {exc}"
+        assert "scenario" in kwargs and str(kwargs["scenario"]) in str(exc), f"{kwargs!r}: {exc}"
         return
     except Exception as exc:  # noqa: BLE001
-        assert verdict != "nominal", f"{name}={value!r} (valid) raised {type(exc).__name__}: {exc}"
-        helpers.assert_clear_error(exc, name)
+        assert not nominal, f"{kwargs!r} (valid) raised {type(exc).__name__}: {exc}"
+        # the error names one of the arguments that may be wrong (a bad one, or one the
+        # oracle leaves open, e.g. above a documented upper limit)
+        helpers.assert_clear_error(exc, *([n for n in chosen if verdicts[n] != "nominal"] or chosen))
         return
     try:
-        assert verdict != "bad", f"{name}={value!r} accepted silently"
-        if isinstance(value, dict):
-            cls_ = dataclass_type(cls, name)
-            unknown = set(value) - {f.name for f in dataclasses.fields(cls_)}
-            assert not unknown, f"{name}={value!r}: unknown key(s) {sorted(unknown)} accepted silently"
+        assert not bad, f"{ {n: kwargs[n] for n in bad} !r} accepted silently"
+        for name, value in kwargs.items():
+            if isinstance(value, dict):
+                cls_ = dataclass_type(cls, name)
+                unknown = set(value) - {f.name for f in dataclasses.fields(cls_)}
+                assert not unknown, f"{name}={value!r}: unknown key(s) {sorted(unknown)} accepted silently"
         if _substeps_ok(env):
             with helpers.memory_cap():
                 obs, info = env.reset(seed=0)
@@ -624,6 +633,21 @@ def test_constructor_kwargs(env_id, data, fuzz_helpers):
 @given(data=st.data())
 def test_constructor_kwargs_deep(env_id, data, fuzz_helpers):
     _kwargs_property(env_id, data, fuzz_helpers)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+@given(data=st.data())
+@settings(max_examples=6)
+def test_constructor_kwargs_combined(env_id, data, fuzz_helpers):
+    """Two or three arguments at once (checks that depend on each other, defaults assumed)."""
+    _kwargs_property(env_id, data, fuzz_helpers, n_params=data.draw(st.integers(2, 3)))
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+@deep
+@given(data=st.data())
+def test_constructor_kwargs_combined_deep(env_id, data, fuzz_helpers):
+    _kwargs_property(env_id, data, fuzz_helpers, n_params=data.draw(st.integers(2, 3)))
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
