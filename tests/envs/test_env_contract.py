@@ -287,10 +287,14 @@ def test_non_utf8_scenario_file_names_the_file(tmp_path):
     ({"n_objects": -1}, ValueError, "n_objects=-1"),
     ({"gap": "yes"}, TypeError, "gap='yes'"),
     ({"max_tries": 0}, ValueError, "max_tries=0"),
+    ({"seed": True}, TypeError, "seed=True"),
+    ({"seed": -1}, ValueError, "seed=-1 must be an integer >= 0"),
+    ({"seed": 1.5}, ValueError, "seed=1.5"),
+    ({"seed": "a"}, TypeError, "seed='a'"),
 ])
 def test_random_scenario_arguments_are_checked(kwargs, error, match):
     with pytest.raises(error, match=match):
-        random_scenario(0, **kwargs)
+        random_scenario(**{"seed": 0, **kwargs})
 
 
 def test_a_scenario_dict_is_accepted_as_the_scenario_setting():

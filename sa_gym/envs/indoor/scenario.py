@@ -444,6 +444,8 @@ def random_scenario(
     Same ``seed``, same scenario. Objects keep at least a robot diameter of clearance from
     each other and from the walls so every free region stays reachable.
     """
+    if seed is not None:
+        seed = integer("seed", seed, low=0, fix="None or a non-negative integer")
     w, h = reals("size", size, 2, high=1000.0, fix="(width, height) in metres")
     if w < 6.0 or h < 5.0:
         raise ValueError(f"size={size!r} is too small for a random scenario; use at least (6.0, 5.0)")
