@@ -8,17 +8,20 @@ Two hypothesis profiles:
   variants of each property (``pytest -m slow tests/fuzz``).
 
 ``deadline=None`` everywhere: building an environment takes ~0.1 s and the first MuJoCo call
-of a process longer, which would trip hypothesis' per-example deadline.
+of a process longer, which would trip hypothesis' per-example deadline. The quick profile is
+loaded when this directory is collected, so it is hypothesis' default for the whole run; a
+property test elsewhere should state its own ``@settings``.
+
+A failing example prints a ``@reproduce_failure(...)`` blob to paste above the test.
 """
 
 from __future__ import annotations
 
 import contextlib
-import math
 import resource
+import types
 from collections.abc import Mapping
 
-import gymnasium as gym
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, settings
@@ -34,9 +37,6 @@ _COMMON = dict(
 settings.register_profile("sa_gym-fuzz", max_examples=12, derandomize=True, database=None, **_COMMON)
 settings.register_profile("sa_gym-fuzz-deep", max_examples=200, database=None, **_COMMON)
 settings.load_profile("sa_gym-fuzz")
-
-#: every id the package registers (the suite covers all of them)
-ENV_IDS = tuple(i for i in gym.registry if i.startswith("sa_gym/"))
 
 
 def nonfinite_paths(tree, path: str = "") -> list[str]:
@@ -69,16 +69,6 @@ def assert_clear_error(exc: BaseException, *names: str) -> None:
         f"the error does not name {' or '.join(map(repr, names))}: {type(exc).__name__}: {exc}")
 
 
-def is_real_number(v) -> bool:
-    """A real number that is not a bool (bools are not numbers for a parameter)."""
-    return (isinstance(v, (int, float, np.integer, np.floating))
-            and not isinstance(v, (bool, np.bool_)))
-
-
-def is_finite_number(v) -> bool:
-    return is_real_number(v) and math.isfinite(float(v))
-
-
 @contextlib.contextmanager
 def memory_cap(extra: int = 2 << 30):
     """Cap this process's address space at its current size + ``extra`` bytes while the block
@@ -98,13 +88,5 @@ def memory_cap(extra: int = 2 << 30):
 @pytest.fixture(scope="session")
 def fuzz_helpers():
     """The shared checks, for test modules (which cannot import this file)."""
-    class _H:
-        pass
-    h = _H()
-    h.nonfinite_paths = nonfinite_paths
-    h.assert_clear_error = assert_clear_error
-    h.is_real_number = is_real_number
-    h.is_finite_number = is_finite_number
-    h.ENV_IDS = ENV_IDS
-    h.memory_cap = memory_cap
-    return h
+    return types.SimpleNamespace(nonfinite_paths=nonfinite_paths, assert_clear_error=assert_clear_error,
+                                 memory_cap=memory_cap)

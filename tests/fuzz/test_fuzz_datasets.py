@@ -16,7 +16,6 @@ import struct
 import sys
 import tempfile
 import zipfile
-import zlib
 from pathlib import Path
 
 import gymnasium as gym
