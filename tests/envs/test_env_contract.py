@@ -351,7 +351,8 @@ def test_excavator_non_finite_settings_are_refused_by_name(name, value):
     ({"counter_config": {"joint_tolerance": [0.1, 0.1, math.nan, 0.1]}}, ValueError,
      r"CounterConfig\.joint_tolerance\[2\]=nan"),
     ({"geometry": {"boom_length": "long"}}, TypeError, "ExcavatorGeometry.boom_length='long'"),
-    ({"geometry": {"boom_length": 1e-9}}, ValueError, r"ExcavatorGeometry\.boom_length=1e-09 must be in \[0\.001, 100\]"),
+    ({"geometry": {"boom_length": 1e-9}}, ValueError,
+     r"ExcavatorGeometry\.boom_length=1e-09 must be in \[0\.001, 100\]"),
     ({"layout": {"bed_floor": 0.01}}, ValueError, r"SceneLayout\.bed_floor=0\.01 must be above 0\.02 m"),
     ({"layout": {"pile_height": 0.005}}, ValueError, r"layout=.*with randomize_scene=True.*pile_height=-0\.005"),
 ])

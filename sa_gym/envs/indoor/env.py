@@ -157,7 +157,8 @@ class IndoorTeleopEnv(gym.Env):
         self.control_hz = real("control_hz", control_hz, **positive, fix="Hz")
         self.laser_range = real("laser_range", laser_range, **positive, high=MAX_LASER_RANGE, fix="metres")
         n_beams = integer("laser_beams", laser_beams, low=1, high=MAX_LASER_BEAMS)
-        laser_fov = real("laser_fov", laser_fov, low=0.0, high=2.0 * math.pi, low_open=True, fix="radians (2*pi = all round)")
+        laser_fov = real("laser_fov", laser_fov, low=0.0, high=2.0 * math.pi, low_open=True,
+                         fix="radians (2*pi = all round)")
         self.laser_noise_std = real("laser_noise_std", laser_noise_std, low=0.0, fix="metres (0 = no noise)")
         self.spawn_distance = reals("spawn_distance", spawn_distance, 2, low=0.0, fix="metres")
         if not self.spawn_distance[0] < self.spawn_distance[1]:

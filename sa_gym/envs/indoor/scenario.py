@@ -304,7 +304,8 @@ def validate_scenario(sc: Scenario) -> None:
                   f"the robot ({ROBOT_HEIGHT} m high) must fit under: use >= {ROBOT_HEIGHT + 0.05} m")
     objs = {o.id: o for o in sc.objects}
     for i, g in enumerate(sc.gaps):
-        if not isinstance(g.objects, (tuple, list)) or len(g.objects) != 2 or any(o not in objs for o in g.objects) or g.objects[0] == g.objects[1]:
+        if (not isinstance(g.objects, (tuple, list)) or len(g.objects) != 2
+                or any(o not in objs for o in g.objects) or g.objects[0] == g.objects[1]):
             _fail(where, f"gaps[{i}].objects", g.objects, f"name two different objects of {sorted(objs)}")
         width = gap_geometry(objs[g.objects[0]], objs[g.objects[1]])[2]
         if not 2 * ROBOT_RADIUS + 0.1 <= width <= 2.0:
@@ -385,7 +386,8 @@ def scenario_from_dict(data: dict, source: str = "<dict>") -> Scenario:
         raise ValueError(f"{exc} (in {source})") from None
     except TypeError as exc:  # a non-numeric value where a number belongs
         msg = str(exc)
-        raise ValueError(f"{msg} (in {source})" if msg.startswith("scenario ") else f"scenario {source}: {msg}") from None
+        raise ValueError(f"{msg} (in {source})" if msg.startswith("scenario ")
+                         else f"scenario {source}: {msg}") from None
 
 
 def bundled_scenarios() -> list[str]:
