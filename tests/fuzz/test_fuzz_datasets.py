@@ -10,6 +10,7 @@ another exception, never a silently different dataset, never an unpickled object
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import struct
@@ -290,3 +291,73 @@ def test_edited_members(case, fuzz_helpers):
 @given(case=member_edits())
 def test_edited_members_deep(case, fuzz_helpers):
     _property(case, must_fail=True, helpers=fuzz_helpers)
+
+
+# ---------------------------------------------------------------------------------------
+# saving: bad metadata or settings are refused by name and leave an existing file intact
+JSON_UNSAFE = st.one_of(
+    st.sampled_from([float("nan"), float("inf"), -float("inf"), object(), {1, 2}, b"bytes", 1 + 2j,
+                     np.zeros(2, dtype=object), Path("/x"), np.float32("nan"), {"k": float("nan")}]),
+    st.floats(allow_nan=True), st.integers(), st.text(max_size=4), st.none(), st.booleans(),
+)
+
+
+@st.composite
+def save_inputs(draw):
+    kind = draw(st.sampled_from(["metadata", "episode_metadata", "compresslevel"]))
+    if kind == "compresslevel":
+        return kind, draw(st.one_of(st.integers(-3, 12), st.sampled_from([1.5, "6", None, True, float("nan")])))
+    return kind, {draw(st.text(min_size=1, max_size=4)): draw(JSON_UNSAFE)}
+
+
+def _jsonable(value) -> bool:
+    """The documented rule: JSON after NumPy scalars/arrays become numbers/lists and paths
+    strings; no NaN or inf."""
+    def default(o):
+        if isinstance(o, (np.generic, np.ndarray)):
+            return o.tolist()
+        if isinstance(o, Path):
+            return str(o)
+        raise TypeError(type(o).__name__)
+    try:
+        json.dumps(value, default=default, allow_nan=False)
+        return True
+    except (TypeError, ValueError):
+        return False
+
+
+def _save_property(case, helpers):
+    kind, value = case
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "demos.npz"
+        path.write_bytes(BYTES)
+        try:
+            if kind == "compresslevel":
+                DATASET.save(path, compresslevel=value)
+            elif kind == "metadata":
+                DemoDataset(DATASET.episodes, metadata=value).save(path)
+            else:
+                ep = DATASET[0]
+                DemoDataset([dataclasses.replace(ep, metadata=value)]).save(path)
+        except Exception as exc:  # noqa: BLE001
+            helpers.assert_clear_error(exc, kind.split("_")[-1])
+            assert path.read_bytes() == BYTES, "a refused save changed the existing file"
+            assert sorted(p.name for p in Path(tmp).iterdir()) == ["demos.npz"], "a refused save left files"
+            return
+        good = (isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= 9
+                if kind == "compresslevel" else _jsonable(value))
+        assert good, f"{kind}={value!r} accepted silently"
+        loaded = DemoDataset.load(path)
+        assert len(loaded) == (1 if kind == "episode_metadata" else len(DATASET))
+
+
+@given(case=save_inputs())
+@settings(max_examples=25)
+def test_save_inputs(case, fuzz_helpers):
+    _save_property(case, fuzz_helpers)
+
+
+@deep
+@given(case=save_inputs())
+def test_save_inputs_deep(case, fuzz_helpers):
+    _save_property(case, fuzz_helpers)
