@@ -22,7 +22,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sa_gym.envs.indoor.env import IndoorTeleopEnv
-from sa_gym.envs.indoor.scenario import Scenario, bundled_scenarios, load_scenario
+from sa_gym.envs.indoor.scenario import MAX_COORDINATE, Scenario, bundled_scenarios, load_scenario
 from sa_gym.paths import asset_path
 
 DEEP = settings.get_profile("sa_gym-fuzz-deep")
@@ -32,6 +32,8 @@ TEXT_FIELDS = {"name", "description", "id", "wall", "shape", "objects"}
 REQUIRED = {None: ["name", "bounds"], "walls": ["id", "start", "end"], "doorways": ["id", "wall", "offset"],
             "objects": ["id", "shape", "pos"], "docking_tables": ["id", "pos"], "gaps": ["id", "objects"]}
 POSITIVE_FIELDS = {"thickness", "width", "radius", "height", "size"}
+#: fields holding map coordinates (documented: within +-MAX_COORDINATE metres)
+COORDINATE_FIELDS = {"bounds", "start", "end", "pos"}
 
 
 def deep(test):
@@ -87,7 +89,7 @@ def mutated_documents(draw):
     doc = copy.deepcopy(BASES[base_name])
     kind = draw(st.sampled_from(
         ["unchanged", "not_a_number", "not_a_number", "unknown_field", "missing", "container",
-         "length", "id", "reference", "negative", "perturb", "wild", "wild", "bytes", "top"]))
+         "length", "id", "reference", "negative", "far", "perturb", "wild", "wild", "bytes", "top"]))
     if kind == "unchanged":
         return doc, "accept", ()
     if kind == "not_a_number":
@@ -138,6 +140,10 @@ def mutated_documents(draw):
             return doc, "accept", ()
         path = draw(st.sampled_from(paths))
         put(doc, path, draw(st.sampled_from([0.0, -0.5, -1e300, 0])))
+        return doc, "bad", (innermost_key(path),)
+    if kind == "far":
+        path = draw(st.sampled_from([p for p in numeric_paths(doc) if innermost_key(p) in COORDINATE_FIELDS]))
+        put(doc, path, draw(st.sampled_from([1.5, 1e3, 1e17])) * MAX_COORDINATE * draw(st.sampled_from([1, -1])))
         return doc, "bad", (innermost_key(path),)
     if kind == "perturb":
         path = draw(st.sampled_from(numeric_paths(doc)))
