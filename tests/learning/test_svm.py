@@ -3,8 +3,10 @@
 import pickle
 import warnings
 
+import joblib
 import numpy as np
 import pytest
+from sklearn.exceptions import NotFittedError
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC
@@ -94,3 +96,16 @@ def test_bad_input_raises_clear_errors():
         model.predict(X[:, :2])
     with pytest.raises(ValueError, match="NaN"):
         model.predict_proba(np.full((1, 3), np.nan))
+
+
+def test_unfitted_and_read_only_memory_mapped_models(tmp_path):
+    X, y = _data(n_per=20)
+    with pytest.raises(NotFittedError, match="not fitted yet"):
+        SVMBaseline().predict(X)
+    model = SVMBaseline(C_grid=[1.0], gamma_grid=[0.3], random_state=0).fit(X, y)
+    joblib.dump(model, tmp_path / "svm.joblib")
+    # a read-only memory-mapped load: LIBSVM's predict_proba used to refuse its arrays
+    # ("buffer source array is read-only")
+    loaded = joblib.load(tmp_path / "svm.joblib", mmap_mode="r")
+    np.testing.assert_array_equal(loaded.predict_proba(X), model.predict_proba(X))
+    np.testing.assert_array_equal(loaded.predict(X), model.predict(X))
