@@ -9,10 +9,21 @@ import pytest
 from sklearn.base import clone, is_classifier, is_regressor
 from sklearn.gaussian_process.kernels import RBF
 from sklearn.metrics import accuracy_score, r2_score
-from sklearn.model_selection import GridSearchCV, KFold, StratifiedKFold, cross_val_score
+from sklearn.model_selection import (
+    GridSearchCV,
+    KFold,
+    StratifiedKFold,
+    cross_val_score,
+)
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
-from sa_gym.learning import KRLS, VGPNBC, GaussianMixtureRegressor, SVMBaseline, VectorGP
+from sa_gym.learning import (
+    KRLS,
+    VGPNBC,
+    GaussianMixtureRegressor,
+    SVMBaseline,
+    VectorGP,
+)
 
 SMALL_SVM = dict(C_grid=[1.0], gamma_grid=[0.3])
 
@@ -53,7 +64,7 @@ CHECKED = [
     SVMBaseline(**SMALL_SVM),
     GaussianMixtureRegressor(),
 ]
-# The configurations that pass the checks the defaults are expected to fail (minutes).
+# The configurations that pass the checks the defaults are expected to fail (~1.5 min).
 CHECKED_SLOW = [
     VGPNBC(kernel=RBF(3.0)),
     SVMBaseline(**SMALL_SVM, probability_method="sigmoid"),

@@ -137,7 +137,7 @@ def test_bad_input():
 def test_one_output_1d_targets_and_r2_score():
     """A 1-D Y is one output: predict returns 1-D (as scikit-learn regressors do) and equals
     the (m, 1) fit; score is the R^2 of the mean."""
-    X, Y, Xs, _, _ = _data(m=30, D=1, seed=4)
+    X, _, Xs, _, _ = _data(m=30, D=1, seed=4)
     y = np.sin(3 * X[:, 0]) + X[:, 1]
     flat = VectorGP(kernel=KERN, noise=1e-3).fit(X, y)
     column = VectorGP(kernel=KERN, noise=1e-3).fit(X, y[:, None])
