@@ -71,7 +71,6 @@ import errno
 import importlib
 import importlib.metadata
 import json
-import math
 import os
 import platform
 import re
@@ -88,7 +87,8 @@ from typing import Any
 import numpy as np
 
 from sa_gym._io import atomic_write as _atomic_write
-from sa_gym._lock import DirectoryBusyError, command_line, lock_directory
+from sa_gym._io import dumps_json, to_json
+from sa_gym._lock import lock_directory
 from sa_gym._workers import watched_workers
 
 SCHEMA_VERSION = 1
@@ -159,30 +159,8 @@ StageFn = Callable[[StageContext], "tuple[dict[str, Any], str]"]
 
 # --------------------------------------------------------------------------------------------
 # files
-def _jsonable(o):
-    if isinstance(o, Mapping):
-        return {str(k): _jsonable(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple, set)):
-        return [_jsonable(v) for v in o]
-    if isinstance(o, np.ndarray):
-        return _jsonable(o.tolist())
-    if isinstance(o, (np.bool_, bool)):
-        return bool(o)
-    if isinstance(o, np.integer):
-        return int(o)
-    if isinstance(o, (np.floating, float)):
-        f = float(o)
-        return f if math.isfinite(f) else None
-    if isinstance(o, (str, int)) or o is None:
-        return o
-    if isinstance(o, Path):
-        return str(o)
-    return repr(o)
-
-
-
 def _write_json(path: Path, obj) -> None:
-    _atomic_write(path, json.dumps(_jsonable(obj), indent=1, allow_nan=False) + "\n")
+    _atomic_write(path, dumps_json(obj, indent=1))
 
 
 def _read_json(path: Path):
@@ -449,7 +427,7 @@ STAGE_FUNCS: dict[str, StageFn] = {
 # --------------------------------------------------------------------------------------------
 # the runner
 def _stage_config(name: str, size: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any]:
-    return _jsonable({"stage": name, "size": size, "seed": int(seed), "params": dict(params),
+    return to_json({"stage": name, "size": size, "seed": int(seed), "params": dict(params),
                       "schema_version": SCHEMA_VERSION})
 
 
@@ -768,38 +746,3 @@ def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run_reproduce)
     return p
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m sa_gym.reproduce ...`` (the same as ``sa-gym reproduce ...``)."""
-    parser = argparse.ArgumentParser(prog="sa-gym")
-    sub = parser.add_subparsers(dest="command", required=True)
-    add_reproduce_parser(sub)
-    argv = list(sys.argv[1:] if argv is None else argv)
-    args = parser.parse_args(["reproduce", *argv])
-    from sa_gym.cli import describe_os_error, terminate_as_interrupt
-
-    try:
-        with terminate_as_interrupt() as signalled:
-            return args.func(args)
-    except ValueError as exc:
-        print(f"sa-gym reproduce: error: {exc}", file=sys.stderr)
-        return 2
-    except DirectoryBusyError as exc:
-        print(f"sa-gym reproduce: error: {exc}", file=sys.stderr)
-        return 1
-    except OSError as exc:
-        print(f"sa-gym reproduce: error: {describe_os_error(exc, [args.out])}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print(f"interrupted; run the same command again to resume: {command_line('sa-gym reproduce', argv)}",
-              file=sys.stderr)
-        return 128 + signalled[0] if signalled else 130
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
-
-
-__all__ = ["SIZES", "STAGES", "STAGE_FUNCS", "Stage", "StageContext", "add_reproduce_parser", "build_report",
-           "machine_facts", "reproduce", "run_reproduce", "stage_status"]

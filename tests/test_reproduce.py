@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from sa_gym import reproduce as rp
+from sa_gym.cli import main
 
 ALL = list(rp.STAGES)
 
@@ -113,7 +114,7 @@ def test_failing_stage_is_isolated_and_reported(tmp_path, fakes, monkeypatch, ca
     # the CLI exits non-zero and re-runs only the failed stage
     monkeypatch.setitem(rp.STAGE_FUNCS, "assistance", _raiser(RuntimeError("still broken")))
     fakes.clear()
-    assert rp.main(["--out", str(tmp_path), "--size", "tiny", "--no-progress"]) == 1
+    assert main(["reproduce", "--out", str(tmp_path), "--size", "tiny", "--no-progress"]) == 1
     assert fakes == []
     assert "still broken" in (tmp_path / "assistance" / "error.txt").read_text()
 

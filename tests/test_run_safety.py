@@ -148,7 +148,7 @@ def test_two_reproduce_processes_one_waits_for_nothing(tmp_path, holder, fakes):
     p = holder(out)
     with pytest.raises(_lock.DirectoryBusyError, match=f"PID {p.pid}"):
         rp.reproduce(out, size="tiny", progress=False)
-    assert rp.main(["--out", str(out), "--size", "tiny", "--no-progress"]) == 1
+    assert main(["reproduce", "--out", str(out), "--size", "tiny", "--no-progress"]) == 1
 
 
 # ------------------------------------------------------------------------------ reruns
@@ -280,7 +280,7 @@ def test_sigterm_is_an_interruption_too(tmp_path, fakes, monkeypatch, capsys):
 
     monkeypatch.setitem(rp.STAGE_FUNCS, "assistance", terminated)
     before = signal.getsignal(signal.SIGTERM)
-    assert rp.main(["--out", str(tmp_path), "--size", "tiny", "--no-progress"]) == 128 + signal.SIGTERM
+    assert main(["reproduce", "--out", str(tmp_path), "--size", "tiny", "--no-progress"]) == 128 + signal.SIGTERM
     assert "resume: sa-gym reproduce --out" in capsys.readouterr().err
     assert signal.getsignal(signal.SIGTERM) is before  # restored
     data = json.loads((tmp_path / "results.json").read_text())
