@@ -271,3 +271,18 @@ def test_pickled_env_continues_identically():
         assert a[1] == b[1] and gym.utils.env_checker.data_equivalence(a[4], b[4])
     clone.data.qfrc_applied[1] = 1e30  # the rebuilt warning views still catch a MuJoCo reset
     assert "MuJoCo warning" in clone.step(np.zeros(4))[4]["physics_error"]
+
+
+def test_dt_is_the_control_period_so_latency_in_seconds_works():
+    from sa_gym.wrappers import CommandLatency, DemonstrationRecorder
+
+    env = gym.make("sa_gym/ExcavatorTruckLoading-v0", control_dt=0.1)
+    assert env.unwrapped.dt == 0.1
+    rec = DemonstrationRecorder(CommandLatency(env, delay_s=0.3))
+    rec.reset(seed=0)
+    seen = []
+    for k in range(5):
+        _, _, _, _, info = rec.step(np.full(4, 0.1 * (k + 1)))
+        seen.append(info["command_age"])
+    assert seen == [-1, -1, -1, 3, 3]  # 0.3 s = 3 steps of 0.1 s
+    rec.close()

@@ -495,6 +495,12 @@ class ExcavatorTruckLoadingEnv(gym.Env):
     # ------------------------------------------------------------------ helpers
 
     @property
+    def dt(self) -> float:
+        """The control period in seconds (``control_dt``), as the indoor envs' ``dt``: what
+        ``CommandLatency(delay_s=...)`` and the recorder's episode duration read."""
+        return self.control_dt
+
+    @property
     def phase(self) -> str:
         """Ground-truth phase name."""
         return PHASES[self._phase]
