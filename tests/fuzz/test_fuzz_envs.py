@@ -578,7 +578,7 @@ def _substeps_ok(env) -> bool:
 JOINT = ({"control_dt", "timestep"},)
 
 
-def _kwargs_property(env_id, data, helpers, n_params=1):
+def _kwargs_property(env_id, data, helpers, n_params=1, render=False):
     cls = env_class(env_id)
     names = [p for p in inspect.signature(cls.__init__).parameters if p != "self"]
     assert set(names) == set(param_table(env_id)), "the fuzz spec table must list every parameter"
@@ -618,6 +618,11 @@ def _kwargs_property(env_id, data, helpers, n_params=1):
             for _ in range(2):
                 obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
                 check_result(env, obs, reward, info, helpers)
+                if terminated or truncated:  # e.g. a physics error: the episode is over
+                    break
+            if render and env.render_mode == "rgb_array" and env.unwrapped.width * env.unwrapped.height <= 256 * 256:
+                frame = env.render()  # an offscreen renderer costs ~1 s: deep profile only
+                assert frame.shape == (env.unwrapped.height, env.unwrapped.width, 3) and frame.dtype == np.uint8
     finally:
         env.close()
 
@@ -632,7 +637,7 @@ def test_constructor_kwargs(env_id, data, fuzz_helpers):
 @deep
 @given(data=st.data())
 def test_constructor_kwargs_deep(env_id, data, fuzz_helpers):
-    _kwargs_property(env_id, data, fuzz_helpers)
+    _kwargs_property(env_id, data, fuzz_helpers, render=True)
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
@@ -647,7 +652,7 @@ def test_constructor_kwargs_combined(env_id, data, fuzz_helpers):
 @deep
 @given(data=st.data())
 def test_constructor_kwargs_combined_deep(env_id, data, fuzz_helpers):
-    _kwargs_property(env_id, data, fuzz_helpers, n_params=data.draw(st.integers(2, 3)))
+    _kwargs_property(env_id, data, fuzz_helpers, n_params=data.draw(st.integers(2, 3)), render=True)
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
