@@ -11,17 +11,18 @@ import numpy as np
 from gymnasium import spaces
 
 from sa_gym.envs._contract import check_action
-from sa_gym.envs.indoor.tasks import TASK_CODES
 
 
 class IntentObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
     """Add the hidden intent of ``info`` to a flat ``Dict`` observation (or wrap a ``Box``).
 
-    Indoor envs (``info["intent"]``): ``intent_task`` (one-hot over the seven task types,
-    order :data:`~sa_gym.envs.indoor.tasks.TASK_CODES`) and ``intent_target`` (the target
-    point in the robot frame, m, clipped to ``[-target_range, target_range]``).
-    Excavator envs (``info["target_pose"]`` and ``info["phase_index"]``): ``intent_phase``
-    (one-hot over the six phases) and ``intent_target`` (the key pose the phase heads for).
+    The env declares its intent (``env.unwrapped.intent_spaces(target_range)`` and
+    ``encode_intent(info, target_range)``). Indoor envs (``info["intent"]``): ``intent_task``
+    (one-hot over the seven task types, order :data:`~sa_gym.envs.indoor.tasks.TASK_CODES`) and
+    ``intent_target`` (the target point in the robot frame, m, clipped to
+    ``[-target_range, target_range]``). Excavator envs (``info["target_pose"]`` and
+    ``info["phase_index"]``): ``intent_phase`` (one-hot over the six phases) and
+    ``intent_target`` (the key pose the phase heads for).
 
     A ``Box`` observation becomes ``{"observation": box, ...}``. A key that already exists
     raises ``ValueError`` naming it. The observation is updated from the ``info`` of the same
@@ -44,25 +45,13 @@ class IntentObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs)
             self._wrap_box = True
         else:
             raise TypeError(f"IntentObservation needs a Dict or Box observation space, got {type(base).__name__}")
-        from sa_gym.envs.excavator.env import ExcavatorTruckLoadingEnv
-        from sa_gym.envs.indoor.env import IndoorTeleopEnv
-
-        if isinstance(env.unwrapped, IndoorTeleopEnv):
-            self._kind = "indoor"
-            extra = {
-                "intent_task": spaces.Box(0.0, 1.0, (len(TASK_CODES),), np.float32),
-                "intent_target": spaces.Box(-self.target_range, self.target_range, (2,), np.float32),
-            }
-        elif isinstance(env.unwrapped, ExcavatorTruckLoadingEnv):
-            self._kind = "excavator"
-            n = 4  # (h, r, theta, bucket angle) of the next key pose
-            extra = {
-                "intent_phase": spaces.Box(0.0, 1.0, (6,), np.float32),
-                "intent_target": spaces.Box(-self.target_range, self.target_range, (n,), np.float32),
-            }
-        else:
-            raise TypeError(f"IntentObservation knows the intent of the indoor and excavator envs, not of "
-                            f"{type(env.unwrapped).__name__}")
+        self._source = env.unwrapped
+        if not (callable(getattr(self._source, "intent_spaces", None))
+                and callable(getattr(self._source, "encode_intent", None))):
+            raise TypeError(f"IntentObservation knows the intent of envs that declare it (intent_spaces(target_range) "
+                            f"and encode_intent(info, target_range), as the sa_gym envs do); "
+                            f"{type(self._source).__name__} does not")
+        extra = dict(self._source.intent_spaces(self.target_range))
         for key in extra:
             if key in entries:
                 raise ValueError(f"observation key {key!r} already exists; IntentObservation would overwrite it")
@@ -72,19 +61,7 @@ class IntentObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs)
         self._box_actions = isinstance(env.action_space, spaces.Box)
 
     def _encode(self, info: dict) -> None:
-        if self._kind == "indoor":
-            intent = info["intent"]
-            onehot = np.zeros(len(TASK_CODES), np.float32)
-            onehot[TASK_CODES.index(intent["task"])] = 1.0
-            self._intent = {"intent_task": onehot,
-                            "intent_target": np.clip(intent["target_point"], -self.target_range,
-                                                     self.target_range).astype(np.float32)}
-        else:
-            onehot = np.zeros(6, np.float32)
-            onehot[int(info["phase_index"])] = 1.0
-            self._intent = {"intent_phase": onehot,
-                            "intent_target": np.clip(np.asarray(info["target_pose"], float), -self.target_range,
-                                                     self.target_range).astype(np.float32)}
+        self._intent = self._source.encode_intent(info, self.target_range)
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)

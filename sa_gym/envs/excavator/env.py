@@ -500,6 +500,25 @@ class ExcavatorTruckLoadingEnv(gym.Env):
         ``CommandLatency(delay_s=...)`` and the recorder's episode duration read."""
         return self.control_dt
 
+    # the intent contract (sa_gym.wrappers.IntentObservation): the hidden intent of info as
+    # observation entries, for agents that play the human
+    @staticmethod
+    def intent_spaces(target_range: float) -> dict[str, spaces.Box]:
+        """``intent_phase`` (one-hot over the six :data:`PHASES`) and ``intent_target`` (the key
+        pose ``(h, r, theta, bucket angle)`` the phase heads for, clipped to
+        ``[-target_range, target_range]``)."""
+        return {"intent_phase": spaces.Box(0.0, 1.0, (len(PHASES),), np.float32),
+                "intent_target": spaces.Box(-target_range, target_range, (4,), np.float32)}
+
+    @staticmethod
+    def encode_intent(info: Mapping[str, Any], target_range: float) -> dict[str, np.ndarray]:
+        """The :meth:`intent_spaces` entries of ``info["phase_index"]`` and ``info["target_pose"]``."""
+        onehot = np.zeros(len(PHASES), np.float32)
+        onehot[int(info["phase_index"])] = 1.0
+        return {"intent_phase": onehot,
+                "intent_target": np.clip(np.asarray(info["target_pose"], float), -target_range,
+                                         target_range).astype(np.float32)}
+
     @property
     def phase(self) -> str:
         """Ground-truth phase name."""

@@ -639,6 +639,25 @@ class IndoorTeleopEnv(gym.Env):
         }
 
     # ------------------------------------------------------------------------------------
+    # the intent contract (sa_gym.wrappers.IntentObservation): the hidden intent of info as
+    # observation entries, for agents that play the human
+    @staticmethod
+    def intent_spaces(target_range: float) -> dict[str, spaces.Box]:
+        """``intent_task`` (one-hot over :data:`TASK_CODES`) and ``intent_target`` (the target
+        point in the robot frame, m, clipped to ``[-target_range, target_range]``)."""
+        return {"intent_task": spaces.Box(0.0, 1.0, (len(TASK_CODES),), np.float32),
+                "intent_target": spaces.Box(-target_range, target_range, (2,), np.float32)}
+
+    @staticmethod
+    def encode_intent(info: Mapping[str, Any], target_range: float) -> dict[str, np.ndarray]:
+        """The :meth:`intent_spaces` entries of ``info["intent"]``."""
+        intent = info["intent"]
+        onehot = np.zeros(len(TASK_CODES), np.float32)
+        onehot[TASK_CODES.index(intent["task"])] = 1.0
+        return {"intent_task": onehot,
+                "intent_target": np.clip(intent["target_point"], -target_range, target_range).astype(np.float32)}
+
+    # ------------------------------------------------------------------------------------
     def render(self):
         if self.render_mode != "rgb_array":
             return None
