@@ -45,6 +45,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sa_gym.operators.indoor import brake_velocity
+
 __all__ = [
     "ARBITRATION_POLICIES",
     "ConfidenceAlpha",
@@ -238,13 +240,8 @@ class LaserSafety:
         if self.slow_clearance is not None:
             scale = min(max(float(clear.min()) / self.slow_clearance, self.min_speed_scale), 1.0)
             v = v * scale
-        close = np.flatnonzero(clear < self.horizon)
-        for k in close[np.argsort(clear[close], kind="stable")]:
-            dk = np.array([math.cos(angles[k]), math.sin(angles[k])])
-            allowed = self.brake_gain * (clear[k] - self.stop_clearance)
-            comp = float(v @ dk)
-            if comp > allowed:
-                v = v - (comp - allowed) * dk
+        v = brake_velocity(v, clear, angles, horizon=self.horizon, brake_gain=self.brake_gain,
+                           stop_clearance=self.stop_clearance)
         out = u.copy()
         out[:2] = v / self.max_linear_speed
         lin = float(np.hypot(out[0], out[1]))

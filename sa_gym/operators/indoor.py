@@ -637,17 +637,32 @@ class IndoorOperator(ScriptedOperator):
         if laser.shape != angles.shape:
             raise ValueError(f"obs['laser'] has {laser.shape[0]} beams but the operator's map knowledge has "
                              f"{angles.shape[0]}; build the operator from the same environment")
-        clear = laser - g.robot_radius
-        close = np.flatnonzero(clear < g.brake_horizon)
-        if close.size == 0:
-            return v
-        for k in close[np.argsort(clear[close])]:
-            dk = np.array([math.cos(angles[k]), math.sin(angles[k])])
-            allowed = g.brake_gain * (clear[k] - g.stop_clearance)
-            comp = float(v @ dk)
-            if comp > allowed:
-                v = v - (comp - allowed) * dk
+        return brake_velocity(v, laser - g.robot_radius, angles, horizon=g.brake_horizon,
+                              brake_gain=g.brake_gain, stop_clearance=g.stop_clearance)
+
+
+def brake_velocity(v: np.ndarray, clear: np.ndarray, angles: np.ndarray, *, horizon: float,
+                   brake_gain: float, stop_clearance: float) -> np.ndarray:
+    """The laser braking filter (module docstring): planar velocity ``v`` ``(2,)`` (m/s, robot
+    frame), beam clearances ``clear`` ``(B,)`` (range minus robot radius, m) and beam
+    ``angles`` ``(B,)`` (rad).
+
+    Every beam with ``clear < horizon``, nearest first, limits the component of ``v`` along its
+    direction to ``brake_gain * (clear - stop_clearance)``. Beams of equal clearance are taken
+    in beam order (a stable sort), so the result does not depend on the CPU's sort. The one
+    implementation, used by :meth:`IndoorOperator.brake` and
+    :class:`~sa_gym.assist.arbitration.LaserSafety`.
+    """
+    close = np.flatnonzero(clear < horizon)
+    if close.size == 0:
         return v
+    for k in close[np.argsort(clear[close], kind="stable")]:
+        dk = np.array([math.cos(angles[k]), math.sin(angles[k])])
+        allowed = brake_gain * (clear[k] - stop_clearance)
+        comp = float(v @ dk)
+        if comp > allowed:
+            v = v - (comp - allowed) * dk
+    return v
 
 
 class _SingleTask(IndoorOperator):
@@ -721,4 +736,5 @@ __all__ = [
     "TASK_OPERATORS",
     "WallFollowingOperator",
     "WallInspectionOperator",
+    "brake_velocity",
 ]

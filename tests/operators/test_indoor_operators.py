@@ -248,3 +248,29 @@ def test_excavator_dispatch():
     with pytest.raises(ValueError, match=r"not an operator profile for the excavator env; choose one of"):
         make_operator(env, "wizard")
     env.close()
+
+
+def test_braking_filter_takes_equal_clearances_in_beam_order():
+    """Ties are broken by beam index (a stable sort), so the result is the same on every CPU;
+    the projection order matters, so the reverse order gives another command."""
+    from sa_gym.operators.indoor import brake_velocity
+
+    angles = np.linspace(-1.2, 1.2, 40)  # more beams than numpy's small-array insertion sort
+    clear = np.full(40, 0.1)
+    gains = {"horizon": 0.45, "brake_gain": 1.2, "stop_clearance": 0.04}
+
+    def in_order(order, v):
+        for k in order:
+            dk = np.array([math.cos(angles[k]), math.sin(angles[k])])
+            allowed = gains["brake_gain"] * (clear[k] - gains["stop_clearance"])
+            comp = float(v @ dk)
+            if comp > allowed:
+                v = v - (comp - allowed) * dk
+        return v
+
+    v = np.array([0.4, 0.1])
+    got = brake_velocity(v, clear, angles, **gains)
+    np.testing.assert_allclose(got, in_order(range(40), v), rtol=0, atol=1e-12)
+    assert np.abs(got - in_order(range(39, -1, -1), v)).max() > 0.1
+    far = np.full(40, 1.0)  # nothing within the horizon: the command passes unchanged
+    np.testing.assert_array_equal(brake_velocity(v, far, angles, **gains), v)
