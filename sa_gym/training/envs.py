@@ -227,7 +227,9 @@ def make_vec_env(env_id: str, n_envs: int = 4, seed: int = 0, guidance: str = "n
         vec_env: ``"dummy"`` (``DummyVecEnv``, one process; the default and the fastest for
             these envs on 2 cores) or ``"subproc"`` (``SubprocVecEnv``; every wrapper and its
             kwargs must pickle).
-        other: as :func:`make_env`; all envs share ``wrapper_kwargs`` (one task structure).
+
+    The other arguments are those of :func:`make_env`; all envs share ``wrapper_kwargs`` (one
+    task structure).
     """
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
