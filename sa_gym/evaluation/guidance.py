@@ -309,20 +309,40 @@ def cycle_claim(guided_per_cycle: Mapping[str, Sequence], unguided_per_cycle: Ma
 
 
 # ------------------------------------------------------------------------------------ episodes
-def episode_measures(counters: Mapping[str, Any], success: bool, time_limit: float,
-                     n_cycles: int = 2) -> dict[str, Any]:
-    """The Fig. 8 measures of one episode from its final ``info["counters"]``.
+def episode_measures(counters: Mapping[str, Any], success: bool, time_limit: float | None,
+                     n_cycles: int | None = 2) -> dict[str, Any]:
+    """The Fig. 8 measures of one episode from its final ``info["counters"]``: the one
+    implementation (the RL summaries' :func:`sa_gym.training.run.fig8_metrics` call it too).
 
-    Whole task: ``completion_time`` (the counters' completion time on success, else
-    ``time_limit``: a failure), ``n_actions``, ``n_errors``. Per cycle ``k < n_cycles``: the
-    completed cycle's figures; for the cycle running at the end of the episode, the time,
-    actions and errors spent in it so far (``per_cycle_completed[k] = False``); ``None`` for
-    a cycle never started.
+    Whole task: ``completion_time`` (the counters' completion time on success), ``n_actions``,
+    ``n_errors`` (erroneous actions: wrong-direction onsets + collision onsets + spills, see
+    :mod:`sa_gym.envs.excavator.counters`) and their parts.
+
+    Args:
+        counters: the episode's final ``info["counters"]``.
+        success: whether the episode succeeded (a success also needs the counters' completion
+            time).
+        time_limit: the time-out rule. A positive number of seconds: an episode that did not
+            succeed counts as a failure with ``completion_time = time_limit`` (the guidance
+            study). ``None``: its ``completion_time`` is ``None`` (the RL summaries, which
+            average over the completed episodes only).
+        n_cycles: the per-cycle figures of cycles ``k < n_cycles``: the completed cycle's
+            figures; for the cycle running at the end of an unsuccessful episode, the time,
+            actions and errors spent in it so far (``per_cycle_completed[k] = False``);
+            ``None`` for a cycle never started. ``None``: exactly the completed cycles.
     """
-    if not (isinstance(time_limit, (int, float)) and math.isfinite(time_limit) and time_limit > 0):
-        raise ValueError(f"time_limit={time_limit!r} must be a positive number of seconds")
+    if time_limit is not None and not (isinstance(time_limit, (int, float)) and not isinstance(time_limit, bool)
+                                       and math.isfinite(time_limit) and time_limit > 0):
+        raise ValueError(f"time_limit={time_limit!r} must be a positive number of seconds, or None for a "
+                         "time-out's completion time of None")
+    if n_cycles is not None and not (isinstance(n_cycles, (int, np.integer)) and not isinstance(n_cycles, bool)
+                                     and n_cycles >= 0):
+        raise ValueError(f"n_cycles={n_cycles!r} must be a non-negative integer, or None for the completed "
+                         "cycles")
     ok = bool(success) and counters.get("completion_time") is not None
     done = len(counters["cycle_times"])
+    if n_cycles is None:
+        n_cycles = done
     per: dict[str, list] = {m: [] for m in METRICS}
     completed = []
     for k in range(int(n_cycles)):
@@ -337,7 +357,8 @@ def episode_measures(counters: Mapping[str, Any], success: bool, time_limit: flo
         completed.append(k < done)
     return {
         "success": ok,
-        "completion_time": float(counters["completion_time"]) if ok else float(time_limit),
+        "completion_time": float(counters["completion_time"]) if ok else (
+            None if time_limit is None else float(time_limit)),
         "n_actions": int(counters["actions"]),
         "n_errors": int(counters["erroneous_actions"]),
         "wrong_direction": int(counters["wrong_direction"]),

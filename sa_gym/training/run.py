@@ -127,35 +127,30 @@ def run_episodes(predict: Callable[[Any], np.ndarray], make: Callable[[], Any], 
 def fig8_metrics(records: Sequence[Mapping[str, Any]]) -> dict[str, Any] | None:
     """The excavator paper's Fig. 8 measures from episode records with ``counters``.
 
-    ``completion_time`` (s; ``None`` for an episode that did not succeed), ``n_actions``,
-    ``n_errors`` (erroneous actions: wrong-direction onsets + collision onsets + spills, see
+    Each episode's measures are :func:`sa_gym.evaluation.guidance.episode_measures` with the
+    time-out rule ``time_limit=None`` and ``n_cycles=None``: ``completion_time`` (s; ``None``
+    for an episode whose counters have no completion time), ``n_actions``, ``n_errors``
+    (erroneous actions: wrong-direction onsets + collision onsets + spills, see
     :mod:`sa_gym.envs.excavator.counters`), their parts, and ``per_cycle`` with the same keys
     as lists of the completed cycles per episode; ``mean`` over episodes (completion time over
     the completed ones). ``None`` when the records have no counters (indoor envs).
     """
+    from sa_gym.evaluation.guidance import METRICS, episode_measures
+
     cs = [r["counters"] for r in records if "counters" in r]
     if not cs:
         return None
-    out: dict[str, Any] = {
-        "completion_time": [c["completion_time"] for c in cs],
-        "n_actions": [int(c["actions"]) for c in cs],
-        "n_errors": [int(c["erroneous_actions"]) for c in cs],
-        "wrong_direction": [int(c["wrong_direction"]) for c in cs],
-        "collisions": [int(c["collisions"]) for c in cs],
-        "spills": [int(c["spills"]) for c in cs],
-        "per_cycle": {
-            "completion_time": [list(c["cycle_times"]) for c in cs],
-            "n_actions": [list(c["cycle_actions"]) for c in cs],
-            "n_errors": [list(c["cycle_erroneous"]) for c in cs],
-        },
-    }
+    ms = [episode_measures(c, c["completion_time"] is not None, time_limit=None, n_cycles=None) for c in cs]
+    out: dict[str, Any] = {key: [m[key] for m in ms] for key in (
+        "completion_time", "n_actions", "n_errors", "wrong_direction", "collisions", "spills")}
+    out["per_cycle"] = {key: [m["per_cycle"][key] for m in ms] for key in METRICS}
     done = [t for t in out["completion_time"] if t is not None]
     out["mean"] = {
         "completion_time": float(np.mean(done)) if done else None,
         "completed": len(done),
         "n_actions": float(np.mean(out["n_actions"])),
         "n_errors": float(np.mean(out["n_errors"])),
-        "cycles_completed": float(np.mean([len(c["cycle_times"]) for c in cs])),
+        "cycles_completed": float(np.mean([m["cycles_completed"] for m in ms])),
     }
     return out
 

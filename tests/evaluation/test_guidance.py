@@ -114,6 +114,25 @@ def test_timeouts_count_as_failures_at_the_time_limit():
         gd.episode_measures(_counters(), success=False, time_limit=0)
 
 
+def test_time_limit_none_counts_a_timeout_as_none_and_n_cycles_none_the_completed_cycles():
+    """The RL summaries' rule (sa_gym.training.run.fig8_metrics)."""
+    m = gd.episode_measures(_counters(cycle_times=(120.0,), cycle_actions=(30,), cycle_erroneous=(4,),
+                                      current_cycle_time=180.0, current_cycle_actions=20,
+                                      current_cycle_erroneous=5), success=False, time_limit=None, n_cycles=None)
+    assert not m["success"] and m["completion_time"] is None and m["cycles_completed"] == 1
+    assert m["per_cycle"] == {"completion_time": [120.0], "n_actions": [30], "n_errors": [4]}
+    m = gd.episode_measures(_counters(completion_time=95.5, cycle_times=(40.0, 30.0, 25.5), cycle_actions=(9, 8, 7),
+                                      cycle_erroneous=(2, 1, 0)), success=True, time_limit=None, n_cycles=None)
+    assert m["completion_time"] == 95.5 and m["per_cycle"]["completion_time"] == [40.0, 30.0, 25.5]
+    assert m["per_cycle_completed"] == [True, True, True]
+    for bad in (True, -1.0, float("nan"), "300"):
+        with pytest.raises(ValueError, match=r"time_limit=.* must be a positive number of seconds, or None"):
+            gd.episode_measures(_counters(), success=False, time_limit=bad)
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ValueError, match=r"n_cycles=.* must be a non-negative integer, or None"):
+            gd.episode_measures(_counters(), success=False, time_limit=300.0, n_cycles=bad)
+
+
 def test_seeds_are_disjoint_and_deterministic():
     a = gd.novice_seeds(0, 20)
     assert a == gd.novice_seeds(0, 20) and len(set(a)) == 20
