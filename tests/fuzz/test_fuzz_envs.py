@@ -565,11 +565,17 @@ def kwarg_values(draw, env_id, name):
     return draw(st.one_of(*options))
 
 
+#: physics substeps per control step beyond which a step would practically never return:
+#: accepting such a setting is a silent accept
+MAX_PLAUSIBLE_SUBSTEPS = 100_000
+
+
 def _substeps_ok(env) -> bool:
-    """Whether stepping is cheap enough to try here (a tiny timestep is a valid but slow
-    configuration, not a bug)."""
+    """Whether stepping is cheap enough to try here (a small timestep is a valid but slow
+    configuration, not a bug); a setting whose step would never return is a failure."""
     u = env.unwrapped
     n = getattr(u, "n_substeps", None) or getattr(u, "_n_sub", 1)
+    assert n <= MAX_PLAUSIBLE_SUBSTEPS, f"accepted a setting with {n:g} physics substeps per step"
     beams = getattr(u, "_ray_dist", np.zeros(1)).size
     return n <= 500 and beams <= 20_000
 
@@ -583,7 +589,12 @@ def _kwargs_property(env_id, data, helpers, n_params=1, render=False):
     names = [p for p in inspect.signature(cls.__init__).parameters if p != "self"]
     assert set(names) == set(param_table(env_id)), "the fuzz spec table must list every parameter"
     chosen = data.draw(st.lists(st.sampled_from(names), min_size=n_params, max_size=n_params, unique=True))
-    kwargs = {name: data.draw(kwarg_values(env_id, name)) for name in chosen}
+    _check_kwargs(env_id, {name: data.draw(kwarg_values(env_id, name)) for name in chosen}, helpers, render)
+
+
+def _check_kwargs(env_id, kwargs, helpers, render=False):
+    cls = env_class(env_id)
+    chosen = list(kwargs)
     verdicts = {name: classify(env_id, name, v) for name, v in kwargs.items()}
     bad = [n for n, v in verdicts.items() if v == "bad"]
     nominal = all(v == "nominal" for v in verdicts.values()) and not any(j <= set(chosen) for j in JOINT)
@@ -653,6 +664,18 @@ def test_constructor_kwargs_combined(env_id, data, fuzz_helpers):
 @given(data=st.data())
 def test_constructor_kwargs_combined_deep(env_id, data, fuzz_helpers):
     _kwargs_property(env_id, data, fuzz_helpers, n_params=data.draw(st.integers(2, 3)), render=True)
+
+
+EDGE_VALUES = (NAN, INF, -INF, 0.0, -1.0, 5e-324, 2.2e-309, 1e-300, 1e300, True, "1", None)
+EDGE_CASES = [(env_id, name) for env_id in (INDOOR_IDS[1], ENV_IDS[-1]) for name, (kind, _, _) in
+              param_table(env_id).items() if kind in (POSITIVE, NONNEG, FINITE, POS_INT)]
+
+
+@pytest.mark.parametrize(("env_id", "name"), EDGE_CASES)
+def test_constructor_edge_values(env_id, name, fuzz_helpers):
+    """Every numeric argument at the edges of the float range, the same in every run."""
+    for value in EDGE_VALUES:
+        _check_kwargs(env_id, {name: value}, fuzz_helpers)
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
