@@ -109,6 +109,148 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+#: ``sa-gym evaluate`` targets
+EVALUATE_TARGETS = ("table1", "table2", "table3", "fig2", "all", "segmentation", "guidance")
+
+
+def load_or_collect_demos(path: str | os.PathLike, seed: int = 0, progress: bool = True):
+    """Load the demonstrations at ``path`` (a ``.npz``); if it does not exist, collect the
+    paper's dataset (``collect_paper_dataset(seed)``: 12 expert trajectories per task type)
+    and save it there first."""
+    from sa_gym.data import DemoDataset
+    from sa_gym.data.collect import collect_paper_dataset
+
+    path = Path(path)
+    if path.suffix != ".npz":
+        raise ValueError(f"--demos {str(path)!r} must be a .npz demonstration file")
+    if path.exists():
+        return DemoDataset.load(path)
+    check_writable(path)  # before the collection, not after
+    ds = collect_paper_dataset(seed=seed, progress=progress)
+    ds.save(path)
+    print(f"collected {len(ds)} episodes ({ds.total_steps} way points) into {path}")
+    return ds
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> int:
+    """Prints the Markdown tables, writes them to ``--out``."""
+    if args.target == "segmentation":  # excavator VGP-NBC segmentation (no indoor demos needed)
+        from sa_gym.evaluation import segmentation as sg
+
+        # tuning seed ``seed``, evaluation seed ``seed + 1``
+        res = sg.evaluate_segmentation(args.out, quick=args.quick, eval_seed=args.seed + 1, tuning_seed=args.seed,
+                                       progress=not args.no_progress)
+        print(sg.format_markdown(res))
+        print(f"written to {Path(args.out) / 'segmentation.json'} and {Path(args.out) / 'segmentation.md'}")
+        return 0
+    if args.target == "guidance":  # excavator guidance study with scripted novices (Fig. 8)
+        from sa_gym.evaluation import guidance as gd
+
+        res = gd.guidance_study(args.out, n_novices=20, seed=args.seed, quick=args.quick,
+                                progress=not args.no_progress)
+        print(gd.format_markdown(res))
+        print(f"written to {Path(args.out) / 'guidance.json'} and {Path(args.out) / 'guidance.md'}")
+        return 0
+    from sa_gym.evaluation import paper_tables as pt
+
+    out = Path(args.out)
+    demos = Path(args.demos) if args.demos else out / "demos.npz"
+    ds = load_or_collect_demos(demos, seed=args.seed, progress=not args.no_progress)
+    size = args.size or ("quick" if args.quick else "full")
+    cfg = pt.EvalConfig.preset(size, progress=not args.no_progress)
+    if args.target == "all":
+        pt.run_all(ds, seed=args.seed, config=cfg, out_dir=out)
+        print((out / "report.md").read_text(encoding="utf-8"))
+        print(f"results written to {out / 'results.json'} and {out / 'report.md'}")
+        return 0
+    func = getattr(pt, args.target)
+    result = func(ds, seed=args.seed, config=cfg, out_dir=out)
+    fmt = getattr(pt, f"format_{args.target}")
+    print(fmt(result))
+    print(f"written to {out / (args.target + '.json')} and {out / (args.target + '.md')}")
+    return 0
+
+
+def _int_list(text: str) -> list[int]:
+    try:
+        return [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a comma-separated list of integers") from None
+
+
+def _cmd_train(args: argparse.Namespace) -> int:
+    """Prints a per-seed table and where the files are."""
+    import json
+    import pickle
+
+    from sa_gym.training import format_summary, train
+    from sa_gym.training.recipes import TASK_RECIPES
+
+    recipe = TASK_RECIPES.get(args.task, args.task)
+    if args.seed_list is not None and args.seeds is not None:
+        raise ValueError("give either --seeds N or --seed-list 0,1,..., not both")
+    seeds = args.seed_list if args.seed_list is not None else list(range(args.seeds if args.seeds is not None else 5))
+    wrapper_kwargs = {}
+    if args.hint_mode is not None:
+        wrapper_kwargs["mode"] = args.hint_mode
+    if args.structure is not None:
+        if args.guidance != "hint":
+            raise ValueError(f"--structure is for --guidance hint, not --guidance {args.guidance}")
+        with open(args.structure, "rb") as f:  # a pickled TaskStructure the user made (trusted file)
+            wrapper_kwargs["structure"] = pickle.load(f)
+    assistance_kwargs = {}
+    if args.recognizer is not None:
+        if args.assistance != "blend":
+            raise ValueError(f"--recognizer is for --assistance blend, not --assistance {args.assistance}")
+        with open(args.recognizer, "rb") as f:  # a pickled TaskRecognizer the user made (trusted file)
+            assistance_kwargs["recognizer"] = pickle.load(f)
+    env_kwargs = json.loads(args.env_kwargs) if args.env_kwargs else None
+    if env_kwargs is not None and not isinstance(env_kwargs, dict):
+        raise ValueError(f"--env-kwargs {args.env_kwargs!r} must be a JSON object")
+    out = args.out or str(Path("runs") / f"{Path(str(recipe)).stem}_{args.guidance}_{args.assistance}")
+    summary = train(recipe, env_id=args.env_id, guidance=args.guidance, assistance=args.assistance, seeds=seeds,
+                    total_timesteps=args.steps, out_dir=out, progress=not args.no_progress,
+                    env_kwargs=env_kwargs, wrapper_kwargs=wrapper_kwargs or None,
+                    assistance_kwargs=assistance_kwargs or None, n_envs=args.n_envs,
+                    eval_every=args.eval_every, eval_episodes=args.eval_episodes,
+                    vec_env="subproc" if args.subproc else "dummy")
+    print(format_summary(summary))
+    print(f"models, curves and logs in {out}/seed_<s>/; summary in {out}/summary.json")
+    return 0
+
+
+def _cmd_assist_eval(args: argparse.Namespace) -> int:
+    from sa_gym.evaluation import assistance as ae
+
+    changes: dict[str, int] = {}
+    if args.seeds is not None:
+        changes["n_seeds"] = args.seeds
+    if args.jobs is not None:
+        changes["n_jobs"] = args.jobs
+    cfg = ae.AssistEvalConfig.preset("quick" if args.quick else "full", **changes)
+    result = ae.evaluate_assistance(cfg, out_dir=args.out, progress=not args.no_progress)
+    print(ae.format_assistance(result))
+    out = Path(args.out)
+    print(f"written to {out / 'assist_eval.md'}, {out / 'assist_eval.json'} and {out / 'assist_eval.png'}")
+    return 0
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    """0 when every selected stage finished, 1 otherwise."""
+    from sa_gym.reproduce import reproduce
+
+    res = reproduce(args.out, quick=args.quick, seed=args.seed, stages=args.stages, force=args.force,
+                    progress=not args.no_progress, size=args.size)
+    failed = [n for n, s in res["stages"].items() if s["this_run"] not in ("done", "reused", "not selected")]
+    print(f"report: {Path(args.out) / 'report.md'}; results: {Path(args.out) / 'results.json'}")
+    for n, s in res["stages"].items():
+        print(f"  {n:13s} {s['this_run']:12s} {'' if s['duration_s'] is None else format(s['duration_s'], '.1f') + ' s'}"
+              f"{'  ' + s['error'] if s['error'] and s['this_run'] != 'reused' else ''}")
+    if failed:
+        print(f"failed or skipped stages: {', '.join(failed)}", file=sys.stderr)
+    return 0 if res["ok"] else 1
+
+
 def check_free_space(path: str | os.PathLike, min_free: int = 2**20) -> None:
     """``OSError(ENOSPC)`` naming ``path`` when less than ``min_free`` bytes are free in its
     folder: a full disk is found before a long recording (an almost full one only when the
@@ -217,17 +359,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-labels", action="store_true", help="no component labels")
     p.set_defaults(func=_cmd_map)
 
-    from sa_gym.evaluation.cli import add_evaluate_parser
-
     add_evaluate_parser(sub)
-
-    from sa_gym.training.cli import add_train_parser
-
     add_train_parser(sub)
-
-    from sa_gym.evaluation.assistance import add_assist_eval_parser
-    from sa_gym.reproduce import add_reproduce_parser
-
     add_assist_eval_parser(sub)
     add_reproduce_parser(sub)
 
@@ -236,6 +369,107 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-references", action="store_true", help="skip the gymnasium reference envs")
     p.set_defaults(func=_cmd_bench)
     return parser
+
+
+def add_evaluate_parser(subparsers) -> argparse.ArgumentParser:
+    """Register ``evaluate`` on ``subparsers`` (from ``ArgumentParser.add_subparsers``)."""
+    p = subparsers.add_parser(
+        "evaluate", help="the paper's evaluation protocols (Gao et al. 2016 Tables 1-3, Fig. 2)",
+        description="Tables 1-3 and Fig. 2 of Gao et al. 2016 on our demonstrations, with the "
+                    "paper's published numbers beside ours (JSON + Markdown, PNG).")
+    p.add_argument("target", choices=EVALUATE_TARGETS, help="which table/figure (all: every one plus "
+                   "results.json and report.md)")
+    p.add_argument("--demos", default=None, metavar="PATH",
+                   help="demonstrations .npz (collected with the paper's defaults if missing; "
+                        "default OUT/demos.npz)")
+    p.add_argument("--out", default="results", metavar="DIR", help="output directory (default results)")
+    p.add_argument("--quick", action="store_true",
+                   help="4 trajectories per task and smaller model-selection grids (minutes)")
+    p.add_argument("--size", choices=("full", "quick", "tiny"), default=None,
+                   help="configuration preset (overrides --quick; tiny: 2 trajectories per task, "
+                        "for smoke tests)")
+    p.add_argument("--seed", type=int, default=0, help="seed of splits and models (and collection)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_evaluate)
+    return p
+
+
+def add_train_parser(subparsers) -> argparse.ArgumentParser:
+    """Register ``train`` on ``subparsers``; imports neither stable-baselines3 nor torch."""
+    from sa_gym.training.envs import ASSISTANCE_WRAPPERS, GUIDANCE_WRAPPERS
+    from sa_gym.training.recipes import TASK_RECIPES
+
+    p = subparsers.add_parser(
+        "train", help="train simulated novices (PPO) with or without guidance / assistance",
+        description="Train a stable-baselines3 recipe on several seeds; writes models, learning curves "
+                    "(success rate and return vs env steps), SB3 logs and summary.json. Re-running with the "
+                    "same --out skips finished seeds.")
+    p.add_argument("task", help=f"{' | '.join(TASK_RECIPES)} (bundled recipes "
+                   f"{', '.join(TASK_RECIPES.values())}), another bundled recipe name, or a recipe .json path")
+    p.add_argument("--guidance", default="none", choices=sorted(GUIDANCE_WRAPPERS),
+                   help="guidance wrapper (hint: SubgoalHintWrapper flash cards; default none)")
+    p.add_argument("--assistance", default="none", choices=sorted(ASSISTANCE_WRAPPERS),
+                   help="assistance wrapper (default none)")
+    p.add_argument("--seeds", type=int, default=None, help="train seeds 0..N-1 (default 5)")
+    p.add_argument("--seed-list", type=_int_list, default=None, metavar="S,S,...", help="explicit seeds")
+    p.add_argument("--steps", type=int, default=None, help="env steps per seed (default: the recipe's)")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="output directory (default runs/<recipe>_<guidance>_<assistance>)")
+    p.add_argument("--env-id", default=None, help="override the recipe's environment id")
+    p.add_argument("--env-kwargs", default=None, metavar="JSON",
+                   help='extra gym.make arguments merged over the recipe\'s, e.g. \'{"n_cycles": 1}\'')
+    p.add_argument("--n-envs", type=int, default=None, help="training envs (default: the recipe's)")
+    p.add_argument("--eval-every", type=int, default=None, help="env steps between curve points")
+    p.add_argument("--eval-episodes", type=int, default=None, help="evaluation episodes per curve point")
+    p.add_argument("--hint-mode", default=None, choices=("pose+levers", "pose", "none"),
+                   help="SubgoalHintWrapper mode for --guidance hint (default pose+levers)")
+    p.add_argument("--structure", default=None, metavar="PKL",
+                   help="pickled TaskStructure for --guidance hint (default: learned by VGP-NBC from 3 "
+                        "expert demonstrations, sa_gym.training.default_task_structure)")
+    p.add_argument("--recognizer", default=None, metavar="PKL",
+                   help="pickled TaskRecognizer for --assistance blend (default: fitted on 6 expert "
+                        "doorway-crossing demonstrations, sa_gym.training.default_recognizer)")
+    p.add_argument("--subproc", action="store_true", help="SubprocVecEnv instead of DummyVecEnv")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_train)
+    return p
+
+
+def add_assist_eval_parser(subparsers) -> argparse.ArgumentParser:
+    """Register ``assist-eval`` on ``subparsers`` (from ``ArgumentParser.add_subparsers``)."""
+    p = subparsers.add_parser(
+        "assist-eval", help="does task-aware assistance help? operators x latency x arbitration",
+        description="Fit the task recogniser on expert demonstrations, then run scripted operators "
+                    "(expert, novice, laggy, noisy) under command latency 0 / 0.3 / 0.6 s with and "
+                    "without assistance; success, time, collisions, path length, effort with 95%% "
+                    "intervals over seeds (Markdown, JSON, PNG).")
+    p.add_argument("--out", default="results/assist", metavar="DIR", help="output directory (default results/assist)")
+    p.add_argument("--quick", action="store_true",
+                   help="3 policies, 2 seeds, 3 demonstrations per task (a few minutes on 2 cores)")
+    p.add_argument("--seeds", type=int, default=None, metavar="N", help="seeds (replicates) per cell")
+    p.add_argument("--jobs", type=int, default=None, metavar="N", help="worker processes (default 2)")
+    p.add_argument("--no-progress", action="store_true", help="no progress output")
+    p.set_defaults(func=_cmd_assist_eval)
+    return p
+
+
+def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
+    """Register ``reproduce [--quick] [--out DIR] [--seed S] [--stages a,b] [--force]`` on
+    ``subparsers`` (from ``ArgumentParser.add_subparsers``)."""
+    from sa_gym import reproduce as rp
+
+    p = subparsers.add_parser(
+        "reproduce", help="run every study of both papers into DIR (report.md, results.json, figures); resumable",
+        description=rp.__doc__.split("\n\n")[0])
+    p.add_argument("--quick", action="store_true", help="small sizes: under 10 minutes on 2 cores")
+    p.add_argument("--out", default="results", help="output folder (default: results)")
+    p.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
+    p.add_argument("--stages", default=None, help=f"comma-separated subset of {','.join(rp.STAGES)}")
+    p.add_argument("--force", action="store_true", help="recompute the selected stages even if finished")
+    p.add_argument("--size", choices=list(rp.SIZES), default=None, help=argparse.SUPPRESS)
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.set_defaults(func=_cmd_reproduce)
+    return p
 
 
 #: commands whose output directory (``--out``) is locked here for the whole command

@@ -66,7 +66,6 @@ Resumability and file safety:
 
 from __future__ import annotations
 
-import argparse
 import errno
 import importlib
 import importlib.metadata
@@ -75,7 +74,6 @@ import os
 import platform
 import re
 import shutil
-import sys
 import time
 import traceback
 from collections.abc import Callable, Mapping, Sequence
@@ -713,36 +711,3 @@ def build_report(out_dir: str | os.PathLike, run_status: Mapping[str, Mapping] |
           f"{m['platform']}.\n\nPackages: {pkgs}.\n\n" + "\n".join(sections))
     _atomic_write(out / "report.md", md)
     return results
-
-
-# --------------------------------------------------------------------------------------------
-# CLI
-def run_reproduce(args) -> int:
-    """``sa-gym reproduce`` handler: 0 when every selected stage finished, 1 otherwise."""
-    res = reproduce(args.out, quick=args.quick, seed=args.seed, stages=args.stages, force=args.force,
-                    progress=not args.no_progress, size=args.size)
-    failed = [n for n, s in res["stages"].items() if s["this_run"] not in ("done", "reused", "not selected")]
-    print(f"report: {Path(args.out) / 'report.md'}; results: {Path(args.out) / 'results.json'}")
-    for n, s in res["stages"].items():
-        print(f"  {n:13s} {s['this_run']:12s} {'' if s['duration_s'] is None else format(s['duration_s'], '.1f') + ' s'}"
-              f"{'  ' + s['error'] if s['error'] and s['this_run'] != 'reused' else ''}")
-    if failed:
-        print(f"failed or skipped stages: {', '.join(failed)}", file=sys.stderr)
-    return 0 if res["ok"] else 1
-
-
-def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
-    """Register ``reproduce [--quick] [--out DIR] [--seed S] [--stages a,b] [--force]`` on
-    ``subparsers`` (from ``ArgumentParser.add_subparsers``)."""
-    p = subparsers.add_parser(
-        "reproduce", help="run every study of both papers into DIR (report.md, results.json, figures); resumable",
-        description=__doc__.split("\n\n")[0])
-    p.add_argument("--quick", action="store_true", help="small sizes: under 10 minutes on 2 cores")
-    p.add_argument("--out", default="results", help="output folder (default: results)")
-    p.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
-    p.add_argument("--stages", default=None, help=f"comma-separated subset of {','.join(STAGES)}")
-    p.add_argument("--force", action="store_true", help="recompute the selected stages even if finished")
-    p.add_argument("--size", choices=list(SIZES), default=None, help=argparse.SUPPRESS)
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    p.set_defaults(func=run_reproduce)
-    return p

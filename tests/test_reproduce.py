@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from sa_gym import cli
 from sa_gym import reproduce as rp
 from sa_gym.cli import main
 
@@ -155,10 +156,10 @@ def test_bad_arguments(tmp_path):
 
 def test_parser_registers_reproduce():
     parser = argparse.ArgumentParser(prog="sa-gym")
-    rp.add_reproduce_parser(parser.add_subparsers(dest="command"))
+    cli.add_reproduce_parser(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["reproduce", "--quick", "--out", "X", "--seed", "2", "--stages", "demos,rl", "--force"])
     assert (args.quick, args.out, args.seed, args.stages, args.force) == (True, "X", 2, "demos,rl", True)
-    assert args.func is rp.run_reproduce
+    assert args.func is cli._cmd_reproduce
 
 
 def test_miniature_real_run_end_to_end(tmp_path, monkeypatch):

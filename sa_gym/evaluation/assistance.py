@@ -51,11 +51,9 @@ from sa_gym._io import dumps_json
 __all__ = [
     "AssistEvalConfig",
     "POLICY_SPECS",
-    "add_assist_eval_parser",
     "evaluate_assistance",
     "fit_assistance_models",
     "format_assistance",
-    "run_assist_eval",
 ]
 
 #: policy name -> (arbitration name or None for no wrapper, safety layer on)
@@ -476,38 +474,3 @@ def plot_assistance(result: dict[str, Any], path: str | Path) -> Path:
         return _atomic_write_stream(path, lambda f: fig.savefig(f, format="png", dpi=110))
     finally:
         plt.close(fig)
-
-
-# --------------------------------------------------------------------------------------------
-# command line
-def run_assist_eval(args) -> int:
-    """Handler of ``sa-gym assist-eval``: parses nothing itself, calls :func:`evaluate_assistance`."""
-    changes: dict[str, Any] = {}
-    if args.seeds is not None:
-        changes["n_seeds"] = args.seeds
-    if args.jobs is not None:
-        changes["n_jobs"] = args.jobs
-    cfg = AssistEvalConfig.preset("quick" if args.quick else "full", **changes)
-    result = evaluate_assistance(cfg, out_dir=args.out, progress=not args.no_progress)
-    print(format_assistance(result))
-    out = Path(args.out)
-    print(f"written to {out / 'assist_eval.md'}, {out / 'assist_eval.json'} and {out / 'assist_eval.png'}")
-    return 0
-
-
-def add_assist_eval_parser(subparsers):
-    """Register ``assist-eval`` on ``subparsers`` (from ``ArgumentParser.add_subparsers``)."""
-    p = subparsers.add_parser(
-        "assist-eval", help="does task-aware assistance help? operators x latency x arbitration",
-        description="Fit the task recogniser on expert demonstrations, then run scripted operators "
-                    "(expert, novice, laggy, noisy) under command latency 0 / 0.3 / 0.6 s with and "
-                    "without assistance; success, time, collisions, path length, effort with 95%% "
-                    "intervals over seeds (Markdown, JSON, PNG).")
-    p.add_argument("--out", default="results/assist", metavar="DIR", help="output directory (default results/assist)")
-    p.add_argument("--quick", action="store_true",
-                   help="3 policies, 2 seeds, 3 demonstrations per task (a few minutes on 2 cores)")
-    p.add_argument("--seeds", type=int, default=None, metavar="N", help="seeds (replicates) per cell")
-    p.add_argument("--jobs", type=int, default=None, metavar="N", help="worker processes (default 2)")
-    p.add_argument("--no-progress", action="store_true", help="no progress output")
-    p.set_defaults(func=run_assist_eval)
-    return p

@@ -110,7 +110,6 @@ __all__ = [
     "novice_seeds",
     "pilot_objective",
     "rank_biserial_paired",
-    "run_guidance_from_evaluate",
     "run_novice",
     "summarize",
     "wilcoxon_paired",
@@ -930,15 +929,3 @@ def _figures(out: Path, results: Mapping[str, Any], conds: Sequence[str]) -> lis
     names.append("fig8c_cycles.png")
     save_figure(fig, out / names[-1], dpi=90)
     return names
-
-
-# ------------------------------------------------------------------------------------ CLI
-def run_guidance_from_evaluate(args) -> int:
-    """Handler for ``sa-gym evaluate guidance`` (:mod:`sa_gym.evaluation.cli`): ``--out``,
-    ``--quick``, ``--seed``, ``--no-progress`` (and ``--novices`` when the parser has it)."""
-    res = guidance_study(args.out, n_novices=int(getattr(args, "novices", None) or 20),
-                         seed=int(getattr(args, "seed", 0)), quick=bool(getattr(args, "quick", False)),
-                         progress=not getattr(args, "no_progress", False))
-    print(format_markdown(res))
-    print(f"written to {Path(args.out) / 'guidance.json'} and {Path(args.out) / 'guidance.md'}")
-    return 0

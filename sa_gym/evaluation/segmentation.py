@@ -67,7 +67,6 @@ __all__ = [
     "evaluate_segmentation",
     "make_segmenter",
     "reidentification_rate",
-    "run_segmentation_from_evaluate",
     "segment_demos",
     "segmentation_metrics",
     "target_checks",
@@ -544,15 +543,3 @@ def _figures(out: Path, runs, data, variants) -> list[str]:
         save_figure(fig, out / name, dpi=90)
         names.append(name)
     return names
-
-
-# ------------------------------------------------------------------------------------ CLI
-def run_segmentation_from_evaluate(args) -> int:
-    """Handler for ``sa-gym evaluate segmentation`` (:mod:`sa_gym.evaluation.cli`): ``--out``,
-    ``--quick``, ``--seed`` (tuning seed ``seed``, evaluation seed ``seed + 1``), ``--no-progress``."""
-    seed = int(getattr(args, "seed", 0))
-    res = evaluate_segmentation(args.out, quick=bool(getattr(args, "quick", False)), eval_seed=seed + 1,
-                                tuning_seed=seed, progress=not getattr(args, "no_progress", False))
-    print(format_markdown(res))
-    print(f"written to {Path(args.out) / 'segmentation.json'} and {Path(args.out) / 'segmentation.md'}")
-    return 0

@@ -10,7 +10,6 @@
   :func:`compare_learning_speed` (steps-to-threshold ratio of two conditions, censored).
 * :mod:`~sa_gym.training.pretrain`: a recipe's ``pretrain`` -- behaviour cloning from a
   scripted teacher's demonstrations (DART noise) before PPO.
-* :mod:`~sa_gym.training.cli`: ``sa-gym train`` (:func:`add_train_parser`).
 
 Importing this package does not import stable-baselines3 or torch; the functions do.
 """

@@ -32,6 +32,15 @@ _RESERVED = ("env", "policy", "seed", "tensorboard_log", "verbose", "device", "p
 
 _ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu")
 
+#: short task names (``sa-gym train excavator``) -> bundled recipes
+TASK_RECIPES = {
+    "excavator": "ppo_excavator_bc",
+    "excavator-scratch": "ppo_excavator",
+    "excavator-1cycle": "ppo_excavator_1cycle",
+    "excavator-shaped": "ppo_excavator_1cycle_shaped",
+    "indoor": "ppo_indoor",
+}
+
 
 @dataclasses.dataclass(frozen=True)
 class Recipe:

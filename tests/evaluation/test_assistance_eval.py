@@ -11,15 +11,14 @@ import numpy as np
 import pytest
 from scipy import stats
 
+from sa_gym import cli
 from sa_gym.assist import TaskRecognizer
 from sa_gym.data.collect import collect_demonstrations, episode_seeds
 from sa_gym.evaluation.assistance import (
     AssistEvalConfig,
     _t_ci,
-    add_assist_eval_parser,
     evaluate_assistance,
     fit_assistance_models,
-    run_assist_eval,
     tune_confidence,
 )
 from sa_gym.features import task_features
@@ -143,9 +142,9 @@ def test_config_errors():
 
 def test_parser():
     parser = argparse.ArgumentParser(prog="sa-gym")
-    add_assist_eval_parser(parser.add_subparsers(dest="command"))
+    cli.add_assist_eval_parser(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["assist-eval", "--quick", "--seeds", "3", "--out", "x"])
-    assert args.func is run_assist_eval and args.quick and args.seeds == 3 and args.out == "x"
+    assert args.func is cli._cmd_assist_eval and args.quick and args.seeds == 3 and args.out == "x"
     args = parser.parse_args(["assist-eval"])
     assert not args.quick and args.seeds is None and args.out == "results/assist"
 

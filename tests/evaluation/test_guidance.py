@@ -220,7 +220,7 @@ def test_pilot_selection_uses_only_pilot_seeds():
 
 
 def test_evaluate_cli_dispatches_guidance(monkeypatch, tmp_path):
-    from sa_gym.evaluation import cli
+    from sa_gym import cli
 
     seen = {}
 

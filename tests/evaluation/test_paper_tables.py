@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pytest
 
+from sa_gym.cli import add_evaluate_parser
 from sa_gym.data.collect import collect_paper_dataset
 from sa_gym.evaluation import (
     PAPER_DATASET,
@@ -19,7 +20,6 @@ from sa_gym.evaluation import (
     table2,
     table3,
 )
-from sa_gym.evaluation.cli import add_evaluate_parser
 from sa_gym.features import task_features
 
 # the tiny preset's small truncation grid may saturate on the miniature data (expected)

@@ -14,8 +14,8 @@ from gymnasium import spaces
 
 import sa_gym  # noqa: F401
 import sa_gym.training as T
+from sa_gym.cli import add_train_parser
 from sa_gym.training import recipes as recipes_mod
-from sa_gym.training.cli import add_train_parser, run_train
 
 pytest.importorskip("stable_baselines3")
 
@@ -441,7 +441,7 @@ def test_cli_train(tmp_path, capsys):
     add_train_parser(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(["train", str(recipe), "--seed-list", "2", "--out", str(tmp_path / "o"),
                               "--eval-episodes", "1", "--no-progress"])
-    assert run_train(args) == 0
+    assert args.func(args) == 0
     printed = capsys.readouterr().out
     assert "| 2 | 64 |" in printed and "summary.json" in printed
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
@@ -450,11 +450,11 @@ def test_cli_train(tmp_path, capsys):
         parser.parse_args(["train", "excavator", "--guidance", "oracle"])
     args = parser.parse_args(["train", "excavator", "--seeds", "2", "--seed-list", "0,1"])
     with pytest.raises(ValueError, match="either --seeds N or --seed-list"):
-        run_train(args)
+        args.func(args)
     args = parser.parse_args(["train", "indoor", "--recognizer", str(tmp_path / "r.pkl")])
     with pytest.raises(ValueError, match="--recognizer is for --assistance blend"):
-        run_train(args)
+        args.func(args)
     args = parser.parse_args(["train", "nope_recipe", "--out", str(tmp_path / "n")])
     with pytest.raises(ValueError, match="unknown recipe 'nope_recipe'"):
-        run_train(args)
+        args.func(args)
     assert Path(tmp_path / "o" / "seed_2" / "model.zip").is_file()
