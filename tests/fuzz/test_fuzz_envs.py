@@ -722,7 +722,7 @@ def bad_field(draw, cls):
             value[k] = draw(BAD_NUMBERS)
             return f.name, tuple(value)
         if kind == "length":
-            return f.name, tuple(default) + (default[0],) if draw(st.booleans()) else tuple(default[:-1])
+            return f.name, (tuple(default) + (default[0],) if draw(st.booleans()) else tuple(default[:-1]))
         return f.name, draw(BAD_NUMBERS)
     return f.name, draw(BAD_NUMBERS)
 
@@ -750,3 +750,56 @@ def test_parameter_dataclasses(data, fuzz_helpers):
 @given(data=st.data())
 def test_parameter_dataclasses_deep(data, fuzz_helpers):
     _dataclass_property(data, fuzz_helpers)
+
+
+EDGE_FIELD_VALUES = st.sampled_from([5e-324, 1e-300, 1e-9, 0.0, -0.0, -1e-9, 1e9, 1e300, -1e300])
+
+
+@st.composite
+def edge_field(draw, cls):
+    """A numeric field of ``cls`` (or one element of a tuple field) at an edge of the range."""
+    f = draw(st.sampled_from([f for f in dataclasses.fields(cls)
+                              if isinstance(getattr(cls(), f.name), (float, int, tuple))]))
+    default, value = getattr(cls(), f.name), draw(EDGE_FIELD_VALUES)
+    if isinstance(default, tuple):
+        k = draw(st.integers(0, len(default) - 1))
+        return f.name, tuple(value if i == k else d for i, d in enumerate(default))
+    return f.name, value
+
+
+def _dataclass_edge_property(data, helpers):
+    arg, cls, env_id = data.draw(st.sampled_from(PARAM_DATACLASSES))
+    field_name, value = data.draw(edge_field(cls))
+    try:
+        params = dataclasses.replace(cls(), **{field_name: value})
+        with helpers.memory_cap():
+            env = env_class(env_id)(**{**gym.registry[env_id].kwargs, arg: params})
+    except Exception as exc:  # noqa: BLE001 - refused: it must say which field
+        helpers.assert_clear_error(exc, field_name)
+        return
+    try:  # accepted: the env runs finitely (a physics error truncates, documented)
+        if _substeps_ok(env):
+            with helpers.memory_cap():
+                obs, info = env.reset(seed=0)
+            check_result(env, obs, 0.0, info, helpers)
+            env.action_space.seed(0)
+            for _ in range(3):
+                obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+                check_result(env, obs, reward, info, helpers)
+                if terminated or truncated:
+                    break
+    finally:
+        env.close()
+
+
+@given(data=st.data())
+@settings(max_examples=20)
+def test_parameter_dataclass_edges(data, fuzz_helpers):
+    _dataclass_edge_property(data, fuzz_helpers)
+
+
+@deep
+@given(data=st.data())
+def test_parameter_dataclass_edges_deep(data, fuzz_helpers):
+    _dataclass_edge_property(data, fuzz_helpers)
+
