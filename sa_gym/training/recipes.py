@@ -1,8 +1,8 @@
 """Training recipes: stable-baselines3 hyperparameter files (``agents/*.json``) as data.
 
-A recipe is a JSON object whose fields are those of :class:`Recipe`; its ``"_doc"`` member
-documents every field in the file itself (keys starting with ``_`` are comments and are
-ignored). :func:`load_recipe` takes a bundled name (``"ppo_excavator"``) or a path.
+A recipe is a JSON object whose keys are the fields of :class:`Recipe` (documented in its
+docstring, once for every file; keys starting with ``_`` are comments and are ignored).
+:func:`load_recipe` takes a bundled name (``"ppo_excavator"``) or a path.
 
 Bundled recipes are looked up first in the installed package (``sa_gym/agents``, where the
 wheel ships the repository's top-level ``agents/`` folder) and then in the source checkout's
@@ -44,30 +44,58 @@ TASK_RECIPES = {
 
 @dataclasses.dataclass(frozen=True)
 class Recipe:
-    """One training recipe (see the ``_doc`` member of the bundled files for each field).
+    """One training recipe: the fields of an ``agents/*.json`` file, documented here once.
+
+    In JSON, ``None`` is ``null``. Keys starting with ``_`` are comments and are ignored when
+    loading (they are not part of the recipe and not part of a run's settings).
 
     Attributes:
-        name: recipe name (file stem).
-        description: what it is for and why.
-        algorithm: SB3 algorithm name, one of :data:`ALGORITHMS`.
-        policy: SB3 policy name (``"MultiInputPolicy"`` for Dict observations).
-        env_id: default environment id.
-        env_kwargs: ``gym.make`` keyword arguments.
-        max_episode_steps: TimeLimit override (``None``: the registration's).
-        intent_observation: add :class:`~sa_gym.wrappers.IntentObservation`.
-        n_envs: environments of the training VecEnv.
-        total_timesteps: default budget (env steps over all envs).
-        hyperparameters: algorithm constructor arguments.
-        policy_kwargs: policy network arguments (``activation_fn`` as a name).
-        eval_every: env steps between learning-curve evaluations.
-        eval_episodes: evaluation episodes per curve point.
-        eval_deterministic: evaluate the policy's mode (``True``) or sample its actions.
-        success_threshold: success rate that counts as learned (``steps_to_threshold``).
-        torch_threads: torch CPU threads while training.
-        reward_shaping: ``None`` or a :data:`~sa_gym.training.shaping.REWARD_SHAPINGS` key
-            (potential-based, with the recipe's ``gamma``).
-        pretrain: ``None`` or behaviour-cloning settings (:mod:`~sa_gym.training.pretrain`:
-            ``teacher`` and the keys of ``PRETRAIN_DEFAULTS``, missing ones filled in).
+        name: recipe name (the file stem; ``load_recipe(name)`` finds a bundled one).
+        description: what the recipe is for and why its values were chosen (prose: rewording
+            it does not stop ``train`` from resuming a run).
+        algorithm: stable-baselines3 algorithm class name, one of :data:`ALGORITHMS` (only
+            on-policy PPO).
+        policy: SB3 policy name; ``"MultiInputPolicy"`` for the Dict observations of sa_gym.
+        env_id: default environment id (``train(..., env_id=...)`` overrides it).
+        env_kwargs: ``gym.make`` keyword arguments (e.g. the 1-cycle curriculum:
+            ``{"n_cycles": 1}``).
+        max_episode_steps: TimeLimit override in steps (``None``: the registration's limit).
+        intent_observation: wrap with :class:`~sa_gym.wrappers.IntentObservation` (the agent
+            plays the human and must know its intent); ``False`` for the excavator guidance
+            study, whose hint is the guidance.
+        n_envs: parallel environments of the training VecEnv (env ``i`` of training seed ``s``
+            is seeded ``1000 * s + i``).
+        total_timesteps: default training budget in env steps, summed over the ``n_envs``
+            environments.
+        hyperparameters: keyword arguments of the algorithm's constructor (PPO: ``n_steps`` per
+            env, ``batch_size``, ``n_epochs``, ``learning_rate``, ``gamma``, ``gae_lambda``,
+            ``clip_range``, ``ent_coef``, ``vf_coef``, ``max_grad_norm``, ...); checked against
+            its signature when a model is built (:func:`algorithm_kwargs`).
+        policy_kwargs: policy network: ``net_arch`` (a list or ``{"pi": ..., "vf": ...}``),
+            ``activation_fn`` (by name: ``"tanh"``, ``"relu"``, ``"elu"`` or
+            ``"leaky_relu"``), ``log_std_init``, ``ortho_init``.
+        eval_every: env steps between learning-curve evaluations (also at step 0 and at the end).
+        eval_episodes: evaluation episodes per curve point, on fixed seeds ``1000000 + k``
+            (never training seeds).
+        eval_deterministic: evaluate the policy's mean action (``True``, the default) or sample
+            actions (torch's seeded generator, still reproducible).
+        success_threshold: success rate in (0, 1] that counts as learned (``steps_to_threshold``
+            in the summary).
+        torch_threads: torch CPU threads while training (1 is fastest for these small MLPs on a
+            shared machine; restored afterwards).
+        reward_shaping: ``None`` (the env's own reward) or a potential-based shaping, a key of
+            :data:`~sa_gym.training.shaping.REWARD_SHAPINGS` (``"phase_progress"``: excavator
+            phases), with the recipe's ``gamma``; changes the return, never the success
+            criterion.
+        pretrain: ``None``, or behaviour cloning before PPO (:mod:`~sa_gym.training.pretrain`):
+            ``teacher`` (a ``TEACHERS`` name), ``episodes`` (demonstrations in the learner's own
+            wrapped env, seeds ``2000000 + 1000 * seed + k``), ``dart_noise`` (std of the noise
+            added to the executed levers; the labels stay clean), ``epochs``, ``batch_size``,
+            ``learning_rate``, ``value_weight`` (critic regression on the demonstrations'
+            discounted returns), ``teacher_kwargs``; missing keys are filled in from
+            ``PRETRAIN_DEFAULTS``.
+        source: where the recipe was loaded from (set by :func:`load_recipe`; not a JSON key,
+            not compared).
     """
 
     name: str

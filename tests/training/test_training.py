@@ -84,7 +84,7 @@ def test_bundled_recipes_load_and_document_every_field():
     for name in names:
         path = next(d / f"{name}.json" for d in T.recipe_dirs() if (d / f"{name}.json").exists())
         raw = json.loads(path.read_text())
-        assert set(raw["_doc"]) == fields, name  # documentation and fields agree
+        assert not [k for k in raw if k.startswith("_")], name  # fields are documented in Recipe
         assert set(k for k in raw if not k.startswith("_")) == fields, name
         rec = T.load_recipe(name)
         assert rec.name == name == path.stem
