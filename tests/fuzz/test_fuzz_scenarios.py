@@ -326,3 +326,38 @@ def test_random_scenario_arguments(case, seed, fuzz_helpers):
 @given(case=random_scenario_args(), seed=st.integers(0, 2**16))
 def test_random_scenario_arguments_deep(case, seed, fuzz_helpers):
     _random_scenario_property(case, seed, fuzz_helpers)
+
+
+def _random_env_property(seed, task_seed, helpers):
+    from sa_gym.envs.indoor.scenario import random_scenario
+
+    sc = random_scenario(seed=seed)
+    try:
+        with helpers.memory_cap():
+            env = IndoorTeleopEnv(scenario=sc)
+    except Exception as exc:  # noqa: BLE001
+        helpers.assert_clear_error(exc, "scenario", "task")
+        return
+    rng = np.random.default_rng(task_seed)
+    for task in env.available_tasks:  # every task the env offers must start and run
+        obs, info = env.reset(seed=task_seed, options={"task": task})
+        for _ in range(3):
+            obs, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, 3))
+            bad = helpers.nonfinite_paths({"obs": obs, "reward": reward, "info": info})
+            assert not bad and env.observation_space.contains(obs), f"{task}: non-finite/out-of-space {bad}"
+            if terminated or truncated:
+                break
+    env.close()
+
+
+@given(seed=st.integers(0, 2**32 - 1), task_seed=st.integers(0, 2**16))
+@settings(max_examples=4)
+def test_random_scenario_envs(seed, task_seed, fuzz_helpers):
+    """Any seeded random scenario gives an env whose every available task resets and steps."""
+    _random_env_property(seed, task_seed, fuzz_helpers)
+
+
+@deep
+@given(seed=st.integers(0, 2**32 - 1), task_seed=st.integers(0, 2**16))
+def test_random_scenario_envs_deep(seed, task_seed, fuzz_helpers):
+    _random_env_property(seed, task_seed, fuzz_helpers)
