@@ -68,3 +68,43 @@ def test_scripted_rollouts_succeed_on_both_envs():
     for env_id in ("sa_gym/DoorwayCrossing-v0", "sa_gym/ExcavatorTruckLoading-v0"):
         results = run_rollouts(env_id, episodes=1, seed=0, policy="scripted", progress=False)
         assert results[0].success and results[0].collisions == 0 and not results[0].physics_error
+
+
+def _argparse_users() -> list[str]:
+    """Modules of the package, other than the command line, that import argparse or build a
+    parser (``add_parser`` / ``add_subparsers`` / ``ArgumentParser``)."""
+    import ast
+    from pathlib import Path
+
+    import sa_gym
+
+    root = Path(sa_gym.__file__).parent
+    found = []
+    for path in sorted(root.rglob("*.py")):
+        rel = path.relative_to(root.parent).as_posix()
+        if rel in ("sa_gym/cli.py", "sa_gym/__main__.py"):
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module or ""] if isinstance(node, ast.ImportFrom) else
+                     [node.attr] if isinstance(node, ast.Attribute) else [])
+            if any(n == "argparse" or n in ("add_parser", "add_subparsers", "ArgumentParser") for n in names):
+                found.append(f"{rel}:{node.lineno}")
+                break
+    return found
+
+
+def test_every_parser_is_built_in_the_command_line_module():
+    """One way to build the command line: no library module parses arguments."""
+    assert _argparse_users() == []
+
+
+def test_every_command_is_registered_with_a_handler():
+    from sa_gym import cli
+
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    assert set(sub.choices) == {"envs", "rollout", "collect", "map", "evaluate", "train", "assist-eval",
+                                "reproduce", "bench"}
+    for name, p in sub.choices.items():
+        assert p.get_default("func").__module__ == "sa_gym.cli", name
