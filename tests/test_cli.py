@@ -108,3 +108,20 @@ def test_every_command_is_registered_with_a_handler():
                                 "reproduce", "bench"}
     for name, p in sub.choices.items():
         assert p.get_default("func").__module__ == "sa_gym.cli", name
+
+
+def test_evaluate_segmentation_calls_the_study_with_its_seeds(monkeypatch, tmp_path, capsys):
+    from sa_gym.evaluation import segmentation as sg
+
+    seen = {}
+
+    def fake(out_dir, **kw):
+        seen.update(kw, out_dir=out_dir)
+        return {"fake": True}
+
+    monkeypatch.setattr(sg, "evaluate_segmentation", fake)
+    monkeypatch.setattr(sg, "format_markdown", lambda res: "segmentation report")
+    assert main(["evaluate", "segmentation", "--out", str(tmp_path), "--seed", "4", "--quick", "--no-progress"]) == 0
+    assert seen == {"out_dir": str(tmp_path), "quick": True, "eval_seed": 5, "tuning_seed": 4, "progress": False}
+    out = capsys.readouterr().out
+    assert "segmentation report" in out and str(tmp_path / "segmentation.json") in out
