@@ -1,4 +1,7 @@
-"""Run episodes of any registered env with random actions or a scripted simulated operator."""
+"""Run episodes of any registered env with random actions or a scripted simulated operator
+(``sa-gym rollout``): many seeded episodes and their summary table. One episode is
+:func:`sa_gym.operators.base.play_episode`; :func:`sa_gym.operators.base.rollout` is one
+episode with its summary dict."""
 
 from __future__ import annotations
 
@@ -23,6 +26,19 @@ class EpisodeResult:
     success: bool
     collisions: int
     physics_error: bool
+
+
+class _RandomActions:
+    """The ``"random"`` policy as an operator: samples ``space``, seeded by ``reset(seed)``."""
+
+    def __init__(self, space):
+        self.space = space
+
+    def reset(self, seed: int | None = None) -> None:
+        self.space.seed(seed)
+
+    def act(self, obs, info):
+        return self.space.sample()
 
 
 def run_rollouts(
@@ -52,6 +68,9 @@ def run_rollouts(
     kwargs = dict(env_kwargs or {})
     if save_frame:
         kwargs["render_mode"] = "rgb_array"
+    # lazy: the operators package pulls in scikit-learn
+    from sa_gym.operators.base import play_episode
+
     env = gym.make(env_id, **kwargs)
     operator = None
     if policy == "scripted":
@@ -61,23 +80,24 @@ def run_rollouts(
     limit = max_steps or env.spec.max_episode_steps or 1000
     results: list[EpisodeResult] = []
     bar = _progress(total=episodes, enabled=progress, desc=f"{env_id} ({policy})")
+    if operator is None:
+        operator = _RandomActions(env.action_space)
     try:
         for k in range(episodes):
             s = seed + k
             obs, info = env.reset(seed=s)
-            env.action_space.seed(s)
-            if operator is not None:
-                operator.reset(seed=s)
-            ret, collisions, steps, success, perr = 0.0, 0, 0, False, False
-            for steps in range(1, limit + 1):
-                action = env.action_space.sample() if operator is None else operator.act(obs, info)
-                obs, r, term, trunc, info = env.step(action)
+            operator.reset(seed=s)
+            ret, collisions, success, perr = 0.0, 0, False, False
+
+            def measure(action, obs, r, term, trunc, info):
+                nonlocal ret, collisions, success, perr
                 ret += float(r)
                 collisions += int(_collided(info.get("collision", False)))
                 success = success or bool(info.get("success", False))
                 perr = perr or bool(info.get("physics_error"))
-                if term or trunc:
-                    break
+
+            end = play_episode(env, operator, obs, info, on_step=measure, max_steps=limit)
+            steps, info = end.steps, end.info
             task = str(info["intent"]["task"]) if "intent" in info else f"{info.get('cycle', '-')} cycles"
             results.append(EpisodeResult(s, task, steps, ret, success, collisions, perr))
             bar.update(1)

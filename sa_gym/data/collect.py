@@ -83,6 +83,7 @@ def collect_demonstrations(
     from tqdm.auto import tqdm
 
     from sa_gym.data.recorder import DemonstrationRecorder
+    from sa_gym.operators.base import play_episode
 
     if isinstance(episodes_per_task, bool) or int(episodes_per_task) != episodes_per_task or episodes_per_task < 1:
         raise ValueError(f"episodes_per_task={episodes_per_task!r} must be a positive integer")
@@ -121,11 +122,7 @@ def collect_demonstrations(
                 obs, info = env.reset(seed=env_seed, options=None if task is None else {"task": task})
                 operator.reset(op_seed)
                 env.annotate(operator_seed=op_seed, collection_index=k)
-                while True:
-                    action = operator.act(obs, info)
-                    obs, _, terminated, truncated, info = env.step(action)
-                    if terminated or truncated:
-                        break
+                play_episode(env, operator, obs, info)
                 successes += int(env.episodes[-1].success)
                 bar.update(1)
                 bar.set_postfix(task=task, successes=f"{successes}/{bar.n}")

@@ -181,18 +181,20 @@ def _make_env(scenario: str, recognizer, policy: str, latency: float, config: As
 
 
 def _run_episode(env, operator, task: str, env_seed: int, op_seed: int) -> dict[str, Any]:
+    from sa_gym.operators.base import play_episode
+
     obs, info = env.reset(seed=env_seed, options={"task": task})
     operator.reset(op_seed)
     dt = float(env.unwrapped.dt)
-    steps = collisions = contact = 0
+    collisions = contact = 0
     effort = path = alpha = 0.0
     prev_contact = False
     p = np.asarray(obs["pose"][:2], dtype=np.float64)
     success = perr = False
-    while True:
-        a = np.asarray(operator.act(obs, info), dtype=np.float64)
-        obs, _, terminated, truncated, info = env.step(a)
-        steps += 1
+
+    def measure(action, obs, reward, terminated, truncated, info):
+        nonlocal collisions, contact, effort, path, alpha, prev_contact, p, success, perr
+        a = np.asarray(action, dtype=np.float64)
         effort += float(np.abs(np.clip(a, -1.0, 1.0)).sum())
         q = np.asarray(obs["pose"][:2], dtype=np.float64)
         path += float(np.hypot(*(q - p)))
@@ -204,8 +206,8 @@ def _run_episode(env, operator, task: str, env_seed: int, op_seed: int) -> dict[
         alpha += float(info.get("alpha", 0.0))
         success = success or bool(info.get("success", False))
         perr = perr or bool(info.get("physics_error"))
-        if terminated or truncated:
-            break
+
+    steps = play_episode(env, operator, obs, info, on_step=measure).steps
     return {"success": float(success), "time_s": steps * dt, "collisions": float(collisions),
             "contact_s": contact * dt, "path_m": path, "effort": effort, "alpha": alpha / steps,
             "steps": steps, "physics_error": perr}

@@ -384,6 +384,7 @@ def run_novice(env_seed: int, op_seed: int, condition: str, *, profile="novice",
 
     import sa_gym  # noqa: F401  (registers the env ids)
     from sa_gym.features import EXCAVATOR_INPUT_SCALE
+    from sa_gym.operators.base import play_episode
     from sa_gym.operators.excavator import ExcavatorNovice, GuidedExcavatorNovice
     from sa_gym.wrappers import SubgoalHintWrapper
 
@@ -408,22 +409,22 @@ def run_novice(env_seed: int, op_seed: int, condition: str, *, profile="novice",
     if limit_steps is None:
         raise ValueError("the excavator env has no TimeLimit; pass max_episode_steps")
     scale = np.asarray(EXCAVATOR_INPUT_SCALE)
+    errs = []
+
+    def hint_error(action, obs, reward, terminated, truncated, info):
+        if condition == "guided":
+            errs.append(float(np.linalg.norm((np.asarray(obs["hint"][0:4], dtype=np.float64)
+                                              - np.asarray(info["target_pose"])) / scale)))
+
     obs, info = env.reset(seed=int(env_seed))
     op.reset(seed=int(op_seed))
-    errs, steps = [], 0
     try:
-        while True:
-            obs, _, term, trunc, info = env.step(op.act(obs, info))
-            steps += 1
-            if condition == "guided":
-                errs.append(float(np.linalg.norm((np.asarray(obs["hint"][0:4], dtype=np.float64)
-                                                  - np.asarray(info["target_pose"])) / scale)))
-            if term or trunc:
-                break
+        end = play_episode(env, op, obs, info, on_step=hint_error)
     finally:
         env.close()
-    out = episode_measures(info["counters"], bool(info.get("success", False)), limit_steps * dt, n_cycles)
-    out["steps"] = int(steps)
+    info = end.info
+    out = episode_measures(info["counters"], bool(info.get("success", False)), limit_steps * dt, int(n_cycles))
+    out["steps"] = int(end.steps)
     out["time_limit_s"] = float(limit_steps * dt)
     out["physics_error"] = info.get("physics_error")
     if condition == "guided":

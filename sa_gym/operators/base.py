@@ -11,6 +11,9 @@ simulator. The loop::
         if terminated or truncated:
             break
 
+is :func:`play_episode` (after the two resets), which every episode of the package runs;
+:func:`rollout` adds the resets and a summary.
+
 :class:`ScriptedOperator` is the base of the scripted operators: an *ideal* command from
 :meth:`ScriptedOperator.ideal_command`, passed through a seeded
 :class:`~sa_gym.operators.profile.HumanChannel` built from the operator's
@@ -26,7 +29,8 @@ explicit seed, so an unseeded run that started from a seed is reproducible too.
 from __future__ import annotations
 
 import abc
-from typing import Any, Protocol, runtime_checkable
+from collections.abc import Callable
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -164,6 +168,43 @@ class HumanizedOperator:
         return f"HumanizedOperator({self.operator!r}, profile={self.profile.name!r})"
 
 
+class EpisodeEnd(NamedTuple):
+    """How :func:`play_episode` ended: the last step's ``obs`` and ``info``, the number of
+    steps, and whether the episode ``terminated`` or was ``truncated``."""
+
+    obs: Any
+    info: dict
+    steps: int
+    terminated: bool
+    truncated: bool
+
+
+def play_episode(env, operator, obs, info, on_step: Callable[..., None] | None = None,
+                 max_steps: int | None = None) -> EpisodeEnd:
+    """The episode loop: step ``env`` with ``operator.act(obs, info)`` until it terminates or
+    is truncated (or, with ``max_steps``, after that many steps: then neither flag is set).
+
+    ``env`` and ``operator`` must already be reset (``obs, info`` are what ``env.reset``
+    returned), so a caller chooses its own env and operator seeds. ``on_step(action, obs,
+    reward, terminated, truncated, info)``, if given, is called after every step with the
+    command sent and what the step returned (per-step measures, diagnostics); it must not
+    modify ``action``. The one loop of the package: :func:`rollout`, the data collection and
+    the studies call it.
+    """
+    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer))
+                                  or max_steps < 1):
+        raise ValueError(f"max_steps={max_steps!r} must be None or a positive integer")
+    steps = 0
+    while True:
+        action = operator.act(obs, info)
+        obs, reward, terminated, truncated, info = env.step(action)
+        steps += 1
+        if on_step is not None:
+            on_step(action, obs, reward, terminated, truncated, info)
+        if terminated or truncated or steps == max_steps:
+            return EpisodeEnd(obs, info, steps, bool(terminated), bool(truncated))
+
+
 def rollout(env, operator, seed: int | None = None, options: dict | None = None,
             record_commands: bool = False) -> dict[str, Any]:
     """Run one episode of ``operator`` on ``env`` (``env.reset(seed)``, ``operator.reset(seed)``).
@@ -174,21 +215,24 @@ def rollout(env, operator, seed: int | None = None, options: dict | None = None,
     """
     obs, info = env.reset(seed=seed, options=options)
     operator.reset(seed=seed)
-    steps = collisions = 0
     total = 0.0
+    collisions = 0
     commands = []
-    terminated = truncated = False
-    while not (terminated or truncated):
-        u = operator.act(obs, info)
+
+    def count(u, obs, reward, terminated, truncated, info):
+        nonlocal total, collisions
         if record_commands:
             commands.append(np.array(u, dtype=float))
-        obs, reward, terminated, truncated, info = env.step(u)
-        steps += 1
         total += float(reward)
         collisions += int(bool(info.get("collision", False)))
-    out = {"success": bool(info.get("success", terminated)), "steps": steps, "collisions": collisions,
-           "return": total, "truncated": bool(truncated)}
+
+    end = play_episode(env, operator, obs, info, on_step=count)
+    steps, info = end.steps, end.info
+    out = {"success": bool(info.get("success", end.terminated)), "steps": steps, "collisions": collisions,
+           "return": total, "truncated": end.truncated}
     if record_commands:
         out["commands"] = np.asarray(commands).reshape(steps, -1)
     return out
-__all__ = ["HumanizedOperator", "Operator", "ScriptedOperator", "rollout"]
+
+
+__all__ = ["EpisodeEnd", "HumanizedOperator", "Operator", "ScriptedOperator", "play_episode", "rollout"]
