@@ -204,7 +204,11 @@ def _cmd_train(args: argparse.Namespace) -> int:
             raise ValueError(f"--recognizer is for --assistance blend, not --assistance {args.assistance}")
         with open(args.recognizer, "rb") as f:  # a pickled TaskRecognizer the user made (trusted file)
             assistance_kwargs["recognizer"] = pickle.load(f)
-    env_kwargs = json.loads(args.env_kwargs) if args.env_kwargs else None
+    try:
+        env_kwargs = json.loads(args.env_kwargs) if args.env_kwargs else None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"--env-kwargs {args.env_kwargs!r} is not valid JSON ({exc}); give a JSON object, "
+                         "e.g. '{\"control_hz\": 10}'") from None
     if env_kwargs is not None and not isinstance(env_kwargs, dict):
         raise ValueError(f"--env-kwargs {args.env_kwargs!r} must be a JSON object")
     out = args.out or str(Path("runs") / f"{Path(str(recipe)).stem}_{args.guidance}_{args.assistance}")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import pytest
 
 from sa_gym.cli import format_table, main
@@ -125,3 +127,11 @@ def test_evaluate_segmentation_calls_the_study_with_its_seeds(monkeypatch, tmp_p
     assert seen == {"out_dir": str(tmp_path), "quick": True, "eval_seed": 5, "tuning_seed": 4, "progress": False}
     out = capsys.readouterr().out
     assert "segmentation report" in out and str(tmp_path / "segmentation.json") in out
+
+
+@pytest.mark.parametrize("value, match", [("{bad", "--env-kwargs '{bad' is not valid JSON"),
+                                          ("[1]", "--env-kwargs '\\[1\\]' must be a JSON object")])
+def test_train_env_kwargs_errors_name_the_option(value, match, capsys, tmp_path):
+    assert main(["train", "excavator", "--env-kwargs", value, "--out", str(tmp_path / "run")]) == 2
+    err = capsys.readouterr().err
+    assert re.search(match, err) and "Traceback" not in err
