@@ -92,7 +92,7 @@ def run_rollouts(
             def measure(action, obs, r, term, trunc, info):
                 nonlocal ret, collisions, success, perr
                 ret += float(r)
-                collisions += int(_collided(info.get("collision", False)))
+                collisions += int(bool(info.get("collision", False)))
                 success = success or bool(info.get("success", False))
                 perr = perr or bool(info.get("physics_error"))
 
@@ -121,11 +121,6 @@ def rollout_summary(results: list[EpisodeResult]) -> tuple[tuple[str, ...], list
               f"mean length {np.mean([r.steps for r in results]):.0f} steps, "
               f"physics errors {sum(r.physics_error for r in results)}")
     return header, rows, totals
-
-
-def _collided(flag) -> bool:
-    """``info["collision"]`` is a bool (indoor) or a dict of bools per body (excavator)."""
-    return any(flag.values()) if isinstance(flag, dict) else bool(flag)
 
 
 def _progress(total: int, enabled: bool, desc: str):

@@ -5,12 +5,11 @@ from __future__ import annotations
 import inspect
 import math
 import re
-import warnings
 
 import gymnasium as gym
+from gymnasium.utils.env_checker import data_equivalence
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
 
 import sa_gym  # noqa: F401  (registers the ids)
 from sa_gym.envs.excavator.env import ExcavatorTruckLoadingEnv
@@ -39,23 +38,7 @@ def test_registered_with_time_limit():
     env.close()
 
 
-def test_gymnasium_check_env_passes_without_warnings():
-    env = gym.make(ENV_ID)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        check_env(env.unwrapped, skip_render_check=True)
-    assert [str(w.message) for w in caught] == []
-    env.close()
-
-
-def test_sb3_check_env_passes_without_warnings():
-    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
-    env = gym.make(ENV_ID)
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        sb3_checker.check_env(env)
-    assert [str(w.message) for w in caught] == []
-    env.close()
+# Gymnasium's and SB3's checkers run on every id in tests/envs/test_every_id.py.
 
 
 def test_spaces_are_a_flat_dict_of_float32_boxes():
@@ -93,7 +76,8 @@ def test_info_carries_the_ground_truth_and_counters():
     for key in ("completion_time", "actions", "erroneous_actions", "cycle_times",
                 "cycle_actions", "cycle_erroneous"):
         assert key in info["counters"]
-    assert info["collision"] == {"ground": False, "truck": False} and not info["success"]
+    assert info["collision"] is False and info["contacts"] == {"ground": False, "truck": False}
+    assert not info["success"]
 
 
 def test_two_envs_with_the_same_seed_roll_out_identically():
@@ -104,7 +88,7 @@ def test_two_envs_with_the_same_seed_roll_out_identically():
         for k in oa:
             np.testing.assert_array_equal(oa[k], ob[k])
         assert ra == rb
-        assert gym.utils.env_checker.data_equivalence(ia, ib)
+        assert data_equivalence(ia, ib)
 
 
 def test_the_seed_varies_the_scene():
@@ -177,8 +161,9 @@ def test_driving_the_bucket_into_the_ground_is_a_collision_and_an_error():
     touched = False
     for _ in range(60):  # boom down, stick in: through the pile into the ground
         _, r, _, _, info = env.step(np.array([0.0, -1.0, -0.3, 0.0]))
-        if info["collision"]["ground"]:
+        if info["contacts"]["ground"]:
             touched = True
+            assert info["collision"] is True
             assert info["reward_terms"]["collision"] < 0
             break
     assert touched

@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import math
-import warnings
 
 import gymnasium as gym
 import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
 
 import sa_gym
 from sa_gym.envs.indoor import IndoorTeleopEnv
@@ -40,23 +38,7 @@ def _assert_same(a, b):
                 np.testing.assert_array_equal(u, v)
 
 
-@pytest.mark.parametrize("env_id", INDOOR_IDS)
-def test_gymnasium_check_env(env_id):
-    env = gym.make(env_id)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")  # no checker warning is accepted
-        check_env(env.unwrapped, skip_render_check=True)
-    env.close()
-
-
-@pytest.mark.parametrize("env_id", INDOOR_IDS)
-def test_sb3_check_env(env_id):
-    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
-    env = gym.make(env_id)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        sb3_checker.check_env(env)
-    env.close()
+# Gymnasium's and SB3's checkers run on every id in tests/envs/test_every_id.py.
 
 
 @pytest.mark.parametrize("env_id", INDOOR_IDS)

@@ -103,7 +103,8 @@ class ExcavatorTruckLoadingEnv(gym.Env):
     swing_back, lower``), ``phase_index``, ``cycle`` (completed cycles), ``target_pose`` and
     ``target_joint_pos`` (the key pose the phase heads for, task and joint space), ``key_poses``
     / ``key_poses_task`` (``(6, 4)``, rows in ``KEY_POSE_NAMES`` order),
-    ``collision`` (``{"ground": bool, "truck": bool}`` this step), ``spill`` (spill event this
+    ``collision`` (bool: the arm touches ground or truck this step, as the indoor envs' bool),
+    ``contacts`` (``{"ground": bool, "truck": bool}``, which of them), ``spill`` (spill event this
     step), ``spilled`` / ``truck_load`` (bucket capacities), ``counters`` (see
     :mod:`sa_gym.envs.excavator.counters`: completion time, actions, erroneous actions, per
     cycle), ``reward_terms``, ``success``, ``time``; ``physics_error`` only when the simulation
@@ -618,7 +619,8 @@ class ExcavatorTruckLoadingEnv(gym.Env):
             "key_poses": self._key_q.copy(),
             "key_poses_task": self._key_task.copy(),
             "key_pose_names": KEY_POSE_NAMES,
-            "collision": {"ground": contact[0], "truck": contact[1]},
+            "collision": bool(contact[0] or contact[1]),
+            "contacts": {"ground": bool(contact[0]), "truck": bool(contact[1])},
             "spill": spill_event,
             "spilled": s.spilled,
             "truck_load": s.truck_load,
