@@ -103,10 +103,6 @@ def build_model(scenario: Scenario) -> mujoco.MjModel:
     return build_spec(scenario).compile()
 
 
-def model_geom_names(model: mujoco.MjModel) -> list[str]:
-    return [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, i) for i in range(model.ngeom)]
-
-
 def laser_geomgroup() -> np.ndarray:
     """The ``geomgroup`` mask for :func:`mujoco.mj_multiRay`: only the laser-visible group."""
     mask = np.zeros(6, dtype=np.uint8)
