@@ -179,6 +179,10 @@ def test_fast_validation_path_gives_the_same_predictions_as_sklearns():
     Q = X[:7] + 0.1
     fast = clf.predict_proba(Q)  # ndarray float64: fast path
     slow = clf.predict_proba(Q.tolist())  # list: sklearn's validation
+    # Exact equality is sound on any CPU: both paths do the same element-wise subtract and
+    # divide as StandardScaler.transform (correctly rounded, so SIMD-independent), then the
+    # same BLAS calls on C-contiguous arrays of the same shape (identical on default,
+    # Haswell, Sandybridge and AVX2-only numpy dispatch).
     np.testing.assert_array_equal(fast, slow)
     np.testing.assert_array_equal(clf.scaler_.transform(Q), clf._transform(Q))
     bad = Q.copy()
