@@ -47,6 +47,7 @@ import numpy as np
 from sa_gym._io import atomic_write as _atomic_write
 from sa_gym._io import atomic_write_stream as _atomic_write_stream
 from sa_gym._io import dumps_json
+from sa_gym.evaluation.stats import t_interval
 
 __all__ = [
     "AssistEvalConfig",
@@ -289,15 +290,8 @@ def tune_confidence(recognizer, config: AssistEvalConfig | None = None, *, grid=
 # --------------------------------------------------------------------------------------------
 # statistics
 def _t_ci(values: np.ndarray) -> tuple[float, float, float]:
-    """Mean and 95% Student-t interval half-width... returned as (mean, low, high)."""
-    from scipy import stats
-
-    v = np.asarray(values, dtype=np.float64)
-    m = float(v.mean())
-    if v.size < 2:
-        return m, float("nan"), float("nan")
-    half = float(stats.t.ppf(0.975, v.size - 1) * v.std(ddof=1) / math.sqrt(v.size))
-    return m, m - half, m + half
+    """Mean and 95% Student-t interval, as (mean, low, high) (:func:`sa_gym.evaluation.stats.t_interval`)."""
+    return t_interval(values, 0.95)
 
 
 def _per_seed(rows: list[dict], metric: str, n_seeds: int) -> np.ndarray:
