@@ -118,6 +118,10 @@ class DPGMMPosterior:
         )
 
 
+#: relative difference of two ELBOs that is a tie (rounding, not evidence)
+_ELBO_TIE_TOL = 1e-9
+
+
 def posterior_from_sklearn(bgm: BayesianGaussianMixture) -> tuple[DPGMMPrior, DPGMMPosterior]:
     """Read prior and variational parameters from a fitted ``BayesianGaussianMixture``
     (``dirichlet_process``, ``full``). scikit-learn stores ``covariances_ = W_k^{-1} / nu_k``."""
@@ -692,7 +696,11 @@ class MotionClusterer(ClusterMixin, BaseEstimator):
                              ("converged", bgm.converged_), ("lower_bound", bgm.lower_bound_),
                              ("seconds", sec)):
                 rows[key].append(val)
-            if best is None or elbo > best[0]:  # ties: the smaller (K, restart) wins
+            # Ties go to the smaller (K, restart): the grid runs in that order and a later fit
+            # must beat the best by more than rounding (empty components leave the bound equal
+            # in exact arithmetic; the BLAS kernel can put either side ahead by ~1e-12 and
+            # would otherwise decide the selection, CPU by CPU).
+            if best is None or elbo > best[0] + _ELBO_TIE_TOL * max(1.0, abs(best[0])):
                 best = (elbo, i, bgm, resp)
         del fits
         self.selection_ = {

@@ -238,6 +238,9 @@ def test_single_gaussian_gives_one_cluster():
     X = rng.normal(size=(600, 6)) @ A * [1, 10, 0.1, 1, 1, 5]
     m = MotionClusterer(**SMALL).fit(X)
     assert m.n_clusters_ == 1
+    # the larger truncations only add empty components: their bound ties with K = 1 up to
+    # rounding, and a tie goes to the smaller truncation on every BLAS kernel
+    assert m.selection_["truncation"][m.best_index_] == 1
     np.testing.assert_array_equal(m.labels_, 0)
     assert m.weights_ == pytest.approx([1.0])
     # one cluster with a weak prior: the posterior Gaussian is the sample Gaussian
