@@ -409,3 +409,13 @@ def test_excavator_reset_options_are_checked():
         env.reset(seed=0, options=1)
     env.reset(seed=0, options={})
     env.reset(seed=0, options=None)
+
+
+def test_tiny_rates_and_timesteps_are_refused_by_name():
+    """A denormal control rate or timestep would make the substep count 0 or infinite."""
+    with pytest.raises(ValueError, match="control_hz=5e-324 must divide the physics rate"):
+        IndoorTeleopEnv(control_hz=5e-324)
+    with pytest.raises(ValueError, match="control_dt=0.1 must be a positive multiple of timestep=5e-324"):
+        ExcavatorTruckLoadingEnv(timestep=5e-324)
+    with pytest.raises(ValueError, match="1 to 1000 physics steps"):
+        ExcavatorTruckLoadingEnv(timestep=1e-5)

@@ -44,6 +44,7 @@ from sa_gym.envs.excavator.phases import (
 from sa_gym.envs.excavator.soil import BedRegion, SoilParams, SoilState, soil_step
 
 MAX_CONTROL_DT = 1.0  #: s; longer steps are no longer lever control
+MAX_SUBSTEPS = 1000  #: physics steps per control step (control_dt / timestep)
 MAX_IMAGE_SIZE = 8192
 MAX_REWARD_WEIGHT = 1e6  #: sums of reward terms stay finite
 #: per-reset variation with ``randomize_scene``: pile height, pile distance (m), pile angle (rad),
@@ -207,11 +208,12 @@ class ExcavatorTruckLoadingEnv(gym.Env):
         timestep = real("timestep", timestep, low=0.0, high=0.05, low_open=True, fix="seconds")
         self.control_dt = real("control_dt", control_dt, low=0.0, high=MAX_CONTROL_DT, low_open=True,
                                fix="seconds per step")
-        n_sub = round(self.control_dt / timestep)
-        if n_sub < 1 or abs(n_sub * timestep - self.control_dt) > 1e-9:
+        ratio = self.control_dt / timestep  # inf for a denormal timestep
+        n_sub = round(ratio) if ratio <= MAX_SUBSTEPS + 1 else MAX_SUBSTEPS + 1
+        if not 1 <= n_sub <= MAX_SUBSTEPS or abs(n_sub * timestep - self.control_dt) > 1e-9:
             raise ValueError(
-                f"control_dt={control_dt} must be a positive multiple of timestep={timestep}; "
-                "e.g. control_dt=0.1 with timestep=0.02"
+                f"control_dt={control_dt} must be a positive multiple of timestep={timestep} (1 to {MAX_SUBSTEPS} "
+                "physics steps per control step); e.g. control_dt=0.1 with timestep=0.02"
             )
         self.render_mode = choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
         self.start_noise = real("start_noise", start_noise, low=0.0, fix="rad")

@@ -184,8 +184,9 @@ class IndoorTeleopEnv(gym.Env):
         self.data = mujoco.MjData(self.model)
         self._check_drive_limits()
         dt = self.model.opt.timestep
-        exact = 1.0 / (self.control_hz * dt)
-        self.n_substeps = int(round(exact))
+        period = self.control_hz * dt  # a denormal control_hz makes it 0
+        exact = 1.0 / period if period > 0 else math.inf
+        self.n_substeps = int(round(exact)) if exact <= MAX_SUBSTEPS + 1 else MAX_SUBSTEPS + 1
         if not (1 <= self.n_substeps <= MAX_SUBSTEPS and abs(exact - self.n_substeps) <= 1e-6 * self.n_substeps):
             rate = 1.0 / dt
             valid = ", ".join(f"{rate / k:.4g}" for k in range(1, 11))
