@@ -25,7 +25,7 @@ from sa_gym.learning import (
     VectorGP,
 )
 
-SMALL_SVM = dict(C_grid=[1.0], gamma_grid=[0.3])
+SMALL_SVM = dict(C_grid=[1.0], gamma_grid=[0.3], random_state=0)  # LIBSVM's probability CV is seeded
 
 # One line per check that cannot apply to that configuration, with the reason.
 _EXPECTED_FAILURES = {
@@ -102,7 +102,7 @@ SELECTION = [
     (VectorGP(kernel=RBF(0.5)), {"noise": [1e-2, 1e-1]}),
     (VGPNBC(kernel=RBF(0.5), noise=0.01), {"eta": [0.5, 5.0]}),
     (GaussianMixtureRegressor(random_state=0), {"n_components": [1, 2]}),
-    (SVMBaseline(**SMALL_SVM, random_state=0), {"probability_method": ["libsvm", "sigmoid"]}),
+    (SVMBaseline(**SMALL_SVM), {"probability_method": ["libsvm", "sigmoid"]}),
 ]
 _IDS = [type(est).__name__ for est, _ in SELECTION]
 
