@@ -115,7 +115,13 @@ def from_minari(dataset_id: Any) -> DemoDataset:
     original; foreign Minari datasets import with observations, actions, rewards and flags
     only (``executed`` = ``actions``)."""
     minari = _require_minari()
-    ds = minari.load_dataset(dataset_id) if isinstance(dataset_id, str) else dataset_id
+    if isinstance(dataset_id, str):
+        ds = minari.load_dataset(dataset_id)
+    elif hasattr(dataset_id, "storage") and callable(getattr(dataset_id, "iterate_episodes", None)):
+        ds = dataset_id  # a MinariDataset
+    else:
+        raise TypeError(f"from_minari(dataset_id={dataset_id!r}) takes a Minari dataset id (str) or a "
+                        f"MinariDataset, not {type(dataset_id).__name__}")
     raw = ds.storage.metadata.get(MINARI_METADATA_KEY)
     if raw is None:
         return DemoDataset([_foreign_episode(e) for e in ds.iterate_episodes()],

@@ -541,3 +541,11 @@ def test_damaged_minari_metadata_is_a_value_error_naming_the_dataset(monkeypatch
     fake.storage.metadata[MINARI_METADATA_KEY] = json.dumps({**header, "schema_version": 99})
     with pytest.raises(ValueError, match="exported with sa_gym schema version 99 > 1; upgrade sa_gym"):
         from_minari(fake)
+
+
+def test_from_minari_refuses_what_is_neither_an_id_nor_a_dataset(monkeypatch):
+    from sa_gym.data import from_minari
+
+    monkeypatch.setitem(sys.modules, "minari", object())
+    with pytest.raises(TypeError, match=r"from_minari\(dataset_id=5\) takes a Minari dataset id"):
+        from_minari(5)
