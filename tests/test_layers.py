@@ -27,6 +27,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("learning", ("sa_gym.learning",)),
     ("assist", ("sa_gym.assist",)),
     ("wrappers", ("sa_gym.wrappers",)),
+    ("teleop", ("sa_gym.teleop",)),  # devices, HumanOperator, the live window, replay
     ("bench", ("sa_gym.bench",)),  # below the studies: they report throughput measured in the run
     ("evaluation", ("sa_gym.evaluation", "sa_gym.rollout", "sa_gym.soak")),
     ("training", ("sa_gym.training",)),
