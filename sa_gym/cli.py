@@ -138,7 +138,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         from sa_gym.evaluation import segmentation as sg
 
         # tuning seed ``seed``, evaluation seed ``seed + 1``
-        res = sg.evaluate_segmentation(args.out, quick=args.quick, eval_seed=args.seed + 1, tuning_seed=args.seed,
+        res = sg.evaluate_segmentation(args.out, args.size, eval_seed=args.seed + 1, tuning_seed=args.seed,
                                        progress=not args.no_progress)
         print(sg.format_markdown(res))
         print(f"written to {Path(args.out) / 'segmentation.json'} and {Path(args.out) / 'segmentation.md'}")
@@ -146,8 +146,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if args.target == "guidance":  # excavator guidance study with scripted novices (Fig. 8)
         from sa_gym.evaluation import guidance as gd
 
-        res = gd.guidance_study(args.out, n_novices=20, seed=args.seed, quick=args.quick,
-                                progress=not args.no_progress)
+        res = gd.guidance_study(args.out, args.size, seed=args.seed, progress=not args.no_progress)
         print(gd.format_markdown(res))
         print(f"written to {Path(args.out) / 'guidance.json'} and {Path(args.out) / 'guidance.md'}")
         return 0
@@ -156,8 +155,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     out = Path(args.out)
     demos = Path(args.demos) if args.demos else out / "demos.npz"
     ds = load_or_collect_demos(demos, seed=args.seed, progress=not args.no_progress)
-    size = args.size or ("quick" if args.quick else "full")
-    cfg = pt.EvalConfig.preset(size, progress=not args.no_progress)
+    cfg = pt.EvalConfig.preset(args.size, progress=not args.no_progress)
     if args.target == "all":
         pt.run_all(ds, seed=args.seed, config=cfg, out_dir=out)
         print((out / "report.md").read_text(encoding="utf-8"))
@@ -231,7 +229,7 @@ def _cmd_assist_eval(args: argparse.Namespace) -> int:
         changes["n_seeds"] = args.seeds
     if args.jobs is not None:
         changes["n_jobs"] = args.jobs
-    cfg = ae.AssistEvalConfig.preset("quick" if args.quick else "full", **changes)
+    cfg = ae.AssistEvalConfig.preset(args.size, **changes)
     result = ae.evaluate_assistance(cfg, out_dir=args.out, progress=not args.no_progress)
     print(ae.format_assistance(result))
     out = Path(args.out)
@@ -243,8 +241,8 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     """0 when every selected stage finished, 1 otherwise."""
     from sa_gym.reproduce import reproduce
 
-    res = reproduce(args.out, quick=args.quick, seed=args.seed, stages=args.stages, force=args.force,
-                    progress=not args.no_progress, size=args.size)
+    res = reproduce(args.out, args.size, seed=args.seed, stages=args.stages, force=args.force,
+                    progress=not args.no_progress)
     failed = [n for n, s in res["stages"].items() if s["this_run"] not in ("done", "reused", "not selected")]
     print(f"report: {Path(args.out) / 'report.md'}; results: {Path(args.out) / 'results.json'}")
     for n, s in res["stages"].items():
@@ -387,11 +385,9 @@ def add_evaluate_parser(subparsers) -> argparse.ArgumentParser:
                    help="demonstrations .npz (collected with the paper's defaults if missing; "
                         "default OUT/demos.npz)")
     p.add_argument("--out", default="results", metavar="DIR", help="output directory (default results)")
-    p.add_argument("--quick", action="store_true",
-                   help="4 trajectories per task and smaller model-selection grids (minutes)")
-    p.add_argument("--size", choices=("full", "quick", "tiny"), default=None,
-                   help="configuration preset (overrides --quick; tiny: 2 trajectories per task, "
-                        "for smoke tests)")
+    add_size_arguments(p, "paper tables: 4 trajectories per task and smaller model-selection grids; "
+                          "segmentation: 2 demonstrations per variant, no tuning search; guidance: 2 demonstrations, "
+                          "the default segmenter, no oracle (minutes)")
     p.add_argument("--seed", type=int, default=0, help="seed of splits and models (and collection)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_evaluate)
@@ -448,13 +444,24 @@ def add_assist_eval_parser(subparsers) -> argparse.ArgumentParser:
                     "without assistance; success, time, collisions, path length, effort with 95%% "
                     "intervals over seeds (Markdown, JSON, PNG).")
     p.add_argument("--out", default="results/assist", metavar="DIR", help="output directory (default results/assist)")
-    p.add_argument("--quick", action="store_true",
-                   help="3 policies, 2 seeds, 3 demonstrations per task (a few minutes on 2 cores)")
+    add_size_arguments(p, "the expert and the novice at latency 0 and 0.3 s, no assistance vs confidence+safety, "
+                          "2 seeds, 3 demonstrations per task (about 2 minutes on 2 cores)")
     p.add_argument("--seeds", type=int, default=None, metavar="N", help="seeds (replicates) per cell")
     p.add_argument("--jobs", type=int, default=None, metavar="N", help="worker processes (default 2)")
     p.add_argument("--no-progress", action="store_true", help="no progress output")
     p.set_defaults(func=_cmd_assist_eval)
     return p
+
+
+def add_size_arguments(p: argparse.ArgumentParser, quick_help: str) -> None:
+    """``--size full|quick|tiny`` (:data:`~sa_gym.evaluation.presets.SIZES`, default full) and
+    ``--quick`` (the same as ``--size quick``) on a study's parser: ``args.size``."""
+    from sa_gym.evaluation.presets import SIZES
+
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--size", choices=SIZES, default="full",
+                   help="study size: full (the documented protocol, default), quick (minutes), tiny (tests)")
+    g.add_argument("--quick", dest="size", action="store_const", const="quick", help=f"--size quick: {quick_help}")
 
 
 def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
@@ -465,12 +472,11 @@ def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "reproduce", help="run every study of both papers into DIR (report.md, results.json, figures); resumable",
         description=rp.__doc__.split("\n\n")[0])
-    p.add_argument("--quick", action="store_true", help="small sizes: under 10 minutes on 2 cores")
+    add_size_arguments(p, "every stage at its quick size: under 10 minutes on 2 cores")
     p.add_argument("--out", default="results", help="output folder (default: results)")
     p.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
     p.add_argument("--stages", default=None, help=f"comma-separated subset of {','.join(rp.STAGES)}")
     p.add_argument("--force", action="store_true", help="recompute the selected stages even if finished")
-    p.add_argument("--size", choices=list(rp.SIZES), default=None, help=argparse.SUPPRESS)
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=_cmd_reproduce)
     return p

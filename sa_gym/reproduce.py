@@ -22,7 +22,8 @@ Stages (:data:`STAGES`, run in this order; each writes under ``DIR/<stage>/``):
                       supports it (:func:`~sa_gym.training.train`, :func:`~sa_gym.training.evaluate`)
 ====================  =========================================================================
 
-Sizes (:data:`SIZES`): ``"full"`` (the documented protocols), ``"quick"`` (``--quick``: every
+Sizes (:data:`~sa_gym.evaluation.presets.SIZES`, one preset of every stage's settings class:
+:func:`stage_settings`): ``"full"`` (the documented protocols), ``"quick"`` (``--quick``: every
 stage at a small size, under 10 minutes on 2 cores; the RL budgets are only large enough to
 exercise the pipeline and draw the curves, they cannot show learning) and ``"tiny"`` (tests).
 Expected duration of the full run on 2 cores (measured per stage): demos ~2 min, paper tables
@@ -80,7 +81,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -88,65 +89,101 @@ from sa_gym._io import atomic_write as _atomic_write
 from sa_gym._io import dumps_json, to_json
 from sa_gym._lock import lock_directory
 from sa_gym._workers import watched_workers
+from sa_gym.evaluation.presets import StudyConfig, check_size
 
-SCHEMA_VERSION = 1
+#: 2: the markers record every setting of the stage (:meth:`StudyConfig.to_dict`)
+SCHEMA_VERSION = 2
 MARKER = "done.json"
 ERROR = "error.txt"
 #: operating-system errors that end the whole run (every later stage would fail the same way)
 _FATAL_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
 
 # --------------------------------------------------------------------------------------------
-# sizes
-#: Parameters of every stage per size. ``"quick"`` is sized for < 10 min on 2 cores in all;
-#: ``"tiny"`` is for tests (seconds per stage). Parameters are recorded in each stage's marker.
-SIZES: dict[str, dict[str, dict[str, Any]]] = {
-    "full": {
-        "demos": {"episodes_per_task": 12},
-        "paper_tables": {"preset": "full"},
-        "segmentation": {"quick": False},
-        "assistance": {"preset": "full"},
-        "guidance": {"n_novices": 20, "quick": False, "oracle": True},
-        "rl": {"recipe": "ppo_excavator_bc", "seeds": [0, 1, 2, 3, 4], "total_timesteps": 400_000,
-               "eval_every": None, "eval_episodes": None, "indoor": True, "indoor_recipe": "ppo_indoor",
-               "indoor_timesteps": 200_000, "indoor_seeds": [0, 1, 2, 3, 4], "recognizer_episodes": 6},
-    },
-    "quick": {
-        "demos": {"episodes_per_task": 4},
-        "paper_tables": {"preset": "quick"},
-        "segmentation": {"quick": True},
-        # AssistEvalConfig.preset("quick") (36 cells x 2 seeds x 7 tasks) alone took > 8 min on the
-        # shared 2 cores: 2 operators x 2 latencies x 2 policies here
-        "assistance": {"preset": "quick", "operators": ["expert", "novice"], "latencies": [0.0, 0.3],
-                       "policies": ["none", "confidence+safety"]},
-        "guidance": {"n_novices": 20, "quick": True, "oracle": False},
-        "rl": {"recipe": "ppo_excavator_bc", "seeds": [0], "total_timesteps": 4096,
-               "eval_every": 2048, "eval_episodes": 2, "indoor": True, "indoor_recipe": "ppo_indoor",
-               "indoor_timesteps": 2048, "indoor_seeds": [0], "recognizer_episodes": 2},
-    },
-    "tiny": {
-        "demos": {"episodes_per_task": 2},
-        "paper_tables": {"preset": "tiny"},
-        "segmentation": {"quick": True, "n_episodes": 1, "feature_maps": ["paper"], "variants": ["one_cycle_30s"]},
-        "assistance": {"preset": "tiny"},
-        "guidance": {"n_novices": 2, "quick": True, "oracle": False},
-        "rl": {"recipe": "ppo_excavator_bc", "seeds": [0], "total_timesteps": 2048,
-               "eval_every": 2048, "eval_episodes": 1, "indoor": False, "indoor_recipe": "ppo_indoor",
-               "indoor_timesteps": 1024, "indoor_seeds": [0], "recognizer_episodes": 1},
-    },
-}
+# sizes: every stage's settings are a StudyConfig with the three presets (full, quick, tiny)
+@dataclass(frozen=True)
+class DemosConfig(StudyConfig):
+    """Settings of the ``demos`` stage: expert trajectories per task of the paper's collection."""
+
+    episodes_per_task: int = 12
+
+    PRESETS: ClassVar[Mapping[str, Mapping[str, Any]]] = {
+        "full": {}, "quick": {"episodes_per_task": 4}, "tiny": {"episodes_per_task": 2}}
+
+
+@dataclass(frozen=True)
+class RLStageConfig(StudyConfig):
+    """Settings of the ``rl`` stage.
+
+    Attributes:
+        recipe, seeds, total_timesteps, eval_every, eval_episodes: the excavator runs
+            (unguided and with hints; ``None``: the recipe's); seeds are offsets to the run's
+            master seed.
+        indoor: also train indoor agents with and without assistance.
+        indoor_recipe, indoor_timesteps, indoor_seeds: the indoor runs.
+        recognizer_episodes: expert doorway-crossing demonstrations of the assistance's
+            recogniser.
+    """
+
+    recipe: str = "ppo_excavator_bc"
+    seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
+    total_timesteps: int = 400_000
+    eval_every: int | None = None
+    eval_episodes: int | None = None
+    indoor: bool = True
+    indoor_recipe: str = "ppo_indoor"
+    indoor_timesteps: int = 200_000
+    indoor_seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
+    recognizer_episodes: int = 6
+
+    PRESETS: ClassVar[Mapping[str, Mapping[str, Any]]] = {
+        "full": {},
+        "quick": {"seeds": (0,), "total_timesteps": 4096, "eval_every": 2048, "eval_episodes": 2,
+                  "indoor_timesteps": 2048, "indoor_seeds": (0,), "recognizer_episodes": 2},
+        "tiny": {"seeds": (0,), "total_timesteps": 2048, "eval_every": 2048, "eval_episodes": 1, "indoor": False,
+                 "indoor_timesteps": 1024, "indoor_seeds": (0,), "recognizer_episodes": 1},
+    }
+
+
+def _config_class(stage: str) -> type[StudyConfig]:
+    """The settings class of a stage (imported when needed: ``sa-gym --help`` stays fast)."""
+    if stage == "demos":
+        return DemosConfig
+    if stage == "rl":
+        return RLStageConfig
+    module, name = {"paper_tables": ("paper_tables", "EvalConfig"),
+                    "segmentation": ("segmentation", "SegmentationConfig"),
+                    "assistance": ("assistance", "AssistEvalConfig"),
+                    "guidance": ("guidance", "GuidanceConfig")}[stage]
+    return getattr(importlib.import_module(f"sa_gym.evaluation.{module}"), name)
+
+
+def stage_settings(stage: str, size: str = "full", seed: int = 0, **changes: Any) -> StudyConfig:
+    """The settings of ``stage`` at ``size`` for master seed ``seed`` (the studies' own seeds
+    derive from it), with ``changes`` (lists become tuples) applied."""
+    changes = {k: (tuple(v) if isinstance(v, list) else v) for k, v in changes.items()}
+    seeds = {"segmentation": {"eval_seed": seed + 1, "tuning_seed": seed},
+             "assistance": {"train_seed": seed, "test_seed": seed + 1000},
+             "guidance": {"seed": seed}}.get(stage, {})
+    return _config_class(stage).preset(size, **{**seeds, **changes})
 
 
 @dataclass(frozen=True)
 class StageContext:
     """What a stage function gets: its work folder (write everything there), the run's output
-    folder (to read the outputs of the stages it depends on), size, seed, its parameters."""
+    folder (to read the outputs of the stages it depends on), size, seed, its settings."""
 
     work: Path
     out_dir: Path
     size: str
     seed: int
-    params: Mapping[str, Any]
+    #: the stage's settings (:func:`stage_settings`)
+    config: StudyConfig
     progress: bool
+
+    @property
+    def params(self) -> dict[str, Any]:
+        """The settings as recorded in the marker (JSON)."""
+        return self.config.to_dict()
 
 
 #: A stage function returns ``(result, markdown)``: a JSON-able result (goes to
@@ -194,11 +231,11 @@ def _figure_links(work: Path, md: str, stage: str) -> str:
 def _stage_demos(ctx: StageContext):
     from sa_gym.data.collect import collect_paper_dataset
 
-    ds = collect_paper_dataset(seed=ctx.seed, episodes_per_task=int(ctx.params["episodes_per_task"]),
-                               progress=ctx.progress)
+    n = int(ctx.config.episodes_per_task)
+    ds = collect_paper_dataset(seed=ctx.seed, episodes_per_task=n, progress=ctx.progress)
     ds.save(ctx.work / "demos.npz")
     result = {"file": "demos/demos.npz", "n_episodes": len(ds), "way_points": int(ds.total_steps),
-              "episodes_per_task": int(ctx.params["episodes_per_task"])}
+              "episodes_per_task": n}
     md = (f"Expert demonstrations of the paper's collection (DC/OI/WF/OB in `office`, WI/RD/GC in "
           f"`cluttered`): {len(ds)} trajectories, {int(ds.total_steps)} way points, seed {ctx.seed} "
           f"(`demos/demos.npz`).")
@@ -210,11 +247,11 @@ def _stage_paper_tables(ctx: StageContext):
     from sa_gym.evaluation import paper_tables as pt
 
     ds = DemoDataset.load(ctx.out_dir / "demos" / "demos.npz")
-    cfg = pt.EvalConfig.preset(ctx.params["preset"], progress=ctx.progress)
+    cfg = ctx.config.replace(progress=ctx.progress)
     res = pt.run_all(ds, seed=ctx.seed, config=cfg, out_dir=ctx.work)
     md = (f"Our numbers beside the published ones of **Gao, Kohlhaas, Zöllner (ICINCO 2016)**; columns "
           f"marked *paper* are the paper's, copied for comparison. Protocol size: "
-          f"`EvalConfig.preset({ctx.params['preset']!r})`.\n\n"
+          f"`EvalConfig.preset({ctx.size!r})`.\n\n"
           + "\n\n".join([pt.format_findings(res).replace("## ", "### ", 1),
                          pt.format_table1(res["table1"]), pt.format_table2(res["table2"]),
                          pt.format_table3(res["table3"]), pt.format_fig2(res["fig2"])]))
@@ -224,29 +261,18 @@ def _stage_paper_tables(ctx: StageContext):
 def _stage_segmentation(ctx: StageContext):
     from sa_gym.evaluation import segmentation as seg
 
-    kw = dict(ctx.params)
-    for k in ("feature_maps", "variants"):
-        if k in kw:
-            kw[k] = tuple(kw[k])
-    res = seg.evaluate_segmentation(ctx.work, eval_seed=ctx.seed + 1, tuning_seed=ctx.seed,
-                                    progress=ctx.progress, **kw)
+    res = seg.evaluate_segmentation(ctx.work, ctx.config, progress=ctx.progress)
     md_path = ctx.work / "segmentation.md"
     md = md_path.read_text() if md_path.exists() else seg.format_markdown(res)
     return res, md
 
 
 def _stage_assistance(ctx: StageContext):
-    try:
-        mod = importlib.import_module("sa_gym.evaluation.assistance")
-        evaluate_assistance, config_cls = mod.evaluate_assistance, mod.AssistEvalConfig
-    except (ImportError, AttributeError) as exc:
-        raise RuntimeError(f"the assistance stage needs sa_gym.evaluation.assistance.evaluate_assistance "
-                           f"and AssistEvalConfig, which this installation does not provide ({exc})") from exc
-    changes = {k: (tuple(v) if isinstance(v, list) else v) for k, v in ctx.params.items() if k != "preset"}
-    cfg = config_cls.preset(ctx.params["preset"], **{"train_seed": ctx.seed, "test_seed": ctx.seed + 1000, **changes})
-    res = evaluate_assistance(cfg, ctx.work, progress=ctx.progress)
+    from sa_gym.evaluation import assistance as ae
+
+    res = ae.evaluate_assistance(ctx.config, ctx.work, progress=ctx.progress)
     md_path = ctx.work / "assist_eval.md"
-    md = md_path.read_text() if md_path.exists() else mod.format_assistance(res)
+    md = md_path.read_text() if md_path.exists() else ae.format_assistance(res)
     # per-episode records stay in assistance/assist_eval.json; results.json keeps the summary
     summary = {k: v for k, v in res.items() if k != "records"}
     summary["records_file"] = "assistance/assist_eval.json"
@@ -254,15 +280,11 @@ def _stage_assistance(ctx: StageContext):
 
 
 def _stage_guidance(ctx: StageContext):
-    try:
-        mod = importlib.import_module("sa_gym.evaluation.guidance")
-        guidance_study = mod.guidance_study
-    except (ImportError, AttributeError) as exc:
-        raise RuntimeError(f"the guidance stage needs sa_gym.evaluation.guidance.guidance_study, which this "
-                           f"installation does not provide ({exc})") from exc
-    res = guidance_study(ctx.work, seed=ctx.seed, progress=ctx.progress, **ctx.params)
+    from sa_gym.evaluation import guidance as gd
+
+    res = gd.guidance_study(ctx.work, ctx.config, progress=ctx.progress)
     md_path = ctx.work / "guidance.md"
-    md = md_path.read_text() if md_path.exists() else mod.format_markdown(res)
+    md = md_path.read_text() if md_path.exists() else gd.format_markdown(res)
     return res, md
 
 
@@ -424,9 +446,10 @@ STAGE_FUNCS: dict[str, StageFn] = {
 
 # --------------------------------------------------------------------------------------------
 # the runner
-def _stage_config(name: str, size: str, seed: int, params: Mapping[str, Any]) -> dict[str, Any]:
-    return to_json({"stage": name, "size": size, "seed": int(seed), "params": dict(params),
-                      "schema_version": SCHEMA_VERSION})
+def _stage_config(name: str, size: str, seed: int, config: StudyConfig) -> dict[str, Any]:
+    """What a stage's marker records of its settings (a finished stage is reused when they match)."""
+    return to_json({"stage": name, "size": size, "seed": int(seed), "params": config.to_dict(),
+                    "schema_version": SCHEMA_VERSION})
 
 
 def stage_status(out_dir: str | os.PathLike, name: str) -> dict[str, Any]:
@@ -496,7 +519,7 @@ def _record_failure(name: str, out: Path, text: str, duration: float) -> dict:
     return {"status": "failed", "duration_s": duration, "error": first}
 
 
-def _run_one(name: str, out: Path, cfg: dict, size: str, seed: int, params: Mapping, progress: bool) -> dict:
+def _run_one(name: str, out: Path, cfg: dict, size: str, seed: int, config: StudyConfig, progress: bool) -> dict:
     final, work, old = out / name, out / f".{name}.partial", out / f".{name}.old"
     work_cfg = _read_json(work / ".config.json") if work.exists() else None
     if work.exists() and (work_cfg != cfg or not STAGES[name].resume_work):
@@ -508,7 +531,7 @@ def _run_one(name: str, out: Path, cfg: dict, size: str, seed: int, params: Mapp
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")
     try:
         result, md = STAGE_FUNCS[name](StageContext(work=work, out_dir=out, size=size, seed=seed,
-                                                    params=params, progress=progress))
+                                                    config=config, progress=progress))
         duration = time.perf_counter() - t0
         _write_json(work / "result.json", result)
         _atomic_write(work / "section.md", _rel_images(md, name) + _figure_links(work, md, name) + "\n")
@@ -536,24 +559,25 @@ def _run_one(name: str, out: Path, cfg: dict, size: str, seed: int, params: Mapp
     return {"status": "done", "duration_s": duration}
 
 
-def reproduce(out_dir: str | os.PathLike = "results", quick: bool = False, seed: int = 0,
+def reproduce(out_dir: str | os.PathLike = "results", size: str = "full", seed: int = 0,
               stages: Sequence[str] | str | None = None, force: bool = False, progress: bool = True, *,
-              size: str | None = None, params: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, Any]:
+              params: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, Any]:
     """Run the selected stages (module docstring) into ``out_dir``; rebuild ``results.json`` and
     ``report.md``; return the ``results.json`` dict (its ``"stages"`` holds every stage's
     status and duration, ``"ok"`` whether every selected stage finished).
 
     Args:
         out_dir: output folder (created).
-        quick: the ``"quick"`` size (< 10 min on 2 cores) instead of ``"full"`` (~5-7 h).
+        size: ``"full"`` (about 1 h 45 min on 2 cores), ``"quick"`` (< 10 min) or ``"tiny"``
+            (tests): :data:`~sa_gym.evaluation.presets.SIZES`, the same for every stage.
         seed: master seed of every stage (recorded in the markers).
         stages: subset of :data:`STAGES` (names or a comma-separated string; default all).
             An unfinished dependency of a selected stage is added.
         force: recompute the selected stages even when finished; needed when a stage's marker
             holds other settings (else ``ValueError``).
         progress: tqdm bars (over the stages, and the stages' own).
-        size: ``"full"``, ``"quick"`` or ``"tiny"`` (tests); overrides ``quick``.
-        params: per-stage parameter overrides merged over :data:`SIZES` (recorded in the marker).
+        params: per stage, settings changed from the size's (:func:`stage_settings`; recorded
+            in the marker), e.g. ``{"guidance": {"n_novices": 40}}``.
 
     Raises:
         ValueError: bad arguments, or a finished stage with other settings without ``force``.
@@ -561,9 +585,7 @@ def reproduce(out_dir: str | os.PathLike = "results", quick: bool = False, seed:
         KeyboardInterrupt: re-raised after the report is rebuilt (the interrupted stage has no
             marker; re-running resumes).
     """
-    size = ("quick" if quick else "full") if size is None else size
-    if size not in SIZES:
-        raise ValueError(f"size={size!r} is not a size; use one of {list(SIZES)}.")
+    size = check_size(size)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed={seed!r} must be a non-negative integer.")
     seed = int(seed)
@@ -574,13 +596,19 @@ def reproduce(out_dir: str | os.PathLike = "results", quick: bool = False, seed:
         raise ValueError(f"params has unknown stages {bad}; choose from {list(STAGES)}.")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    configs = {n: _stage_config(n, size, seed, {**SIZES[size][n], **dict(params.get(n, {}))}) for n in STAGES}
+    settings = {}
+    for n in STAGES:
+        try:
+            settings[n] = stage_settings(n, size, seed, **dict(params.get(n, {})))
+        except TypeError as exc:
+            raise TypeError(f"params[{n!r}]: {exc}") from None
+    configs = {n: _stage_config(n, size, seed, settings[n]) for n in STAGES}
     with lock_directory(out), watched_workers():  # one run per out_dir; no orphaned workers
-        return _reproduce_locked(out, configs, size, seed, selected, force, progress)
+        return _reproduce_locked(out, configs, settings, size, seed, selected, force, progress)
 
 
-def _reproduce_locked(out: Path, configs: Mapping[str, dict], size: str, seed: int, selected: list[str],
-                      force: bool, progress: bool) -> dict[str, Any]:
+def _reproduce_locked(out: Path, configs: Mapping[str, dict], settings: Mapping[str, StudyConfig], size: str,
+                      seed: int, selected: list[str], force: bool, progress: bool) -> dict[str, Any]:
     for n in STAGES:
         _recover(out, n)
 
@@ -598,7 +626,9 @@ def _reproduce_locked(out: Path, configs: Mapping[str, dict], size: str, seed: i
         for n in selected:
             m = _read_json(out / n / MARKER)
             if m is not None and not finished(n):
-                clash.append(f"{n} (finished with size={m.get('size')!r}, seed={m.get('seed')!r})")
+                older = (f", written by another sa_gym version (schema {m.get('schema_version')!r})"
+                         if m.get("schema_version") != SCHEMA_VERSION else "")
+                clash.append(f"{n} (finished with size={m.get('size')!r}, seed={m.get('seed')!r}{older})")
         if clash:
             raise ValueError(f"{out} holds finished stages with other settings: {', '.join(clash)}; "
                              f"pass force=True (--force) to recompute them, or use another out_dir.")
@@ -618,7 +648,7 @@ def _reproduce_locked(out: Path, configs: Mapping[str, dict], size: str, seed: i
                 run_status[n] = {"status": "skipped", "error": f"needs {failed_deps}, which did not finish"}
                 continue
             run_status[n] = {"status": "running"}
-            run_status[n] = _run_one(n, out, configs[n], size, seed, configs[n]["params"], progress)
+            run_status[n] = _run_one(n, out, configs[n], size, seed, settings[n], progress)
     except KeyboardInterrupt:
         for n, s in run_status.items():
             if s["status"] == "running":

@@ -117,14 +117,14 @@ def test_evaluate_segmentation_calls_the_study_with_its_seeds(monkeypatch, tmp_p
 
     seen = {}
 
-    def fake(out_dir, **kw):
-        seen.update(kw, out_dir=out_dir)
+    def fake(out_dir, config, **kw):
+        seen.update(kw, out_dir=out_dir, config=config)
         return {"fake": True}
 
     monkeypatch.setattr(sg, "evaluate_segmentation", fake)
     monkeypatch.setattr(sg, "format_markdown", lambda res: "segmentation report")
     assert main(["evaluate", "segmentation", "--out", str(tmp_path), "--seed", "4", "--quick", "--no-progress"]) == 0
-    assert seen == {"out_dir": str(tmp_path), "quick": True, "eval_seed": 5, "tuning_seed": 4, "progress": False}
+    assert seen == {"out_dir": str(tmp_path), "config": "quick", "eval_seed": 5, "tuning_seed": 4, "progress": False}
     out = capsys.readouterr().out
     assert "segmentation report" in out and str(tmp_path / "segmentation.json") in out
 

@@ -158,7 +158,10 @@ def test_parser_registers_reproduce():
     parser = argparse.ArgumentParser(prog="sa-gym")
     cli.add_reproduce_parser(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["reproduce", "--quick", "--out", "X", "--seed", "2", "--stages", "demos,rl", "--force"])
-    assert (args.quick, args.out, args.seed, args.stages, args.force) == (True, "X", 2, "demos,rl", True)
+    assert (args.size, args.out, args.seed, args.stages, args.force) == ("quick", "X", 2, "demos,rl", True)
+    assert parser.parse_args(["reproduce"]).size == "full"
+    with pytest.raises(SystemExit):  # one size
+        parser.parse_args(["reproduce", "--quick", "--size", "tiny"])
     assert args.func is cli._cmd_reproduce
 
 

@@ -1,6 +1,9 @@
-"""The papers' protocols: Gao et al. 2016 Tables 1-3 and Fig. 2 (:mod:`.paper_tables`), the
-excavator paper's segmentation figures (:mod:`.segmentation`), run from ``sa-gym evaluate``
-(:mod:`.cli`).
+"""The studies: Gao et al. 2016 Tables 1-3 and Fig. 2 (:mod:`.paper_tables`), the excavator
+paper's segmentation figures (:mod:`.segmentation`), the assistance evaluation
+(:mod:`.assistance`) and the Fig. 8 guidance study (:mod:`.guidance`), run from
+``sa-gym evaluate`` / ``sa-gym assist-eval``. Every study's settings are a
+:class:`~sa_gym.evaluation.presets.StudyConfig` with the sizes full / quick / tiny
+(:mod:`.presets`); the statistics are in :mod:`.stats`.
 
 Names are imported lazily (on first access) so that the command line starts fast: the
 protocols pull in scikit-learn and matplotlib.
@@ -23,7 +26,13 @@ _EXPORTS = {
     "table2": "paper_tables",
     "table3": "paper_tables",
     "evaluate_segmentation": "segmentation",
+    "SegmentationConfig": "segmentation",
     "guidance_study": "guidance",
+    "GuidanceConfig": "guidance",
+    "AssistEvalConfig": "assistance",
+    "evaluate_assistance": "assistance",
+    "SIZES": "presets",
+    "StudyConfig": "presets",
 }
 
 __all__ = sorted(_EXPORTS)

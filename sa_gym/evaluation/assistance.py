@@ -40,13 +40,15 @@ import math
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from collections.abc import Mapping
+from typing import Any, ClassVar
 
 import numpy as np
 
 from sa_gym._io import atomic_write as _atomic_write
 from sa_gym._io import atomic_write_stream as _atomic_write_stream
 from sa_gym._io import dumps_json
+from sa_gym.evaluation.presets import StudyConfig
 from sa_gym.evaluation.stats import t_interval
 
 __all__ = [
@@ -79,8 +81,9 @@ _METRIC_RANGE = {"success": (0.0, 1.0), "time_s": (0.0, np.inf), "collisions": (
 
 
 @dataclass(frozen=True)
-class AssistEvalConfig:
-    """Sizes and conditions of :func:`evaluate_assistance` (presets: :meth:`preset`).
+class AssistEvalConfig(StudyConfig):
+    """Sizes and conditions of :func:`evaluate_assistance` (sizes: ``AssistEvalConfig.preset(size,
+    **changes)``, :class:`~sa_gym.evaluation.presets.StudyConfig`).
 
     Attributes:
         operators: operator profiles.
@@ -109,23 +112,20 @@ class AssistEvalConfig:
     n_jobs: int = 2
     bench_steps: int = 1000
 
-    @classmethod
-    def preset(cls, size: str = "full", **changes) -> "AssistEvalConfig":
-        """``"full"`` (defaults: 6 policies x 12 cells x 5 seeds x 7 tasks, ~11 min on 2 cores),
-        ``"quick"`` (no assistance / confidence / confidence+safety, 2 seeds, 3 demos per task:
-        a few minutes on 2 cores), ``"tiny"`` (smoke test: 1 operator, 1 latency, 2 tasks)."""
-        if size == "full":
-            cfg = cls()
-        elif size == "quick":
-            cfg = cls(policies=("none", "confidence", "confidence+safety"), n_seeds=2,
-                      train_episodes_per_task=3, bench_steps=500)
-        elif size == "tiny":
-            cfg = cls(operators=("novice",), latencies=(0.3,), policies=("none", "confidence+safety"),
-                      tasks={"office": ("DC",), "cluttered": ("GC",)}, n_seeds=1,
-                      train_episodes_per_task=2, n_jobs=1, bench_steps=0)
-        else:
-            raise ValueError(f"size={size!r} must be 'full', 'quick' or 'tiny'.")
-        return replace(cfg, **changes)
+    #: ``"full"`` (defaults: 6 policies x 12 cells x 5 seeds x 7 tasks, ~11 min on 2 cores);
+    #: ``"quick"`` (the expert and the novice at latency 0 and 0.3 s, no assistance against
+    #: confidence+safety, 2 seeds, 3 demonstrations per task: about 2 min on 2 cores);
+    #: ``"tiny"`` (smoke test: 1 operator, 1 latency, 2 tasks)
+    PRESETS: ClassVar[Mapping[str, Mapping[str, Any]]] = {
+        "full": {},
+        "quick": {"operators": ("expert", "novice"), "latencies": (0.0, 0.3),
+                  "policies": ("none", "confidence+safety"), "n_seeds": 2, "train_episodes_per_task": 3,
+                  "bench_steps": 500},
+        "tiny": {"operators": ("novice",), "latencies": (0.3,), "policies": ("none", "confidence+safety"),
+                 "tasks": {"office": ("DC",), "cluttered": ("GC",)}, "n_seeds": 1, "train_episodes_per_task": 2,
+                 "n_jobs": 1, "bench_steps": 0},
+    }
+    UNRECORDED: ClassVar[tuple[str, ...]] = ("n_jobs",)
 
     def validate(self) -> None:
         for name in ("n_seeds", "train_episodes_per_task", "recognize_every", "n_jobs"):
@@ -332,7 +332,7 @@ def _summarise(records: list[dict], config: AssistEvalConfig) -> tuple[list[dict
 
 # --------------------------------------------------------------------------------------------
 # the protocol
-def evaluate_assistance(config: AssistEvalConfig | None = None, out_dir: str | Path | None = None, *,
+def evaluate_assistance(config: AssistEvalConfig | str | None = None, out_dir: str | Path | None = None, *,
                         recognizer=None, progress: bool = True) -> dict[str, Any]:
     """Run the assistance evaluation (module docstring) and return a JSON-able dict with
     ``config``, ``models``, ``records`` (one per episode), ``cells`` (per operator x latency x
@@ -340,13 +340,14 @@ def evaluate_assistance(config: AssistEvalConfig | None = None, out_dir: str | P
     assistance) and ``bench`` (assisted vs bare steps/s, if ``config.bench_steps``).
 
     Args:
-        config: sizes and conditions (default ``AssistEvalConfig.preset("full")``).
+        config: sizes and conditions: an :class:`AssistEvalConfig`, a size name (``"full"``,
+            ``"quick"``, ``"tiny"``) or ``None`` (``"full"``).
         out_dir: where to write ``assist_eval.json``/``.md``/``.png`` (None: nothing written).
         recognizer: a fitted recogniser to use instead of fitting one on fresh demonstrations
             (it must have been fitted on demonstrations, not on test episodes).
         progress: progress bar over the cells.
     """
-    config = AssistEvalConfig.preset("full") if config is None else config
+    config = AssistEvalConfig.coerce(config)
     config.validate()
     t_start = time.perf_counter()
     if recognizer is None:

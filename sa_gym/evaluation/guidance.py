@@ -7,8 +7,10 @@ actions than unguided novices (Fig. 8a, 8b); the "unguided operator seems to imp
 performance over the next cycle, but only manage to match the first cycle performance of
 guided operators" (Fig. 8c). The paper gives box plots only, no numbers.
 
-Protocol (:func:`guidance_study`)
----------------------------------
+Protocol (:func:`guidance_study`, settings :class:`GuidanceConfig`; one function per step:
+:func:`learn_guidance_structure`, :func:`run_conditions`, :func:`compare_conditions`,
+:func:`write_guidance`)
+-------------------------------------------------------------------------------------------
 1. **Expert demonstrations** (``n_demos`` runs of :class:`~sa_gym.operators.excavator.ExcavatorExpert`,
    Fig. 7 variant ``demo_variant``; :func:`~sa_gym.evaluation.segmentation.collect_expert_demos`
    with master seed ``seed``: episode seeds ``SeedSequence([seed, 0, k])``).
@@ -23,7 +25,7 @@ Protocol (:func:`guidance_study`)
    guides ``n_tuning`` *pilot* novices (seeds ``SeedSequence([seed, "guidance-tuning", i])``,
    disjoint from the study's), and the structure with the best :func:`pilot_objective`
    (paired win rate over the three Fig. 8 metrics) is kept. The study's novices are never
-   used to choose anything. ``select=False`` (and ``quick``) uses ``segmenter_config`` or the
+   used to choose anything. ``select=False`` (the ``quick`` and ``tiny`` sizes) uses ``segmenter_config`` or the
    module defaults as they are.
 3. **Novices**: ``n_novices`` seeded novices of one profile (novice ``i`` = env reset seed and
    operator seed from ``SeedSequence([seed, "guidance-novice", i])``). Each novice does the
@@ -83,14 +85,16 @@ import math
 import os
 import time
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from sa_gym._io import atomic_write as _atomic_write
 from sa_gym._io import dumps_json
 from sa_gym._io import save_figure
+from sa_gym.evaluation.presets import StudyConfig
 from sa_gym.evaluation.stats import (  # noqa: F401 (part of this module's API since the study began)
     _clean,
     cliffs_delta,
@@ -105,6 +109,8 @@ from sa_gym.evaluation.stats import (  # noqa: F401 (part of this module's API s
 __all__ = [
     "METRICS",
     "CONDITIONS",
+    "GuidanceConfig",
+    "GuidanceStructures",
     "PILOT_GRID",
     "candidate_segmenter_configs",
     "cliffs_delta",
@@ -112,16 +118,21 @@ __all__ = [
     "compare",
     "cycle_claim",
     "episode_measures",
+    "compare_conditions",
     "format_markdown",
     "guidance_study",
+    "learn_guidance_structure",
     "learn_structure",
     "mann_whitney",
     "novice_seeds",
     "pilot_objective",
     "rank_biserial_paired",
+    "run_conditions",
     "run_novice",
+    "select_structure",
     "summarize",
     "wilcoxon_paired",
+    "write_guidance",
 ]
 
 EXCAVATOR_ID = "sa_gym/ExcavatorTruckLoading-v0"
@@ -399,51 +410,23 @@ def _check_positive_int(name: str, v, minimum: int = 1) -> int:
     return int(v)
 
 
-def guidance_study(
-    out_dir: str | os.PathLike | None = None,
-    n_novices: int = 20,
-    profile: Any = "novice",
-    seed: int = 0,
-    structure=None,
-    hint_mode: str = "pose+levers",
-    quick: bool = False,
-    progress: bool = True,
-    *,
-    select: bool | None = None,
-    n_tuning: int = 10,
-    demo_variant: str = "two_cycles_30s",
-    n_demos: int = 3,
-    feature_map: str = "velocity",
-    segmenter_config: Mapping[str, Any] | None = None,
-    candidate_configs: Sequence[Mapping[str, Any]] | None = None,
-    structure_kwargs: Mapping[str, Any] | None = None,
-    hint_kwargs: Mapping[str, Any] | None = None,
-    oracle: bool = True,
-    phase_diagnostic: bool = False,
-    max_episode_steps: int | None = None,
-    alpha: float = 0.05,
-    figures: bool = True,
-) -> dict[str, Any]:
-    """Run the guidance study (module docstring) and return the ``guidance`` results dict.
+@dataclass(frozen=True)
+class GuidanceConfig(StudyConfig):
+    """Sizes and settings of :func:`guidance_study` (sizes: ``GuidanceConfig.preset(size,
+    **changes)``, :class:`~sa_gym.evaluation.presets.StudyConfig`).
 
-    Args:
-        out_dir: where ``guidance.json``, ``guidance.md`` and the Fig. 8 PNGs go (``None``:
-            nothing written).
-        n_novices: number of seeded novices (>= 2; the issue asks for >= 20).
+    Attributes:
+        n_novices: number of seeded novices (>= 2; >= 20 for the study's check).
         profile: novice profile (a preset name of
             :data:`~sa_gym.operators.excavator.NOVICE_PROFILES` or an
             :class:`~sa_gym.operators.excavator.ExcavatorNoviceProfile`), the same in every
             condition.
         seed: master seed of the expert demonstrations, pilot novices and study novices.
-        structure: a fitted :class:`~sa_gym.assist.TaskStructure` to use as it is (no
-            demonstrations, no selection); ``None``: learned (module docstring, steps 1-2).
         hint_mode: ``SubgoalHintWrapper`` mode, ``"pose+levers"`` or ``"pose"`` (the scripted
             guided novice reads only the target pose, so both give the same runs; ``"none"``
             hides the pose and is refused).
-        quick: fewer demonstrations (2) and no pilot selection.
-        progress: tqdm progress bars.
-        select: pilot selection among :func:`candidate_segmenter_configs` (default
-            ``not quick``; ignored when ``structure`` or ``segmenter_config`` is given).
+        select: pilot selection among :func:`candidate_segmenter_configs` (ignored when a
+            ``structure`` is given to the study or ``segmenter_config`` is set).
         n_tuning: pilot novices per candidate (their seeds are disjoint from the study's).
         demo_variant, n_demos: the expert demonstrations (a Fig. 7 variant; count).
         feature_map: VGP-NBC feature map (``"velocity"``, the map that segments best in the
@@ -458,9 +441,289 @@ def guidance_study(
             TaskStructure built from the demonstrations' hidden ground-truth phases instead
             of the VGP-NBC labels (a perfect segmentation; a diagnostic that separates
             segmentation errors from the rest of the pipeline, not a result).
-        max_episode_steps: episode limit (default the registration's 3000 steps = 300 s).
+        max_episode_steps: episode limit (``None``: the registration's 3000 steps = 300 s).
         alpha: significance level of the checks.
+    """
+
+    n_novices: int = 20
+    profile: Any = "novice"
+    seed: int = 0
+    hint_mode: str = "pose+levers"
+    select: bool = True
+    n_tuning: int = 10
+    demo_variant: str = "two_cycles_30s"
+    n_demos: int = 3
+    feature_map: str = "velocity"
+    segmenter_config: Mapping[str, Any] | None = None
+    candidate_configs: Sequence[Mapping[str, Any]] | None = None
+    structure_kwargs: Mapping[str, Any] | None = None
+    hint_kwargs: Mapping[str, Any] | None = None
+    oracle: bool = True
+    phase_diagnostic: bool = False
+    max_episode_steps: int | None = None
+    alpha: float = 0.05
+
+    #: ``"full"``: 20 novices, 3 demonstrations, pilot selection, the oracle bound (~2 min on
+    #: 2 cores); ``"quick"``: 2 demonstrations, the default segmenter, no oracle;
+    #: ``"tiny"``: the same with 2 novices (tests)
+    PRESETS: ClassVar[Mapping[str, Mapping[str, Any]]] = {
+        "full": {},
+        "quick": {"n_demos": 2, "select": False, "oracle": False},
+        "tiny": {"n_novices": 2, "n_demos": 2, "select": False, "oracle": False},
+    }
+
+    def validate(self) -> None:
+        """``ValueError`` / ``TypeError`` naming the first bad setting."""
+        from sa_gym.operators.excavator import ExcavatorNoviceProfile, novice_profile
+
+        _check_positive_int("n_novices", self.n_novices, 2)
+        _check_positive_int("n_tuning", self.n_tuning, 1)
+        _check_positive_int("n_demos", self.n_demos, 1)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise ValueError(f"seed={self.seed!r} must be a non-negative integer")
+        if self.hint_mode not in ("pose+levers", "pose"):
+            raise ValueError(f"hint_mode={self.hint_mode!r}: the guided novice follows the hint's target pose, so "
+                             "use 'pose+levers' or 'pose' ('none' hides the pose)")
+        if isinstance(self.profile, str):
+            novice_profile(self.profile)  # validates the name
+        elif not isinstance(self.profile, ExcavatorNoviceProfile):
+            raise TypeError(f"profile={self.profile!r} must be a novice preset name or an ExcavatorNoviceProfile")
+        if self.max_episode_steps is not None:
+            _check_positive_int("max_episode_steps", self.max_episode_steps, 10)
+
+    @property
+    def profile_name(self) -> str:
+        return self.profile if isinstance(self.profile, str) else repr(self.profile)
+
+    def run_kwargs(self) -> dict[str, Any]:
+        """The :func:`run_novice` arguments shared by every episode of the study."""
+        return {"profile": self.profile, "hint_mode": self.hint_mode, "hint_kwargs": dict(self.hint_kwargs or {}),
+                "max_episode_steps": None if self.max_episode_steps is None else int(self.max_episode_steps),
+                "n_cycles": N_CYCLES}
+
+
+#: the study's task: two truck-loading cycles
+N_CYCLES = 2
+
+
+@dataclass
+class GuidanceStructures:
+    """What step 1-2 of the study (:func:`learn_guidance_structure`) gives the conditions."""
+
+    #: the flash cards of the ``guided`` condition
+    structure: Any
+    #: the JSON record of how it was made (``pipeline`` in the results)
+    pipeline: dict[str, Any]
+    #: the unselected default structure (``guided_default``), when the pilots chose another
+    default_structure: Any = None
+    #: the structure from the hidden phases (``guided_phases``), with ``phase_diagnostic``
+    phase_structure: Any = None
+    #: the pilot novices' ``(env seed, operator seed)``
+    pilot_seeds: list[tuple[int, int]] = field(default_factory=list)
+
+    def conditions(self, oracle: bool) -> list[str]:
+        """The conditions to run, in reporting order."""
+        conds = ["guided", "unguided"] + (["oracle"] if oracle else [])
+        if self.default_structure is not None:
+            conds.append("guided_default")
+        if self.phase_structure is not None:
+            conds.append("guided_phases")
+        return conds
+
+    def structure_of(self, condition: str):
+        return {"guided": self.structure, "guided_default": self.default_structure,
+                "guided_phases": self.phase_structure}.get(condition)
+
+
+def select_structure(demos, candidates: Sequence[Mapping[str, Any]], pilot_seeds: Sequence[tuple[int, int]],
+                     run_kw: Mapping[str, Any], structure_kwargs: Mapping[str, Any] | None = None, *,
+                     progress: bool = True) -> tuple[Any, dict[str, Any], dict[str, Any], Any]:
+    """Pilot selection (module docstring, step 2): each candidate segmenter config segments
+    ``demos`` into a structure that guides the pilot novices; the best :func:`pilot_objective`
+    wins (ties: lower pilot median time, then the earlier candidate).
+
+    Returns ``(structure, config, pilot record, the first candidate's structure)``.
+    """
+    from tqdm.auto import tqdm
+
+    n_tuning = len(pilot_seeds)
+    cands = [copy.deepcopy(dict(c)) for c in candidates]
+    pilots_u = [run_novice(e, o, "unguided", **run_kw) for e, o in
+                tqdm(pilot_seeds, desc="pilot novices (unguided)", disable=not progress)]
+    table, default_structure = [], None
+    bar = tqdm(total=len(cands) * n_tuning, desc="pilot selection", disable=not progress)
+    for i, cfg in enumerate(cands):
+        try:
+            st, sg = learn_structure(demos, cfg, **dict(structure_kwargs or {}))
+        except (ValueError, np.linalg.LinAlgError) as exc:  # a degenerate segmentation
+            table.append({"index": i, "config": cfg, "objective": float("-inf"), "error": str(exc)})
+            bar.update(n_tuning)
+            continue
+        pg = []
+        for e, o in pilot_seeds:
+            pg.append(run_novice(e, o, "guided", structure=st, **run_kw))
+            bar.update(1)
+        table.append({"index": i, "config": cfg, "objective": pilot_objective(pg, pilots_u),
+                      "median_time": float(np.median([r["completion_time"] for r in pg])),
+                      "pilot_success_rate": float(np.mean([r["success"] for r in pg])),
+                      "n_models": int(sg.n_models_), "n_clusters": int(st.n_clusters), "order": list(st.order_),
+                      "sequence": st.sequence_clusters_.tolist(), "structure": st})
+        if i == 0:
+            default_structure = st
+    bar.close()
+    ranked = sorted(table, key=lambda r: (-r["objective"], r.get("median_time", np.inf), r["index"]))
+    best = ranked[0]
+    if not np.isfinite(best["objective"]):
+        raise RuntimeError("no candidate segmenter config produced a task structure")
+    pilot = {
+        "n_tuning": n_tuning, "n_candidates": len(cands), "objective": "pilot_objective (paired win rate)",
+        "pilot_unguided_median_time": float(np.median([r["completion_time"] for r in pilots_u])),
+        "table": [{k: v for k, v in r.items() if k != "structure"} for r in ranked],
+        "chosen_index": int(best["index"]), "default_index": 0,
+    }
+    return best["structure"], best["config"], pilot, default_structure
+
+
+def learn_guidance_structure(config: GuidanceConfig | str | None = None, *, structure=None,
+                             progress: bool = True) -> GuidanceStructures:
+    """Steps 1-2 of the study (module docstring): the expert demonstrations and the learned
+    (optionally pilot-selected) flash cards, or ``structure`` as it is."""
+    cfg = GuidanceConfig.coerce(config)
+    cfg.validate()
+    if structure is not None and not hasattr(structure, "clusters_"):
+        raise ValueError("structure must be a fitted TaskStructure (TaskStructure.from_segmentation(...)) or None")
+    select = bool(cfg.select) and structure is None and cfg.segmenter_config is None
+    seed, n_demos = int(cfg.seed), int(cfg.n_demos)
+    run_kw = cfg.run_kwargs()
+    pilot_seeds = novice_seeds(seed, cfg.n_tuning, _TUNING_TAG) if select else []
+    out = GuidanceStructures(structure=structure, pipeline={"given_structure": structure is not None,
+                                                            "selected": select}, pilot_seeds=pilot_seeds)
+    if structure is None:
+        from sa_gym.data.collect import episode_seeds
+        from sa_gym.evaluation import segmentation as segmod
+
+        demo_env_seeds = {episode_seeds(seed, None, k)[0] for k in range(n_demos)}
+        used = {s for s, _ in novice_seeds(seed, cfg.n_novices, _NOVICE_TAG)} | {s for s, _ in pilot_seeds}
+        if demo_env_seeds & used:  # pragma: no cover - SeedSequence collisions are astronomically rare
+            raise RuntimeError("expert-demo and novice env seeds collide; change seed")
+        demos = segmod.collect_expert_demos(cfg.demo_variant, n_demos, seed, progress=False)
+        skw = dict(cfg.structure_kwargs or {})
+        if select:
+            cands = (cfg.candidate_configs if cfg.candidate_configs is not None
+                     else candidate_segmenter_configs(cfg.feature_map))
+            out.structure, chosen, pilot, default_structure = select_structure(
+                demos, cands, pilot_seeds, run_kw, skw, progress=progress)
+            out.pipeline["pilot"] = pilot
+            if pilot["chosen_index"] != 0:
+                out.default_structure = default_structure
+        else:
+            chosen = copy.deepcopy(dict(cfg.segmenter_config if cfg.segmenter_config is not None
+                                        else segmod.DEFAULT_SEGMENTERS[cfg.feature_map]))
+            out.structure, _ = learn_structure(demos, chosen, **skw)
+        out.pipeline.update({
+            "demo_variant": cfg.demo_variant, "n_demos": n_demos, "demo_master_seed": seed,
+            "demo_durations_s": [float(ep.n_steps * 0.1) for ep in demos], "feature_map": cfg.feature_map,
+            "segmenter_config": json.loads(json.dumps(chosen, default=repr)), "structure_kwargs": skw,
+        })
+    if cfg.phase_diagnostic:
+        if structure is not None:
+            raise ValueError("phase_diagnostic=True needs the demonstrations; do not pass structure=")
+        from sa_gym.assist import TaskStructure
+        from sa_gym.assist.task_structure import bucket_fills
+
+        out.phase_structure = TaskStructure.from_segmentation(
+            [np.asarray(ep.ground_truth["phase_index"][:ep.n_steps], dtype=np.int64) for ep in demos],
+            [np.c_[ep.observations["end_effector"][:ep.n_steps], ep.observations["bucket_angle"][:ep.n_steps]]
+             for ep in demos],
+            fills=bucket_fills(demos), **dict(cfg.structure_kwargs or {}))
+        out.pipeline["phase_structure"] = out.phase_structure.summary()
+    out.pipeline["structure"] = out.structure.summary()
+    out.pipeline["hint"] = {"mode": cfg.hint_mode, **dict(cfg.hint_kwargs or {})}
+    return out
+
+
+def run_conditions(config: GuidanceConfig | str | None, structures: GuidanceStructures, *,
+                   progress: bool = True) -> dict[str, list[dict[str, Any]]]:
+    """Step 3 of the study: every study novice in every condition (same profile, operator seed
+    and env seed); condition -> one :func:`run_novice` record per novice."""
+    from tqdm.auto import tqdm
+
+    cfg = GuidanceConfig.coerce(config)
+    cfg.validate()
+    run_kw = cfg.run_kwargs()
+    conds = structures.conditions(cfg.oracle)
+    records: dict[str, list] = {c: [] for c in conds}
+    bar = tqdm(total=len(conds) * cfg.n_novices, desc="guidance study", disable=not progress)
+    for e, o in novice_seeds(cfg.seed, cfg.n_novices, _NOVICE_TAG):
+        for c in conds:
+            guided = c in ("guided", "guided_default", "guided_phases")
+            records[c].append(run_novice(e, o, "guided" if guided else c,
+                                         structure=structures.structure_of(c), **run_kw))
+            bar.update(1)
+    bar.close()
+    return records
+
+
+def compare_conditions(records: Mapping[str, Sequence[Mapping[str, Any]]], alpha: float = 0.05,
+                       n_cycles: int = N_CYCLES) -> dict[str, Any]:
+    """Steps 4-5 of the study: the conditions' lists (``guided``, ``unguided``, ...), their
+    ``summary``, the ``stats`` of every condition against the unguided novices, the Fig. 8c
+    ``cycle_claim`` and the ``checks``."""
+    conds = list(records)
+    if "guided" not in records or "unguided" not in records:
+        raise ValueError(f"records has conditions {conds}; it needs 'guided' and 'unguided'")
+    out: dict[str, Any] = {c: _condition_lists(records[c], n_cycles) for c in conds}
+    out["summary"] = {c: _summaries(out[c], n_cycles) for c in conds}
+    st_out: dict[str, Any] = {}
+    for a in ["guided"] + [c for c in conds if c in ("oracle", "guided_default", "guided_phases")]:
+        key = f"{a}_vs_unguided"
+        st_out[key] = {m: compare(out[a][m], out["unguided"][m], alpha=alpha) for m in METRICS}
+        st_out[key]["per_cycle"] = {
+            f"cycle{k + 1}": {m: compare([v[k] for v in out[a]["per_cycle"][m]],
+                                         [v[k] for v in out["unguided"]["per_cycle"][m]], alpha=alpha)
+                              for m in METRICS} for k in range(n_cycles)}
+        st_out[key]["success_rate"] = {a: out[a]["success_rate"], "unguided": out["unguided"]["success_rate"]}
+    out["stats"] = st_out
+    out["cycle_claim"] = cycle_claim(out["guided"]["per_cycle"], out["unguided"]["per_cycle"], alpha=alpha)
+    gvu = st_out["guided_vs_unguided"]
+    n = len(records["guided"])
+    out["checks"] = {
+        "n_novices_ge_20": bool(n >= 20),
+        **{f"guided_beats_unguided_{m}": bool(gvu[m]["x_better"]) for m in METRICS},
+        "unguided_cycle2_reaches_guided_cycle1": out["cycle_claim"]["reaches_all"],
+    }
+    out["checks"]["must_be_true"] = bool(out["checks"]["n_novices_ge_20"] and all(gvu[m]["x_better"] for m in METRICS))
+    return out
+
+
+def write_guidance(results: dict[str, Any], out_dir: str | os.PathLike, *, figures: bool = True) -> dict[str, Any]:
+    """Step 6 of the study: ``guidance.json``, ``guidance.md`` and (``figures``) the Fig. 8
+    PNGs into ``out_dir`` (atomic writes); ``results["figures"]`` names the PNGs."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if figures:
+        results["figures"] = _figures(out, results, list(results["settings"]["conditions"]))
+    _atomic_write(out / "guidance.json", dumps_json(results))
+    _atomic_write(out / "guidance.md", format_markdown(results))
+    return results
+
+
+def guidance_study(out_dir: str | os.PathLike | None = None, config: GuidanceConfig | str | None = None, *,
+                   structure=None, progress: bool = True, figures: bool = True, **changes: Any) -> dict[str, Any]:
+    """Run the guidance study (module docstring) and return the ``guidance`` results dict:
+    :func:`learn_guidance_structure` -> :func:`run_conditions` -> :func:`compare_conditions`
+    -> :func:`write_guidance`.
+
+    Args:
+        out_dir: where ``guidance.json``, ``guidance.md`` and the Fig. 8 PNGs go (``None``:
+            nothing written).
+        config: the settings: a :class:`GuidanceConfig`, a size name (``"full"``,
+            ``"quick"``, ``"tiny"``) or ``None`` (``"full"``).
+        structure: a fitted :class:`~sa_gym.assist.TaskStructure` to use as it is (no
+            demonstrations, no selection); ``None``: learned (module docstring, steps 1-2).
+        progress: tqdm progress bars.
         figures: write the PNGs (with ``out_dir``).
+        **changes: settings of :class:`GuidanceConfig` changed from ``config``'s.
 
     Returns:
         ``{"settings", "pipeline", "guided", "unguided", ["oracle", "guided_default"],
@@ -469,176 +732,25 @@ def guidance_study(
         ``per_cycle`` (the same keys, per novice ``[cycle 1, cycle 2]``), ``success`` and
         ``success_rate``, and the counters' parts.
     """
-    from tqdm.auto import tqdm
-
-    from sa_gym.evaluation import segmentation as segmod
-    from sa_gym.operators.excavator import ExcavatorNoviceProfile, novice_profile
-
-    n_novices = _check_positive_int("n_novices", n_novices, 2)
-    n_tuning = _check_positive_int("n_tuning", n_tuning, 1)
-    n_demos = _check_positive_int("n_demos", n_demos, 1)
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed={seed!r} must be a non-negative integer")
-    if hint_mode not in ("pose+levers", "pose"):
-        raise ValueError(f"hint_mode={hint_mode!r}: the guided novice follows the hint's target pose, so use "
-                         "'pose+levers' or 'pose' ('none' hides the pose)")
-    if isinstance(profile, str):
-        novice_profile(profile)  # validates the name
-    elif not isinstance(profile, ExcavatorNoviceProfile):
-        raise TypeError(f"profile={profile!r} must be a novice preset name or an ExcavatorNoviceProfile")
-    if max_episode_steps is not None:
-        max_episode_steps = _check_positive_int("max_episode_steps", max_episode_steps, 10)
-    if structure is not None and not hasattr(structure, "clusters_"):
-        raise ValueError("structure must be a fitted TaskStructure (TaskStructure.from_segmentation(...)) or None")
-    select = (not quick) if select is None else bool(select)
-    if structure is not None or segmenter_config is not None:
-        select = False
-    if quick and n_demos == 3:
-        n_demos = 2
-    n_cycles = 2
+    cfg = GuidanceConfig.coerce(config, **changes)
+    cfg.validate()
     t0 = time.perf_counter()
-    profile_name = profile if isinstance(profile, str) else repr(profile)
-    run_kw = {"profile": profile, "hint_mode": hint_mode, "hint_kwargs": dict(hint_kwargs or {}),
-              "max_episode_steps": max_episode_steps, "n_cycles": n_cycles}
-    study_seeds = novice_seeds(seed, n_novices, _NOVICE_TAG)
-    pilot_seeds = novice_seeds(seed, n_tuning, _TUNING_TAG) if select else []
-    pipeline: dict[str, Any] = {"given_structure": structure is not None, "selected": bool(select)}
-    default_structure = None
-
-    # 1-2. expert demonstrations -> learned structure (optionally pilot-selected)
-    if structure is None:
-        from sa_gym.data.collect import episode_seeds
-
-        demo_env_seeds = {episode_seeds(int(seed), None, k)[0] for k in range(n_demos)}
-        used = {s for s, _ in study_seeds} | {s for s, _ in pilot_seeds}
-        if demo_env_seeds & used:  # pragma: no cover - SeedSequence collisions are astronomically rare
-            raise RuntimeError("expert-demo and novice env seeds collide; change seed")
-        demos = segmod.collect_expert_demos(demo_variant, n_demos, int(seed), progress=False)
-        skw = dict(structure_kwargs or {})
-        if select:
-            cands = [copy.deepcopy(dict(c)) for c in (candidate_configs if candidate_configs is not None
-                                                      else candidate_segmenter_configs(feature_map))]
-            pilots_u = [run_novice(e, o, "unguided", **run_kw) for e, o in
-                        tqdm(pilot_seeds, desc="pilot novices (unguided)", disable=not progress)]
-            table = []
-            bar = tqdm(total=len(cands) * n_tuning, desc="pilot selection", disable=not progress)
-            for i, cfg in enumerate(cands):
-                try:
-                    st, sg = learn_structure(demos, cfg, **skw)
-                except (ValueError, np.linalg.LinAlgError) as exc:  # a degenerate segmentation
-                    table.append({"index": i, "config": cfg, "objective": float("-inf"), "error": str(exc)})
-                    bar.update(n_tuning)
-                    continue
-                pg = []
-                for e, o in pilot_seeds:
-                    pg.append(run_novice(e, o, "guided", structure=st, **run_kw))
-                    bar.update(1)
-                row = {"index": i, "config": cfg, "objective": pilot_objective(pg, pilots_u),
-                       "median_time": float(np.median([r["completion_time"] for r in pg])),
-                       "pilot_success_rate": float(np.mean([r["success"] for r in pg])),
-                       "n_models": int(sg.n_models_), "n_clusters": int(st.n_clusters), "order": list(st.order_),
-                       "sequence": st.sequence_clusters_.tolist(),
-                       "structure": st}
-                table.append(row)
-                if i == 0:
-                    default_structure = st
-            bar.close()
-            ranked = sorted(table, key=lambda r: (-r["objective"], r.get("median_time", np.inf), r["index"]))
-            best = ranked[0]
-            if not np.isfinite(best["objective"]):
-                raise RuntimeError("no candidate segmenter config produced a task structure")
-            structure, chosen = best["structure"], best["config"]
-            pipeline["pilot"] = {
-                "n_tuning": n_tuning, "n_candidates": len(cands), "objective": "pilot_objective (paired win rate)",
-                "pilot_unguided_median_time": float(np.median([r["completion_time"] for r in pilots_u])),
-                "table": [{k: v for k, v in r.items() if k != "structure"} for r in ranked],
-                "chosen_index": int(best["index"]), "default_index": 0,
-            }
-        else:
-            chosen = copy.deepcopy(dict(segmenter_config if segmenter_config is not None
-                                        else segmod.DEFAULT_SEGMENTERS[feature_map]))
-            structure, _ = learn_structure(demos, chosen, **skw)
-        pipeline.update({
-            "demo_variant": demo_variant, "n_demos": n_demos, "demo_master_seed": int(seed),
-            "demo_durations_s": [float(ep.n_steps * 0.1) for ep in demos], "feature_map": feature_map,
-            "segmenter_config": json.loads(json.dumps(chosen, default=repr)), "structure_kwargs": skw,
-        })
-    phase_structure = None
-    if phase_diagnostic:
-        if pipeline["given_structure"]:
-            raise ValueError("phase_diagnostic=True needs the demonstrations; do not pass structure=")
-        from sa_gym.assist import TaskStructure
-        from sa_gym.assist.task_structure import bucket_fills
-
-        phase_structure = TaskStructure.from_segmentation(
-            [np.asarray(ep.ground_truth["phase_index"][:ep.n_steps], dtype=np.int64) for ep in demos],
-            [np.c_[ep.observations["end_effector"][:ep.n_steps], ep.observations["bucket_angle"][:ep.n_steps]]
-             for ep in demos],
-            fills=bucket_fills(demos), **dict(structure_kwargs or {}))
-        pipeline["phase_structure"] = phase_structure.summary()
-    pipeline["structure"] = structure.summary()
-    pipeline["hint"] = {"mode": hint_mode, **dict(hint_kwargs or {})}
-
-    # 3. the study's novices in every condition
-    conds = ["guided", "unguided"] + (["oracle"] if oracle else [])
-    if default_structure is not None and pipeline["pilot"]["chosen_index"] != 0:
-        conds.append("guided_default")
-    if phase_structure is not None:
-        conds.append("guided_phases")
-    records: dict[str, list] = {c: [] for c in conds}
-    bar = tqdm(total=len(conds) * n_novices, desc="guidance study", disable=not progress)
-    for e, o in study_seeds:
-        for c in conds:
-            if c in ("guided_default", "guided_phases"):
-                st_c = default_structure if c == "guided_default" else phase_structure
-                r = run_novice(e, o, "guided", structure=st_c, **run_kw)
-            else:
-                r = run_novice(e, o, c, structure=structure if c == "guided" else None, **run_kw)
-            records[c].append(r)
-            bar.update(1)
-    bar.close()
-    time_limit = records["unguided"][0]["time_limit_s"]
+    structures = learn_guidance_structure(cfg, structure=structure, progress=progress)
+    records = run_conditions(cfg, structures, progress=progress)
+    conds = list(records)
     results: dict[str, Any] = {
-        "settings": {"n_novices": n_novices, "profile": profile_name, "seed": int(seed), "quick": bool(quick),
-                     "n_cycles": n_cycles, "time_limit_s": time_limit, "alpha": float(alpha),
-                     "novice_seeds": [[int(e), int(o)] for e, o in study_seeds],
-                     "pilot_seeds": [[int(e), int(o)] for e, o in pilot_seeds],
+        "settings": {"n_novices": int(cfg.n_novices), "profile": cfg.profile_name, "seed": int(cfg.seed),
+                     "n_cycles": N_CYCLES, "time_limit_s": records["unguided"][0]["time_limit_s"],
+                     "alpha": float(cfg.alpha),
+                     "novice_seeds": [[int(e), int(o)] for e, o in novice_seeds(cfg.seed, cfg.n_novices)],
+                     "pilot_seeds": [[int(e), int(o)] for e, o in structures.pilot_seeds],
                      "conditions": {c: _COND_LABELS[c] for c in conds}},
-        "pipeline": pipeline,
+        "pipeline": structures.pipeline,
+        **compare_conditions(records, alpha=float(cfg.alpha)),
     }
-    for c in conds:
-        results[c] = _condition_lists(records[c], n_cycles)
-    results["summary"] = {c: _summaries(results[c], n_cycles) for c in conds}
-
-    # 5. statistics
-    st_out: dict[str, Any] = {}
-    for a, b in [("guided", "unguided")] + [(c, "unguided") for c in conds if c in ("oracle", "guided_default", "guided_phases")]:
-        key = f"{a}_vs_{b}"
-        st_out[key] = {m: compare(results[a][m], results[b][m], alpha=alpha) for m in METRICS}
-        st_out[key]["per_cycle"] = {
-            f"cycle{k + 1}": {m: compare([v[k] for v in results[a]["per_cycle"][m]],
-                                         [v[k] for v in results[b]["per_cycle"][m]], alpha=alpha)
-                              for m in METRICS} for k in range(n_cycles)}
-        st_out[key]["success_rate"] = {a: results[a]["success_rate"], b: results[b]["success_rate"]}
-    results["stats"] = st_out
-    results["cycle_claim"] = cycle_claim(results["guided"]["per_cycle"], results["unguided"]["per_cycle"],
-                                         alpha=alpha)
-    gvu = st_out["guided_vs_unguided"]
-    results["checks"] = {
-        "n_novices_ge_20": bool(n_novices >= 20),
-        **{f"guided_beats_unguided_{m}": bool(gvu[m]["x_better"]) for m in METRICS},
-        "unguided_cycle2_reaches_guided_cycle1": results["cycle_claim"]["reaches_all"],
-    }
-    results["checks"]["must_be_true"] = bool(results["checks"]["n_novices_ge_20"]
-                                             and all(gvu[m]["x_better"] for m in METRICS))
     results["elapsed_s"] = float(time.perf_counter() - t0)
     if out_dir is not None:
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        if figures:
-            results["figures"] = _figures(out, results, conds)
-        _atomic_write(out / "guidance.json", dumps_json(results))
-        _atomic_write(out / "guidance.md", format_markdown(results))
+        write_guidance(results, out_dir, figures=figures)
     return results
 
 

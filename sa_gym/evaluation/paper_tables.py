@@ -52,15 +52,16 @@ import itertools
 import os
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from sa_gym._io import atomic_write as _atomic_write
 from sa_gym._io import atomic_write_stream as _atomic_write_stream
 from sa_gym._io import dumps_json, to_json
+from sa_gym.evaluation.presets import StudyConfig
 from sa_gym.features import TaskFeatureSet, task_features
 
 __all__ = [
@@ -127,8 +128,9 @@ _CLASSIFIERS = ("sogp", "svm")
 
 # ---------------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class EvalConfig:
-    """Sizes and model settings of the protocols (``EvalConfig.preset("full"|"quick"|"tiny")``).
+class EvalConfig(StudyConfig):
+    """Sizes and model settings of the protocols (:class:`~sa_gym.evaluation.presets.StudyConfig`:
+    ``EvalConfig.preset("full"|"quick"|"tiny", **changes)``).
 
     Attributes:
         clusterer: keyword arguments of :class:`~sa_gym.learning.MotionClusterer`
@@ -151,38 +153,25 @@ class EvalConfig:
     stratify: bool = True
     progress: bool = True
 
-    @classmethod
-    def preset(cls, size: str = "full", **overrides) -> EvalConfig:
-        """``"full"``: the paper's protocol on every trajectory with the models' defaults
-        (minutes); ``"quick"``: 4 trajectories per task, smaller model-selection grids (about
-        two minutes in all); ``"tiny"``: for tests (seconds)."""
-        if size == "full":
-            cfg = cls()
-        elif size == "quick":
-            cfg = cls(clusterer={"truncations": (1, 5, 10, 20, 30), "n_restarts": 1, "n_jobs": 2},
-                      sogp={"shuffle": True, "n_hyperparameter_samples": 500},
-                      svm={"n_grid_samples": 1000},
-                      max_episodes_per_task=4)
-        elif size == "tiny":
-            cfg = cls(clusterer={"truncations": (1, 6, 12), "n_restarts": 1, "max_iter": 100},
-                      sogp={"shuffle": True, "n_hyperparameter_samples": 150, "capacity": 100},
-                      svm={"C_grid": (1.0, 10.0), "gamma_grid": (0.1, 1.0), "cv": 2,
-                           "n_grid_samples": 300},
-                      max_episodes_per_task=2, step_stride=3, progress=False)
-        else:
-            raise ValueError(f"size={size!r} is not a preset; use 'full', 'quick' or 'tiny'.")
-        return replace(cfg, **overrides)
+    #: ``"full"``: the paper's protocol on every trajectory with the models' defaults
+    #: (minutes); ``"quick"``: 4 trajectories per task, smaller model-selection grids (about
+    #: two minutes in all); ``"tiny"``: for tests (seconds)
+    PRESETS: ClassVar[Mapping[str, Mapping[str, Any]]] = {
+        "full": {},
+        "quick": {"clusterer": {"truncations": (1, 5, 10, 20, 30), "n_restarts": 1, "n_jobs": 2},
+                  "sogp": {"shuffle": True, "n_hyperparameter_samples": 500},
+                  "svm": {"n_grid_samples": 1000},
+                  "max_episodes_per_task": 4},
+        "tiny": {"clusterer": {"truncations": (1, 6, 12), "n_restarts": 1, "max_iter": 100},
+                 "sogp": {"shuffle": True, "n_hyperparameter_samples": 150, "capacity": 100},
+                 "svm": {"C_grid": (1.0, 10.0), "gamma_grid": (0.1, 1.0), "cv": 2, "n_grid_samples": 300},
+                 "max_episodes_per_task": 2, "step_stride": 3, "progress": False},
+    }
+    UNRECORDED: ClassVar[tuple[str, ...]] = ("progress",)
 
 
-def _config(config, quick) -> EvalConfig:
-    if config is None:
-        return EvalConfig.preset("quick" if quick else "full")
-    if isinstance(config, str):
-        return EvalConfig.preset(config)
-    if not isinstance(config, EvalConfig):
-        raise TypeError(f"config must be an EvalConfig, a preset name or None, got "
-                        f"{type(config).__name__}.")
-    return config
+def _config(config) -> EvalConfig:
+    return EvalConfig.coerce(config)
 
 
 # ---------------------------------------------------------------------------------------
@@ -360,14 +349,14 @@ def _progress(iterable, cfg: EvalConfig, **kw):
 # ---------------------------------------------------------------------------------------
 # the protocols
 def table1(dataset, fractions: Sequence[float] = (0.25, 0.5, 0.75), seed: int = 0,
-           config: EvalConfig | str | None = None, quick: bool = False,
+           config: EvalConfig | str | None = None,
            out_dir: str | os.PathLike | None = None) -> dict:
     """Table 1 (Sec. 4.2): known task types, random split by trajectory (module docstring).
 
     Returns ``{"0.25": {n_train, n_test, n_clusters, cluster_agreement, sogp: {acr, micad,
     capacity, n_basis, ...}, svm: {acr, micad, n_support, ...}, t_test: {cr, icad}}, ...}``.
     """
-    cfg = _config(config, quick)
+    cfg = _config(config)
     feats = _Features.of(_select(dataset, "office", OFFICE_TASKS, cfg), cfg.step_stride)
     result = {}
     for f in _progress(fractions, cfg, desc="Table 1 (test fractions)"):
@@ -389,11 +378,11 @@ def table1(dataset, fractions: Sequence[float] = (0.25, 0.5, 0.75), seed: int = 
     return result
 
 
-def table2(dataset, seed: int = 0, config: EvalConfig | str | None = None, quick: bool = False,
+def table2(dataset, seed: int = 0, config: EvalConfig | str | None = None,
            out_dir: str | os.PathLike | None = None) -> dict:
     """Table 2 (Sec. 4.3): train on all office demonstrations (DC/OI/WF/OB), recognise the new
     task types WI/RD/GC in ``cluttered`` over the cluttered scenario's candidates."""
-    cfg = _config(config, quick)
+    cfg = _config(config)
     train = _Features.of(_select(dataset, "office", OFFICE_TASKS, cfg), cfg.step_stride)
     test = _Features.of(_select(dataset, "cluttered", NEW_TASKS, cfg), cfg.step_stride)
     X_train = train.gt.X
@@ -413,7 +402,7 @@ def _pair_key(tasks) -> str:
     return "+".join(sorted(tasks, key=OFFICE_TASKS.index))
 
 
-def table3(dataset, seed: int = 0, config: EvalConfig | str | None = None, quick: bool = False,
+def table3(dataset, seed: int = 0, config: EvalConfig | str | None = None,
            out_dir: str | os.PathLike | None = None) -> dict:
     """Table 3 (Sec. 4.4): for each pair of the 4 office task types, train on the pair and
     classify the ground-truth-target features of the other two (unknown) task types.
@@ -422,7 +411,7 @@ def table3(dataset, seed: int = 0, config: EvalConfig | str | None = None, quick
     {entropy_mean, entropy_std, micad, ...}, svm: {...}, t_test: {entropy, icad}}, ...}``
     keyed by the TEST task types, like the paper's rows.
     """
-    cfg = _config(config, quick)
+    cfg = _config(config)
     feats = _Features.of(_select(dataset, "office", OFFICE_TASKS, cfg), cfg.step_stride)
     result = {}
     pairs = list(itertools.combinations(OFFICE_TASKS, 2))
@@ -457,7 +446,7 @@ def table3(dataset, seed: int = 0, config: EvalConfig | str | None = None, quick
     return result
 
 
-def fig2(dataset, seed: int = 0, config: EvalConfig | str | None = None, quick: bool = False,
+def fig2(dataset, seed: int = 0, config: EvalConfig | str | None = None,
          out_dir: str | os.PathLike | None = None, clusterer=None) -> dict:
     """Fig. 2: all office demonstrations (ground-truth-target features) clustered by the
     DP-GMM; (a) stacked histogram of the clusters by task type, (b) the features in the
@@ -467,7 +456,7 @@ def fig2(dataset, seed: int = 0, config: EvalConfig | str | None = None, quick: 
     Returns the cluster x task counts, ARI/NMI and the file names."""
     from sa_gym.learning import MotionClusterer
 
-    cfg = _config(config, quick)
+    cfg = _config(config)
     feats = _Features.of(_select(dataset, "office", OFFICE_TASKS, cfg), cfg.step_stride)
     X = feats.gt.X
     if clusterer is None:
@@ -492,13 +481,13 @@ def fig2(dataset, seed: int = 0, config: EvalConfig | str | None = None, quick: 
     return result
 
 
-def run_all(dataset, seed: int = 0, config: EvalConfig | str | None = None, quick: bool = False,
+def run_all(dataset, seed: int = 0, config: EvalConfig | str | None = None,
             out_dir: str | os.PathLike | None = None) -> dict:
     """Tables 1-3 and Fig. 2 (Fig. 2 reuses Table 2's clustering of all office data); with
     ``out_dir`` also ``results.json`` and ``report.md`` holding all of them."""
     from sa_gym.learning import MotionClusterer
 
-    cfg = _config(config, quick)
+    cfg = _config(config)
     t0 = time.perf_counter()
     res = {"table1": table1(dataset, seed=seed, config=cfg, out_dir=out_dir)}
     res["table2"] = table2(dataset, seed=seed, config=cfg, out_dir=out_dir)

@@ -26,8 +26,8 @@ Protocol (:func:`evaluate_segmentation`):
    PNG; ``segmentation.json`` and ``segmentation.md`` (atomic writes).
 
 The segmenter settings of each map are chosen by :func:`tune_segmenter` on the tuning seed
-(a small grid, targets-first objective :func:`tuning_objective`); ``quick`` runs skip the
-search and use :data:`DEFAULT_SEGMENTERS` (the result of the same search, see its comment).
+(a small grid, targets-first objective :func:`tuning_objective`); the ``quick`` and ``tiny``
+sizes (:class:`SegmentationConfig`) skip the search and use :data:`DEFAULT_SEGMENTERS` (the result of the same search, see its comment).
 The Markdown states each target (:data:`TARGETS`) as an explicit PASS/FAIL line per map.
 """
 
@@ -39,8 +39,9 @@ import json
 import os
 import time
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -51,6 +52,7 @@ from sa_gym._io import dumps_json, to_json
 from sa_gym._io import save_figure
 from sa_gym.assist.segmentation import DEFAULT_SEGMENTERS, make_segmenter, segment_demos, stream_demonstrations
 from sa_gym.data.collect import EXCAVATOR_GROUND_TRUTH_KEYS, collect_excavator_demos
+from sa_gym.evaluation.presets import StudyConfig
 from sa_gym.features import (
     EXCAVATOR_FEATURE_MAPS,
     EXCAVATOR_INPUT_SCALE,
@@ -58,6 +60,7 @@ from sa_gym.features import (
 
 __all__ = [
     "DEFAULT_SEGMENTERS",
+    "SegmentationConfig",
     "TARGETS",
     "TUNING_GRIDS",
     "change_point_f1",
@@ -281,59 +284,89 @@ def tune_segmenter(feature_map: str, datasets: Mapping[str, Any], *, grid: Mappi
 
 
 # ------------------------------------------------------------------------------------ protocol
+@dataclass(frozen=True)
+class SegmentationConfig(StudyConfig):
+    """Sizes and settings of :func:`evaluate_segmentation` (sizes: ``SegmentationConfig.preset(size,
+    **changes)``, :class:`~sa_gym.evaluation.presets.StudyConfig`).
+
+    Attributes:
+        n_episodes: evaluation demonstrations per variant.
+        n_tuning_episodes: tuning demonstrations per variant (``None``: ``n_episodes``, so the
+            tuning streams are as long as the evaluated ones; the number of models grows with
+            the stream length).
+        tune: run :func:`tune_segmenter` on the tuning seed; otherwise ``configs`` or
+            :data:`DEFAULT_SEGMENTERS` are used.
+        eval_seed, tuning_seed: disjoint master seeds of the two collections.
+        tolerance: change-point tolerance in samples (10 = 1 s at 10 Hz).
+        feature_maps, variants: subsets to run (``variants=None``: the three Fig. 7 variants).
+        lever_noise: the expert's lever noise (std; 0 = the smooth scripted expert).
+        configs: per-map segmenter configs overriding the defaults.
+    """
+
+    n_episodes: int = 6
+    n_tuning_episodes: int | None = None
+    tune: bool = True
+    eval_seed: int = 1
+    tuning_seed: int = 0
+    tolerance: int = 10
+    feature_maps: Sequence[str] = EXCAVATOR_FEATURE_MAPS
+    variants: Sequence[str] | None = None
+    lever_noise: float = 0.0
+    configs: Mapping[str, Mapping[str, Any]] | None = None
+
+    #: ``"full"``: 6 demonstrations per variant and the tuning search (~3 min on 2 cores);
+    #: ``"quick"``: 2 per variant, no search; ``"tiny"``: 1 demonstration of one variant, the
+    #: ``paper`` map (tests)
+    PRESETS: ClassVar[Mapping[str, Mapping[str, Any]]] = {
+        "full": {},
+        "quick": {"n_episodes": 2, "tune": False},
+        "tiny": {"n_episodes": 1, "tune": False, "feature_maps": ("paper",), "variants": ("one_cycle_30s",)},
+    }
+
+
 def evaluate_segmentation(
     out_dir: str | os.PathLike | None = None,
+    config: SegmentationConfig | str | None = None,
     *,
-    quick: bool = False,
-    n_episodes: int | None = None,
-    n_tuning_episodes: int | None = None,
-    tune: bool | None = None,
-    eval_seed: int = 1,
-    tuning_seed: int = 0,
-    tolerance: int = 10,
-    feature_maps: Sequence[str] = EXCAVATOR_FEATURE_MAPS,
-    variants: Sequence[str] | None = None,
-    lever_noise: float = 0.0,
-    configs: Mapping[str, Mapping[str, Any]] | None = None,
     figures: bool = True,
     progress: bool = False,
+    **changes: Any,
 ) -> dict[str, Any]:
     """Run the segmentation protocol (module docstring); write JSON, Markdown and PNGs.
 
     Args:
         out_dir: where ``segmentation.json``, ``segmentation.md``, ``fig5_<map>.png`` and
             ``fig7_<map>.png`` go (``None``: nothing is written).
-        quick: small sizes (2 evaluation demonstrations per variant, no tuning search).
-        n_episodes: evaluation demonstrations per variant (default 2 quick / 6 full).
-        n_tuning_episodes: tuning demonstrations per variant (default: ``n_episodes``, so
-            the tuning streams are as long as the evaluated ones; the number of models grows
-            with the stream length).
-        tune: run :func:`tune_segmenter` on the tuning seed (default: ``not quick``);
-            otherwise ``configs`` or :data:`DEFAULT_SEGMENTERS` are used.
-        eval_seed, tuning_seed: disjoint master seeds of the two collections.
-        tolerance: change-point tolerance in samples (10 = 1 s at 10 Hz).
-        feature_maps, variants: subsets to run (default: both maps, the three variants).
-        lever_noise: the expert's lever noise (std; 0 = the smooth scripted expert).
-        configs: per-map segmenter configs overriding the defaults.
+        config: the settings: a :class:`SegmentationConfig`, a size name (``"full"``,
+            ``"quick"``, ``"tiny"``) or ``None`` (``"full"``).
         figures: write the PNG figures.
+        progress: progress bars.
+        **changes: settings of :class:`SegmentationConfig` changed from ``config``'s.
 
     Returns:
         The results dict (also ``segmentation.json``): ``settings``, and per map ``config``,
-        ``variants`` (per-variant metrics), ``summary`` (means and the issue's checks) and
+        ``variants`` (per-variant metrics), ``summary`` (means and the targets' checks) and
         ``key_poses``; ``throughput_samples_per_s`` per map.
     """
     from sa_gym.assist.task_structure import TaskStructure
     from sa_gym.operators.excavator import FIG7_VARIANTS
 
+    cfg_ = SegmentationConfig.coerce(config, **changes)
+    eval_seed, tuning_seed, tolerance = cfg_.eval_seed, cfg_.tuning_seed, cfg_.tolerance
+    feature_maps, lever_noise, configs = tuple(cfg_.feature_maps), cfg_.lever_noise, cfg_.configs
     if eval_seed == tuning_seed:
         raise ValueError(f"eval_seed and tuning_seed must differ (both {eval_seed}); never tune on the evaluation data")
     for m in feature_maps:
         if m not in EXCAVATOR_FEATURE_MAPS:
             raise ValueError(f"feature map {m!r} is unknown; choose from {EXCAVATOR_FEATURE_MAPS}")
-    variants = list(FIG7_VARIANTS if variants is None else variants)
-    n_episodes = int(n_episodes or (2 if quick else 6))
-    n_tuning_episodes = int(n_tuning_episodes or n_episodes)
-    tune = (not quick) if tune is None else bool(tune)
+    variants = list(FIG7_VARIANTS if cfg_.variants is None else cfg_.variants)
+    for name in ("n_episodes", "n_tuning_episodes"):
+        v = getattr(cfg_, name)
+        if v is not None and (isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1):
+            raise ValueError(f"{name}={v!r} must be a positive integer")
+    n_episodes = int(cfg_.n_episodes)
+    n_tuning_episodes = int(cfg_.n_tuning_episodes or n_episodes)
+    tune = bool(cfg_.tune)
     t_start = time.perf_counter()
     data = {v: collect_expert_demos(v, n_episodes, eval_seed, lever_noise=lever_noise, progress=progress)
             for v in variants}
@@ -342,7 +375,7 @@ def evaluate_segmentation(
         tuning = {v: collect_expert_demos(v, n_tuning_episodes, tuning_seed, lever_noise=lever_noise,
                                           progress=progress) for v in variants}
     results: dict[str, Any] = {
-        "settings": {"quick": bool(quick), "n_episodes": n_episodes, "eval_seed": int(eval_seed),
+        "settings": {"n_episodes": n_episodes, "eval_seed": int(eval_seed),
                      "tuning_seed": int(tuning_seed), "tuned": tune,
                      "n_tuning_episodes": n_tuning_episodes if tune else None, "tolerance": int(tolerance),
                      "lever_noise": float(lever_noise), "variants": variants,

@@ -137,16 +137,17 @@ def test_config_errors():
     with pytest.raises(ValueError, match="size='huge'"):
         AssistEvalConfig.preset("huge")
     q = AssistEvalConfig.preset("quick", n_seeds=3)
-    assert q.n_seeds == 3 and "confidence" in q.policies and "none" in q.policies
+    assert q.n_seeds == 3 and "confidence+safety" in q.policies and "none" in q.policies
 
 
 def test_parser():
     parser = argparse.ArgumentParser(prog="sa-gym")
     cli.add_assist_eval_parser(parser.add_subparsers(dest="command"))
     args = parser.parse_args(["assist-eval", "--quick", "--seeds", "3", "--out", "x"])
-    assert args.func is cli._cmd_assist_eval and args.quick and args.seeds == 3 and args.out == "x"
+    assert args.func is cli._cmd_assist_eval and args.size == "quick" and args.seeds == 3 and args.out == "x"
     args = parser.parse_args(["assist-eval"])
-    assert not args.quick and args.seeds is None and args.out == "results/assist"
+    assert args.size == "full" and args.seeds is None and args.out == "results/assist"
+    assert parser.parse_args(["assist-eval", "--size", "tiny"]).size == "tiny"
 
 
 @pytest.mark.slow

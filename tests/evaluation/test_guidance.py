@@ -115,7 +115,7 @@ def test_bad_arguments():
 def mini(tmp_path_factory):
     out = tmp_path_factory.mktemp("guidance")
     # 60 s limit: some novices time out, so the failure path is exercised
-    res = gd.guidance_study(out, n_novices=3, quick=True, progress=False, max_episode_steps=600,
+    res = gd.guidance_study(out, "quick", n_novices=3, oracle=True, progress=False, max_episode_steps=600,
                             phase_diagnostic=True)
     return out, res
 
@@ -177,8 +177,8 @@ def test_evaluate_cli_dispatches_guidance(monkeypatch, tmp_path):
 
     seen = {}
 
-    def fake(out_dir, **kw):
-        seen.update(kw, out_dir=out_dir)
+    def fake(out_dir, config, **kw):
+        seen.update(kw, out_dir=out_dir, config=config)
         return {"fake": True}
 
     monkeypatch.setattr(gd, "guidance_study", fake)
@@ -187,8 +187,7 @@ def test_evaluate_cli_dispatches_guidance(monkeypatch, tmp_path):
     cli.add_evaluate_parser(parser.add_subparsers())
     args = parser.parse_args(["evaluate", "guidance", "--out", str(tmp_path), "--quick", "--seed", "3", "--no-progress"])
     assert args.func(args) == 0
-    assert seen["out_dir"] == str(tmp_path) and seen["seed"] == 3 and seen["quick"] and not seen["progress"]
-    assert seen["n_novices"] == 20
+    assert seen == {"out_dir": str(tmp_path), "config": "quick", "seed": 3, "progress": False}
 
 
 def test_candidate_configs_apply_feature_keys_of_the_grid():
@@ -200,7 +199,7 @@ def test_candidate_configs_apply_feature_keys_of_the_grid():
 @pytest.mark.slow
 def test_full_study_guided_novices_beat_unguided_on_all_three_metrics(tmp_path):
     """The issue's target at the reproduce size (20 novices, pilot selection; ~90 s)."""
-    res = gd.guidance_study(tmp_path, n_novices=20, select=True, progress=False, figures=False)
+    res = gd.guidance_study(tmp_path, "full", progress=False, figures=False)
     gvu = res["stats"]["guided_vs_unguided"]
     for m in gd.METRICS:
         assert gvu[m]["x_better"] and gvu[m]["mann_whitney"]["p"] < 0.05, (m, gvu[m]["mann_whitney"])

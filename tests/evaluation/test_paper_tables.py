@@ -123,7 +123,7 @@ def test_missing_scenario_raises(demos, tiny):
     office_only = demos.filter(scenario="office")
     with pytest.raises(ValueError, match="no 'cluttered' episodes"):
         table2(office_only, config=tiny)
-    with pytest.raises(ValueError, match="not a preset"):
+    with pytest.raises(ValueError, match="not a study size"):
         EvalConfig.preset("huge")
 
 

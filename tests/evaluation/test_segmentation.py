@@ -61,7 +61,7 @@ def test_key_poses_found():
 
 
 def test_miniature_evaluation_end_to_end(tmp_path):
-    res = evaluate_segmentation(tmp_path, quick=True, n_episodes=1, variants=["two_cycles_30s", "one_cycle_30s"])
+    res = evaluate_segmentation(tmp_path, "quick", n_episodes=1, variants=["two_cycles_30s", "one_cycle_30s"])
     data = json.loads((tmp_path / "segmentation.json").read_text())
     assert set(data["maps"]) == {"paper", "levers", "velocity"}
     for fmap, r in data["maps"].items():
@@ -82,7 +82,11 @@ def test_miniature_evaluation_end_to_end(tmp_path):
         assert (tmp_path / name).read_bytes()[:4] == b"\x89PNG"
     assert res["settings"]["eval_seed"] != res["settings"]["tuning_seed"]
     with pytest.raises(ValueError, match="never tune on the evaluation data"):
-        evaluate_segmentation(None, quick=True, eval_seed=0, tuning_seed=0)
+        evaluate_segmentation(None, "quick", eval_seed=0, tuning_seed=0)
+    with pytest.raises(TypeError, match="pass config='quick'"):
+        evaluate_segmentation(None, quick=True)
+    with pytest.raises(ValueError, match="n_episodes=0 must be a positive integer"):
+        evaluate_segmentation(None, "tiny", n_episodes=0)
 
 
 def _agg(min_f1, stable, reid, f1=None, ari=0.5):
@@ -157,7 +161,7 @@ def test_with_settings_sets_features_and_vgpnbc_keys_on_a_copy():
 def test_full_evaluation_meets_the_targets_it_reached(tmp_path):
     """The full protocol (tuning search on seed 0, evaluation on seed 1): the targets that the
     tuned segmenters reached when this test was written; a regression fails here."""
-    res = evaluate_segmentation(tmp_path, quick=False, figures=False)
+    res = evaluate_segmentation(tmp_path, "full", figures=False)
     maps = res["maps"]
     assert res["settings"]["tuned"] and res["settings"]["n_tuning_episodes"] == res["settings"]["n_episodes"] == 6
     for fmap, r in maps.items():  # the search on the tuning seed re-finds the documented defaults
