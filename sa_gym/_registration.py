@@ -9,6 +9,11 @@ from __future__ import annotations
 import gymnasium as gym
 
 _INDOOR = "sa_gym.envs.indoor.env:IndoorTeleopEnv"
+#: entry point -> native vector env (``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point")``)
+_VECTOR = {
+    _INDOOR: "sa_gym.envs.indoor.vector:IndoorTeleopVectorEnv",
+    "sa_gym.envs.excavator.env:ExcavatorTruckLoadingEnv": "sa_gym.envs.excavator.vector:ExcavatorTruckLoadingVectorEnv",
+}
 
 #: id -> (entry point, max_episode_steps, default kwargs)
 _SPECS: dict[str, tuple[str, int, dict]] = {
@@ -42,4 +47,5 @@ def register_envs() -> None:
             entry_point=entry_point,
             max_episode_steps=max_steps,
             kwargs=dict(kwargs),
+            vector_entry_point=_VECTOR[entry_point],
         )

@@ -380,11 +380,16 @@ class ExcavatorTruckLoadingEnv(gym.Env):
         if self.soil is None:
             raise RuntimeError("call reset() before step()")
         u = self._check_action(action)
-        m, d = self.model, self.data
         if self._physics_error is not None:
             raise RuntimeError(
                 f"step() after a physics error ({self._physics_error}); call reset() first"
             )
+        return self._step_clipped(u)
+
+    def _step_clipped(self, u: list[float]):
+        """``step`` after the checks, for the clipped levers ``u``. Touches only this env's
+        model, data and state (the vector env runs it in threads: ``mj_step`` releases the GIL)."""
+        m, d = self.model, self.data
         q_before = d.qpos.tolist()
         qd_before = d.qvel.tolist()
         if not math.isfinite(sum(q_before) + sum(qd_before)):

@@ -512,33 +512,12 @@ class IndoorTeleopEnv(gym.Env):
                                "call reset() first")
         u = check_action(action, self.action_space, "IndoorTeleopEnv")
         u = np.minimum(np.maximum(u, -1.0), 1.0)
-        vx, vy = u[0] * self.max_linear_speed, u[1] * self.max_linear_speed
-        wz = u[2] * self.max_angular_speed
-
-        m, d = self.model, self.data
-        qpos, ctrl, qyaw = self._qpos_view, self._ctrl_view, int(self._qadr[2])
-        collided = False
-        for _ in range(self.n_substeps):
-            yaw = qpos[qyaw]
-            c, s = math.cos(yaw), math.sin(yaw)
-            ctrl[0] = c * vx - s * vy
-            ctrl[1] = s * vx + c * vy
-            ctrl[2] = wz
-            mujoco.mj_step(m, d)
-            if d.ncon and not collided:
-                collided = bool((d.contact.dist[: d.ncon] < 1e-4).any())
-        self._last_cmd = u
-
+        collided = self._advance(u)
         physics_error = self._check_physics()
-        if physics_error:  # MuJoCo may have reset the state: report from the last valid step
-            self._physics_error = physics_error
-            obs = {k: v.copy() for k, v in self._last_obs.items()}
-            terms = {k: 0.0 for k in REWARD_TERMS}
-            info = self._info(self._last_pose, collision=collided, success=False, terms=terms)
-            info["physics_error"] = physics_error
-            info["u_exec"] = u.copy()
-            return obs, 0.0, False, True, info
+        if physics_error:
+            return self._physics_failure(physics_error, u, collided)
 
+        d = self.data
         pose = self._pose()
         speed = float(np.hypot(d.qvel[self._vadr[0]], d.qvel[self._vadr[1]]))
         self._task_state, phi, success = update_task(self._task_state, self._target, pose, speed, self.task_params)
@@ -556,6 +535,38 @@ class IndoorTeleopEnv(gym.Env):
         info = self._info(pose, collision=collided, success=success, terms=terms)
         info["u_exec"] = u.copy()  # the command applied this step (after clipping)
         return obs, reward, bool(success), False, info
+
+    def _advance(self, u: np.ndarray) -> bool:
+        """The physics of one control step for the clipped command ``u``: each substep rotates
+        the joystick into the world frame with the current yaw. Returns whether the robot
+        touched anything. Only this env's MjData is touched (the vector env runs it in threads:
+        ``mj_step`` releases the GIL)."""
+        vx, vy = u[0] * self.max_linear_speed, u[1] * self.max_linear_speed
+        wz = u[2] * self.max_angular_speed
+        m, d = self.model, self.data
+        qpos, ctrl, qyaw = self._qpos_view, self._ctrl_view, int(self._qadr[2])
+        collided = False
+        for _ in range(self.n_substeps):
+            yaw = qpos[qyaw]
+            c, s = math.cos(yaw), math.sin(yaw)
+            ctrl[0] = c * vx - s * vy
+            ctrl[1] = s * vx + c * vy
+            ctrl[2] = wz
+            mujoco.mj_step(m, d)
+            if d.ncon and not collided:
+                collided = bool((d.contact.dist[: d.ncon] < 1e-4).any())
+        self._last_cmd = u
+        return collided
+
+    def _physics_failure(self, physics_error: str, u: np.ndarray, collided: bool):
+        """MuJoCo may have reset the state: report from the last valid step and truncate."""
+        self._physics_error = physics_error
+        obs = {k: v.copy() for k, v in self._last_obs.items()}
+        terms = {k: 0.0 for k in REWARD_TERMS}
+        info = self._info(self._last_pose, collision=collided, success=False, terms=terms)
+        info["physics_error"] = physics_error
+        info["u_exec"] = u.copy()
+        return obs, 0.0, False, True, info
 
     def _check_physics(self) -> str:
         d = self.data
@@ -578,18 +589,8 @@ class IndoorTeleopEnv(gym.Env):
     def _observe(self, pose: np.ndarray) -> dict[str, np.ndarray]:
         # The laser origin follows from the joint positions (the robot is the only moving
         # body), so the lagging xpos after mj_step does not matter: no mj_kinematics needed.
-        pnt = np.array([pose[0], pose[1], self._laser_z])
         c, s = math.cos(pose[2]), math.sin(pose[2])
-        bc, bs = self._beam_cos, self._beam_sin
-        self._ray_vec[:, 0] = bc * c - bs * s  # beam directions rotated by the heading
-        self._ray_vec[:, 1] = bs * c + bc * s
-        mujoco.mj_multiRay(self.model, self.data, pnt, self._ray_flat, self._geomgroup, 1,
-                           self._robot_body, self._ray_geom, self._ray_dist, None, len(bc), self.laser_range)
-        ranges = self._ray_dist
-        ranges[ranges < 0.0] = self.laser_range  # no return within range
-        if self.laser_noise_std > 0:
-            ranges += self.np_random.normal(0.0, self.laser_noise_std, ranges.shape)
-        laser = ranges.clip(0.0, self.laser_range).astype(np.float32)
+        laser = self._cast(pose, c, s).clip(0.0, self.laser_range).astype(np.float32)
         qv, (ix, iy, iw) = self.data.qvel, self._vadr
         vx, vy = c * qv[ix] + s * qv[iy], c * qv[iy] - s * qv[ix]
         vb = self._vel_bound
@@ -604,6 +605,21 @@ class IndoorTeleopEnv(gym.Env):
         self._last_obs = obs
         self._last_pose = pose
         return obs
+
+    def _cast(self, pose: np.ndarray, c: float, s: float) -> np.ndarray:
+        """The laser ranges (noisy, before clipping) at ``pose`` with heading cos/sin ``c, s``:
+        one ``mj_multiRay`` (it releases the GIL), then this env's noise stream."""
+        pnt = np.array([pose[0], pose[1], self._laser_z])
+        bc, bs = self._beam_cos, self._beam_sin
+        self._ray_vec[:, 0] = bc * c - bs * s  # beam directions rotated by the heading
+        self._ray_vec[:, 1] = bs * c + bc * s
+        mujoco.mj_multiRay(self.model, self.data, pnt, self._ray_flat, self._geomgroup, 1,
+                           self._robot_body, self._ray_geom, self._ray_dist, None, len(bc), self.laser_range)
+        ranges = self._ray_dist
+        ranges[ranges < 0.0] = self.laser_range  # no return within range
+        if self.laser_noise_std > 0:
+            ranges += self.np_random.normal(0.0, self.laser_noise_std, ranges.shape)
+        return ranges
 
     def candidates(self, pose: np.ndarray | None = None, points_map: np.ndarray | None = None) -> dict[str, Any]:
         """Every semantic component's target point in the robot frame and its distance."""

@@ -135,6 +135,38 @@ class SemanticMap:
             out[self._rows, 1] = self._cy + qx * s + qy * c
         return out
 
+    def target_points_map_batch(self, p: np.ndarray) -> np.ndarray:
+        """:meth:`target_points_map` for ``n`` robot positions ``p`` (n, 2) at once, (n, M, 2).
+
+        The same elementwise arithmetic, broadcast over the positions, so row ``i`` equals
+        ``target_points_map(p[i])`` exactly (the native vector env relies on it).
+        """
+        p = np.asarray(p, dtype=float)
+        out = np.empty((len(p), *self._fixed.shape))
+        out[:] = self._fixed
+        if len(self._rows):
+            c, s, hx, hy, r = self._cos, self._sin, self._hx, self._hy, self._r
+            dx = p[:, 0:1] - self._cx
+            dy = p[:, 1:2] - self._cy
+            lx = dx * c + dy * s
+            ly = dy * c - dx * s
+            qx = np.minimum(np.maximum(lx, -hx), hx)
+            qy = np.minimum(np.maximum(ly, -hy), hy)
+            ex, ey = lx - qx, ly - qy
+            n = np.sqrt(ex * ex + ey * ey)
+            scale = r / np.maximum(n, 1e-9)
+            qx = qx + np.where(n > 1e-9, ex * scale, r)
+            qy = qy + ey * scale
+            inside = (n == 0.0) & self._boxlike
+            if inside.any():
+                face_x = inside & (hx - np.abs(lx) <= hy - np.abs(ly))
+                face_y = inside & ~face_x
+                qx = np.where(face_x, np.where(lx < 0, -hx, hx), qx)
+                qy = np.where(face_y, np.where(ly < 0, -hy, hy), qy)
+            out[:, self._rows, 0] = self._cx + qx * c - qy * s
+            out[:, self._rows, 1] = self._cy + qx * s + qy * c
+        return out
+
     def target_point_map(self, component_id: str, p: np.ndarray) -> np.ndarray:
         """Map-frame target point of one component."""
         c = self.components[self.index[component_id]]

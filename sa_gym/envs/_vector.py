@@ -1,0 +1,272 @@
+"""What the native vector envs share: ``num_envs`` copies of one env class stepped as one batch.
+
+:class:`BatchedVectorEnv` is a :class:`gymnasium.vector.VectorEnv` with gymnasium's next-step
+autoreset (``metadata["autoreset_mode"] = AutoresetMode.NEXT_STEP``): the step after env ``i``
+terminated or truncated resets it (its action is ignored; reward 0, both flags false, the
+reset's info). ``max_episode_steps`` truncates as :class:`gymnasium.wrappers.TimeLimit` does
+after ``gym.make``, so env ``i`` of a vector env seeded ``seed`` gives exactly what
+``gym.make(id)`` reset with ``seed + i`` gives (``reset(seed=[...])`` takes one seed per env).
+
+Each copy keeps its own MuJoCo model, data and random generator; a subclass steps them through
+:meth:`BatchedVectorEnv._step_envs`, running the GIL-releasing work (``mj_step``,
+``mj_multiRay``) of all envs on a thread pool of ``num_threads`` threads (each env stays on
+one thread in a step, so the thread count never changes a result). Infos come in gymnasium's
+vector form: every key an array over the envs with a boolean ``_key`` mask, nested dicts
+likewise, values typed as :meth:`gymnasium.vector.VectorEnv._add_info` types them
+(:func:`stack_infos`, :func:`merge_infos`).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from sa_gym.envs._contract import check_action
+from sa_gym.envs._params import integer
+
+MAX_ENVS = 100_000
+MAX_THREADS = 256
+
+
+def _available_cores() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+# ------------------------------------------------------------------------------------ infos
+def _is_scalar(value: Any) -> bool:
+    return type(value) in (int, float, bool) or issubclass(type(value), np.number)
+
+
+def stack_infos(infos: Sequence[dict[str, Any]], ids: Sequence[int], num_envs: int) -> dict[str, Any]:
+    """The vector form of the single-env ``infos`` of envs ``ids`` (ascending), in one pass.
+
+    Gives what :meth:`gymnasium.vector.VectorEnv._add_info` gives when called for each env in
+    turn: numbers in arrays of the first value's type (``int``, ``float``, ``bool`` and NumPy
+    numbers), arrays stacked along a new env axis, anything else in an object array, nested
+    dicts recursively, and for every key a mask ``_key`` of the envs that have it.
+    """
+    out: dict[str, Any] = {}
+    keys: dict[str, None] = {}
+    for info in infos:
+        keys.update(dict.fromkeys(info))
+    for key in keys:
+        rows = [(i, info[key]) for i, info in zip(ids, infos) if key in info]
+        first = rows[0][1]
+        if isinstance(first, dict):
+            array = stack_infos([v for _, v in rows], [i for i, _ in rows], num_envs)
+        elif _is_scalar(first):
+            array = np.zeros(num_envs, dtype=type(first))
+            array[[i for i, _ in rows]] = [v for _, v in rows]
+        elif isinstance(first, np.ndarray):
+            array = np.zeros((num_envs, *first.shape), dtype=first.dtype)
+            for i, v in rows:
+                array[i] = v
+        else:
+            array = np.full(num_envs, fill_value=None, dtype=object)
+            for i, v in rows:
+                array[i] = v
+        mask = np.zeros(num_envs, dtype=np.bool_)
+        mask[[i for i, _ in rows]] = True
+        out[key], out[f"_{key}"] = array, mask
+    return out
+
+
+def merge_infos(dst: dict[str, Any], src: dict[str, Any]) -> dict[str, Any]:
+    """Add the envs of the vector info ``src`` to the vector info ``dst`` (disjoint envs) and
+    return ``dst``; a key only ``src`` has is taken over as it is."""
+    for key, value in src.items():
+        if key.startswith("_") and key[1:] in src:
+            continue
+        mask = src[f"_{key}"]
+        if key not in dst:
+            dst[key], dst[f"_{key}"] = value, mask
+        elif isinstance(value, dict):
+            merge_infos(dst[key], value)
+            dst[f"_{key}"] = dst[f"_{key}"] | mask
+        else:
+            dst[key][mask] = value[mask]
+            dst[f"_{key}"] = dst[f"_{key}"] | mask
+    return dst
+
+
+# ------------------------------------------------------------------------------------ the base
+class BatchedVectorEnv(VectorEnv):
+    """``num_envs`` copies of :attr:`env_class` built with the same ``env_kwargs``.
+
+    Args:
+        num_envs: the number of envs (1..100000).
+        max_episode_steps: truncate an episode after this many steps, as ``TimeLimit`` (``None``
+            or ``-1``: never; ``gym.make_vec`` passes the registration's).
+        num_threads: threads stepping the envs' physics (1..256; ``None``: one per available
+            core, at most ``num_envs``); results do not depend on it.
+        **env_kwargs: the single env's constructor arguments.
+    """
+
+    #: the single env class, set by each subclass
+    env_class: type[gym.Env]
+
+    def __init__(self, num_envs: int = 1, *, max_episode_steps: int | None = None,
+                 num_threads: int | None = None, **env_kwargs: Any):
+        name = type(self).__name__
+        self.num_envs = integer("num_envs", num_envs, low=1, high=MAX_ENVS, fix=f"the number of envs of {name}")
+        if max_episode_steps is not None and not (isinstance(max_episode_steps, (int, np.integer))
+                                                  and not isinstance(max_episode_steps, bool)
+                                                  and int(max_episode_steps) == -1):
+            max_episode_steps = integer("max_episode_steps", max_episode_steps, low=1,
+                                        fix="steps per episode (None or -1: no limit)")
+        self.max_episode_steps = None if max_episode_steps in (None, -1) else int(max_episode_steps)
+        if num_threads is None:
+            num_threads = min(_available_cores(), self.num_envs)
+        self.num_threads = min(integer("num_threads", num_threads, low=1, high=MAX_THREADS,
+                                       fix="threads stepping the physics (None: one per core)"), self.num_envs)
+        self.env_kwargs = dict(env_kwargs)
+        self.envs: list[gym.Env] = [self.env_class(**env_kwargs) for _ in range(self.num_envs)]
+        first = self.envs[0]
+        self.single_observation_space = first.observation_space
+        self.single_action_space = first.action_space
+        self.observation_space = batch_space(first.observation_space, self.num_envs)
+        self.action_space = batch_space(first.action_space, self.num_envs)
+        self.render_mode = first.render_mode
+        self.metadata = {**first.metadata, "autoreset_mode": AutoresetMode.NEXT_STEP}
+        self._obs = {k: np.zeros((self.num_envs, *s.shape), s.dtype)
+                     for k, s in first.observation_space.spaces.items()}
+        self._rewards = np.zeros(self.num_envs, np.float64)
+        self._terminations = np.zeros(self.num_envs, np.bool_)
+        self._truncations = np.zeros(self.num_envs, np.bool_)
+        self._autoreset = np.zeros(self.num_envs, np.bool_)
+        self._elapsed = np.zeros(self.num_envs, np.int64)
+        self._was_reset = np.zeros(self.num_envs, np.bool_)
+        self._pool = ThreadPoolExecutor(self.num_threads) if self.num_threads > 1 else None
+
+    # -------------------------------------------------------------------------- threads
+    def _parallel(self, fn, ids: np.ndarray) -> None:
+        """``fn(chunk)`` for contiguous chunks of ``ids``, one per thread (inline for one)."""
+        if self._pool is None or len(ids) < 2:
+            fn(ids)
+            return
+        chunks = [c for c in np.array_split(ids, min(self.num_threads, len(ids))) if len(c)]
+        for future in [self._pool.submit(fn, c) for c in chunks]:
+            future.result()
+
+    # -------------------------------------------------------------------------- gym API
+    def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
+        """Reset every env (or those of ``options["reset_mask"]``).
+
+        Args:
+            seed: ``None`` (fresh entropy), an int (env ``i`` gets ``seed + i``) or one seed per env.
+            options: the single env's reset options, given to every env, plus an optional
+                ``reset_mask`` (bool array of shape ``(num_envs,)``) choosing the envs to reset.
+        """
+        n = self.num_envs
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(n)]
+        elif isinstance(seed, Sequence) and not isinstance(seed, str):
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"seed={seed!r} has {len(seeds)} seeds but num_envs={n}; pass one per env, "
+                                 "an int (env i gets seed + i) or None")
+        else:
+            raise TypeError(f"seed={seed!r} must be None, an int or a list of {n} seeds")
+        options = dict(options) if options is not None else None
+        mask = np.ones(n, np.bool_)
+        if options is not None and "reset_mask" in options:
+            mask = options.pop("reset_mask")
+            if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_ or mask.shape != (n,):
+                raise ValueError(f"options['reset_mask']={mask!r} must be a bool array of shape ({n},)")
+            if not mask.any():
+                raise ValueError("options['reset_mask'] selects no env; set at least one True")
+        ids = np.flatnonzero(mask)
+        infos = self._reset_envs(ids, [seeds[i] for i in ids], options)
+        return self._obs_copy(), infos
+
+    def step(self, actions):
+        """One step of every env, with next-step autoreset (see the module docstring)."""
+        reset_ids = np.flatnonzero(self._autoreset)
+        step_ids = np.flatnonzero(~self._autoreset)
+        infos: dict[str, Any] = {}
+        if len(step_ids):
+            u = check_action(actions, self.action_space, type(self).__name__)
+            infos = self._step_envs(step_ids, u)
+            self._elapsed[step_ids] += 1
+            if self.max_episode_steps is not None:
+                self._truncations[step_ids] |= self._elapsed[step_ids] >= self.max_episode_steps
+        if len(reset_ids):
+            merge_infos(infos, self._reset_envs(reset_ids, [None] * len(reset_ids), None))
+            self._rewards[reset_ids] = 0.0
+        self._autoreset = self._terminations | self._truncations
+        return self._obs_copy(), self._rewards.copy(), self._terminations.copy(), self._truncations.copy(), infos
+
+    def _reset_envs(self, ids: np.ndarray, seeds: list, options: dict | None) -> dict[str, Any]:
+        infos = []
+        for i, s in zip(ids, seeds):
+            obs, info = self.envs[i].reset(seed=s, options=options)
+            for k, v in obs.items():
+                self._obs[k][i] = v
+            self._after_reset(int(i))
+            infos.append(info)
+        self._terminations[ids] = False
+        self._truncations[ids] = False
+        self._autoreset[ids] = False
+        self._elapsed[ids] = 0
+        return stack_infos(infos, ids, self.num_envs)
+
+    def _after_reset(self, i: int) -> None:
+        """Hook: copy what the batch keeps of env ``i`` after its reset."""
+
+    def _step_envs(self, ids: np.ndarray, actions: np.ndarray) -> dict[str, Any]:
+        """Step envs ``ids`` with ``actions`` (the whole checked batch, float64): write their rows
+        of ``_obs``, ``_rewards``, ``_terminations``, ``_truncations``; return their vector info."""
+        raise NotImplementedError
+
+    def _obs_copy(self) -> dict[str, np.ndarray]:
+        return {k: v.copy() for k, v in self._obs.items()}
+
+    # -------------------------------------------------------------------------- the rest
+    def render(self) -> tuple | None:
+        """Every env's frame (``render_mode="rgb_array"``), or ``None``."""
+        if self.render_mode is None:
+            return None
+        return tuple(env.render() for env in self.envs)
+
+    def call(self, name: str, *args: Any, **kwargs: Any) -> tuple[Any, ...]:
+        """Call method (or read attribute) ``name`` of every env."""
+        out = []
+        for env in self.envs:
+            attr = getattr(env, name)
+            out.append(attr(*args, **kwargs) if callable(attr) else attr)
+        return tuple(out)
+
+    def get_attr(self, name: str) -> tuple[Any, ...]:
+        """Attribute ``name`` of every env."""
+        return tuple(getattr(env, name) for env in self.envs)
+
+    def set_attr(self, name: str, values: Any) -> None:
+        """Set attribute ``name`` of every env (one value for all, or a list of ``num_envs``)."""
+        if not isinstance(values, (list, tuple)):
+            values = [values] * self.num_envs
+        if len(values) != self.num_envs:
+            raise ValueError(f"values has {len(values)} entries; set_attr({name!r}) needs {self.num_envs}")
+        for env, v in zip(self.envs, values):
+            setattr(env, name, v)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
+        for env in self.envs:
+            env.close()
+
+
+__all__ = ["BatchedVectorEnv", "merge_infos", "stack_infos"]

@@ -1,0 +1,250 @@
+"""`IndoorTeleopVectorEnv`: ``num_envs`` indoor robots as one native gymnasium vector env.
+
+``gym.make_vec("sa_gym/IndoorTeleop-v0", num_envs=16, vectorization_mode="vector_entry_point")``
+(every indoor id registers it). Env ``i`` gives exactly what :class:`IndoorTeleopEnv` gives
+with the same seed (``reset(seed=s)`` seeds env ``i`` with ``s + i``), through the same code:
+
+* per env, on ``num_threads`` threads: the physics substeps (``mj_step`` releases the GIL),
+  the physics check, the laser cast (``mj_multiRay``, also GIL-free) and its noise draw from
+  the env's own generator;
+* for the whole batch in NumPy: poses, clipping, velocity and pose observations, every
+  candidate's target point (:meth:`SemanticMap.target_points_map_batch`), the robot-frame
+  candidates and their distances, the reward terms and the info arrays (built once per batch
+  in gymnasium's vector form, ``_key`` masks included);
+* per env in Python: the task update (:func:`~sa_gym.envs.indoor.tasks.update_task`, a pure
+  function of a few scalars), and the reset (rare: it samples a start pose).
+
+Each batched operation is the single env's elementwise arithmetic broadcast over the env axis
+(heading cosines come from ``math.cos`` per env, as in the single env), so the results are
+equal bit for bit, not only close.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from sa_gym.envs._vector import BatchedVectorEnv, merge_infos, stack_infos
+from sa_gym.envs.indoor.env import IndoorTeleopEnv
+from sa_gym.envs.indoor.tasks import update_task
+
+
+class IndoorTeleopVectorEnv(BatchedVectorEnv):
+    """``num_envs`` :class:`~sa_gym.envs.indoor.env.IndoorTeleopEnv` in one batch.
+
+    Observations are the single env's ``Dict`` with a leading env axis; actions ``(num_envs, 3)``
+    in ``[-1, 1]``; gymnasium's next-step autoreset; ``info`` in the vector form (``intent``,
+    ``candidates``, ``reward_terms`` as nested dicts of arrays; ``u_exec`` masked off on the
+    reset step).
+
+    Args:
+        num_envs: the number of robots.
+        max_episode_steps: the ``TimeLimit`` (``gym.make_vec`` passes the registration's 600).
+        num_threads: threads stepping the physics and the laser (``None``: one per core).
+        **env_kwargs: :class:`~sa_gym.envs.indoor.env.IndoorTeleopEnv` arguments, the same
+            for every env (``scenario``, ``task``, ``laser_beams``, ...).
+    """
+
+    env_class = IndoorTeleopEnv
+
+    def __init__(self, num_envs: int = 1, *, max_episode_steps: int | None = None,
+                 num_threads: int | None = None, **env_kwargs: Any):
+        super().__init__(num_envs, max_episode_steps=max_episode_steps, num_threads=num_threads, **env_kwargs)
+        first = self.envs[0]
+        n, beams = self.num_envs, len(first.beam_angles)
+        # every env's laser buffer is a row of one array: the batch reads it without a copy
+        self._ranges = np.zeros((n, beams))
+        for i, env in enumerate(self.envs):
+            env._ray_dist = self._ranges[i]
+        self._poses = np.zeros((n, 3))
+        self._cos = np.zeros(n)
+        self._sin = np.zeros(n)
+        self._qvel = np.zeros((n, 3))
+        self._collided = np.zeros(n, np.bool_)
+        self._errors: list[str] = [""] * n
+        self._phi = np.zeros(n)
+        self._last_pose = np.zeros((n, 3))
+        smap = first.semantic_map
+        self._smap = smap
+        self._index = smap.index
+        self._cand_ids, self._cand_types = first._cand_ids, first._cand_types
+        self._laser_range = first.laser_range
+        self._vel_bound = first._vel_bound
+        self._pose_low, self._pose_high = first._pose_low, first._pose_high
+        self._weights = (first.progress_scale, first.collision_penalty, first.time_penalty, first.success_bonus)
+
+    def _after_reset(self, i: int) -> None:
+        env = self.envs[i]
+        self._phi[i] = env._phi
+        self._last_pose[i] = env._last_pose
+
+    # ------------------------------------------------------------------------------------
+    def _physics(self, ids: np.ndarray, u: np.ndarray) -> None:
+        """Per env (one thread per chunk): substeps, physics check, laser and its noise."""
+        envs, poses, cos, sin, qvel = self.envs, self._poses, self._cos, self._sin, self._qvel
+        for i in ids:
+            env = envs[i]
+            self._collided[i] = env._advance(u[i])
+            err = env._check_physics()
+            self._errors[i] = err
+            if err:
+                continue
+            pose = env._pose()
+            c, s = math.cos(pose[2]), math.sin(pose[2])
+            env._cast(pose, c, s)
+            poses[i], cos[i], sin[i] = pose, c, s
+            qvel[i] = env.data.qvel[env._vadr]
+
+    def _step_envs(self, ids: np.ndarray, actions: np.ndarray) -> dict[str, Any]:
+        for i in ids:
+            env = self.envs[i]
+            if env._physics_error:
+                raise RuntimeError(f"env {i}: step() after a physics error ({env._physics_error}) truncated "
+                                   "the episode; call reset() first")
+        u = np.minimum(np.maximum(actions, -1.0), 1.0)
+        self._parallel(lambda chunk: self._physics(chunk, u), ids)
+        failed = [i for i in ids if self._errors[i]]
+        ok = np.array([i for i in ids if not self._errors[i]], dtype=np.intp) if failed else ids
+        infos = self._conclude(ok, u) if len(ok) else {}
+        if failed:
+            merge_infos(infos, self._fail(failed, u))
+        return infos
+
+    def _fail(self, ids: list[int], u: np.ndarray) -> dict[str, Any]:
+        """Envs whose physics failed: the single env's own report from its last valid step."""
+        infos = []
+        for i in ids:
+            env = self.envs[i]
+            env._last_obs = {k: v[i].copy() for k, v in self._obs.items()}
+            env._last_pose = self._last_pose[i].copy()
+            obs, reward, terminated, truncated, info = env._physics_failure(self._errors[i], u[i],
+                                                                            bool(self._collided[i]))
+            for k, v in obs.items():
+                self._obs[k][i] = v
+            self._rewards[i], self._terminations[i], self._truncations[i] = reward, terminated, truncated
+            infos.append(info)
+        return stack_infos(infos, ids, self.num_envs)
+
+    def _conclude(self, ids: np.ndarray, u: np.ndarray) -> dict[str, Any]:
+        """Tasks, rewards, observations and info of the envs ``ids`` whose physics went well."""
+        n, envs = self.num_envs, self.envs
+        pose = self._poses[ids]
+        c, s = self._cos[ids], self._sin[ids]
+        qv = self._qvel[ids]
+        speed = np.hypot(qv[:, 0], qv[:, 1])
+
+        # -- tasks (per env: pure scalar functions) ----------------------------------------
+        m = len(ids)
+        phi = np.empty(m)
+        success = np.empty(m, np.bool_)
+        newly = np.empty(m, np.bool_)
+        progress = np.empty(m)
+        tasks, targets, target_types = [], [], []
+        k = np.empty(m, np.intp)
+        for j, i in enumerate(ids):
+            env = envs[i]
+            env._task_state, phi[j], ok = update_task(env._task_state, env._target, pose[j], float(speed[j]),
+                                                      env.task_params)
+            newly[j] = ok and not env._success
+            success[j] = env._success = ok
+            st = env._task_state
+            progress[j] = st.progress
+            tasks.append(st.task)
+            comp = env._target
+            targets.append(comp.id)
+            target_types.append(comp.type)
+            k[j] = self._index[comp.id]
+
+        # -- rewards -------------------------------------------------------------------------
+        scale, coll_pen, time_pen, bonus = self._weights
+        collided = self._collided[ids]
+        t_progress = np.minimum(np.maximum(scale * (phi - self._phi[ids]), -1.0), 1.0)
+        t_collision = np.where(collided, -coll_pen, 0.0)
+        t_time = np.full(m, -time_pen)
+        t_success = np.where(newly, bonus, 0.0)
+        self._phi[ids] = phi
+        for j, i in enumerate(ids):
+            envs[i]._phi = float(phi[j])
+        self._rewards[ids] = (((0.0 + t_progress) + t_collision) + t_time) + t_success
+        self._terminations[ids] = success
+        self._truncations[ids] = False
+
+        # -- observations --------------------------------------------------------------------
+        obs = self._obs
+        obs["laser"][ids] = self._ranges[ids].clip(0.0, self._laser_range)
+        vb = self._vel_bound
+        vx = c * qv[:, 0] + s * qv[:, 1]
+        vy = c * qv[:, 1] - s * qv[:, 0]
+        vel = obs["velocity"]
+        vel[ids, 0] = np.minimum(np.maximum(vx, -vb[0]), vb[0])
+        vel[ids, 1] = np.minimum(np.maximum(vy, -vb[1]), vb[1])
+        vel[ids, 2] = np.minimum(np.maximum(qv[:, 2], -vb[2]), vb[2])
+        lo, hi = self._pose_low, self._pose_high
+        op = obs["pose"]
+        op[ids, 0] = np.minimum(np.maximum(pose[:, 0], lo[0]), hi[0])
+        op[ids, 1] = np.minimum(np.maximum(pose[:, 1], lo[1]), hi[1])
+        op[ids, 2] = pose[:, 2]
+        obs["last_command"][ids] = u[ids]
+        self._last_pose[ids] = pose
+
+        # -- info, in the vector form ----------------------------------------------------------
+        points_map = self._smap.target_points_map_batch(pose[:, :2])
+        dx = points_map[..., 0] - pose[:, 0:1]
+        dy = points_map[..., 1] - pose[:, 1:2]
+        pts = np.empty(points_map.shape)
+        pts[..., 0] = dx * c[:, None] + dy * s[:, None]
+        pts[..., 1] = dy * c[:, None] - dx * s[:, None]
+        rows = np.arange(m)
+        mask = np.zeros(n, np.bool_)
+        mask[ids] = True
+
+        def full(values, dtype, shape=()):
+            out = np.zeros((n, *shape), dtype)
+            out[ids] = values
+            return out
+
+        def objects(values):
+            out = np.full(n, None, dtype=object)
+            for i, v in zip(ids, values):
+                out[i] = v
+            return out
+
+        def vector(d: dict) -> dict:
+            out = {}
+            for key, value in d.items():
+                out[key], out[f"_{key}"] = value, mask.copy()
+            return out
+
+        intent = vector({
+            "task": objects(tasks),
+            "target": objects(targets),
+            "target_type": objects(target_types),
+            "target_point": full(pts[rows, k], np.float64, (2,)),
+            "target_point_map": full(points_map[rows, k], np.float64, (2,)),
+        })
+        candidates = vector({
+            "ids": objects([self._cand_ids] * m),
+            "types": objects([self._cand_types] * m),
+            "points": full(pts, np.float64, pts.shape[1:]),
+            "distances": full(np.hypot(pts[..., 0], pts[..., 1]), np.float64, pts.shape[1:2]),
+        })
+        terms = vector({
+            "progress": full(t_progress, np.float64),
+            "collision": full(t_collision, np.float64),
+            "time": full(t_time, np.float64),
+            "success": full(t_success, np.float64),
+        })
+        return vector({
+            "intent": intent,
+            "candidates": candidates,
+            "collision": full(collided, np.bool_),
+            "success": full(success, np.bool_),
+            "reward_terms": terms,
+            "task_progress": full(progress, np.float64),
+            "u_exec": full(u[ids], np.float64, (3,)),
+        })
+
+
+__all__ = ["IndoorTeleopVectorEnv"]

@@ -1,0 +1,237 @@
+"""The native vector envs (``gym.make_vec(id, vectorization_mode="vector_entry_point")``):
+env ``i`` equals a single ``gym.make(id)`` env seeded the same way -- observations, rewards,
+flags and the whole vector-form info -- over hundreds of steps with resets, on every id.
+
+The reference is gymnasium's own ``SyncVectorEnv`` over ``gym.make`` envs (next-step
+autoreset, ``_add_info`` merging): the native env must give what it gives, exactly. Exact
+equality is legitimate: each env runs the single env's code, and where the native env
+batches NumPy arithmetic across envs it is the same elementwise operations broadcast over the
+env axis (heading cosines come from ``math.cos`` per env in both).
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
+import sa_gym
+from sa_gym.envs._vector import merge_infos, stack_infos
+from sa_gym.envs.excavator.vector import ExcavatorTruckLoadingVectorEnv
+from sa_gym.envs.indoor.vector import IndoorTeleopVectorEnv
+
+MAIN_IDS = ("sa_gym/IndoorTeleop-v0", "sa_gym/ExcavatorTruckLoading-v0")
+OTHER_IDS = tuple(sorted(set(sa_gym.ENV_IDS) - set(MAIN_IDS)))
+
+
+def assert_same(a, b, path="info"):
+    """``a`` and ``b`` identical: the same keys, dtypes, shapes and values (bit for bit)."""
+    if isinstance(b, dict):
+        assert isinstance(a, dict) and a.keys() == b.keys(), f"{path}: keys {sorted(a)} != {sorted(b)}"
+        for k in b:
+            assert_same(a[k], b[k], f"{path}[{k!r}]")
+        return
+    if isinstance(b, np.ndarray):
+        assert isinstance(a, np.ndarray), f"{path}: {type(a).__name__} is not an array"
+        assert a.dtype == b.dtype and a.shape == b.shape, f"{path}: {a.dtype}{a.shape} != {b.dtype}{b.shape}"
+        if b.dtype == object:
+            assert all(x == y for x, y in zip(a.tolist(), b.tolist())), f"{path}: {a} != {b}"
+        else:
+            assert np.array_equal(a, b), f"{path}: {a} != {b}"
+        return
+    assert type(a) is type(b) and a == b, f"{path}: {a!r} != {b!r}"
+
+
+def reference(env_id, n, **kwargs):
+    return SyncVectorEnv([lambda: gym.make(env_id, **kwargs) for _ in range(n)],
+                         autoreset_mode=AutoresetMode.NEXT_STEP)
+
+
+def held_actions(space, steps, seed, hold=15):
+    """Random batched actions, each held for ``hold`` steps (the robots travel, so episodes
+    also end by success, not only by the time limit)."""
+    rng = np.random.default_rng(seed)
+    out, a = [], None
+    for t in range(steps):
+        if t % hold == 0:
+            a = rng.uniform(-1.0, 1.0, space.shape)
+        out.append(a)
+    return out
+
+
+def compare(env_id, n, steps, max_episode_steps, seed=3, num_threads=2):
+    native = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point",
+                          max_episode_steps=max_episode_steps, num_threads=num_threads)
+    ref = reference(env_id, n, max_episode_steps=max_episode_steps)
+    obs, info = native.reset(seed=seed)
+    robs, rinfo = ref.reset(seed=seed)
+    assert_same(obs, robs, "reset obs")
+    assert_same(info, rinfo, "reset info")
+    ends = terminations = 0
+    for t, a in enumerate(held_actions(native.action_space, steps, seed)):
+        out, rout = native.step(a), ref.step(a)
+        for name, x, y in zip(("obs", "reward", "terminated", "truncated", "info"), out, rout):
+            assert_same(x, y, f"step {t} {name}")
+        ends += int(np.sum(out[2] | out[3]))
+        terminations += int(np.sum(out[2]))
+    native.close()
+    ref.close()
+    return ends, terminations
+
+
+@pytest.mark.parametrize("env_id", MAIN_IDS)
+def test_main_ids_equal_single_envs_over_500_steps(env_id):
+    ends, _ = compare(env_id, n=3, steps=500, max_episode_steps=70)
+    assert ends >= 3 * 6  # every env went through several autoresets
+
+
+@pytest.mark.parametrize("env_id", OTHER_IDS)
+def test_every_other_id_equals_single_envs(env_id):
+    ends, _ = compare(env_id, n=2, steps=120, max_episode_steps=40, seed=11)
+    assert ends >= 2 * 2
+
+
+def test_successful_episodes_terminate_and_autoreset_alike():
+    """Expert operators drive single envs to success (terminated); the native env given the
+    same actions gives the same rows, through the same autoresets."""
+    from sa_gym.operators import make_operator
+
+    env_id, n = "sa_gym/RobotDocking-v0", 2
+    singles = [gym.make(env_id, max_episode_steps=200) for _ in range(n)]
+    ops = [make_operator(e, "expert", seed=i) for i, e in enumerate(singles)]
+    native = gym.make_vec(env_id, num_envs=n, max_episode_steps=200, num_threads=2)
+    obs, _ = native.reset(seed=22)
+    last = []
+    for i, (e, op) in enumerate(zip(singles, ops)):
+        o, info = e.reset(seed=22 + i)
+        op.reset(seed=2 + i)
+        last.append((o, info, False))
+        assert_same({k: v[i] for k, v in obs.items()}, o, f"reset obs {i}")
+    terminations = 0
+    for t in range(160):
+        actions = np.stack([op.act(o, info) for op, (o, info, _) in zip(ops, last)]).astype(np.float64)
+        vobs, vrew, vterm, vtrunc, _ = native.step(actions)
+        for i, (e, op) in enumerate(zip(singles, ops)):
+            if last[i][2]:  # next-step autoreset
+                o, info = e.reset()
+                op.reset(seed=100 + t)
+                r, term, trunc = 0.0, False, False
+            else:
+                o, r, term, trunc, info = e.step(actions[i])
+            last[i] = (o, info, term or trunc)
+            assert_same({k: v[i] for k, v in vobs.items()}, o, f"step {t} obs {i}")
+            assert (vrew[i], vterm[i], vtrunc[i]) == (r, term, trunc), f"step {t} env {i}"
+            terminations += int(term)
+    assert terminations >= 1, "no robot docked: the success path went untested"
+    native.close()
+
+
+def test_thread_count_changes_nothing():
+    runs = []
+    for threads in (1, 3):
+        env = IndoorTeleopVectorEnv(4, max_episode_steps=40, num_threads=threads)
+        assert env.num_threads == threads
+        obs, _ = env.reset(seed=7)
+        trace = [obs]
+        for a in held_actions(env.action_space, 90, 7):
+            trace.append(env.step(a))
+        runs.append(trace)
+        env.close()
+    assert_same(runs[0][0], runs[1][0], "reset obs")
+    for t, (x, y) in enumerate(zip(runs[0][1:], runs[1][1:])):
+        for k in range(5):
+            assert_same(x[k], y[k], f"step {t} [{k}]")
+
+
+@pytest.mark.parametrize("env_id", MAIN_IDS)
+def test_a_physics_failure_is_reported_as_the_single_env_does(env_id):
+    """A failing env is truncated with the single env's own report, autoresets next step; the
+    others go on."""
+    native = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", num_threads=2)
+    ref = reference(env_id, 3)
+    native.reset(seed=1)
+    ref.reset(seed=1)
+    actions = held_actions(native.action_space, 12, 1)
+    for t, a in enumerate(actions):
+        if t == 5:  # env 1 meets a non-finite state in this step
+            for env in (native.unwrapped.envs[1], ref.envs[1].unwrapped):
+                env.data.qvel[0] = np.nan
+        out, rout = native.step(a), ref.step(a)
+        for name, x, y in zip(("obs", "reward", "terminated", "truncated", "info"), out, rout):
+            assert_same(x, y, f"step {t} {name}")
+        if t == 5:
+            assert out[3].tolist() == [False, True, False]
+            assert out[4]["_physics_error"].tolist() == [False, True, False]
+        if t == 6:
+            assert out[4]["_u_exec"].tolist() == [True, False, True]  # env 1 was reset instead
+
+
+def test_make_vec_defaults_to_the_native_env_with_batched_spaces():
+    env = gym.make_vec("sa_gym/IndoorTeleop-v0", num_envs=2)
+    assert isinstance(env.unwrapped, IndoorTeleopVectorEnv)
+    assert env.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
+    assert env.unwrapped.max_episode_steps == 600  # the registration's
+    assert env.action_space.shape == (2, 3)
+    assert env.observation_space["laser"].shape == (2, 180)
+    assert env.single_observation_space == gym.make("sa_gym/IndoorTeleop-v0").observation_space
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    env.close()
+    exc = gym.make_vec("sa_gym/ExcavatorTruckLoading-v0", num_envs=2, num_threads=1)
+    assert isinstance(exc.unwrapped, ExcavatorTruckLoadingVectorEnv) and exc.action_space.shape == (2, 4)
+    exc.close()
+
+
+def test_reset_mask_resets_only_the_chosen_envs():
+    env = IndoorTeleopVectorEnv(3, num_threads=1)
+    env.reset(seed=0)
+    for _ in range(5):
+        obs, *_ = env.step(np.full((3, 3), 0.5))
+    new, info = env.reset(options={"reset_mask": np.array([False, True, False])})
+    assert info["_intent"].tolist() == [False, True, False]
+    assert np.array_equal(new["pose"][[0, 2]], obs["pose"][[0, 2]])
+    assert not np.array_equal(new["pose"][1], obs["pose"][1])
+    env.close()
+
+
+def test_bad_settings_and_inputs_are_named():
+    with pytest.raises(ValueError, match="num_envs=0"):
+        IndoorTeleopVectorEnv(0)
+    with pytest.raises(TypeError, match="num_envs=True"):
+        IndoorTeleopVectorEnv(True)
+    with pytest.raises(ValueError, match="num_threads=0"):
+        IndoorTeleopVectorEnv(2, num_threads=0)
+    with pytest.raises(ValueError, match="max_episode_steps=0"):
+        IndoorTeleopVectorEnv(2, max_episode_steps=0)
+    with pytest.raises(ValueError, match="laser_beams"):
+        IndoorTeleopVectorEnv(2, laser_beams=0)  # the single env's own check
+    env = IndoorTeleopVectorEnv(2, num_threads=1)
+    with pytest.raises(ValueError, match=r"seed=\[1\] has 1 seeds but num_envs=2"):
+        env.reset(seed=[1])
+    with pytest.raises(ValueError, match="reset_mask"):
+        env.reset(options={"reset_mask": np.array([1, 0])})
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"Action dimension mismatch. Expected \(2, 3\), found \(3,\)"):
+        env.step(np.zeros(3))
+    with pytest.raises(ValueError, match="NaN or inf"):
+        env.step(np.full((2, 3), np.nan))
+    env.close()
+
+
+def test_stack_infos_is_gymnasiums_add_info_in_one_pass():
+    infos = [
+        {"a": 1, "b": 0.5, "c": True, "d": np.arange(3.0), "e": "x", "f": ("p", "q"), "g": {"h": np.float32(2)}},
+        {"a": 2, "b": 1.5, "c": False, "d": np.ones(3), "e": "y", "f": ("p", "q"), "g": {"h": np.float32(3)},
+         "only": 7},
+    ]
+    ids = [0, 2]
+    ref = SyncVectorEnv([lambda: gym.make("CartPole-v1") for _ in range(3)])
+    expected: dict = {}
+    for i, info in zip(ids, infos):
+        expected = ref._add_info(expected, info, i)
+    assert_same(stack_infos(infos, ids, 3), expected)
+    # merging the vector infos of disjoint envs = adding them all
+    part = merge_infos(stack_infos(infos[:1], ids[:1], 3), stack_infos(infos[1:], ids[1:], 3))
+    assert_same(part, expected)
+    ref.close()
