@@ -61,6 +61,7 @@ nav:
       - Wrappers: api/wrappers.md
       - Bench: api/bench.md
       - Evaluation: api/evaluation.md
+      - User studies: api/study.md
       - Training: api/training.md
       - Reproduce: api/reproduce.md
       - Command line: api/cli.md

@@ -30,6 +30,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("teleop", ("sa_gym.teleop",)),  # devices, HumanOperator, the live window, replay
     ("bench", ("sa_gym.bench",)),  # below the studies: they report throughput measured in the run
     ("evaluation", ("sa_gym.evaluation", "sa_gym.rollout", "sa_gym.soak")),
+    ("study", ("sa_gym.study",)),  # user studies: protocol, runner, report (uses the studies' stats)
     ("training", ("sa_gym.training",)),
     ("reproduce", ("sa_gym.reproduce",)),
     ("cli", ("sa_gym.cli", "sa_gym.__main__")),
