@@ -5,7 +5,8 @@
 * :mod:`~sa_gym.training.envs`: :func:`make_env` / :func:`make_vec_env` with the guidance
   and assistance wrappers taken from the registries :data:`GUIDANCE_WRAPPERS` /
   :data:`ASSISTANCE_WRAPPERS` (factories import their wrapper lazily).
-* :mod:`~sa_gym.training.run`: :func:`train` (N seeds, curves, models, resumable),
+* :mod:`~sa_gym.training.run`: :func:`train` (N seeds, curves, models, resumable; its steps
+  :func:`plan_training`, :func:`train_seed` and :func:`summarize_training`),
   :func:`evaluate` (success rate, Fig. 8 metrics, retention without guidance) and
   :func:`compare_learning_speed` (steps-to-threshold ratio of two conditions, censored).
 * :mod:`~sa_gym.training.pretrain`: a recipe's ``pretrain`` -- behaviour cloning from a
@@ -28,14 +29,18 @@ from sa_gym.training.envs import (
 from sa_gym.training.recipes import ALGORITHMS, Recipe, available_recipes, load_recipe, recipe_dirs
 from sa_gym.training.run import (
     EVAL_SEED_BASE,
+    TrainingPlan,
     compare_learning_speed,
     evaluate,
     fig8_metrics,
     format_summary,
+    plan_training,
     run_episodes,
     steps_to_threshold,
     summarize_episodes,
+    summarize_training,
     train,
+    train_seed,
 )
 
 __all__ = [
@@ -44,6 +49,7 @@ __all__ = [
     "EVAL_SEED_BASE",
     "GUIDANCE_WRAPPERS",
     "Recipe",
+    "TrainingPlan",
     "WrapperFactory",
     "available_recipes",
     "compare_learning_speed",
@@ -55,11 +61,14 @@ __all__ = [
     "load_recipe",
     "make_env",
     "make_vec_env",
+    "plan_training",
     "recipe_dirs",
     "register_assistance",
     "register_guidance",
     "run_episodes",
     "steps_to_threshold",
     "summarize_episodes",
+    "summarize_training",
     "train",
+    "train_seed",
 ]

@@ -37,6 +37,7 @@ import io
 import shutil
 import time
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -514,6 +515,214 @@ def _check_seeds(seeds) -> list[int]:
     return [int(s) for s in seeds]
 
 
+@dataclass(frozen=True)
+class TrainingPlan:
+    """Everything a training run needs, validated before any work (:func:`plan_training`)."""
+
+    recipe: Recipe
+    guidance: str
+    assistance: str
+    seeds: tuple[int, ...]
+    wrapper_kwargs: Mapping[str, Any]
+    assistance_kwargs: Mapping[str, Any]
+    algo_kwargs: Mapping[str, Any]
+    shaping_kwargs: Mapping[str, Any] | None
+    eval_seeds: tuple[int, ...]
+    vec_env: str = "dummy"
+    retention: bool = True
+
+    @property
+    def env_args(self) -> dict[str, Any]:
+        rec = self.recipe
+        return dict(env_kwargs=rec.env_kwargs, intent_observation=rec.intent_observation,
+                    max_episode_steps=rec.max_episode_steps, reward_shaping=rec.reward_shaping,
+                    shaping_kwargs=self.shaping_kwargs)
+
+    def run_config(self) -> dict[str, Any]:
+        """The run's settings as ``OUT/config.json`` records them."""
+        return jsonable({"recipe": self.recipe.to_dict(), "guidance": self.guidance, "assistance": self.assistance,
+                         "wrapper_kwargs": jsonable(dict(self.wrapper_kwargs)),
+                         "assistance_kwargs": jsonable(dict(self.assistance_kwargs)),
+                         "eval_seeds": list(self.eval_seeds)})
+
+    def make_eval_env(self):
+        """One evaluation env: the recipe's env with the run's guidance and assistance."""
+        return make_env(self.recipe.env_id, guidance=self.guidance, assistance=self.assistance,
+                        wrapper_kwargs=dict(self.wrapper_kwargs) or None,
+                        assistance_kwargs=dict(self.assistance_kwargs) or None, monitor=False, **self.env_args)
+
+    def model_settings(self, seed: int, num_timesteps: int) -> dict[str, Any]:
+        """``seed_<s>/model.json``: the env settings the model was trained with (read by
+        :func:`evaluate`)."""
+        rec = self.recipe
+        return {"algorithm": rec.algorithm, "recipe": rec.name, "env_id": rec.env_id,
+                "env_kwargs": rec.env_kwargs, "max_episode_steps": rec.max_episode_steps,
+                "intent_observation": rec.intent_observation, "reward_shaping": rec.reward_shaping,
+                "shaping_kwargs": self.shaping_kwargs, "guidance": self.guidance,
+                "assistance": self.assistance, "wrapper_kwargs": jsonable(dict(self.wrapper_kwargs)),
+                "assistance_kwargs": jsonable(dict(self.assistance_kwargs)), "seed": seed,
+                "num_timesteps": int(num_timesteps)}
+
+
+def plan_training(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = None, *,
+                  guidance: str = "none", assistance: str = "none", seeds: Sequence[int] = (0, 1, 2, 3, 4),
+                  total_timesteps: int | None = None, env_kwargs: Mapping[str, Any] | None = None,
+                  wrapper_kwargs: Mapping[str, Any] | None = None,
+                  assistance_kwargs: Mapping[str, Any] | None = None, n_envs: int | None = None,
+                  eval_every: int | None = None, eval_episodes: int | None = None, vec_env: str = "dummy",
+                  retention: bool = True) -> TrainingPlan:
+    """Step 1 of :func:`train` (same arguments): the recipe with the overrides applied, the
+    wrapper factories and the hyperparameters, all validated before any work."""
+    rec = load_recipe(recipe)
+    changes: dict[str, Any] = {}
+    if env_id is not None:
+        changes["env_id"] = env_id
+    if env_kwargs:
+        changes["env_kwargs"] = {**rec.env_kwargs, **dict(env_kwargs)}
+    for name, value in (("total_timesteps", total_timesteps), ("n_envs", n_envs), ("eval_every", eval_every),
+                        ("eval_episodes", eval_episodes)):
+        if value is not None:
+            changes[name] = value
+    rec = rec.replace(**changes) if changes else rec
+    seeds = _check_seeds(seeds)
+    lookup(GUIDANCE_WRAPPERS, "guidance", guidance)
+    lookup(ASSISTANCE_WRAPPERS, "assistance", assistance)
+    algo_kwargs = algorithm_kwargs(rec)  # validates the hyperparameters before any work
+    shaping_kwargs = {"gamma": float(rec.hyperparameters.get("gamma", 0.99))} if rec.reward_shaping else None
+    return TrainingPlan(recipe=rec, guidance=guidance, assistance=assistance, seeds=tuple(seeds),
+                        wrapper_kwargs=dict(wrapper_kwargs or {}), assistance_kwargs=dict(assistance_kwargs or {}),
+                        algo_kwargs=algo_kwargs, shaping_kwargs=shaping_kwargs,
+                        eval_seeds=tuple(EVAL_SEED_BASE + k for k in range(rec.eval_episodes)),
+                        vec_env=vec_env, retention=bool(retention))
+
+
+def _claim_run_folder(out: Path, config: Mapping[str, Any]) -> None:
+    """Step 2 of :func:`train`: record the run's settings in ``out/config.json``, or refuse a
+    folder that holds a run with other settings (``ValueError``)."""
+    if not (out / "config.json").exists():
+        atomic_write_json(out / "config.json", dict(config))
+        return
+    old = read_json(out / "config.json")
+
+    def settings(c):  # the recipe's description is prose: rewording it changes no result
+        return {**c, "recipe": {k: v for k, v in (c.get("recipe") or {}).items() if k != "description"}}
+
+    old_s, new_s = settings(old), settings(config)
+    diff = sorted(k for k in set(old_s) | set(new_s) if old_s.get(k) != new_s.get(k))
+    if diff:
+        detail = "; ".join(f"{k}: {old.get(k)!r} -> {config.get(k)!r}" for k in diff)[:600]
+        raise ValueError(f"out_dir={str(out)!r} holds a run with other settings ({detail}); "
+                         "use another out_dir or delete it")
+
+
+def _retention_result(plan: TrainingPlan, model) -> dict[str, Any] | None:
+    """The final model evaluated with the guidance / assistance switched to their retention
+    modes (``None`` when neither wrapper has one, or ``plan.retention`` is off)."""
+    g_factory = lookup(GUIDANCE_WRAPPERS, "guidance", plan.guidance)
+    a_factory = lookup(ASSISTANCE_WRAPPERS, "assistance", plan.assistance)
+    g_off = g_factory.retention_kwargs if g_factory is not None else None
+    a_off = a_factory.retention_kwargs if a_factory is not None else None
+    off = [kind for kind, o in (("guidance", g_off), ("assistance", a_off)) if o is not None]
+    if not (plan.retention and off):
+        return None
+    rec = plan.recipe
+    res = evaluate(model, rec.env_id, guidance=plan.guidance, assistance=plan.assistance, seeds=list(plan.eval_seeds),
+                   wrapper_kwargs={**plan.wrapper_kwargs, **(g_off or {})},
+                   assistance_kwargs={**plan.assistance_kwargs, **(a_off or {})}, env_kwargs=rec.env_kwargs,
+                   intent_observation=rec.intent_observation, max_episode_steps=rec.max_episode_steps,
+                   reward_shaping=rec.reward_shaping or "none", shaping_kwargs=plan.shaping_kwargs,
+                   deterministic=rec.eval_deterministic)
+    res["retention"] = off
+    return res
+
+
+def train_seed(plan: TrainingPlan, seed: int, seed_dir: Path, *, shown_dir: Path | None = None,
+               log_formats: Sequence[str] = ("csv",), progress: bool = True) -> dict[str, Any]:
+    """Step 3 of :func:`train`: train one seed from scratch in ``seed_dir`` (module docstring:
+    seeding, files), evaluate it along the way and at the end (and without help, for the
+    retention test); write ``result.json``, ``model.json`` and, last, ``model.zip``. A seed
+    whose ``model.zip`` exists is not retrained: its ``result.json`` is returned with
+    ``skipped=True``. ``shown_dir``: the folder the JSON files name (default ``seed_dir``)."""
+    rec = plan.recipe
+    shown = Path(seed_dir) if shown_dir is None else Path(shown_dir)
+    if (seed_dir / "model.zip").exists():
+        return {**read_json(seed_dir / "result.json"), "skipped": True, "model": str(shown / "model.zip"),
+                "logs": str(shown / "logs")}
+    if (seed_dir / "logs").exists():  # an interrupted attempt: start the seed afresh
+        shutil.rmtree(seed_dir / "logs")
+    from stable_baselines3.common.logger import configure
+
+    import torch
+
+    log_formats = list(log_formats)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(rec.torch_threads)  # the recipe's threads: the same seed, the same curve
+    venv = make_vec_env(rec.env_id, rec.n_envs, ENV_SEED_STRIDE * seed, plan.guidance, plan.assistance,
+                        wrapper_kwargs=dict(plan.wrapper_kwargs) or None,
+                        assistance_kwargs=dict(plan.assistance_kwargs) or None, vec_env=plan.vec_env,
+                        **plan.env_args)
+    try:
+        model = algorithm_class(rec.algorithm)(rec.policy, venv, seed=seed, verbose=0, device="cpu",
+                                               **plan.algo_kwargs)
+        venv.seed(ENV_SEED_STRIDE * seed)  # the constructor re-seeded the envs with `seed`
+        model.set_logger(configure(str(seed_dir / "logs"), log_formats))
+        pre = None
+        if rec.pretrain is not None:
+            from sa_gym.training.pretrain import pretrain
+
+            t_pre = time.perf_counter()
+            # the teacher demonstrates in the learner's own (wrapped) env
+            pre = pretrain(model, plan.make_eval_env, rec.pretrain, seed=seed, seed_stride=ENV_SEED_STRIDE,
+                           gamma=float(rec.hyperparameters.get("gamma", 0.99)))
+            pre["seconds"] = time.perf_counter() - t_pre
+
+        def evaluate_fn(m):
+            return summarize_episodes(run_episodes(_predict_fn(m, rec.eval_deterministic), plan.make_eval_env,
+                                                   list(plan.eval_seeds)))
+
+        curve_cb, callbacks = _make_callbacks(evaluate_fn, rec.eval_every,
+                                              lambda rows, d=seed_dir: _write_curve(d, rows),
+                                              rec.total_timesteps, progress, f"seed {seed}")
+        t0 = time.perf_counter()
+        model.learn(total_timesteps=rec.total_timesteps, callback=callbacks)
+        wall = time.perf_counter() - t0
+        retention = _retention_result(plan, model)
+    finally:
+        venv.close()
+        torch.set_num_threads(threads)
+    result = {
+        "seed": seed,
+        "num_timesteps": int(model.num_timesteps),
+        "wall_seconds": wall,
+        "eval_seconds": curve_cb.eval_seconds,
+        "steps_per_second": model.num_timesteps / max(wall - curve_cb.eval_seconds, 1e-9),
+        "curve": curve_cb.rows,
+        "final": curve_cb.last,
+        "steps_to_threshold": steps_to_threshold(curve_cb.rows, rec.success_threshold),
+        "pretrain": pre,
+        "model": str(shown / "model.zip"),
+        "logs": str(shown / "logs"),
+        "log_formats": log_formats,
+    }
+    if retention is not None:
+        result["retention"] = retention
+    atomic_write_json(seed_dir / "result.json", result)
+    atomic_write_json(seed_dir / "model.json", plan.model_settings(seed, model.num_timesteps))
+    atomic_write_bytes(seed_dir / "model.zip", lambda f, m=model: m.save(f))  # last: marks the seed done
+    return jsonable(result)
+
+
+def summarize_training(plan: TrainingPlan, results: Mapping[int, Mapping[str, Any]], shown_dir: Path,
+                       log_formats: Sequence[str]) -> dict[str, Any]:
+    """Step 4 of :func:`train`: the run's summary (settings, every seed, the aggregate)."""
+    rec = plan.recipe
+    return {"out_dir": str(shown_dir), "recipe": rec.name, "env_id": rec.env_id, "guidance": plan.guidance,
+            "assistance": plan.assistance, "total_timesteps": rec.total_timesteps, "n_envs": rec.n_envs,
+            "eval_seeds": list(plan.eval_seeds), "log_formats": list(log_formats),
+            "seeds": {str(s): results[s] for s in plan.seeds},
+            "aggregate": _aggregate(results, rec.success_threshold)}
+
+
 def train(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = None, *, guidance: str = "none",
           assistance: str = "none", seeds: Sequence[int] = (0, 1, 2, 3, 4), total_timesteps: int | None = None,
           out_dir: str | Path = "runs/train", progress: bool = True, env_kwargs: Mapping[str, Any] | None = None,
@@ -521,7 +730,9 @@ def train(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = 
           n_envs: int | None = None, eval_every: int | None = None, eval_episodes: int | None = None,
           vec_env: str = "dummy", retention: bool = True,
           record_dir: str | Path | None = None) -> dict[str, Any]:
-    """Train one recipe on several seeds; save models, learning curves and logs; summarize.
+    """Train one recipe on several seeds; save models, learning curves and logs; summarize:
+    :func:`plan_training` -> the run folder's settings -> :func:`train_seed` per seed ->
+    :func:`summarize_training` (``out_dir/summary.json``).
 
     Args:
         recipe: a bundled recipe name (``"ppo_excavator"``), a path, a :class:`Recipe` or dict.
@@ -553,153 +764,29 @@ def train(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = 
         per seed (curve, final evaluation, retention, steps_to_threshold, steps/s) and the
         aggregate over seeds.
     """
-    rec = load_recipe(recipe)
-    changes: dict[str, Any] = {}
-    if env_id is not None:
-        changes["env_id"] = env_id
-    if env_kwargs:
-        changes["env_kwargs"] = {**rec.env_kwargs, **dict(env_kwargs)}
-    for field, value in (("total_timesteps", total_timesteps), ("n_envs", n_envs), ("eval_every", eval_every),
-                         ("eval_episodes", eval_episodes)):
-        if value is not None:
-            changes[field] = value
-    rec = rec.replace(**changes) if changes else rec
-    seeds = _check_seeds(seeds)
-    g_factory = lookup(GUIDANCE_WRAPPERS, "guidance", guidance)
-    a_factory = lookup(ASSISTANCE_WRAPPERS, "assistance", assistance)
-    wrapper_kwargs = dict(wrapper_kwargs or {})
-    assistance_kwargs = dict(assistance_kwargs or {})
-    algo_kwargs = algorithm_kwargs(rec)  # validates the hyperparameters before any work
-    shaping_kwargs = {"gamma": float(rec.hyperparameters.get("gamma", 0.99))} if rec.reward_shaping else None
-    env_args = dict(env_kwargs=rec.env_kwargs, intent_observation=rec.intent_observation,
-                    max_episode_steps=rec.max_episode_steps, reward_shaping=rec.reward_shaping,
-                    shaping_kwargs=shaping_kwargs)
-    eval_seeds = [EVAL_SEED_BASE + k for k in range(rec.eval_episodes)]
-
+    plan = plan_training(recipe, env_id, guidance=guidance, assistance=assistance, seeds=seeds,
+                         total_timesteps=total_timesteps, env_kwargs=env_kwargs, wrapper_kwargs=wrapper_kwargs,
+                         assistance_kwargs=assistance_kwargs, n_envs=n_envs, eval_every=eval_every,
+                         eval_episodes=eval_episodes, vec_env=vec_env, retention=retention)
     out = Path(out_dir)
-    config = {"recipe": rec.to_dict(), "guidance": guidance, "assistance": assistance,
-              "wrapper_kwargs": jsonable(wrapper_kwargs), "assistance_kwargs": jsonable(assistance_kwargs),
-              "eval_seeds": eval_seeds}
-    config = jsonable(config)
     shown = out if record_dir is None else Path(record_dir)  # the folder the JSON files name
     with lock_directory(out):  # one run per out_dir: no interleaved logs, no clobbered models
-        import torch
         from tqdm.auto import tqdm
 
-        if (out / "config.json").exists():
-            old = read_json(out / "config.json")
-
-            def settings(c):  # the recipe's description is prose: rewording it changes no result
-                return {**c, "recipe": {k: v for k, v in (c.get("recipe") or {}).items() if k != "description"}}
-
-            old_s, new_s = settings(old), settings(config)
-            diff = sorted(k for k in set(old_s) | set(new_s) if old_s.get(k) != new_s.get(k))
-            if diff:
-                detail = "; ".join(f"{k}: {old.get(k)!r} -> {config.get(k)!r}" for k in diff)[:600]
-                raise ValueError(f"out_dir={str(out)!r} holds a run with other settings ({detail}); "
-                                 "use another out_dir or delete it")
-        else:
-            atomic_write_json(out / "config.json", config)
-
-        def make_eval():
-            return make_env(rec.env_id, guidance=guidance, assistance=assistance, wrapper_kwargs=wrapper_kwargs or None,
-                            assistance_kwargs=assistance_kwargs or None, monitor=False, **env_args)
-
+        _claim_run_folder(out, plan.run_config())
         log_formats = ["csv"] + (["tensorboard"] if _tensorboard_available() else [])
-        cls = algorithm_class(rec.algorithm)
         results: dict[int, dict] = {}
-        bar = tqdm(seeds, desc=f"{rec.name} guidance={guidance} assistance={assistance}", unit="seed",
+        bar = tqdm(plan.seeds, desc=f"{plan.recipe.name} guidance={guidance} assistance={assistance}", unit="seed",
                    disable=not progress, dynamic_ncols=True)
-        threads = torch.get_num_threads()
         try:
-            torch.set_num_threads(rec.torch_threads)
             for seed in bar:
-                seed_dir = out / f"seed_{seed}"
-                if (seed_dir / "model.zip").exists():
-                    results[seed] = {**read_json(seed_dir / "result.json"), "skipped": True,
-                                     "model": str(shown / seed_dir.name / "model.zip"),
-                                     "logs": str(shown / seed_dir.name / "logs")}
-                    continue
-                if (seed_dir / "logs").exists():  # an interrupted attempt: start the seed afresh
-                    shutil.rmtree(seed_dir / "logs")
-                from stable_baselines3.common.logger import configure
-
-                venv = make_vec_env(rec.env_id, rec.n_envs, ENV_SEED_STRIDE * seed, guidance, assistance,
-                                    wrapper_kwargs=wrapper_kwargs or None, assistance_kwargs=assistance_kwargs or None,
-                                    vec_env=vec_env, **env_args)
-                try:
-                    model = cls(rec.policy, venv, seed=seed, verbose=0, device="cpu", **algo_kwargs)
-                    venv.seed(ENV_SEED_STRIDE * seed)  # the constructor re-seeded the envs with `seed`
-                    model.set_logger(configure(str(seed_dir / "logs"), log_formats))
-                    pre = None
-                    if rec.pretrain is not None:
-                        from sa_gym.training.pretrain import pretrain
-
-                        t_pre = time.perf_counter()
-                        # the teacher demonstrates in the learner's own (wrapped) env
-                        pre = pretrain(model, make_eval, rec.pretrain, seed=seed, seed_stride=ENV_SEED_STRIDE,
-                                       gamma=float(rec.hyperparameters.get("gamma", 0.99)))
-                        pre["seconds"] = time.perf_counter() - t_pre
-
-                    def evaluate_fn(m):
-                        return summarize_episodes(run_episodes(_predict_fn(m, rec.eval_deterministic), make_eval,
-                                                               eval_seeds))
-
-                    curve_cb, callbacks = _make_callbacks(evaluate_fn, rec.eval_every,
-                                                          lambda rows, d=seed_dir: _write_curve(d, rows),
-                                                          rec.total_timesteps, progress, f"seed {seed}")
-                    t0 = time.perf_counter()
-                    model.learn(total_timesteps=rec.total_timesteps, callback=callbacks)
-                    wall = time.perf_counter() - t0
-                finally:
-                    venv.close()
-                result = {
-                    "seed": seed,
-                    "num_timesteps": int(model.num_timesteps),
-                    "wall_seconds": wall,
-                    "eval_seconds": curve_cb.eval_seconds,
-                    "steps_per_second": model.num_timesteps / max(wall - curve_cb.eval_seconds, 1e-9),
-                    "curve": curve_cb.rows,
-                    "final": curve_cb.last,
-                    "steps_to_threshold": steps_to_threshold(curve_cb.rows, rec.success_threshold),
-                    "pretrain": pre,
-                    "model": str(shown / seed_dir.name / "model.zip"),
-                    "logs": str(shown / seed_dir.name / "logs"),
-                    "log_formats": log_formats,
-                }
-                g_off = g_factory.retention_kwargs if g_factory is not None else None
-                a_off = a_factory.retention_kwargs if a_factory is not None else None
-                off = [kind for kind, o in (("guidance", g_off), ("assistance", a_off)) if o is not None]
-                if retention and off:
-                    result["retention"] = evaluate(
-                        model, rec.env_id, guidance=guidance, assistance=assistance, seeds=eval_seeds,
-                        wrapper_kwargs={**wrapper_kwargs, **(g_off or {})},
-                        assistance_kwargs={**assistance_kwargs, **(a_off or {})}, env_kwargs=rec.env_kwargs,
-                        intent_observation=rec.intent_observation, max_episode_steps=rec.max_episode_steps,
-                        reward_shaping=rec.reward_shaping or "none", shaping_kwargs=shaping_kwargs,
-                        deterministic=rec.eval_deterministic)
-                    result["retention"]["retention"] = off
-                settings = {"algorithm": rec.algorithm, "recipe": rec.name, "env_id": rec.env_id,
-                            "env_kwargs": rec.env_kwargs, "max_episode_steps": rec.max_episode_steps,
-                            "intent_observation": rec.intent_observation, "reward_shaping": rec.reward_shaping,
-                            "shaping_kwargs": shaping_kwargs, "guidance": guidance,
-                            "assistance": assistance, "wrapper_kwargs": jsonable(wrapper_kwargs),
-                            "assistance_kwargs": jsonable(assistance_kwargs), "seed": seed,
-                            "num_timesteps": int(model.num_timesteps)}
-                atomic_write_json(seed_dir / "result.json", result)
-                atomic_write_json(seed_dir / "model.json", settings)
-                atomic_write_bytes(seed_dir / "model.zip", lambda f, m=model: m.save(f))  # last: marks the seed done
-                results[seed] = jsonable(result)
-                if progress:
-                    bar.set_postfix(success=f"{result['final']['success_rate']:.2f}")
+                results[seed] = train_seed(plan, seed, out / f"seed_{seed}", shown_dir=shown / f"seed_{seed}",
+                                           log_formats=log_formats, progress=progress)
+                if progress and not results[seed].get("skipped"):
+                    bar.set_postfix(success=f"{results[seed]['final']['success_rate']:.2f}")
         finally:
-            torch.set_num_threads(threads)
             bar.close()
-        summary = {"out_dir": str(shown), "recipe": rec.name, "env_id": rec.env_id, "guidance": guidance,
-                   "assistance": assistance, "total_timesteps": rec.total_timesteps, "n_envs": rec.n_envs,
-                   "eval_seeds": eval_seeds, "log_formats": log_formats,
-                   "seeds": {str(s): results[s] for s in seeds},
-                   "aggregate": _aggregate(results, rec.success_threshold)}
+        summary = summarize_training(plan, results, shown, log_formats)
         atomic_write_json(out / "summary.json", summary)
         return jsonable(summary)
 
@@ -726,5 +813,6 @@ def format_summary(summary: Mapping[str, Any]) -> str:
 
 
 __all__ = ["CURVE_INFO_KEYS", "EVAL_SEED_BASE", "ENV_SEED_STRIDE", "compare_learning_speed", "evaluate", "fig8_metrics", "format_summary",
-           "run_episodes", "steps_to_threshold", "summarize_episodes", "train"]
+           "plan_training", "run_episodes", "steps_to_threshold", "summarize_episodes", "summarize_training",
+           "train", "train_seed", "TrainingPlan"]
 

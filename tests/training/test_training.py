@@ -458,3 +458,19 @@ def test_cli_train(tmp_path, capsys):
     with pytest.raises(ValueError, match="unknown recipe 'nope_recipe'"):
         args.func(args)
     assert Path(tmp_path / "o" / "seed_2" / "model.zip").is_file()
+
+
+def test_the_steps_of_train_give_its_result(exc_run, tmp_path):
+    """plan_training -> train_seed -> summarize_training, called one by one, give what
+    train() gives (the same seed's curve, bit for bit on CPU with one thread)."""
+    out, summary = exc_run
+    with pytest.raises(ValueError, match="guidance='oracle' is not registered"):
+        T.plan_training(tiny(), guidance="oracle")
+    assert not any(tmp_path.iterdir())  # refused before any file
+    plan = T.plan_training(tiny(), seeds=(0,))
+    assert plan.seeds == (0,) and plan.run_config() == json.loads((out / "config.json").read_text())
+    res = T.train_seed(plan, 0, tmp_path / "seed_0", progress=False)
+    assert res["curve"] == summary["seeds"]["0"]["curve"] and (tmp_path / "seed_0" / "model.zip").is_file()
+    assert T.train_seed(plan, 0, tmp_path / "seed_0", progress=False)["skipped"] is True
+    s = T.summarize_training(plan, {0: res}, tmp_path, ["csv"])
+    assert s["aggregate"] == summary["aggregate"] and s["seeds"]["0"]["curve"] == res["curve"]
