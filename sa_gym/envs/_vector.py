@@ -55,6 +55,9 @@ def stack_infos(infos: Sequence[dict[str, Any]], ids: Sequence[int], num_envs: i
     numbers), arrays stacked along a new env axis, anything else in an object array, nested
     dicts recursively, and for every key a mask ``_key`` of the envs that have it.
     """
+    first = infos[0]
+    if all(info.keys() == first.keys() for info in infos):
+        return _stack_alike(infos, list(ids), num_envs)
     out: dict[str, Any] = {}
     keys: dict[str, None] = {}
     for info in infos:
@@ -78,6 +81,30 @@ def stack_infos(infos: Sequence[dict[str, Any]], ids: Sequence[int], num_envs: i
         mask = np.zeros(num_envs, dtype=np.bool_)
         mask[[i for i, _ in rows]] = True
         out[key], out[f"_{key}"] = array, mask
+    return out
+
+
+def _stack_alike(infos: Sequence[dict[str, Any]], ids: list[int], num_envs: int) -> dict[str, Any]:
+    """:func:`stack_infos` when every info has the same keys (every step but rare ones)."""
+    mask = np.zeros(num_envs, dtype=np.bool_)
+    mask[ids] = True
+    out: dict[str, Any] = {}
+    for key, first in infos[0].items():
+        values = [info[key] for info in infos]
+        if isinstance(first, dict):
+            array = stack_infos(values, ids, num_envs)
+        elif _is_scalar(first):
+            array = np.zeros(num_envs, dtype=type(first))
+            array[ids] = values
+        elif isinstance(first, np.ndarray):
+            array = np.zeros((num_envs, *first.shape), dtype=first.dtype)
+            for i, v in zip(ids, values):
+                array[i] = v
+        else:
+            array = np.full(num_envs, fill_value=None, dtype=object)
+            for i, v in zip(ids, values):
+                array[i] = v
+        out[key], out[f"_{key}"] = array, mask.copy()
     return out
 
 

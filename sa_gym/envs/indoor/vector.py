@@ -4,10 +4,11 @@
 (every indoor id registers it). Env ``i`` gives exactly what :class:`IndoorTeleopEnv` gives
 with the same seed (``reset(seed=s)`` seeds env ``i`` with ``s + i``), through the same code:
 
-* per env, on ``num_threads`` threads: the physics substeps (``mj_step`` releases the GIL),
-  the physics check, the laser cast (``mj_multiRay``, also GIL-free) and its noise draw from
-  the env's own generator;
-* for the whole batch in NumPy: poses, clipping, velocity and pose observations, every
+* per env, on ``num_threads`` threads: the physics substeps (``mj_step`` releases the GIL)
+  and the physics check; then, in a second pass, the laser cast (``mj_multiRay``, also
+  GIL-free);
+* per env in Python: the laser noise, drawn from the env's own generator;
+* for the whole batch in NumPy: the beam directions, clipping, velocity and pose observations, every
   candidate's target point (:meth:`SemanticMap.target_points_map_batch`), the robot-frame
   candidates and their distances, the reward terms and the info arrays (built once per batch
   in gymnasium's vector form, ``_key`` masks included);
@@ -24,6 +25,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import mujoco
 import numpy as np
 
 from sa_gym.envs._vector import BatchedVectorEnv, merge_infos, stack_infos
@@ -56,8 +58,10 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
         n, beams = self.num_envs, len(first.beam_angles)
         # every env's laser buffer is a row of one array: the batch reads it without a copy
         self._ranges = np.zeros((n, beams))
-        for i, env in enumerate(self.envs):
-            env._ray_dist = self._ranges[i]
+        self._vecs = np.zeros((n, 3 * beams))  # beam directions, (x, y, z) per beam, z = 0
+        self._beams = beams
+        self._beam_cos, self._beam_sin = first._beam_cos, first._beam_sin
+        self._noise_std = first.laser_noise_std
         self._poses = np.zeros((n, 3))
         self._cos = np.zeros(n)
         self._sin = np.zeros(n)
@@ -82,20 +86,46 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
 
     # ------------------------------------------------------------------------------------
     def _physics(self, ids: np.ndarray, u: np.ndarray) -> None:
-        """Per env (one thread per chunk): substeps, physics check, laser and its noise."""
-        envs, poses, cos, sin, qvel = self.envs, self._poses, self._cos, self._sin, self._qvel
+        """Per env (one thread per chunk): the substeps, the physics check, the new pose."""
+        envs, poses, qvel, collided, errors = self.envs, self._poses, self._qvel, self._collided, self._errors
         for i in ids:
             env = envs[i]
-            self._collided[i] = env._advance(u[i])
+            collided[i] = env._advance(u[i])
             err = env._check_physics()
-            self._errors[i] = err
-            if err:
-                continue
-            pose = env._pose()
-            c, s = math.cos(pose[2]), math.sin(pose[2])
-            env._cast(pose, c, s)
-            poses[i], cos[i], sin[i] = pose, c, s
-            qvel[i] = env.data.qvel[env._vadr]
+            errors[i] = err
+            if not err:
+                poses[i] = env._pose()
+                qvel[i] = env.data.qvel[env._vadr]
+
+    def _rays(self, ids: np.ndarray) -> None:
+        """Per env (one thread per chunk): one ``mj_multiRay`` from the laser along the batch's
+        beam directions into the env's row of ranges."""
+        envs, poses, vecs, ranges = self.envs, self._poses, self._vecs, self._ranges
+        for i in ids:
+            env = envs[i]
+            p = poses[i]
+            mujoco.mj_multiRay(env.model, env.data, np.array([p[0], p[1], env._laser_z]), vecs[i],
+                               env._geomgroup, 1, env._robot_body, env._ray_geom, ranges[i], None,
+                               self._beams, self._laser_range)
+
+    def _laser(self, ids: np.ndarray) -> None:
+        """The single env's ``_cast`` for the envs ``ids``: directions for the whole batch, rays
+        on the threads, then the no-return value and each env's own noise draw."""
+        yaw = self._poses[ids, 2].tolist()
+        c = np.array([math.cos(y) for y in yaw])
+        s = np.array([math.sin(y) for y in yaw])
+        self._cos[ids], self._sin[ids] = c, s
+        bc, bs = self._beam_cos, self._beam_sin
+        vec = self._vecs.reshape(self.num_envs, self._beams, 3)
+        vec[ids, :, 0] = bc * c[:, None] - bs * s[:, None]
+        vec[ids, :, 1] = bs * c[:, None] + bc * s[:, None]
+        self._parallel(self._rays, ids)
+        r = self._ranges[ids]
+        r[r < 0.0] = self._laser_range
+        if self._noise_std > 0:
+            envs, std, shape = self.envs, self._noise_std, (self._beams,)
+            r += np.stack([envs[i].np_random.normal(0.0, std, shape) for i in ids])
+        self._ranges[ids] = r
 
     def _step_envs(self, ids: np.ndarray, actions: np.ndarray) -> dict[str, Any]:
         for i in ids:
@@ -107,7 +137,10 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
         self._parallel(lambda chunk: self._physics(chunk, u), ids)
         failed = [i for i in ids if self._errors[i]]
         ok = np.array([i for i in ids if not self._errors[i]], dtype=np.intp) if failed else ids
-        infos = self._conclude(ok, u) if len(ok) else {}
+        infos = {}
+        if len(ok):
+            self._laser(ok)
+            infos = self._conclude(ok, u)
         if failed:
             merge_infos(infos, self._fail(failed, u))
         return infos
