@@ -9,6 +9,8 @@
     sa-gym assist-eval [--quick]             task-aware assistance: operators x latency x policy
     sa-gym reproduce [--quick] [--out DIR]   the whole pipeline: report.md, results.json, figures
     sa-gym bench [--seconds S]               steps/s of every id against reference envs
+    sa-gym study run PROTOCOL --participant ID [--simulated PROFILE]   one participant of a user study
+    sa-gym study report DIR                  statistics and box plots over a study's participants
 """
 
 from __future__ import annotations
@@ -253,6 +255,38 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     return 0 if res["ok"] else 1
 
 
+def _cmd_study(args: argparse.Namespace) -> int:
+    if args.study_command == "run":
+        from sa_gym.study.protocol import load_protocol
+        from sa_gym.study.runner import run_participant
+
+        proto = load_protocol(args.protocol)
+        out = Path(args.out) if args.out else Path("studies") / proto.name
+        res = run_participant(proto, args.participant, out, simulated=args.simulated, index=args.index,
+                              device=args.device, layout=args.layout, progress=not args.no_progress)
+        rows = [(t["id"], t.get("task", "-"), *(_study_cell(t["metrics"].get(m)) for m in _study_columns(proto)))
+                for t in res["trials"]]
+        print(format_table(("trial", "task", *_study_columns(proto)), rows))
+        print(f"participant {args.participant}: order {' -> '.join(res['order'])}; "
+              f"{'complete' if res['complete'] else 'incomplete'}; written to {out / args.participant}")
+        return 0
+    from sa_gym.study.report import format_report, study_report
+
+    rep = study_report(args.dir, alpha=args.alpha, figures=not args.no_figures)
+    print(format_report(rep))
+    print(f"written to {Path(args.dir) / 'report.md'} and {Path(args.dir) / 'report.json'}")
+    return 0
+
+
+def _study_columns(proto) -> tuple[str, ...]:
+    return (("success", "completion_time", "n_actions", "n_errors") if proto.kind == "excavator"
+            else ("success", "time_s", "collisions", "effort"))
+
+
+def _study_cell(v) -> str:
+    return "-" if v is None else (str(v) if isinstance(v, (bool, int)) else f"{v:.1f}")
+
+
 def check_free_space(path: str | os.PathLike, min_free: int = 2**20) -> None:
     """``OSError(ENOSPC)`` naming ``path`` when less than ``min_free`` bytes are free in its
     folder: a full disk is found before a long recording (an almost full one only when the
@@ -365,6 +399,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_train_parser(sub)
     add_assist_eval_parser(sub)
     add_reproduce_parser(sub)
+    add_study_parser(sub)
 
     p = sub.add_parser("bench", help="single-env steps/s of every id against reference envs")
     p.add_argument("--seconds", type=float, default=3.0, help="measuring time per env (default 3)")
@@ -482,11 +517,37 @@ def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
+def add_study_parser(subparsers) -> argparse.ArgumentParser:
+    """Register ``study run`` and ``study report`` on ``subparsers``."""
+    p = subparsers.add_parser(
+        "study", help="user studies: run one participant through a protocol, or report over all participants",
+        description="A user study: a protocol file (conditions, trials, practice, breaks, NASA-TLX, seeds; "
+                    "see sa_gym.study.protocol), one resumable folder per participant, and the report.")
+    sub = p.add_subparsers(dest="study_command", required=True)
+    r = sub.add_parser("run", help="run (or resume) one participant; finished trials are skipped")
+    r.add_argument("protocol", help="protocol JSON file, or a bundled name (guided_vs_unguided, assistance_latency)")
+    r.add_argument("--participant", required=True, metavar="ID",
+                   help="participant id (folder name; its trailing number is the Latin-square index)")
+    r.add_argument("--simulated", nargs="?", const=True, default=None, metavar="PROFILE",
+                   help="a simulated participant (scripted novice) of PROFILE (default: the protocol's)")
+    r.add_argument("--index", type=int, default=None, help="Latin-square index (default: the id's number)")
+    r.add_argument("--device", default=None, help="a person's device: keyboard (default), gamepad or script:FILE")
+    r.add_argument("--layout", default="iso", choices=("iso", "sae"), help="excavator control pattern (default iso)")
+    r.add_argument("--out", default=None, metavar="DIR", help="the study folder (default studies/<protocol name>)")
+    r.add_argument("--no-progress", action="store_true", help="no progress bar")
+    r = sub.add_parser("report", help="aggregate every participant of a study folder: report.md, report.json, PNGs")
+    r.add_argument("dir", help="the study folder (the --out of study run)")
+    r.add_argument("--alpha", type=float, default=0.05, help="significance level (default 0.05)")
+    r.add_argument("--no-figures", action="store_true", help="no box plots")
+    p.set_defaults(func=_cmd_study)
+    return p
+
+
 #: commands whose output directory (``--out``) is locked here for the whole command
 #: (``train`` and ``reproduce`` lock theirs in the library functions)
 LOCKED_OUTPUT_DIRS = ("evaluate", "assist-eval")
 #: commands that resume when run again after an interruption
-RESUMABLE = ("train", "reproduce")
+RESUMABLE = ("train", "reproduce", "study")
 #: arguments that name something the command writes
 _OUTPUT_ARGS = ("out", "save_frame", "demos")
 

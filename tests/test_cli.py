@@ -107,7 +107,7 @@ def test_every_command_is_registered_with_a_handler():
     parser = cli.build_parser()
     sub = next(a for a in parser._actions if a.dest == "command")
     assert set(sub.choices) == {"envs", "rollout", "collect", "map", "evaluate", "train", "assist-eval",
-                                "reproduce", "bench"}
+                                "reproduce", "bench", "study", "teleop", "replay"}
     for name, p in sub.choices.items():
         assert p.get_default("func").__module__ == "sa_gym.cli", name
 
@@ -135,3 +135,28 @@ def test_train_env_kwargs_errors_name_the_option(value, match, capsys, tmp_path)
     assert main(["train", "excavator", "--env-kwargs", value, "--out", str(tmp_path / "run")]) == 2
     err = capsys.readouterr().err
     assert re.search(match, err) and "Traceback" not in err
+
+
+def test_study_run_and_report_from_the_command_line(tmp_path, capsys):
+    import json
+
+    from sa_gym import cli
+
+    proto = tmp_path / "tiny.json"
+    proto.write_text(json.dumps({
+        "name": "tiny-cli", "env": "sa_gym/ExcavatorTruckLoading-v0", "max_episode_steps": 30,
+        "conditions": [{"name": "cards", "hints": "oracle"}, {"name": "none"}], "trials_per_condition": 1}),
+        encoding="utf-8")
+    out = tmp_path / "study"
+    for pid in ("P1", "P2"):
+        assert cli.main(["study", "run", str(proto), "--participant", pid, "--simulated", "--out", str(out),
+                         "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "participant P1: order none -> cards; complete" in printed
+    assert "participant P2: order cards -> none; complete" in printed
+    assert cli.main(["study", "report", str(out), "--no-figures"]) == 0
+    text = capsys.readouterr().out
+    assert "cards_vs_none" in text and (out / "report.json").exists()
+    assert cli.main(["study", "run", str(proto), "--participant", "P3", "--simulated", "expert",
+                     "--out", str(out)]) == 2
+    assert "simulated profile 'expert'" in capsys.readouterr().err
