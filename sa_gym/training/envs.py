@@ -224,9 +224,12 @@ def make_vec_env(env_id: str, n_envs: int = 4, seed: int = 0, guidance: str = "n
     ``seed + i`` at its first reset (SB3's ``VecEnv.seed``), later resets continue its stream.
 
     Args:
-        vec_env: ``"dummy"`` (``DummyVecEnv``, one process; the default and the fastest for
-            these envs on 2 cores) or ``"subproc"`` (``SubprocVecEnv``; every wrapper and its
-            kwargs must pickle).
+        vec_env: ``"dummy"`` (``DummyVecEnv``, one process; the default),
+            ``"subproc"`` (``SubprocVecEnv``; every wrapper and its kwargs must pickle) or
+            ``"native"`` (:class:`~sa_gym.training.vec.NativeVecEnv` over the id's native
+            vector env under a ``VecMonitor``: the same observations, rewards and dones as
+            ``"dummy"`` with the same seeds, faster; only without guidance, assistance,
+            intent observation and reward shaping, which are single-env wrappers).
 
     The other arguments are those of :func:`make_env`; all envs share ``wrapper_kwargs`` (one
     task structure).
@@ -237,8 +240,13 @@ def make_vec_env(env_id: str, n_envs: int = 4, seed: int = 0, guidance: str = "n
         raise ValueError(f"n_envs={n_envs!r} must be a positive integer")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"seed={seed!r} must be a non-negative integer")
-    if vec_env not in ("dummy", "subproc"):
-        raise ValueError(f"vec_env={vec_env!r} must be 'dummy' or 'subproc'")
+    if vec_env not in ("dummy", "subproc", "native"):
+        raise ValueError(f"vec_env={vec_env!r} must be 'dummy', 'subproc' or 'native'")
+    if vec_env == "native":
+        return _native_vec_env(env_id, n_envs, seed, guidance=guidance, assistance=assistance,
+                               env_kwargs=env_kwargs, wrapper_kwargs=wrapper_kwargs,
+                               assistance_kwargs=assistance_kwargs, intent_observation=intent_observation,
+                               max_episode_steps=max_episode_steps, reward_shaping=reward_shaping)
     kwargs = dict(guidance=guidance, assistance=assistance, env_kwargs=env_kwargs, wrapper_kwargs=wrapper_kwargs,
                   assistance_kwargs=assistance_kwargs, intent_observation=intent_observation,
                   max_episode_steps=max_episode_steps, reward_shaping=reward_shaping, shaping_kwargs=shaping_kwargs)
@@ -252,3 +260,29 @@ def make_vec_env(env_id: str, n_envs: int = 4, seed: int = 0, guidance: str = "n
         venv = SubprocVecEnv([functools.partial(make_env, env_id, **kwargs) for _ in range(n_envs)])
     venv.seed(seed)
     return venv
+
+
+def _native_vec_env(env_id: str, n_envs: int, seed: int, *, guidance, assistance, env_kwargs, wrapper_kwargs,
+                    assistance_kwargs, intent_observation, max_episode_steps, reward_shaping):
+    """``make_vec_env(..., vec_env="native")``: the id's native vector env, SB3's interface."""
+    import sa_gym  # noqa: F401  (registers the ids)
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from sa_gym.training.vec import NativeVecEnv
+
+    wrapped = {"guidance": guidance != "none", "assistance": assistance != "none",
+               "intent_observation": bool(intent_observation), "reward_shaping": reward_shaping is not None,
+               "wrapper_kwargs": bool(wrapper_kwargs), "assistance_kwargs": bool(assistance_kwargs)}
+    if any(wrapped.values()):
+        names = [k for k, v in wrapped.items() if v]
+        raise ValueError(f"vec_env='native' steps the bare env, but {names} ask for single-env wrappers; "
+                         "use vec_env='dummy' with them")
+    if env_id not in gym.registry or gym.registry[env_id].vector_entry_point is None:
+        raise ValueError(f"env_id={env_id!r} has no native vector env (vector_entry_point); use vec_env='dummy'")
+    make_kwargs = dict(env_kwargs or {})
+    if max_episode_steps is not None:
+        make_kwargs["max_episode_steps"] = int(max_episode_steps)
+    venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", **make_kwargs)
+    out = VecMonitor(NativeVecEnv(venv), info_keywords=("success",))
+    out.seed(seed)
+    return out

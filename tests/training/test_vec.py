@@ -1,0 +1,63 @@
+"""The SB3 adapter over the native vector envs (``make_vec_env(..., vec_env="native")``): the
+same observations, rewards, dones, ``terminal_observation`` and ``TimeLimit.truncated`` as a
+``DummyVecEnv`` of ``gym.make`` envs with the same seeds, and PPO trains on it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import sa_gym  # noqa: F401
+from sa_gym.training.envs import make_vec_env
+
+
+def _same_obs(a: dict, b: dict) -> bool:
+    return a.keys() == b.keys() and all(a[k].dtype == b[k].dtype and np.array_equal(a[k], b[k]) for k in a)
+
+
+@pytest.mark.parametrize("env_id, steps", [("sa_gym/IndoorTeleop-v0", 150), ("sa_gym/ExcavatorTruckLoading-v0", 80)])
+def test_native_adapter_steps_and_resets_as_dummy_vec_env(env_id, steps):
+    native = make_vec_env(env_id, 3, seed=4, vec_env="native", max_episode_steps=25)
+    dummy = make_vec_env(env_id, 3, seed=4, vec_env="dummy", max_episode_steps=25)
+    assert _same_obs(native.reset(), dummy.reset())
+    rng = np.random.default_rng(1)
+    done_seen = 0
+    for t in range(steps):
+        actions = rng.uniform(-1.0, 1.0, (3, *native.action_space.shape)).astype(np.float32)
+        obs, rew, done, infos = native.step(actions)
+        robs, rrew, rdone, rinfos = dummy.step(actions)
+        assert _same_obs(obs, robs), t
+        assert rew.dtype == rrew.dtype and np.array_equal(rew, rrew), t
+        assert np.array_equal(done, rdone), t
+        for i, (a, b) in enumerate(zip(infos, rinfos)):
+            assert a["TimeLimit.truncated"] == b["TimeLimit.truncated"], (t, i)
+            assert ("terminal_observation" in a) == ("terminal_observation" in b), (t, i)
+            if "terminal_observation" in b:
+                assert _same_obs(a["terminal_observation"], b["terminal_observation"]), (t, i)
+            assert ("episode" in a) == ("episode" in b), (t, i)
+            if "episode" in b:
+                assert a["episode"]["l"] == b["episode"]["l"] and a["success"] == b["success"]
+                # VecMonitor sums the float32 rewards, Monitor the float64 ones: equal to float32 rounding
+                assert a["episode"]["r"] == pytest.approx(b["episode"]["r"], rel=1e-5, abs=1e-5)
+        done_seen += int(done.sum())
+    assert done_seen >= 3 * 2
+    native.close()
+    dummy.close()
+
+
+def test_ppo_trains_on_the_native_backend():
+    from stable_baselines3 import PPO
+
+    venv = make_vec_env("sa_gym/IndoorTeleop-v0", 4, seed=0, vec_env="native", max_episode_steps=40)
+    model = PPO("MultiInputPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=512)
+    assert model.num_timesteps >= 512
+    assert len(model.ep_info_buffer) >= 4  # episodes finished through the adapter's resets
+    venv.close()
+
+
+def test_native_backend_refuses_single_env_wrappers():
+    with pytest.raises(ValueError, match=r"vec_env='native' steps the bare env, but \['intent_observation'\]"):
+        make_vec_env("sa_gym/IndoorTeleop-v0", 2, vec_env="native", intent_observation=True)
+    with pytest.raises(ValueError, match="must be 'dummy', 'subproc' or 'native'"):
+        make_vec_env("sa_gym/IndoorTeleop-v0", 2, vec_env="threads")
