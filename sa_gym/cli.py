@@ -11,6 +11,8 @@
     sa-gym bench [--seconds S]               steps/s of every id against reference envs
     sa-gym study run PROTOCOL --participant ID [--simulated PROFILE]   one participant of a user study
     sa-gym study report DIR                  statistics and box plots over a study's participants
+    sa-gym teleop ID [--device ...]          drive an env yourself in a live window, recorded
+    sa-gym replay FILE.npz [--video OUT]     play a recording back in the window or as a video
 """
 
 from __future__ import annotations
@@ -400,6 +402,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_assist_eval_parser(sub)
     add_reproduce_parser(sub)
     add_study_parser(sub)
+    add_teleop_parser(sub)
+    add_replay_parser(sub)
 
     p = sub.add_parser("bench", help="single-env steps/s of every id against reference envs")
     p.add_argument("--seconds", type=float, default=3.0, help="measuring time per env (default 3)")
@@ -517,6 +521,161 @@ def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
+def _teleop_models(args: argparse.Namespace, kind: str, env_kwargs: dict):
+    """The recogniser (indoor ``--assist``) or task structure (excavator ``--hints learned``)
+    of a teleop session: from ``--models DIR`` (``recognizer.pkl`` / ``structure.pkl``, fitted
+    and saved there first when missing) or fitted on expert demonstrations
+    (``sa_gym.training.default_recognizer`` over the scenario's paper tasks,
+    ``default_task_structure``)."""
+    import pickle
+
+    from sa_gym._io import atomic_write
+    from sa_gym.training import envs as tr
+
+    if kind == "indoor" and args.assist != "none":
+        name = "recognizer.pkl"
+        scenario = str(env_kwargs.get("scenario", "office"))
+        tasks = (env_kwargs["task"],) if env_kwargs.get("task") else (
+            ("DC", "OI", "WF", "OB") if scenario == "office" else ("WI", "RD", "GC"))
+
+        def fit():
+            print(f"fitting the task recogniser on 6 expert demonstrations of {','.join(tasks)} in {scenario} ...")
+            return tr.default_recognizer(0, 6, scenario, tuple(tasks))
+    elif kind == "excavator" and args.hints == "learned":
+        name = "structure.pkl"
+
+        def fit():
+            print("learning the flash cards (VGP-NBC on 3 expert demonstrations) ...")
+            return tr.default_task_structure()
+    else:
+        return None
+    if args.models is None:
+        return fit()
+    path = Path(args.models) / name
+    if path.exists():
+        with open(path, "rb") as fh:
+            return pickle.load(fh)
+    model = fit()
+    atomic_write(path, pickle.dumps(model))
+    print(f"saved {path}")
+    return model
+
+
+def _cmd_teleop(args: argparse.Namespace) -> int:
+    import json
+
+    import gymnasium as gym
+
+    from sa_gym.teleop import HumanOperator, make_device
+    from sa_gym.teleop.session import build_teleop_env, run_session
+    from sa_gym.teleop.window import TeleopWindow
+
+    for out, suffix in ((args.record, ".npz"), (args.screenshot, ".png")):
+        if out is not None:
+            if Path(out).suffix.lower() != suffix:
+                raise ValueError(f"{out!r} must end in {suffix}")
+            check_writable(out)
+    env_kwargs = json.loads(args.env_kwargs) if args.env_kwargs else {}
+    if args.task:
+        env_kwargs["task"] = args.task
+    if args.scenario:
+        env_kwargs["scenario"] = args.scenario
+    import sa_gym  # noqa: F401 (registers the ids)
+
+    try:
+        entry = str(gym.spec(args.env_id).entry_point)
+    except gym.error.Error as exc:
+        raise ValueError(f"{args.env_id!r} is not a registered id ({exc}); see `sa-gym envs`") from exc
+    kind = "indoor" if "indoor" in entry else "excavator"
+    model = _teleop_models(args, kind, env_kwargs)
+    env = build_teleop_env(args.env_id, assist=args.assist, recognizer=model if kind == "indoor" else None,
+                           hints=args.hints, structure=model if kind == "excavator" else None,
+                           latency=args.latency, env_kwargs=env_kwargs)
+    device = make_device(args.device, action_dim=int(env.action_space.shape[0]), layout=args.layout)
+    operator = HumanOperator(device, participant=args.participant, dt=float(env.unwrapped.dt))
+    try:
+        window = TeleopWindow(env, title=f"sa-gym teleop {args.env_id}",
+                              n_steps=env.session_metadata.get("hint_n_steps"))
+    except RuntimeError as exc:  # no display
+        print(f"sa-gym teleop: error: {exc}", file=sys.stderr)
+        return 1
+    try:
+        result = run_session(env, operator, window=window, episodes=args.episodes, seed=args.seed,
+                             seconds=args.seconds, record=args.record, screenshot=args.screenshot,
+                             realtime=not args.no_realtime)
+    finally:
+        window.close()
+    rows = [(i, e.get("seed"), e.get("steps"), f"{e.get('time', 0.0):.1f}", e.get("success"), e.get("collisions"),
+             e.get("interrupted")) for i, e in enumerate(result.episodes)]
+    print(format_table(("episode", "seed", "steps", "time s", "success", "collisions", "interrupted"), rows))
+    tm = result.timing
+    parts = [f"{k} {tm[k]['mean_ms']:.1f}" for k in ("sim", "recognition", "render", "draw", "frame") if k in tm]
+    print(f"ms per frame: {', '.join(parts)}; missed deadlines {tm.get('missed', 0)} of {tm.get('frames', 0)} "
+          f"({tm.get('missed_per_minute', 0.0):.1f} per minute at {1e3 / tm.get('period_ms', 100.0):.0f} Hz)")
+    if args.record:
+        print(f"recording written to {args.record}")
+    if args.screenshot:
+        print(f"last frame written to {args.screenshot}")
+    return 0
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from sa_gym.teleop.replay import replay_episode
+
+    if args.video is not None:
+        check_writable(args.video)
+    out = replay_episode(args.file, args.episode, video=args.video, realtime=not args.no_realtime)
+    print(f"replayed {out['steps']} steps of episode {args.episode} (largest pose deviation from the recording "
+          f"{out['drift']:.2g})" + (f"; video written to {out['video']}" if out["video"] else ""))
+    return 0
+
+
+def add_teleop_parser(subparsers) -> argparse.ArgumentParser:
+    """Register ``teleop ID`` (drive an env yourself in a live window) on ``subparsers``."""
+    p = subparsers.add_parser(
+        "teleop", help="drive an environment yourself in a live window (keyboard, gamepad or a script)",
+        description="A live window: the MuJoCo view beside a map / flash-card panel with the assistance or "
+                    "hint overlays; P pauses, R resets, C switches the camera, Esc or closing the window quits. "
+                    "The recording is saved at every episode end and on quit or Ctrl-C.")
+    p.add_argument("env_id", help="sa_gym/IndoorTeleop-v0 or sa_gym/ExcavatorTruckLoading-v0 (see `sa-gym envs`)")
+    p.add_argument("--device", default="keyboard", help="keyboard | gamepad | script:FILE (CSV t,u0,u1,...)")
+    p.add_argument("--layout", choices=("iso", "sae"), default="iso",
+                   help="excavator control pattern of the two sticks (default iso)")
+    p.add_argument("--assist", default="none",
+                   help="indoor blending: none | confidence | entropy_gated | fixed:A (default none)")
+    p.add_argument("--models", default=None, metavar="DIR",
+                   help="recognizer.pkl / structure.pkl in DIR (fitted on expert demonstrations and saved "
+                        "there when missing; default: fitted for this session)")
+    p.add_argument("--hints", choices=("learned", "oracle", "none"), default="none",
+                   help="excavator flash cards: learned (VGP-NBC task structure), oracle (ground truth), none")
+    p.add_argument("--latency", type=float, default=0.0, metavar="SECONDS", help="command latency (default 0)")
+    p.add_argument("--record", default=None, metavar="PATH.npz", help="save the recording here")
+    p.add_argument("--episodes", type=int, default=1, help="episodes (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the first episode (default 0)")
+    p.add_argument("--seconds", type=float, default=None, help="stop after this many seconds of env time")
+    p.add_argument("--screenshot", default=None, metavar="PATH.png", help="write the window's last frame here")
+    p.add_argument("--participant", default=None, help="participant id stored in the recording")
+    p.add_argument("--task", default=None, help="indoor task code (e.g. DC)")
+    p.add_argument("--scenario", default=None, help="indoor scenario (office, cluttered or a JSON path)")
+    p.add_argument("--env-kwargs", default=None, metavar="JSON", help="extra gym.make arguments")
+    p.add_argument("--no-realtime", action="store_true", help="run as fast as possible (scripts)")
+    p.set_defaults(func=_cmd_teleop)
+    return p
+
+
+def add_replay_parser(subparsers) -> argparse.ArgumentParser:
+    """Register ``replay FILE.npz [--episode K] [--video OUT]`` on ``subparsers``."""
+    p = subparsers.add_parser("replay", help="play a recorded dataset back in the window or write a video",
+                              description="Re-simulates an episode from its seed and executed commands and "
+                                          "draws it with the recorded overlays.")
+    p.add_argument("file", help="a .npz recording (sa-gym teleop --record, sa-gym collect)")
+    p.add_argument("--episode", type=int, default=0, help="episode index (default 0)")
+    p.add_argument("--video", default=None, metavar="OUT.gif|OUT.mp4", help="write a video instead of a window")
+    p.add_argument("--no-realtime", action="store_true", help="as fast as possible")
+    p.set_defaults(func=_cmd_replay)
+    return p
+
+
 def add_study_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``study run`` and ``study report`` on ``subparsers``."""
     p = subparsers.add_parser(
@@ -549,7 +708,7 @@ LOCKED_OUTPUT_DIRS = ("evaluate", "assist-eval")
 #: commands that resume when run again after an interruption
 RESUMABLE = ("train", "reproduce", "study")
 #: arguments that name something the command writes
-_OUTPUT_ARGS = ("out", "save_frame", "demos")
+_OUTPUT_ARGS = ("out", "save_frame", "demos", "record", "screenshot", "video")
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -19,6 +19,7 @@ from sa_gym.teleop.devices import (
     GamepadDevice,
     KeyboardDevice,
     ScriptDevice,
+    make_device,
     save_script,
     sticks_to_indoor,
     sticks_to_levers,
@@ -27,5 +28,5 @@ from sa_gym.teleop.operator import HumanOperator, record_metadata
 
 __all__ = [
     "EXCAVATOR_KEYS", "INDOOR_KEYS", "LAYOUTS", "Calibration", "Device", "GamepadDevice", "HumanOperator",
-    "KeyboardDevice", "ScriptDevice", "record_metadata", "save_script", "sticks_to_indoor", "sticks_to_levers",
+    "KeyboardDevice", "ScriptDevice", "make_device", "record_metadata", "save_script", "sticks_to_indoor", "sticks_to_levers",
 ]

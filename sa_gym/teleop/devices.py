@@ -44,8 +44,20 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 __all__ = [
-    "EXCAVATOR_KEYS", "INDOOR_KEYS", "LAYOUTS", "Calibration", "Device", "GamepadDevice", "KeyboardDevice",
-    "ScriptDevice", "apply_deadzone", "save_script", "sticks_to_indoor", "sticks_to_levers",
+    "DEVICE_CHOICES",
+    "EXCAVATOR_KEYS",
+    "INDOOR_KEYS",
+    "LAYOUTS",
+    "Calibration",
+    "Device",
+    "GamepadDevice",
+    "KeyboardDevice",
+    "ScriptDevice",
+    "apply_deadzone",
+    "make_device",
+    "save_script",
+    "sticks_to_indoor",
+    "sticks_to_levers",
 ]
 
 #: excavator control patterns (see the module docstring)
@@ -460,3 +472,24 @@ def save_script(path: str | os.PathLike, times, commands) -> None:
     lines = ["t," + ",".join(f"u{i}" for i in range(commands.shape[1]))]
     lines += [",".join(repr(float(x)) for x in (t, *u)) for t, u in zip(times, commands)]
     atomic_write(path, ("\n".join(lines) + "\n").encode())
+
+
+#: ``--device`` forms
+DEVICE_CHOICES = ("keyboard", "gamepad", "script:FILE")
+
+
+def make_device(spec: str, *, action_dim: int, layout: str | None = None) -> Device:
+    """A device from its command-line form: ``"keyboard"``, ``"gamepad"`` or
+    ``"script:FILE"`` (a CSV ``t,u0,...``). ``layout`` (``"iso"`` / ``"sae"``) applies to the
+    excavator's four levers (``action_dim == 4``) and is ignored for a script."""
+    spec = str(spec)
+    lever_layout = layout if action_dim == 4 else None
+    if action_dim == 4 and lever_layout is None:
+        lever_layout = "iso"
+    if spec == "keyboard":
+        return KeyboardDevice(layout=lever_layout)
+    if spec == "gamepad":
+        return GamepadDevice(layout=lever_layout)
+    if spec.startswith("script:") and len(spec) > len("script:"):
+        return ScriptDevice(spec[len("script:"):], action_dim=action_dim)
+    raise ValueError(f"--device {spec!r} is not a device; use one of {', '.join(DEVICE_CHOICES)}")
