@@ -13,6 +13,8 @@ Per participant, one folder ``OUT/ID/`` (every file written atomically):
   finished when this file exists, so a rerun skips finished trials and a crash or Ctrl-C
   mid-trial loses only that trial;
 * ``tlx-<position>-<condition>.json`` -- the NASA-TLX ratings after a condition (people only);
+* ``<trial id>.interrupted<n>.npz`` -- people only: what was driven of a trial that ended by
+  Ctrl-C, a closed window or a crash (the trial is repeated on the rerun);
 * ``results.json`` -- every finished trial's metrics in plan order (rewritten after each trial).
 
 Trial ids are ``<position>-<condition>-<kind><k>`` (``1-guided-practice1``,
@@ -258,8 +260,14 @@ def _excavator_metrics(env, end) -> dict[str, Any]:
 
 
 def run_trial(protocol: Protocol, condition: Condition, trial: Mapping[str, Any], operator_factory: OperatorFactory,
-              models: Mapping[str, Any], metadata: Mapping[str, Any], *, live: bool = False):
+              models: Mapping[str, Any], metadata: Mapping[str, Any], *, live: bool = False,
+              keep_interrupted: str | os.PathLike | None = None):
     """One trial: ``(DemoDataset of its episode, metrics dict)`` (module docstring).
+
+    ``keep_interrupted``: a path where the steps driven so far are saved (a ``DemoDataset``
+    whose episode has ``metadata["interrupted"] = True``) when the trial ends by an exception
+    (Ctrl-C, a closed window, a crash); the exception is raised again. The trial itself stays
+    unfinished (a rerun repeats it): nothing a person drove is lost.
 
     ``live``: a person drives in the live window (:class:`sa_gym.teleop.window.TeleopWindow`)
     in real time at the env's control rate (a fixed-step clock; each frame's input events go
@@ -326,6 +334,13 @@ def run_trial(protocol: Protocol, condition: Condition, trial: Mapping[str, Any]
         if live:
             metrics["missed_deadlines"] = int(clock["missed"])
         dataset = env.dataset(dict(metadata))
+    except BaseException:
+        if keep_interrupted is not None:
+            env.close()  # closes the episode in progress as interrupted
+            partial = env.dataset(dict(metadata))
+            if len(partial):
+                partial.save(keep_interrupted)
+        raise
     finally:
         if window is not None:
             window.close()
@@ -471,7 +486,12 @@ def run_participant(
                                       **({"task": t["task"]} if "task" in t else {})},
                             "operator": op_meta}
                     t0 = time.perf_counter()
-                    ds, metrics = run_trial(proto, cond, t, operator_factory, models, meta, live=live)
+                    keep = None
+                    if is_person:  # a person's interrupted trial is kept beside the plan (numbered)
+                        n = len(list(folder.glob(f"{t['id']}.interrupted*.npz")))
+                        keep = folder / f"{t['id']}.interrupted{n + 1}.npz"
+                    ds, metrics = run_trial(proto, cond, t, operator_factory, models, meta, live=live,
+                                            keep_interrupted=keep)
                     ds.save(folder / f"{t['id']}.npz")
                     record = json.loads(dumps_json({**t, "metrics": metrics}))  # as a rerun reads it back
                     write_json(folder / f"{t['id']}.json", {**record, "wall_s": time.perf_counter() - t0})

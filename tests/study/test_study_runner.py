@@ -174,3 +174,30 @@ def test_indoor_assistance_latency_protocol(tmp_path):
     assert len(list((tmp_path / "_models").glob("recognizer-*.pkl"))) == 1
     ep = DemoDataset.load(tmp_path / "P00" / "1-none@0.2s-trial1.npz")[0]
     assert ep.task == "DC"
+
+
+def test_a_persons_interrupted_trial_is_kept_and_repeated(ref, tmp_path, monkeypatch):
+    from sa_gym.teleop import HumanOperator, save_script
+
+    d, _ = ref
+    out = _fresh(tmp_path, d)
+    script = tmp_path / "levers.csv"
+    save_script(script, [0.0], np.array([[0.0, 1.0, 0.0, 0.0]]))
+    proto = parse_protocol({**TINY, "practice_trials": 0, "trials_per_condition": 1, "questionnaire": None})
+    real_act, calls = HumanOperator.act, [0]
+
+    def act(self, obs, info):
+        calls[0] += 1
+        if calls[0] == 150 + 30:  # 30 steps into the second trial: Ctrl-C
+            raise KeyboardInterrupt
+        return real_act(self, obs, info)
+
+    monkeypatch.setattr(HumanOperator, "act", act)
+    with pytest.raises(KeyboardInterrupt):
+        run_participant(proto, "P01", out, device=f"script:{script}", progress=False)
+    kept = DemoDataset.load(out / "P01" / "2-guided-trial1.interrupted1.npz")
+    assert kept[0].n_steps == 29 and kept[0].metadata["interrupted"] is True
+    assert kept[0].metadata["operator"] == "human" and not (out / "P01" / "2-guided-trial1.json").exists()
+    monkeypatch.setattr(HumanOperator, "act", real_act)
+    res = run_participant(proto, "P01", out, device=f"script:{script}", progress=False)
+    assert res["complete"] and DemoDataset.load(out / "P01" / "2-guided-trial1.npz")[0].n_steps == 150
