@@ -59,6 +59,7 @@ nav:
       - Learning: api/learning.md
       - Assist: api/assist.md
       - Wrappers: api/wrappers.md
+      - Teleoperation: api/teleop.md
       - Bench: api/bench.md
       - Evaluation: api/evaluation.md
       - User studies: api/study.md

@@ -75,7 +75,7 @@ def site(tmp_path_factory) -> Path:
 
 def test_architecture_lists_the_layers():
     assert architecture_layers() == ["base", "envs", "operators", "data", "learning", "assist",
-                                     "wrappers", "bench", "evaluation", "study", "training", "reproduce", "cli"]
+                                     "wrappers", "teleop", "bench", "evaluation", "study", "training", "reproduce", "cli"]
 
 
 def test_a_page_per_layer(site):
