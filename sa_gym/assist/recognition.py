@@ -47,6 +47,29 @@ data). What happens to points that fit no existing cluster is ``new_clusters=``:
 
 A refit renumbers the clusters (labels are not stable across refits); ``n_refits_`` counts
 them. The SOGP's label set is fixed at its first fit, which is why new clusters need a refit.
+
+Novelty detection (knowing when it does not know; the paper's introspection, Sec. 4.4, and its
+sigma^2(mc) "to discover unmodelled data"): :meth:`TaskRecognizer.novelty_scores` gives a
+per-way-point score of the chosen component's feature, higher = less like the demonstrations
+(:data:`NOVELTY_SCORES`):
+
+* ``"entropy"`` -- ``H(p) / log K`` of the classifier's probabilities (Table 3's measure);
+* ``"probit_entropy"`` -- the same of ``p_c ~ Phi(mu_c / sqrt(1 + sigma^2))``, the probit
+  likelihood integrated over the latent posterior N(mu_c, sigma^2) (Rasmussen & Williams 2006,
+  eq. 3.80), without the label noise that makes the classifier's ``Phi(mu / sqrt(sigma^2 +
+  sigma_n^2))`` sharp when the evidence drives sigma_n^2 to its floor (needs ``predict_latent``);
+* ``"variance"`` -- the SOGP's latent predictive variance of the winning cluster over its prior
+  variance, ``sigma^2(mc) / k(q, q)`` in [0, 1] (needs ``predict_latent``);
+* ``"margin"`` -- ``1 - (p_(1) - p_(2))``, one minus the gap between the two largest
+  probabilities;
+* ``"density"`` -- minus the log density of the fitted DP-GMM mixture (needs a clusterer with
+  ``means_``, ``covariances_``, ``weights_``).
+
+:meth:`TaskRecognizer.fit_novelty` chooses the alarm threshold on tuning features of KNOWN
+task types (way points the recogniser was not fitted on): the ``1 - false_alarm`` quantile of
+their scores (``method="higher"``), so at most ``false_alarm`` of the tuning way points raise
+the alarm (:meth:`TaskRecognizer.is_novel`: score above the threshold). ``fit`` forgets the
+threshold; ``partial_fit`` / ``refit`` keep it, so choose it again after the model has learnt.
 """
 
 from __future__ import annotations
@@ -64,11 +87,13 @@ from sklearn.utils.validation import check_is_fitted
 from sa_gym.features import TASK_FEATURE_NAMES, task_feature
 from sa_gym.learning.metrics import normalized_entropy
 
-__all__ = ["BatchRecognition", "Recognition", "TaskRecognizer"]
+__all__ = ["NOVELTY_SCORES", "BatchRecognition", "Recognition", "TaskRecognizer"]
 
 _N_FEATURES = len(TASK_FEATURE_NAMES)
 _SCORES = ("proba", "mean", "decision")
 _NEW_CLUSTERS = ("assign", "buffer", "refit")
+#: the per-way-point novelty scores of :meth:`TaskRecognizer.novelty_scores` (module docstring)
+NOVELTY_SCORES = ("entropy", "probit_entropy", "variance", "margin", "density")
 _NOT_FITTED = ("This TaskRecognizer is not fitted yet; call fit(features) with (n, 6) task "
                "features of demonstrations before recognize / partial_fit.")
 
@@ -194,6 +219,11 @@ class TaskRecognizer(BaseEstimator):
         mixture density).
     pending_features_ : (p, 6) novel points waiting for a refit.
     n_refits_ : int
+    novelty_score_ : str, the score of the novelty alarm (after :meth:`fit_novelty`).
+    novelty_alarm_threshold_ : float, the alarm threshold of that score (after
+        :meth:`fit_novelty`).
+    novelty_false_alarm_ : float, the false-alarm rate asked of :meth:`fit_novelty`;
+        novelty_tuning_false_alarm_ : float, the rate reached on its tuning features.
     n_features_in_ : int (6)
     """
 
@@ -425,6 +455,89 @@ class TaskRecognizer(BaseEstimator):
             self.novelty_threshold_ = float(np.quantile(logd, self.novelty_quantile))
         self.n_refits_ += 1
         return self
+
+    # ------------------------------------------------------------------ novelty
+    def novelty_scores(self, features, score: str | None = None) -> np.ndarray:
+        """Per-way-point novelty of ``(N, 6)`` task features (e.g. the chosen component's,
+        :attr:`BatchRecognition.chosen_features`): higher = less like the demonstrations.
+
+        Args:
+            features: ``(N, 6)`` task features.
+            score: one of :data:`NOVELTY_SCORES` (module docstring); None: the score of
+                :meth:`fit_novelty` (``"entropy"`` before it).
+
+        Returns:
+            ``(N,)`` float scores.
+        """
+        check_is_fitted(self, "classifier_", msg=_NOT_FITTED)
+        if score is None:
+            score = getattr(self, "novelty_score_", "entropy")
+        if score not in NOVELTY_SCORES:
+            raise ValueError(f"score={score!r} is not a novelty score; use one of {NOVELTY_SCORES}.")
+        X = self._check_features(features, "features")
+        if X.shape[0] == 0:
+            return np.zeros(0)
+        clf = self.classifier_
+        if score == "density":
+            logd = self._log_density(X)
+            if logd is None:
+                raise ValueError("score='density' needs the recogniser's own DP-GMM clusterer (means_, "
+                                 "covariances_, weights_); this one was fitted with cluster_labels or a "
+                                 "clusterer without them: use score='entropy'.")
+            return -logd
+        if score in ("entropy", "margin"):
+            P = np.asarray(clf.predict_proba(X), dtype=np.float64)
+            if score == "entropy":
+                return normalized_entropy(P, normalize=True)
+            top = np.sort(P, axis=1)[:, ::-1]
+            second = top[:, 1] if top.shape[1] > 1 else np.zeros(top.shape[0])
+            return 1.0 - (top[:, 0] - second)
+        if not hasattr(clf, "predict_latent"):
+            raise ValueError(f"score={score!r} needs a classifier with predict_latent (the SOGP); "
+                             f"{type(clf).__name__} has none: use 'entropy', 'margin' or 'density'.")
+        mu, var = clf.predict_latent(X)
+        mu, var = np.asarray(mu, np.float64), np.asarray(var, np.float64)
+        if score == "probit_entropy":
+            from scipy.special import log_ndtr
+
+            logp = log_ndtr(mu / np.sqrt(1.0 + var))
+            logp -= logsumexp(logp, axis=1, keepdims=True)
+            return normalized_entropy(np.exp(logp), normalize=True)
+        win = np.argmax(mu, axis=1)
+        s2 = var[np.arange(X.shape[0]), win]
+        kernel = getattr(clf, "kernel_", None)
+        prior = (float(np.ravel(kernel.diag(np.zeros((1, X.shape[1]))))[0]) if kernel is not None
+                 else float(np.max(var)) or 1.0)
+        return s2 / prior
+
+    def fit_novelty(self, X, *, false_alarm: float = 0.05, score: str = "density"):
+        """Choose the novelty alarm on tuning features ``X`` (``(n, 6)``, way points of KNOWN
+        task types the recogniser was not fitted on): the threshold is the ``1 - false_alarm``
+        quantile of their ``score`` (``method="higher"``), so at most ``false_alarm`` of them
+        are above it. Sets ``novelty_score_``, ``novelty_alarm_threshold_``,
+        ``novelty_false_alarm_`` and ``novelty_tuning_false_alarm_``. Returns self."""
+        check_is_fitted(self, "classifier_", msg=_NOT_FITTED)
+        if (isinstance(false_alarm, bool) or not isinstance(false_alarm, numbers.Real)
+                or not 0.0 < false_alarm < 1.0):
+            raise ValueError(f"false_alarm={false_alarm!r} must be a rate in (0, 1), e.g. 0.05.")
+        X = self._check_features(X)
+        if X.shape[0] < 2:
+            raise ValueError(f"fit_novelty needs at least 2 tuning way points, got {X.shape[0]}; pass "
+                             "task features of held-out demonstrations of the known task types.")
+        s = self.novelty_scores(X, score=score)
+        thr = float(np.quantile(s, 1.0 - float(false_alarm), method="higher"))
+        self.novelty_score_ = score
+        self.novelty_alarm_threshold_ = thr
+        self.novelty_false_alarm_ = float(false_alarm)
+        self.novelty_tuning_false_alarm_ = float(np.mean(s > thr))
+        return self
+
+    def is_novel(self, features) -> np.ndarray:
+        """``(N,)`` bool: the novelty score of ``(N, 6)`` features is above the threshold of
+        :meth:`fit_novelty`."""
+        check_is_fitted(self, "novelty_alarm_threshold_",
+                        msg="call fit_novelty(tuning features, false_alarm=...) before is_novel.")
+        return self.novelty_scores(features, self.novelty_score_) > self.novelty_alarm_threshold_
 
     # ------------------------------------------------------------------ recognition
     def _scores_and_proba(self, F: np.ndarray):

@@ -49,6 +49,16 @@ NaN or inf raises ``TypeError`` / ``ValueError`` before anything is recognised o
 the wrapper's state (held recognition, step count, uncertainty streak) changes only after the
 env below has stepped, so a refused step leaves no trace.
 
+Novelty (``novelty=True``; the recogniser needs :meth:`TaskRecognizer.fit_novelty`): every
+recognition also scores the chosen component's feature with the recogniser's novelty score
+(:meth:`TaskRecognizer.novelty_scores`); a step whose score is above the alarm threshold is
+*novel*. Then ``needs_demonstration`` counts consecutive novel steps instead of high-entropy
+ones (same ``demo_steps`` and ``min_command`` rules), and the assistance is held back: on a
+novel step ``alpha = 0`` whatever the policy says (the operator's command goes through as with
+``alpha = 0``). ``info`` gains ``novelty`` (the score), ``novel`` (bool), ``novelty_threshold``
+and ``alpha_policy`` (the policy's alpha before the hold). With ``novelty_obs=True`` the assist
+vector gains a last entry ``novel`` (0 or 1); the default keeps the space above.
+
 Where to put it: the assistance runs on the robot, so a teleoperation channel goes OUTSIDE it
 (``CommandLatency(AssistanceWrapper(env, ...))``: the delayed operator command meets fresh
 sensor data), and a recorder outside both (its action is then the operator's command).
@@ -101,6 +111,10 @@ class AssistanceWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             only ``u_auto`` is recomputed at the component's fresh target point (cheaper).
         max_candidates: recognise over the nearest this many candidates only (None: all).
         candidates_key: the ``info`` key of the candidate components.
+        novelty: use the recogniser's novelty alarm for ``needs_demonstration`` and hold the
+            assistance back (alpha = 0) on novel steps (module docstring); needs
+            ``recognizer.fit_novelty(...)``.
+        novelty_obs: add the ``novel`` flag to ``obs[obs_key]`` (needs ``novelty=True``).
 
     The constructor arguments are recorded for the env spec (``RecordConstructorArgs``:
     gymnasium deep-copies them, the recogniser included, so a spec can rebuild the wrapper).
@@ -110,12 +124,12 @@ class AssistanceWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
                  autonomy: ClusterCommandModel | None = None, obs_key: str = "assist",
                  target_range: float = 20.0, demo_entropy: float = 0.7, demo_steps: int = 20,
                  min_command: float = 0.05, recognize_every: int = 1, max_candidates: int | None = None,
-                 candidates_key: str = "candidates"):
+                 candidates_key: str = "candidates", novelty: bool = False, novelty_obs: bool = False):
         gym.utils.RecordConstructorArgs.__init__(
             self, recognizer=recognizer, arbitration=arbitration, safety=safety, autonomy=autonomy,
             obs_key=obs_key, target_range=target_range, demo_entropy=demo_entropy, demo_steps=demo_steps,
             min_command=min_command, recognize_every=recognize_every, max_candidates=max_candidates,
-            candidates_key=candidates_key)
+            candidates_key=candidates_key, novelty=novelty, novelty_obs=novelty_obs)
         gym.Wrapper.__init__(self, env)
         # --- the recogniser
         if not hasattr(recognizer, "recognize"):
@@ -203,10 +217,22 @@ class AssistanceWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.min_command = float(min_command)
         self.recognize_every = int(recognize_every)
         self.max_candidates = None if max_candidates is None else int(max_candidates)
+        for name, v in (("novelty", novelty), ("novelty_obs", novelty_obs)):
+            if not isinstance(v, (bool, np.bool_)):
+                raise TypeError(f"{name}={v!r} must be True or False.")
+        if novelty_obs and not novelty:
+            raise ValueError("novelty_obs=True needs novelty=True (the flag comes from the novelty alarm).")
+        if novelty and getattr(recognizer, "novelty_alarm_threshold_", None) is None:
+            raise ValueError("novelty=True needs a novelty alarm: call recognizer.fit_novelty(X_tuning, "
+                             "false_alarm=0.05) with task features of held-out known-task demonstrations first.")
+        self.novelty = bool(novelty)
+        self.novelty_obs = bool(novelty_obs)
         # --- the observation space
         K = self.n_clusters
         layout = (("proba", K, 0.0, 1.0), ("target", 2, -self.target_range, self.target_range),
                   ("confidence", 1, 0.0, 1.0), ("entropy", 1, 0.0, 1.0), ("u_auto", 3, -1.0, 1.0))
+        if self.novelty_obs:
+            layout += (("novel", 1, 0.0, 1.0),)
         self.assist_slices: dict[str, slice] = {}
         lo, hi, i = [], [], 0
         for name, n, a, b in layout:
@@ -235,7 +261,7 @@ class AssistanceWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._distances: np.ndarray | None = None
         self._laser: np.ndarray | None = None
         self._t = 0
-        self._held: tuple | None = None  # (component index, cluster, proba, confidence, entropy)
+        self._held: tuple | None = None  # (component, cluster, proba, confidence, entropy, novelty)
         self.uncertain_steps = 0
         vec = np.zeros(self._low.shape, np.float32)
         vec[self.assist_slices["proba"]] = 1.0 / K
@@ -276,7 +302,10 @@ class AssistanceWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         rec = self.recognizer.recognize(pts, u)
         comp = rec.component_index if idx is None else int(idx[rec.component_index])
         proba = np.asarray(rec.cluster_probabilities, dtype=np.float64)
-        return comp, rec.cluster, proba, float(proba.max()), float(rec.normalized_entropy)
+        nov = None
+        if self.novelty:
+            nov = float(self.recognizer.novelty_scores(rec.features[rec.component_index][None])[0])
+        return comp, rec.cluster, proba, float(proba.max()), float(rec.normalized_entropy), nov
 
     @staticmethod
     def _label(c):
@@ -310,13 +339,17 @@ class AssistanceWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         held = self._held
         if held is None or self._t % self.recognize_every == 0:
             held = self._recognize(u_c)
-        comp, cluster, proba, conf, ent = held
+        comp, cluster, proba, conf, ent, nov = held
         target = self._points[comp]
         u_auto = self.autonomy.predict(target, cluster_proba=proba)
         alpha = float(self.arbitration(conf, ent))
         if not 0.0 <= alpha <= 1.0:
             raise ValueError(f"the arbitration policy {self.arbitration!r} returned alpha={alpha!r}; it must be "
                              "in [0, 1].")
+        alpha_policy = alpha
+        novel = bool(self.novelty and nov > self.recognizer.novelty_alarm_threshold_)
+        if novel:
+            alpha = 0.0  # the pattern is unknown: hold the assistance back
         if alpha == 0.0 and self.safety is None:
             u_send = action  # untouched: the rollout equals the unwrapped one
             u_sent = u_h.copy()
@@ -330,7 +363,8 @@ class AssistanceWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._held = held
         self._t += 1
         if float(np.max(np.abs(u_c))) >= self.min_command:
-            self.uncertain_steps = self.uncertain_steps + 1 if ent > self.demo_entropy else 0
+            uncertain = novel if self.novelty else ent > self.demo_entropy
+            self.uncertain_steps = self.uncertain_steps + 1 if uncertain else 0
         self._perceive(obs, info)
         vec = self._assist
         s = self.assist_slices
@@ -339,6 +373,8 @@ class AssistanceWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         vec[s["confidence"]] = min(max(conf, 0.0), 1.0)
         vec[s["entropy"]] = min(max(ent, 0.0), 1.0)
         vec[s["u_auto"]] = u_auto
+        if self.novelty_obs:
+            vec[s["novel"]] = float(novel)
         info["u_human"] = u_h.copy()
         info["u_auto"] = np.asarray(u_auto, dtype=np.float64).copy()
         info["u_assist"] = np.asarray(u_sent, dtype=np.float64).copy()
@@ -351,9 +387,15 @@ class AssistanceWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         info["confidence"] = conf
         info["uncertain_steps"] = int(self.uncertain_steps)
         info["needs_demonstration"] = bool(self.uncertain_steps >= self.demo_steps)
+        if self.novelty:
+            info["novelty"] = nov
+            info["novel"] = novel
+            info["novelty_threshold"] = float(self.recognizer.novelty_alarm_threshold_)
+            info["alpha_policy"] = alpha_policy
         return self._observation(obs), reward, terminated, truncated, info
 
     @property
     def needs_demonstration(self) -> bool:
-        """True while the entropy has stayed above ``demo_entropy`` for ``demo_steps`` steps."""
+        """True while the entropy has stayed above ``demo_entropy`` (with ``novelty=True``: the
+        novelty score above the recogniser's alarm threshold) for ``demo_steps`` steps."""
         return self.uncertain_steps >= self.demo_steps
