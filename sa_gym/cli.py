@@ -109,6 +109,11 @@ def _cmd_map(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from sa_gym.bench import bench_envs, format_bench
 
+    if args.vector:
+        from sa_gym.training.vec import vector_report
+
+        print(vector_report(seconds=args.seconds / 6.0, ppo=not args.no_ppo))
+        return 0
     print(format_bench(bench_envs(seconds=args.seconds, include_references=not args.no_references)))
     return 0
 
@@ -408,6 +413,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="single-env steps/s of every id against reference envs")
     p.add_argument("--seconds", type=float, default=3.0, help="measuring time per env (default 3)")
     p.add_argument("--no-references", action="store_true", help="skip the gymnasium reference envs")
+    p.add_argument("--vector", action="store_true",
+                   help="the native vector env figures instead: vs SyncVectorEnv and PointMaze, PPO native vs "
+                        "DummyVecEnv, scaling by N and threads, the physics + laser floor (--seconds / 6 per chunk)")
+    p.add_argument("--no-ppo", action="store_true", help="with --vector: skip the PPO figure (imports torch)")
     p.set_defaults(func=_cmd_bench)
     return parser
 

@@ -8,6 +8,10 @@ target >= 0.5x; excavator: gymnasium Reacher-v5, target >= 0.5x), then the recor
 assistance overhead (``AssistanceWrapper`` with a recognizer fitted on a few expert
 demonstrations of all office task types vs bare; target >= 0.3x). Needs
 ``pip install "sa_gym[bench]"`` for PointMaze.
+
+    python scripts/bench_envs.py --vector
+
+prints the native vector env figures instead (``sa_gym.training.vec.vector_report``).
 """
 
 from __future__ import annotations
@@ -21,7 +25,15 @@ if __name__ == "__main__":
     parser.add_argument("--seconds", type=float, default=3.0, help="measuring time per env")
     parser.add_argument("--ids", nargs="*", default=None, help="ids to measure (default: all)")
     parser.add_argument("--recording-steps", type=int, default=3000, help="steps per recording benchmark")
+    parser.add_argument("--vector", action="store_true",
+                        help="only the native vector env figures (vs SyncVectorEnv and PointMaze, PPO backends, "
+                             "scaling, the physics + laser floor)")
     args = parser.parse_args()
+    if args.vector:
+        from sa_gym.training.vec import vector_report
+
+        print(vector_report())
+        raise SystemExit(0)
     print(format_bench(bench_envs(tuple(args.ids) if args.ids else None, seconds=args.seconds)))
 
     from sa_gym.bench import bench_assistance, bench_recording

@@ -133,4 +133,79 @@ class NativeVecEnv(VecEnv):
         return [None] * self.num_envs if frames is None else list(frames)
 
 
-__all__ = ["NativeVecEnv"]
+def bench_ppo(env_id: str = "sa_gym/ExcavatorTruckLoading-v0", n_envs: int = 8, n_steps: int = 128,
+              rounds: int = 3, seed: int = 0, max_episode_steps: int | None = 300):
+    """PPO training steps/s on the native backend vs ``DummyVecEnv`` (``n_envs`` envs each),
+    alternating one rollout + update (``n_envs * n_steps`` steps, 10 epochs of batches of 256,
+    a 64x64 MLP, one torch thread) per backend per round; the median ratio over ``rounds``.
+
+    Returns a :class:`~sa_gym.bench.vector.RatioRow` (target >= 1.5x).
+    """
+    import statistics
+    import time
+
+    import torch
+    from stable_baselines3 import PPO
+
+    from sa_gym.bench.vector import RatioRow
+    from sa_gym.training.envs import make_vec_env
+
+    if rounds < 3:
+        raise ValueError(f"rounds={rounds!r}: medians need at least 3 alternations")
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        models = {}
+        for backend in ("native", "dummy"):
+            venv = make_vec_env(env_id, n_envs, seed, vec_env=backend, max_episode_steps=max_episode_steps)
+            models[backend] = PPO("MultiInputPolicy", venv, n_steps=n_steps, batch_size=256, n_epochs=10,
+                                  policy_kwargs={"net_arch": [64, 64]}, seed=seed, device="cpu")
+        batch = n_envs * n_steps
+        rates = []
+        for _ in range(rounds):
+            rate = {}
+            for backend, model in models.items():
+                t0 = time.perf_counter()
+                model.learn(total_timesteps=batch, reset_num_timesteps=False)
+                rate[backend] = batch / (time.perf_counter() - t0)
+            rates.append(rate)
+        for model in models.values():
+            model.env.close()
+    finally:
+        torch.set_num_threads(threads)
+    return RatioRow(f"PPO steps/s, native / DummyVecEnv, n_envs={n_envs} ({env_id})",
+                    statistics.median(r["native"] for r in rates), statistics.median(r["dummy"] for r in rates),
+                    statistics.median(r["native"] / r["dummy"] for r in rates), 1.5, rounds)
+
+
+def vector_report(seconds: float = 0.5, rounds: int = 3, num_envs: int = 16, ppo: bool = True,
+                  scaling: tuple[int, ...] = (1, 4, 16, 64), progress: bool = True) -> str:
+    """The native vector env benchmarks as one Markdown report (``sa-gym bench --vector``,
+    ``scripts/bench_envs.py --vector``): the ratio figures (:func:`sa_gym.bench.vector.bench_vector`
+    and :func:`bench_ppo`), the scaling table and the physics + laser floor."""
+    from sa_gym.bench.vector import bench_scaling, bench_vector, format_ratios, format_scaling, physics_floor
+
+    def say(msg: str) -> None:
+        if progress:
+            print(f"[bench] {msg}", flush=True)
+
+    rows = bench_vector(num_envs, seconds=seconds, rounds=rounds, progress=say)
+    if ppo:
+        say("PPO: native vs DummyVecEnv")
+        rows.append(bench_ppo(rounds=rounds))
+    say("scaling")
+    floor = physics_floor()
+    table = bench_scaling(scaling, seconds=seconds * 0.6, rounds=rounds)
+    floor_after = physics_floor()
+    floor = min(floor, floor_after)
+    return "\n\n".join([
+        format_ratios(rows),
+        "Native IndoorTeleop, env-steps/s by N and threads (medians):\n\n" + format_scaling(table, floor),
+        f"Machine limit for this work: {floor:,.0f} us per env-step of physics (substeps) plus the laser "
+        f"(one mj_multiRay) alone on one thread, no Python around them = {1e6 / floor:,.0f} env-steps/s per "
+        "thread; the last column is the implementation's us/env-step over it (measured before and after the "
+        "table, the smaller kept; a shared machine's load moves all of them).",
+    ])
+
+
+__all__ = ["NativeVecEnv", "bench_ppo", "vector_report"]

@@ -1,0 +1,200 @@
+"""Throughput of the native vector envs, as ratios measured in the same run.
+
+Every figure alternates its contenders in short chunks (``rounds`` >= 3 alternations); a
+ratio is computed within each alternation, under the same machine load, and the median over
+the alternations is reported (never asserted: machines are shared). Figures
+(:func:`bench_vector`):
+
+* native ``IndoorTeleop`` N=16 vs gymnasium's ``SyncVectorEnv`` of 16 ``gym.make`` envs
+  (env-steps/s; target >= 4x) and vs one ``PointMaze_UMaze-v3`` (target >= 1x);
+* native excavator N=16 vs ``SyncVectorEnv`` of 16 (target >= 3x);
+* one ``IndoorTeleop`` vs one ``PointMaze_UMaze-v3`` (target >= 0.5x).
+
+:func:`bench_scaling` gives env-steps/s for N = 1, 4, 16, 64 and 1 or 2 threads, and
+:func:`physics_floor` the machine's limit for this work: microseconds per env-step of the
+physics substeps plus the laser cast alone (the MuJoCo calls, no observation, task or info).
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+
+import sa_gym  # noqa: F401  (registers the ids)
+from sa_gym._io import format_table
+from sa_gym.bench.envs import _reference_available
+
+INDOOR = "sa_gym/IndoorTeleop-v0"
+EXCAVATOR = "sa_gym/ExcavatorTruckLoading-v0"
+POINTMAZE = "PointMaze_UMaze-v3"
+
+
+@dataclass(frozen=True)
+class RatioRow:
+    """One figure: ``ratio`` = median over alternations of ``subject / reference`` rates."""
+
+    figure: str
+    subject_rate: float
+    reference_rate: float
+    ratio: float
+    target: float | None
+    rounds: int
+
+
+class _Runner:
+    """Steps a single env or a vector env with pre-sampled actions; ``run(seconds)`` returns
+    (env-steps, elapsed seconds)."""
+
+    def __init__(self, env, vector: bool, seed: int = 0):
+        self.env, self.vector = env, vector
+        env.reset(seed=seed)
+        space = env.action_space
+        space.seed(seed)
+        self.actions = [space.sample() for _ in range(64)]
+        self.n = env.num_envs if vector else 1
+        self.k = 0
+        self.run(0.05)  # warm-up
+
+    def run(self, seconds: float) -> tuple[int, float]:
+        env, actions, steps, t0 = self.env, self.actions, 0, time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            for _ in range(5):
+                out = env.step(actions[self.k % 64])
+                self.k += 1
+                steps += self.n
+                if not self.vector and (out[2] or out[3]):
+                    env.reset()
+        return steps, time.perf_counter() - t0
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def _native(env_id: str, n: int, threads: int | None = None) -> _Runner:
+    return _Runner(gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", num_threads=threads),
+                   vector=True)
+
+
+def _sync(env_id: str, n: int) -> _Runner:
+    return _Runner(gym.make_vec(env_id, num_envs=n, vectorization_mode="sync"), vector=True)
+
+
+def _single(env_id: str) -> _Runner:
+    return _Runner(gym.make(env_id), vector=False)
+
+
+def alternate(runners: dict[str, _Runner], seconds: float, rounds: int) -> list[dict[str, float]]:
+    """Rates (env-steps/s) of each runner per alternation: every round runs each for ``seconds``."""
+    if rounds < 3:
+        raise ValueError(f"rounds={rounds!r}: medians need at least 3 alternations")
+    out = []
+    for _ in range(rounds):
+        rates = {}
+        for name, r in runners.items():
+            n, t = r.run(seconds)
+            rates[name] = n / t
+        out.append(rates)
+    return out
+
+
+def _row(figure: str, rates: list[dict[str, float]], subject: str, reference: str, target: float | None) -> RatioRow:
+    return RatioRow(figure, statistics.median(r[subject] for r in rates),
+                    statistics.median(r[reference] for r in rates),
+                    statistics.median(r[subject] / r[reference] for r in rates), target, len(rates))
+
+
+def bench_vector(num_envs: int = 16, seconds: float = 0.5, rounds: int = 3, threads: int | None = None,
+                 progress: Callable[[str], None] | None = None) -> list[RatioRow]:
+    """The issue's env figures (see the module docstring); PointMaze rows only with the
+    ``bench`` extra (gymnasium-robotics) installed."""
+    say = progress or (lambda _msg: None)
+    rows = []
+    maze = _reference_available(POINTMAZE)
+    say("indoor: native vs sync vector env" + (" vs PointMaze" if maze else ""))
+    runners = {"native": _native(INDOOR, num_envs, threads), "sync": _sync(INDOOR, num_envs),
+               "single": _single(INDOOR)}
+    if maze:
+        runners["maze"] = _single(POINTMAZE)
+    rates = alternate(runners, seconds, rounds)
+    rows.append(_row(f"native IndoorTeleop N={num_envs} / SyncVectorEnv of {num_envs}", rates, "native", "sync", 4.0))
+    if maze:
+        rows.append(_row(f"native IndoorTeleop N={num_envs} / one {POINTMAZE}", rates, "native", "maze", 1.0))
+        rows.append(_row(f"single IndoorTeleop / one {POINTMAZE}", rates, "single", "maze", 0.5))
+    for r in runners.values():
+        r.close()
+    say("excavator: native vs sync vector env")
+    runners = {"native": _native(EXCAVATOR, num_envs, threads), "sync": _sync(EXCAVATOR, num_envs)}
+    rates = alternate(runners, seconds, rounds)
+    rows.append(_row(f"native excavator N={num_envs} / SyncVectorEnv of {num_envs}", rates, "native", "sync", 3.0))
+    for r in runners.values():
+        r.close()
+    return rows
+
+
+def bench_scaling(sizes: tuple[int, ...] = (1, 4, 16, 64), threads: tuple[int, ...] = (1, 2),
+                  seconds: float = 0.3, rounds: int = 3, env_id: str = INDOOR) -> list[tuple[int, int, float]]:
+    """(N, threads, median env-steps/s) of the native env, each size's thread counts alternated."""
+    out = []
+    for n in sizes:
+        runners = {t: _native(env_id, n, t) for t in threads}
+        rates = alternate(runners, seconds, rounds)
+        out += [(n, t, statistics.median(r[t] for r in rates)) for t in threads]
+        for r in runners.values():
+            r.close()
+    return out
+
+
+def physics_floor(env_id: str = INDOOR, steps: int = 300, seed: int = 0) -> float:
+    """Microseconds per env-step of the MuJoCo work alone: the substeps (``mj_step`` with a
+    fixed command) and one ``mj_multiRay`` of the laser, on one thread, no observation, task,
+    reward or info. The best of three runs."""
+    env = gym.make(env_id).unwrapped
+    env.reset(seed=seed)
+    m, d = env.model, env.data
+    d.ctrl[:] = 0.2
+    pnt = np.array([d.qpos[0], d.qpos[1], env._laser_z])
+    c, s = 1.0, 0.0
+    env._ray_vec[:, 0] = env._beam_cos * c - env._beam_sin * s
+    env._ray_vec[:, 1] = env._beam_sin * c + env._beam_cos * s
+    n_sub, beams, rng = env.n_substeps, len(env.beam_angles), env.laser_range
+    best = float("inf")
+    for _ in range(3):
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            for _ in range(n_sub):
+                mujoco.mj_step(m, d)
+            mujoco.mj_multiRay(m, d, pnt, env._ray_flat, env._geomgroup, 1, env._robot_body, env._ray_geom,
+                               env._ray_dist, None, beams, rng)
+        best = min(best, (time.perf_counter() - t0) / steps * 1e6)
+    env.close()
+    return best
+
+
+def format_ratios(rows: list[RatioRow]) -> str:
+    body = [(r.figure, f"{r.subject_rate:,.0f}", f"{r.reference_rate:,.0f}", f"{r.ratio:.2f}x",
+             f">= {r.target:g}x" if r.target is not None else "-",
+             "met" if r.target is not None and r.ratio >= r.target else ("missed" if r.target is not None else "-"))
+            for r in rows]
+    return format_table(("figure", "subject/s", "reference/s", "ratio (median)", "target", ""), body)
+
+
+def format_scaling(rows: list[tuple[int, int, float]], floor_us: float | None = None) -> str:
+    body = []
+    for n, t, rate in rows:
+        us = 1e6 / rate
+        cells = [str(n), str(t), f"{rate:,.0f}", f"{us:,.0f}"]
+        if floor_us is not None:
+            cells.append(f"{us / floor_us:.1f}x")
+        body.append(tuple(cells))
+    head = ("N", "threads", "env-steps/s", "us/env-step") + (("vs physics+laser floor",) if floor_us else ())
+    return format_table(head, body)
+
+
+__all__ = ["RatioRow", "alternate", "bench_scaling", "bench_vector", "format_ratios", "format_scaling",
+           "physics_floor"]
