@@ -136,9 +136,11 @@ def learned_models(protocol: Protocol, study_dir: str | os.PathLike | None) -> d
 
 # ------------------------------------------------------------------------------ environments
 def make_env(protocol: Protocol, condition: Condition, models: Mapping[str, Any], operator_meta: Mapping[str, Any],
-             render: bool = False):
+             render: bool = False, task: str | None = None):
     """The trial's env stack for ``condition`` with the recorder outermost (module docstring);
-    ``render``: made with ``render_mode="rgb_array"`` (the live window's MuJoCo frame)."""
+    ``render``: made with ``render_mode="rgb_array"`` (the live window's MuJoCo frame; an
+    oracle condition then shows :class:`sa_gym.teleop.session.OracleCard`); ``task``: the
+    indoor env's task as a constructor argument (the live loop resets without options)."""
     import gymnasium as gym
 
     import sa_gym  # noqa: F401  (registers the ids)
@@ -150,6 +152,8 @@ def make_env(protocol: Protocol, condition: Condition, models: Mapping[str, Any]
         kw["max_episode_steps"] = protocol.max_episode_steps
     if render:
         kw["render_mode"] = "rgb_array"
+    if task is not None:
+        kw["task"] = task
     env = gym.make(protocol.env, **kw)
     profile = str(operator_meta.get("profile") or operator_meta.get("kind"))
     if protocol.kind == "excavator":
@@ -157,6 +161,10 @@ def make_env(protocol: Protocol, condition: Condition, models: Mapping[str, Any]
             from sa_gym.wrappers import SubgoalHintWrapper
 
             env = SubgoalHintWrapper(env, models["structure"], mode=protocol.hints["mode"])
+        elif condition.hints == "oracle" and render:  # a person sees the ground-truth card
+            from sa_gym.teleop.session import OracleCard
+
+            env = OracleCard(env)
         return DemonstrationRecorder(env, operator_profile=profile, ground_truth_keys=EXCAVATOR_GROUND_TRUTH_KEYS,
                                      extra_info_keys=("success", "collision", "hint_step", "hint_progress"))
     from sa_gym.wrappers import AssistanceWrapper, CommandLatency
@@ -244,6 +252,21 @@ def human_operator_factory(protocol: Protocol, participant: str, device: str = "
 
 
 # ------------------------------------------------------------------------------ one trial
+class _OnReset:
+    """``env`` with ``callback(obs)`` after every ``reset`` (the live loop resets by itself)."""
+
+    def __init__(self, env, callback):
+        self.env, self._callback = env, callback
+
+    def __getattr__(self, name):
+        return getattr(self.env, name)
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self._callback(obs)
+        return obs, info
+
+
 def _excavator_metrics(env, end) -> dict[str, Any]:
     from sa_gym.evaluation.guidance import episode_measures
 
@@ -264,64 +287,81 @@ def run_trial(protocol: Protocol, condition: Condition, trial: Mapping[str, Any]
               keep_interrupted: str | os.PathLike | None = None):
     """One trial: ``(DemoDataset of its episode, metrics dict)`` (module docstring).
 
+    ``live``: a person drives in the live window (:class:`sa_gym.teleop.window.TeleopWindow`)
+    through the teleop session loop (:func:`sa_gym.teleop.session.run_session`: real time at
+    the env's control rate, P pauses, R restarts the trial -- the restarted attempt stays in
+    the dataset, marked interrupted, and the metrics are the last attempt's); Esc or closing
+    the window raises ``KeyboardInterrupt``. An oracle card is shown with
+    :class:`sa_gym.teleop.session.OracleCard`.
+
     ``keep_interrupted``: a path where the steps driven so far are saved (a ``DemoDataset``
     whose episode has ``metadata["interrupted"] = True``) when the trial ends by an exception
     (Ctrl-C, a closed window, a crash); the exception is raised again. The trial itself stays
     unfinished (a rerun repeats it): nothing a person drove is lost.
+    """
+    from types import SimpleNamespace
 
-    ``live``: a person drives in the live window (:class:`sa_gym.teleop.window.TeleopWindow`)
-    in real time at the env's control rate (a fixed-step clock; each frame's input events go
-    to the operator's ``feed``); Esc or closing the window raises ``KeyboardInterrupt`` (the
-    trial is lost, the participant resumes at it)."""
     from sa_gym.operators.base import play_episode
 
-    env = make_env(protocol, condition, models, metadata.get("operator", {}), render=live)
+    env = make_env(protocol, condition, models, metadata.get("operator", {}), render=live,
+                   task=trial.get("task") if live else None)
     window = None
+    acc: dict[str, Any] = {}
+    last: dict[str, Any] = {"info": {}, "steps": 0}
+    annotation = {"participant": metadata["study"]["participant"], "condition": condition.name, "trial": trial["id"],
+                  "operator_seed": int(trial["op_seed"])}
+
+    def start(obs):
+        acc.update(collisions=0, contact=0, effort=0.0, path=0.0, alpha=0.0, success=False, prev=False,
+                   p=np.asarray(obs["pose"][:2], dtype=np.float64) if protocol.kind == "indoor" else None)
+
+    def measure(action, obs, reward, terminated, truncated, info):
+        last["info"] = info
+        last["steps"] += 1
+        if protocol.kind != "indoor":
+            return
+        acc["effort"] += float(np.abs(np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)).sum())
+        q = np.asarray(obs["pose"][:2], dtype=np.float64)
+        acc["path"] += float(np.hypot(*(q - acc["p"])))
+        acc["p"] = q
+        c = bool(info.get("collision", False))
+        acc["contact"] += int(c)
+        acc["collisions"] += int(c and not acc["prev"])
+        acc["prev"] = c
+        acc["alpha"] += float(info.get("alpha", 0.0))
+        acc["success"] = acc["success"] or bool(info.get("success", False))
+
     try:
         op = operator_factory(env, condition, trial)
-        options = {"task": trial["task"]} if protocol.kind == "indoor" else None
-        obs, info = env.reset(seed=int(trial["env_seed"]), options=options)
-        op.reset(seed=int(trial["op_seed"]))
-        if hasattr(op, "feed") and hasattr(op, "metadata"):  # a HumanOperator: its provenance
-            from sa_gym.teleop import record_metadata
-
-            record_metadata(env, op)
-        env.annotate(participant=metadata["study"]["participant"], condition=condition.name, trial=trial["id"],
-                     operator_seed=int(trial["op_seed"]))
-        clock = {"next": time.perf_counter(), "missed": 0}
         if live:
+            from sa_gym.teleop.session import run_session
             from sa_gym.teleop.window import TeleopWindow
 
-            window = TeleopWindow(env, title=f"sa-gym study: {metadata['study']['participant']} {trial['id']}")
-            hud = {"label": f"{condition.name}: {trial['id']}", "task": trial.get("task", "truck loading")}
-            window.draw(obs, info, hud)
-            _live_frame(window, op, clock, float(env.unwrapped.dt))
-        acc = {"collisions": 0, "contact": 0, "effort": 0.0, "path": 0.0, "alpha": 0.0, "success": False,
-               "prev": False, "p": None}
-        if protocol.kind == "indoor":
-            acc["p"] = np.asarray(obs["pose"][:2], dtype=np.float64)
+            structure = models.get("structure") if condition.hints == "learned" else None
+            window = TeleopWindow(env, title=f"sa-gym study: {annotation['participant']} {trial['id']}",
+                                  n_steps=None if structure is None else int(structure.n_steps))
 
-        def measure(action, obs, reward, terminated, truncated, info):
-            if protocol.kind != "indoor":
-                return
-            acc["effort"] += float(np.abs(np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)).sum())
-            q = np.asarray(obs["pose"][:2], dtype=np.float64)
-            acc["path"] += float(np.hypot(*(q - acc["p"])))
-            acc["p"] = q
-            c = bool(info.get("collision", False))
-            acc["contact"] += int(c)
-            acc["collisions"] += int(c and not acc["prev"])
-            acc["prev"] = c
-            acc["alpha"] += float(info.get("alpha", 0.0))
-            acc["success"] = acc["success"] or bool(info.get("success", False))
+            def on_reset(obs):  # a new attempt (the first, or after R)
+                env.annotate(**annotation)
+                last["steps"] = 0
+                start(obs)
 
-        def step(action, obs, reward, terminated, truncated, info):
-            measure(action, obs, reward, terminated, truncated, info)
-            if window is not None:
-                window.draw(obs, info, {**hud, "collisions": acc["collisions"], "missed": clock["missed"]})
-                _live_frame(window, op, clock, float(env.unwrapped.dt))
+            session = run_session(_OnReset(env, on_reset), op, window=window, episodes=1,
+                                  seed=int(trial["env_seed"]), metadata=dict(metadata), on_step=measure)
+            if session.quit or not last["steps"]:
+                raise KeyboardInterrupt("the participant quit the trial (Esc or closed window)")
+            end = SimpleNamespace(info=last["info"], steps=last["steps"])
+        else:
+            options = {"task": trial["task"]} if protocol.kind == "indoor" else None
+            obs, info = env.reset(seed=int(trial["env_seed"]), options=options)
+            op.reset(seed=int(trial["op_seed"]))
+            if hasattr(op, "feed") and hasattr(op, "metadata"):  # a HumanOperator: its provenance
+                from sa_gym.teleop import record_metadata
 
-        end = play_episode(env, op, obs, info, on_step=step)
+                record_metadata(env, op)
+            env.annotate(**annotation)
+            start(obs)
+            end = play_episode(env, op, obs, info, on_step=measure)
         if protocol.kind == "excavator":
             metrics = _excavator_metrics(env, end)
         else:
@@ -332,7 +372,8 @@ def run_trial(protocol: Protocol, condition: Condition, trial: Mapping[str, Any]
                        "steps": int(end.steps)}
         metrics["physics_error"] = end.info.get("physics_error")
         if live:
-            metrics["missed_deadlines"] = int(clock["missed"])
+            metrics["missed_deadlines"] = int(session.missed)
+            metrics["frame_ms"] = session.timing.get("frame", {}).get("mean_ms")
         dataset = env.dataset(dict(metadata))
     except BaseException:
         if keep_interrupted is not None:
@@ -346,23 +387,6 @@ def run_trial(protocol: Protocol, condition: Condition, trial: Mapping[str, Any]
             window.close()
         env.close()
     return dataset, metrics
-
-
-def _live_frame(window, op, clock: dict, dt: float) -> None:
-    """Hand this frame's events to the operator and wait for the next control deadline."""
-    pg = window.pg
-    events = window.poll()
-    for ev in events:
-        if ev.type == pg.QUIT or (ev.type == pg.KEYDOWN and ev.key == pg.K_ESCAPE):
-            raise KeyboardInterrupt("the participant closed the window")
-    op.feed(events)
-    clock["next"] += dt
-    wait = clock["next"] - time.perf_counter()
-    if wait > 0:
-        time.sleep(wait)
-    else:
-        clock["missed"] += 1
-        clock["next"] = time.perf_counter()
 
 
 # ------------------------------------------------------------------------------ one participant

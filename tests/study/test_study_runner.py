@@ -201,3 +201,33 @@ def test_a_persons_interrupted_trial_is_kept_and_repeated(ref, tmp_path, monkeyp
     monkeypatch.setattr(HumanOperator, "act", real_act)
     res = run_participant(proto, "P01", out, device=f"script:{script}", progress=False)
     assert res["complete"] and DemoDataset.load(out / "P01" / "2-guided-trial1.npz")[0].n_steps == 150
+
+
+def test_a_person_at_the_keyboard_in_the_live_window(tmp_path, monkeypatch):
+    pygame = pytest.importorskip("pygame")
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    proto = parse_protocol({"name": "live", "env": "sa_gym/ExcavatorTruckLoading-v0", "max_episode_steps": 10,
+                            "conditions": [{"name": "oracle", "hints": "oracle"}, {"name": "unguided"}],
+                            "trials_per_condition": 1, "questionnaire": "nasa_tlx",
+                            "breaks": {"between_conditions_s": 30}})
+    pygame.display.init()
+    pygame.event.post(pygame.event.Event(pygame.KEYDOWN, key=pygame.K_w, mod=0, unicode="w", scancode=26))
+    breaks, asked = [], []
+    res = run_participant(proto, "P01", tmp_path, device="keyboard", pause=lambda s, m: breaks.append(s),
+                          questionnaire=lambda c: asked.append(c) or {k: 25 for k in (
+                              "mental", "physical", "temporal", "performance", "effort", "frustration")},
+                          progress=False)
+    assert res["operator"] == {"kind": "human", "device": "keyboard", "layout": "iso", "live": True}
+    assert breaks == [30.0] and asked == ["unguided", "oracle"]
+    first = DemoDataset.load(tmp_path / "P01" / "1-unguided-trial1.npz")[0]
+    assert first.metadata["device"] == "keyboard" and first.metadata["trial"] == "1-unguided-trial1"
+    assert first.n_steps == 10 and np.any(first.actions != 0)  # the held key moved a lever
+    for t in res["trials"]:
+        assert t["metrics"]["steps"] == 10 and isinstance(t["metrics"]["missed_deadlines"], int)
+    # Esc quits: the trial is not finished, a rerun starts it again
+    pygame.display.init()
+    pygame.event.post(pygame.event.Event(pygame.KEYDOWN, key=pygame.K_ESCAPE, mod=0, unicode="", scancode=41))
+    with pytest.raises(KeyboardInterrupt):
+        run_participant(proto, "P02", tmp_path, device="keyboard", pause=lambda s, m: None,
+                        questionnaire=lambda c: None, progress=False)
+    assert not list((tmp_path / "P02").glob("*-trial1.json"))
