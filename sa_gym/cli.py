@@ -119,7 +119,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 #: ``sa-gym evaluate`` targets
-EVALUATE_TARGETS = ("table1", "table2", "table3", "fig2", "all", "segmentation", "guidance")
+EVALUATE_TARGETS = ("table1", "table2", "table3", "fig2", "all", "segmentation", "guidance", "introspection")
 
 
 def load_or_collect_demos(path: str | os.PathLike, seed: int = 0, progress: bool = True):
@@ -158,6 +158,13 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         res = gd.guidance_study(args.out, args.size, seed=args.seed, progress=not args.no_progress)
         print(gd.format_markdown(res))
         print(f"written to {Path(args.out) / 'guidance.json'} and {Path(args.out) / 'guidance.md'}")
+        return 0
+    if args.target == "introspection":  # unknown-task scores, Table 3 ablation, active-learning loop
+        from sa_gym.evaluation import introspection as it
+
+        res = it.run_introspection(args.out, size=args.size, seed=args.seed, progress=not args.no_progress)
+        print(it.format_markdown(res))
+        print(f"written to {Path(args.out) / 'introspection.json'} and {Path(args.out) / 'introspection.md'}")
         return 0
     from sa_gym.evaluation import paper_tables as pt
 
@@ -438,6 +445,7 @@ def add_evaluate_parser(subparsers) -> argparse.ArgumentParser:
                           "the default segmenter, no oracle (minutes)")
     p.add_argument("--seed", type=int, default=0, help="seed of splits and models (and collection)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_executor_arguments(p)
     p.set_defaults(func=_cmd_evaluate)
     return p
 
@@ -479,6 +487,7 @@ def add_train_parser(subparsers) -> argparse.ArgumentParser:
                         "doorway-crossing demonstrations, sa_gym.training.default_recognizer)")
     p.add_argument("--subproc", action="store_true", help="SubprocVecEnv instead of DummyVecEnv")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_executor_arguments(p)
     p.set_defaults(func=_cmd_train)
     return p
 
@@ -497,8 +506,34 @@ def add_assist_eval_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--seeds", type=int, default=None, metavar="N", help="seeds (replicates) per cell")
     p.add_argument("--jobs", type=int, default=None, metavar="N", help="worker processes (default 2)")
     p.add_argument("--no-progress", action="store_true", help="no progress output")
+    add_executor_arguments(p)
     p.set_defaults(func=_cmd_assist_eval)
     return p
+
+
+def add_executor_arguments(p: argparse.ArgumentParser) -> None:
+    """``--executor local|ray`` and ``--ray-address auto|HOST:PORT`` (:mod:`sa_gym.executors`):
+    where a study's independent units run; :func:`main` makes it the current executor."""
+    p.add_argument("--executor", choices=("local", "ray"), default="local",
+                   help="where the independent units run: local (this machine, default) or ray (one Ray task "
+                        "per unit; pip install \"sa_gym[ray]\"); results are the same")
+    p.add_argument("--ray-address", default=None, metavar="auto|HOST:PORT",
+                   help="with --executor ray: the cluster to join (default: start a local Ray instance and "
+                        "shut it down at the end)")
+
+
+def executor_context(args: argparse.Namespace) -> contextlib.AbstractContextManager:
+    """The block in which ``args``' executor is the current one (nothing for ``local``)."""
+    name, address = getattr(args, "executor", "local"), getattr(args, "ray_address", None)
+    if name == "local":
+        if address is not None:
+            raise ValueError(f"--ray-address {address} needs --executor ray")
+        return contextlib.nullcontext()
+    from sa_gym.executors import make_executor, use_executor
+
+    stack = contextlib.ExitStack()
+    stack.enter_context(use_executor(stack.enter_context(make_executor(name, address))))
+    return stack
 
 
 def add_size_arguments(p: argparse.ArgumentParser, quick_help: str) -> None:
@@ -526,6 +561,7 @@ def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--stages", default=None, help=f"comma-separated subset of {','.join(rp.STAGES)}")
     p.add_argument("--force", action="store_true", help="recompute the selected stages even if finished")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_executor_arguments(p)
     p.set_defaults(func=_cmd_reproduce)
     return p
 
@@ -736,6 +772,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             if args.command in LOCKED_OUTPUT_DIRS:
                 stack.enter_context(lock_directory(args.out))
             stack.enter_context(watched_workers())
+            stack.enter_context(executor_context(args))
             return int(args.func(args) or 0)
     except DirectoryBusyError as exc:
         print(f"sa-gym {args.command}: error: {exc}", file=sys.stderr)
