@@ -43,6 +43,8 @@ CAMERAS = {"indoor": ("overview", "chase"), "excavator": ("overview", "operator"
 LEVER_WORDS = (("swing", "right", "left"), ("boom", "down", "up"), ("stick", "in", "out"),
                ("bucket", "curl", "dump"))
 
+#: map metres of a full-deflection command arrow
+ARROW_METRES = 2.0
 #: the screen direction of each lever's + on the card: swing left, boom up, stick out, bucket dump
 _LEVER_GLYPH = ((-1, 0), (0, -1), (1, 0), (1, 1))
 _BG, _FG, _GREY = (245, 245, 245), (20, 20, 20), (150, 150, 150)
@@ -295,12 +297,12 @@ class TeleopWindow:
             tp = to_px(world[int(k)])
             pg.draw.circle(self.surface, _TARGET, tp, 11, 3)
             self._text(str(info.get("component", "")), (tp[0] + 12, tp[1] - 8), (150, 110, 0))
-        for key, colour in (("u_human", _HUMAN), ("u_auto", _AUTO), ("u_exec", _EXEC)):
+        for key, colour in (("u_exec", _EXEC), ("u_auto", _AUTO), ("u_human", _HUMAN)):  # the operator's on top
             u = info.get(key)
             if u is None or key == "u_exec" and "u_auto" not in info:
                 continue
             u = np.asarray(u, dtype=float).reshape(-1)
-            tip = pose[:2] + rot @ (u[:2] * 1.2)
+            tip = pose[:2] + rot @ (u[:2] * ARROW_METRES)
             self._arrow(centre, to_px(tip), colour, 2 if key == "u_exec" else 4)
         if "alpha" in info:
             w = panel.width - 190
