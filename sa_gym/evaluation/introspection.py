@@ -73,14 +73,15 @@ import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from sa_gym._io import atomic_write, dumps_json, save_figure, to_json
+from sa_gym.evaluation.presets import StudyConfig, check_size
 
 __all__ = [
-    "LOOP_SIZES",
+    "IntrospectionConfig",
     "SCORES",
     "ablation",
     "active_learning",
@@ -104,28 +105,81 @@ SCORES: dict[str, tuple[str, str]] = {
 _CONTROL_HZ = 10.0
 
 
-@dataclass(frozen=True)
-class _Size:
-    eval_preset: str
-    episodes_per_task: int
-    n_bootstrap: int
-    separate_tuning: bool  # False: the tuning data is the evaluation data (tiny smoke test)
-    ablation: tuple[str, ...]
-    loop_combos: int | None  # None: all 12 ordered (known pair -> new task) combinations
-    loop_seeds: int
-    loop_split: tuple[int, int, int]  # train, tune, eval trajectories per task
-    budget: int
-    max_episode_steps: int | None = None  # None: the registration's limit
-
-
 _ABLATION_ALL = ("baseline", "noise_0.1", "noise_1.0", "capacity_small", "lengthscale_x0.33",
                  "lengthscale_x3", "skip_first")
-#: sizes of :func:`run_introspection`
-LOOP_SIZES: dict[str, _Size] = {
-    "full": _Size("full", 12, 1000, True, _ABLATION_ALL, None, 5, (6, 2, 4), 3),
-    "quick": _Size("quick", 4, 500, True, _ABLATION_ALL, 6, 5, (3, 1, 2), 3),
-    "tiny": _Size("tiny", 2, 50, False, ("baseline", "noise_0.1"), 1, 1, (1, 1, 1), 1, 120),
-}
+
+
+@dataclass(frozen=True)
+class IntrospectionConfig(StudyConfig):
+    """Sizes and settings of :func:`run_introspection` (``IntrospectionConfig.preset("full"|
+    "quick"|"tiny", **changes)``, :class:`~sa_gym.evaluation.presets.StudyConfig`).
+
+    Attributes:
+        eval_preset: the :class:`~sa_gym.evaluation.paper_tables.EvalConfig` preset of the
+            models (clustering, SOGP, SVM settings, way-point stride).
+        episodes_per_task: expert office trajectories per task type of the score study (per
+            data set: tuning and evaluation).
+        holdout: fraction of each known task's trajectories held out as known test data.
+        n_bootstrap: trajectory-bootstrap replicates of the AUROC intervals.
+        separate_tuning: tuning data (seed) apart from the evaluation data (seed + 1); False
+            (tiny) scores one data set for both.
+        ablation: the SOGP settings compared (module docstring), ``"baseline"`` first.
+        skip_seconds: seconds dropped at the start of every trajectory by ``"skip_first"``.
+        loop_combos: ordered (known pair -> new task) combinations of the loop (None: all 12).
+        loop_seeds: loop seeds (``seed + 2`` on).
+        loop_split: (train, tune, eval) expert trajectories per task type in each loop seed.
+        budget: expert demonstrations of the new task requested when it is flagged.
+        false_alarm: false-alarm rate of the novelty alarm on the tuning trajectories.
+        demo_steps: consecutive novel way points that flag a trajectory.
+        max_episode_steps: episode limit of every collection (None: the registration's).
+    """
+
+    eval_preset: str = "full"
+    episodes_per_task: int = 12
+    holdout: float = 0.25
+    n_bootstrap: int = 1000
+    separate_tuning: bool = True
+    ablation: tuple[str, ...] = _ABLATION_ALL
+    skip_seconds: float = 3.0
+    loop_combos: int | None = None
+    loop_seeds: int = 5
+    loop_split: tuple[int, int, int] = (6, 2, 4)
+    budget: int = 3
+    false_alarm: float = 0.05
+    demo_steps: int = 20
+    max_episode_steps: int | None = None
+
+    #: ``"full"``: 12 trajectories per task, all 12 loop combinations; ``"quick"``: 4 per task,
+    #: 6 combinations (every known pair once, the new task alternating); ``"tiny"``: seconds,
+    #: for tests (one data set, short episodes, one loop run)
+    PRESETS: ClassVar[Mapping[str, Mapping[str, Any]]] = {
+        "full": {},
+        "quick": {"eval_preset": "quick", "episodes_per_task": 4, "n_bootstrap": 500, "loop_combos": 6,
+                  "loop_split": (3, 1, 2)},
+        "tiny": {"eval_preset": "tiny", "episodes_per_task": 2, "n_bootstrap": 50, "separate_tuning": False,
+                 "ablation": ("baseline", "noise_0.1"), "loop_combos": 1, "loop_seeds": 1,
+                 "loop_split": (1, 1, 1), "budget": 1, "max_episode_steps": 120},
+    }
+
+    def __post_init__(self):
+        check_size(self.eval_preset, "eval_preset")
+        for name in ("episodes_per_task", "loop_seeds", "budget", "demo_steps"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (2 if name == "episodes_per_task"
+                                                                                  else 1):
+                raise ValueError(f"{name}={v!r} must be an integer >= "
+                                 f"{2 if name == 'episodes_per_task' else 1}.")
+        if isinstance(self.n_bootstrap, bool) or not isinstance(self.n_bootstrap, (int, np.integer)) \
+                or self.n_bootstrap < 0:
+            raise ValueError(f"n_bootstrap={self.n_bootstrap!r} must be a non-negative integer.")
+        for name in ("holdout", "false_alarm"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 < v < 1.0:
+                raise ValueError(f"{name}={v!r} must be a fraction in (0, 1).")
+        bad = [a for a in self.ablation if a not in _ABLATION_ALL]
+        if bad or not self.ablation or self.ablation[0] != "baseline":
+            raise ValueError(f"ablation={self.ablation!r} must start with 'baseline' and name settings of "
+                             f"{_ABLATION_ALL}.")
 
 
 # ---------------------------------------------------------------------------------------
@@ -521,24 +575,24 @@ def active_learning(*, seeds: Sequence[int], config: Any = "quick", split=(3, 1,
 
 # ---------------------------------------------------------------------------------------
 # the whole study
-def run_introspection(out_dir: str | os.PathLike | None, *, size: str = "full", seed: int = 0,
-                      progress: bool = True) -> dict:
-    """The three studies of the module docstring at ``size`` (:data:`LOOP_SIZES`: ``"full"``
-    12 trajectories per task and all 12 loop combinations; ``"quick"`` 4 per task, 6
-    combinations; ``"tiny"`` seconds, for tests: the tuning data is the evaluation data).
-    Tuning data: seed ``seed``; evaluation: ``seed + 1``; loop seeds ``seed + 2`` on. With
-    ``out_dir`` writes ``introspection.json``, ``introspection.md``, ``introspection_roc.png``
-    and ``introspection_acr.png`` atomically. Returns the JSON's content."""
+def run_introspection(out_dir: str | os.PathLike | None, config: IntrospectionConfig | str | None = None, *,
+                      size: str = "full", seed: int = 0, progress: bool = True) -> dict:
+    """The three studies of the module docstring with the settings of ``size``
+    (:class:`IntrospectionConfig` presets: ``"full"`` 12 trajectories per task and all 12 loop
+    combinations; ``"quick"`` 4 per task, 6 combinations; ``"tiny"`` seconds, for tests: the
+    tuning data is the evaluation data), or of ``config`` when given (an
+    :class:`IntrospectionConfig` or a size name; it overrides ``size``). Tuning data: seed
+    ``seed``; evaluation: ``seed + 1``; loop seeds ``seed + 2`` on. With ``out_dir`` writes
+    ``introspection.json``, ``introspection.md``, ``introspection_roc.png`` and
+    ``introspection_acr.png`` atomically. Returns the JSON's content."""
     from tqdm.auto import tqdm
 
     from sa_gym.data.collect import collect_demonstrations
 
-    if size not in LOOP_SIZES:
-        raise ValueError(f"size={size!r} is not a size; use one of {list(LOOP_SIZES)}.")
-    if isinstance(seed, bool) or int(seed) != seed or seed < 0:
+    sz = IntrospectionConfig.coerce(check_size(size) if config is None else config)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed={seed!r} must be a non-negative integer.")
     seed = int(seed)
-    sz = LOOP_SIZES[size]
     if out_dir is not None:
         from sa_gym._io import check_writable
 
@@ -551,21 +605,21 @@ def run_introspection(out_dir: str | os.PathLike | None, *, size: str = "full", 
                                       max_episode_steps=sz.max_episode_steps)
 
     settings = sz.ablation
-    skip = 3.0
+    skip = float(sz.skip_seconds)
     ds_tune = collect(seed)
-    tune = pair_scores(ds_tune, seed=seed, config=sz.eval_preset, settings=[s for s in settings if s != "skip_first"],
-                       progress=progress)
+    tune = pair_scores(ds_tune, seed=seed, config=sz.eval_preset, holdout=sz.holdout,
+                       settings=[s for s in settings if s != "skip_first"], progress=progress)
     if "skip_first" in settings:
-        tune.update(pair_scores(ds_tune, seed=seed, config=sz.eval_preset, skip_seconds=skip,
+        tune.update(pair_scores(ds_tune, seed=seed, config=sz.eval_preset, holdout=sz.holdout, skip_seconds=skip,
                                 settings=["skip_first"]))
     stages.update(1)
     if sz.separate_tuning:
         ds_eval = collect(seed + 1)
-        ev = pair_scores(ds_eval, seed=seed + 1, config=sz.eval_preset,
+        ev = pair_scores(ds_eval, seed=seed + 1, config=sz.eval_preset, holdout=sz.holdout,
                          settings=[s for s in settings if s != "skip_first"], progress=progress)
         if "skip_first" in settings:
-            ev.update(pair_scores(ds_eval, seed=seed + 1, config=sz.eval_preset, skip_seconds=skip,
-                                  settings=["skip_first"]))
+            ev.update(pair_scores(ds_eval, seed=seed + 1, config=sz.eval_preset, holdout=sz.holdout,
+                                  skip_seconds=skip, settings=["skip_first"]))
     else:
         ev = tune
     stages.update(1)
@@ -577,8 +631,8 @@ def run_introspection(out_dir: str | os.PathLike | None, *, size: str = "full", 
     stages.update(1)
     loop = active_learning(seeds=[seed + 2 + i for i in range(sz.loop_seeds)], config=sz.eval_preset,
                            split=sz.loop_split, budget=sz.budget, combos=sz.loop_combos,
-                           score=lib_scores[chosen_score], max_episode_steps=sz.max_episode_steps,
-                           progress=progress)
+                           score=lib_scores[chosen_score], false_alarm=sz.false_alarm, demo_steps=sz.demo_steps,
+                           max_episode_steps=sz.max_episode_steps, progress=progress)
     stages.update(1)
     stages.close()
     best = max(aur["mean"], key=lambda n: aur["mean"][n]["auroc"])
@@ -598,10 +652,11 @@ def run_introspection(out_dir: str | os.PathLike | None, *, size: str = "full", 
             "known_acr_drop": {"target": 0.05, "value": loop["known_acr_drop"],
                                "met": loop["known_acr_drop"] <= 0.05},
         },
-        "meta": {"size": size, "seed": seed, "tuning_seed": seed,
+        "meta": {"size": size if config is None else (config if isinstance(config, str) else None),
+                 "config": sz.to_dict(), "seed": seed, "tuning_seed": seed,
                  "evaluation_seed": seed + 1 if sz.separate_tuning else seed,
                  "tuning_is_evaluation": not sz.separate_tuning, "episodes_per_task": sz.episodes_per_task,
-                 "eval_preset": sz.eval_preset, "holdout": 0.25, "skip_seconds": skip,
+                 "eval_preset": sz.eval_preset, "holdout": sz.holdout, "skip_seconds": skip,
                  "n_bootstrap": sz.n_bootstrap, "seconds": None},
         "files": [],
     }

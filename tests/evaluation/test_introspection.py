@@ -84,8 +84,16 @@ def test_bad_input_raises_clear_errors():
     bad = {"A+B": {**pairs["A+B"], "trajectory": np.zeros(pairs["A+B"]["unknown"].size, int)}}
     with pytest.raises(ValueError, match="both unknown and known way points"):
         intro.score_aurocs(bad, n_bootstrap=2)
-    with pytest.raises(ValueError, match=r"size='huge' is not a size"):
+    with pytest.raises(ValueError, match=r"size='huge' is not a study size"):
         intro.run_introspection(None, size="huge")
+    with pytest.raises(TypeError, match="IntrospectionConfig has no setting"):
+        intro.IntrospectionConfig.preset("tiny", n_boot=3)
+    with pytest.raises(ValueError, match=r"false_alarm=1.5 must be a fraction in \(0, 1\)"):
+        intro.IntrospectionConfig(false_alarm=1.5)
+    with pytest.raises(ValueError, match=r"ablation=.*must start with 'baseline'"):
+        intro.IntrospectionConfig(ablation=("noise_0.1",))
+    with pytest.raises(ValueError, match=r"episodes_per_task=1 must be an integer >= 2"):
+        intro.IntrospectionConfig(episodes_per_task=1)
     with pytest.raises(ValueError, match=r"seed=-1 must be a non-negative integer"):
         intro.run_introspection(None, size="tiny", seed=-1)
     with pytest.raises(ValueError, match=r"split=\(1, 0, 1\) must be three positive"):
@@ -143,7 +151,7 @@ def test_same_seed_same_scores(tiny):
     # the tiny run's tuning = evaluation data is seed 0's collection; computed again it gives
     # the same AUROCs and intervals (same code path in one process: exact)
     _, res = tiny
-    sz = intro.LOOP_SIZES["tiny"]
+    sz = intro.IntrospectionConfig.preset("tiny")
     ds = collect_demonstrations("office", intro.OFFICE_TASKS, sz.episodes_per_task, "expert", 0, progress=False,
                                 max_episode_steps=sz.max_episode_steps)
     again = intro.score_aurocs(intro.pair_scores(ds, seed=0, config="tiny")["baseline"],
