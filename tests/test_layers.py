@@ -20,7 +20,8 @@ ROOT = Path(sa_gym.__file__).parent
 #: layers, lowest first; a module belongs to the first prefix that matches it
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("base", ("sa_gym._io", "sa_gym._lock", "sa_gym._workers", "sa_gym.paths", "sa_gym.features",
-              "sa_gym._registration", "sa_gym.__init__")),
+              "sa_gym._registration", "sa_gym.__init__",
+              "sa_gym.executors")),  # stdlib at import time; joblib / Ray imported when used
     ("envs", ("sa_gym.envs",)),
     ("operators", ("sa_gym.operators",)),
     ("data", ("sa_gym.data",)),

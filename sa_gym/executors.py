@@ -1,0 +1,357 @@
+"""Where a study's independent units run: here (sequentially or with joblib) or on a Ray cluster.
+
+A study computes each unit from the unit alone (a novice's seeds and condition, an assistance
+cell, an RL seed): the executor only decides *where* it runs, so every executor gives the same
+results in the same order. Seeds come from the unit, never from the worker.
+
+* :class:`LocalExecutor` -- today's behaviour: a plain loop (``n_jobs=1``) or joblib's loky
+  processes (``n_jobs > 1``).
+* :class:`RayExecutor` -- one Ray task per unit (``ray.remote`` on the plain unit function),
+  the objects every unit needs (``shared``: fitted models, task structures) put into the object
+  store once with ``ray.put`` and passed to each task by reference, results collected in unit
+  order. A worker process that dies mid-unit (killed, out of memory, its node lost) is retried
+  up to ``max_retries`` times; an exception raised by the unit is not retried (it would raise
+  again) but reported while the other units finish. Ctrl-C cancels the outstanding tasks.
+  Without an address the executor starts a local Ray instance and shuts it down at the end
+  (use it as a context manager); ``address="auto"`` or ``"HOST:PORT"`` joins a running cluster
+  (``ray start --head`` on one machine, ``ray start --address HOST:PORT`` on the others).
+
+:meth:`Executor.map` runs ``fn(unit, **shared)`` for every unit. With ``on_error="raise"`` (the
+default) the remaining units still finish, then :class:`UnitsFailed` names every failed unit
+with its error (``.results`` holds the others); with ``on_error="collect"`` a failed unit's
+place in the returned list holds a :class:`UnitFailure`.
+
+:func:`use_executor` makes an executor the current one for a block (:func:`current_executor`,
+default a sequential :class:`LocalExecutor`): the studies' functions take ``executor=None`` and
+use the current one, so ``sa-gym reproduce --executor ray`` reaches every stage.
+
+This module imports only the standard library at import time; joblib, tqdm and Ray are imported
+when used (``pip install "sa_gym[ray]"`` for Ray).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import contextvars
+import os
+import traceback
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = [
+    "EXECUTORS",
+    "Executor",
+    "LocalExecutor",
+    "RayExecutor",
+    "UnitFailure",
+    "UnitsFailed",
+    "current_executor",
+    "make_executor",
+    "use_executor",
+]
+
+#: the executor names of :func:`make_executor` (the command line's ``--executor``)
+EXECUTORS = ("local", "ray")
+_ON_ERROR = ("raise", "collect")
+
+
+@dataclass(frozen=True)
+class UnitFailure:
+    """A unit that raised: its position in the units, the unit, the error's repr and traceback."""
+
+    index: int
+    unit: Any
+    error: str
+    traceback: str = ""
+
+    def __str__(self) -> str:
+        return f"unit {self.index} ({self.unit!r}): {self.error}"
+
+
+class UnitsFailed(RuntimeError):
+    """Some units raised (the others finished): ``failures`` lists them, ``results`` holds every
+    unit's result in unit order (a :class:`UnitFailure` in a failed unit's place)."""
+
+    def __init__(self, failures: Sequence[UnitFailure], results: Sequence[Any]):
+        self.failures = list(failures)
+        self.results = list(results)
+        shown = "; ".join(str(f) for f in self.failures[:5])
+        more = f" (and {len(self.failures) - 5} more)" if len(self.failures) > 5 else ""
+        super().__init__(f"{len(self.failures)} of {len(self.results)} units failed: {shown}{more}. "
+                         f"The first traceback:\n{self.failures[0].traceback}")
+
+
+def _check_on_error(on_error: str) -> None:
+    if on_error not in _ON_ERROR:
+        raise ValueError(f"on_error={on_error!r} must be 'raise' (report the failed units after the others "
+                         "finish) or 'collect' (return a UnitFailure in their place)")
+
+
+def _finish(results: list, on_error: str) -> list:
+    failures = [r for r in results if isinstance(r, UnitFailure)]
+    if failures and on_error == "raise":
+        raise UnitsFailed(failures, results)
+    return results
+
+
+class _Catching:
+    """``fn(unit, **shared)`` with an exception turned into a :class:`UnitFailure` (picklable:
+    it crosses to joblib and Ray workers)."""
+
+    def __init__(self, fn: Callable[..., Any]):
+        self.fn = fn
+
+    def __call__(self, index: int, unit: Any, shared: Mapping[str, Any]) -> Any:
+        try:
+            return self.fn(unit, **shared)
+        except Exception as exc:  # reported by the driver with the unit it belongs to
+            return UnitFailure(index, unit, f"{type(exc).__name__}: {exc}", traceback.format_exc())
+
+
+class Executor:
+    """Runs independent units (base class: a sequential loop). Subclasses override :meth:`map`."""
+
+    name = "local"
+
+    def map(self, fn: Callable[..., Any], units: Iterable[Any], *, shared: Mapping[str, Any] | None = None,
+            resources: Mapping[str, Any] | None = None, on_error: str = "raise", progress: bool = False,
+            desc: str | None = None) -> list[Any]:
+        """``[fn(unit, **shared) for unit in units]``, in unit order, wherever the executor runs them.
+
+        Args:
+            fn: a module-level function (it is pickled to the workers).
+            units: the units; each carries everything that makes it differ from the others
+                (its seeds above all).
+            shared: keyword arguments every unit gets (fitted models): sent to the workers once.
+            resources: what one unit needs, Ray's names (``num_cpus``, ``memory`` in bytes,
+                ``num_gpus``, custom ``resources``); local executors ignore them.
+            on_error: ``"raise"`` (:class:`UnitsFailed` after the other units finish) or
+                ``"collect"`` (a :class:`UnitFailure` in a failed unit's place).
+            progress, desc: a tqdm bar over the finished units.
+        """
+        _check_on_error(on_error)
+        units = list(units)
+        call = _Catching(fn)
+        shared = dict(shared or {})
+        from tqdm.auto import tqdm
+
+        results = [call(i, u, shared) for i, u in enumerate(tqdm(units, desc=desc, disable=not progress))]
+        return _finish(results, on_error)
+
+    def close(self) -> None:
+        """Release what the executor started (nothing here)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    @property
+    def is_local(self) -> bool:
+        """True when units run on this machine in this process or its joblib workers."""
+        return True
+
+    def describe(self) -> dict[str, Any]:
+        """What the run's report records about where it ran (no result depends on it)."""
+        return {"executor": self.name}
+
+
+class LocalExecutor(Executor):
+    """Today's behaviour: a plain loop (``n_jobs=1``) or joblib's loky processes (``n_jobs > 1``;
+    results do not depend on ``n_jobs``)."""
+
+    name = "local"
+
+    def __init__(self, n_jobs: int = 1):
+        if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs < 1:
+            raise ValueError(f"n_jobs={n_jobs!r} must be a positive integer (1: run the units in this process)")
+        self.n_jobs = n_jobs
+
+    def map(self, fn, units, *, shared=None, resources=None, on_error="raise", progress=False, desc=None):
+        if self.n_jobs == 1:
+            return super().map(fn, units, shared=shared, resources=resources, on_error=on_error,
+                               progress=progress, desc=desc)
+        _check_on_error(on_error)
+        from joblib import Parallel, delayed
+
+        call, shared = _Catching(fn), dict(shared or {})
+        results = Parallel(n_jobs=self.n_jobs, verbose=5 if progress else 0)(
+            delayed(call)(i, u, shared) for i, u in enumerate(units))
+        return _finish(list(results), on_error)
+
+    def describe(self) -> dict[str, Any]:
+        return {"executor": self.name, "n_jobs": self.n_jobs}
+
+
+def _import_ray():
+    try:
+        import ray
+    except ImportError as exc:  # pragma: no cover - depends on the installation
+        raise ImportError("executor='ray' needs Ray: pip install \"sa_gym[ray]\" "
+                          "(or pip install \"ray[default,tune]\")") from exc
+    return ray
+
+
+def _check_address(address: str | None) -> str | None:
+    if address is None or address == "auto":
+        return address
+    if not isinstance(address, str):
+        raise TypeError(f"ray address={address!r} must be None, 'auto' or 'HOST:PORT'")
+    host, sep, port = address.rpartition(":")
+    if address.startswith("ray://"):
+        return address
+    if not sep or not host or not port.isdigit():
+        raise ValueError(f"ray address={address!r} must be 'auto' or 'HOST:PORT' (e.g. 10.0.0.1:6379, the "
+                         "address `ray start --head` prints)")
+    return address
+
+
+class RayExecutor(Executor):
+    """One Ray task per unit (module docstring).
+
+    Args:
+        address: ``None`` (start a local Ray instance, shut it down in :meth:`close`),
+            ``"auto"`` (the cluster this machine belongs to) or ``"HOST:PORT"`` of a head node.
+        num_cpus: CPUs of the local instance (``None``: all); ignored with an address.
+        max_retries: re-runs of a unit whose worker process died.
+        num_cpus_per_unit: the default ``num_cpus`` of a unit (a ``resources`` argument of
+            :meth:`map` overrides it).
+        init_kwargs: further :func:`ray.init` arguments (``runtime_env``, ...).
+    """
+
+    name = "ray"
+
+    def __init__(self, address: str | None = None, num_cpus: int | None = None, *, max_retries: int = 3,
+                 num_cpus_per_unit: float = 1, init_kwargs: Mapping[str, Any] | None = None):
+        self.address = _check_address(address)
+        if num_cpus is not None and (isinstance(num_cpus, bool) or not isinstance(num_cpus, int) or num_cpus < 1):
+            raise ValueError(f"num_cpus={num_cpus!r} must be a positive integer or None (all CPUs)")
+        if isinstance(max_retries, bool) or not isinstance(max_retries, int) or max_retries < 0:
+            raise ValueError(f"max_retries={max_retries!r} must be an integer >= 0")
+        self.num_cpus = num_cpus
+        self.max_retries = max_retries
+        self.num_cpus_per_unit = num_cpus_per_unit
+        self.init_kwargs = dict(init_kwargs or {})
+        self._started = False
+
+    @property
+    def is_local(self) -> bool:
+        return False
+
+    def start(self) -> "RayExecutor":
+        """Connect to (or start) Ray; nothing happens when Ray is already initialised."""
+        ray = _import_ray()
+        if not ray.is_initialized():
+            kw = dict(self.init_kwargs)
+            kw.setdefault("log_to_driver", True)
+            kw.setdefault("include_dashboard", False)
+            # the workers see the driver's package path and headless rendering choice
+            env_vars = {k: os.environ[k] for k in ("MUJOCO_GL", "PYOPENGL_PLATFORM") if k in os.environ}
+            if env_vars:
+                rt = dict(kw.get("runtime_env") or {})
+                rt["env_vars"] = {**env_vars, **dict(rt.get("env_vars") or {})}
+                kw["runtime_env"] = rt
+            if self.address is None:
+                ray.init(num_cpus=self.num_cpus, **kw)
+            else:
+                ray.init(address=self.address, **kw)
+            self._started = True
+        return self
+
+    def __enter__(self):
+        return self.start()
+
+    def close(self) -> None:
+        """Shut down the Ray instance this executor started (one it joined stays up)."""
+        if self._started:
+            ray = _import_ray()
+            ray.shutdown()
+            self._started = False
+
+    def map(self, fn, units, *, shared=None, resources=None, on_error="raise", progress=False, desc=None):
+        _check_on_error(on_error)
+        self.start()
+        ray = _import_ray()
+        units = list(units)
+        if not units:
+            return []
+        opts = {"num_cpus": self.num_cpus_per_unit, **dict(resources or {})}
+        task = ray.remote(_ray_unit).options(max_retries=self.max_retries, retry_exceptions=False, **opts)
+        # every shared object goes to the object store once; the tasks get its reference
+        shared_refs = {k: ray.put(v) for k, v in dict(shared or {}).items()}
+        call = _Catching(fn)
+        refs = [task.remote(call, i, u, *shared_refs.values(), names=tuple(shared_refs)) for i, u in enumerate(units)]
+        index = {r: i for i, r in enumerate(refs)}
+        results: list[Any] = [None] * len(refs)
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(refs), desc=desc, disable=not progress)
+        pending = list(refs)
+        try:
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                for r in done:
+                    i = index[r]
+                    try:
+                        results[i] = ray.get(r)
+                    except ray.exceptions.RayError as exc:  # the worker died more than max_retries times
+                        results[i] = UnitFailure(i, units[i], f"{type(exc).__name__}: {exc}", "")
+                    bar.update(1)
+        except KeyboardInterrupt:
+            for r in pending:
+                ray.cancel(r, force=True)
+            raise
+        finally:
+            bar.close()
+        return _finish(results, on_error)
+
+    def describe(self) -> dict[str, Any]:
+        out = {"executor": self.name, "address": self.address}
+        with contextlib.suppress(Exception):
+            ray = _import_ray()
+            if ray.is_initialized():
+                res = ray.cluster_resources()
+                out.update(nodes=len([n for n in ray.nodes() if n.get("Alive")]), cpus=res.get("CPU"))
+        return out
+
+
+def _ray_unit(call: _Catching, index: int, unit: Any, *shared_values: Any, names: tuple[str, ...] = ()) -> Any:
+    """The body of a Ray task: the shared objects arrive resolved from the object store."""
+    return call(index, unit, dict(zip(names, shared_values)))
+
+
+def make_executor(name: str = "local", address: str | None = None, *, n_jobs: int = 1,
+                  num_cpus: int | None = None, **kwargs: Any) -> Executor:
+    """``"local"`` (:class:`LocalExecutor` with ``n_jobs``) or ``"ray"`` (:class:`RayExecutor`
+    at ``address``: ``None`` starts a local instance with ``num_cpus``, ``"auto"`` or
+    ``"HOST:PORT"`` joins a cluster)."""
+    if name == "local":
+        if address is not None:
+            raise ValueError(f"address={address!r} is a Ray option; use executor='ray' with it")
+        return LocalExecutor(n_jobs=n_jobs)
+    if name == "ray":
+        return RayExecutor(address, num_cpus=num_cpus, **kwargs)
+    raise ValueError(f"executor={name!r} is unknown; choose from {list(EXECUTORS)}")
+
+
+_CURRENT: contextvars.ContextVar[Executor | None] = contextvars.ContextVar("sa_gym_executor", default=None)
+
+
+def current_executor() -> Executor | None:
+    """The executor of the enclosing :func:`use_executor` block (``None`` outside one: each study
+    then keeps its own local default)."""
+    return _CURRENT.get()
+
+
+@contextlib.contextmanager
+def use_executor(executor: Executor | None) -> Iterator[Executor | None]:
+    """Make ``executor`` the one the studies use inside the block (``None``: their defaults)."""
+    if executor is not None and not isinstance(executor, Executor):
+        raise TypeError(f"executor={executor!r} must be an Executor (make_executor('local'|'ray')) or None")
+    token = _CURRENT.set(executor)
+    try:
+        yield executor
+    finally:
+        _CURRENT.reset(token)

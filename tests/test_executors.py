@@ -1,0 +1,237 @@
+"""The executor seam (:mod:`sa_gym.executors`): local and Ray give the same results in unit order;
+a failing unit is reported while the others finish; a killed Ray worker is retried; Ctrl-C
+cancels the outstanding tasks; a tiny study's ``results.json`` is the same under both.
+
+The Ray part runs against one real local Ray instance (2 CPUs) per module and is skipped
+when Ray is not installed (``pip install -e ".[ray]"``)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from sa_gym.executors import (Executor, LocalExecutor, RayExecutor, UnitFailure, UnitsFailed, current_executor,
+                              make_executor, use_executor)
+
+#: keys of results.json that hold durations, dates or the machine: they differ between any two runs
+TIMING_KEYS = ("seconds", "fit_seconds", "duration_s", "elapsed_s", "generated", "machine")
+
+
+def square_plus(unit, offset=0):
+    return unit * unit + offset
+
+
+def fails_on_three(unit, offset=0):
+    if unit == 3:
+        raise ValueError(f"unit {unit} is broken")
+    return unit + offset
+
+
+def record_and_fail_on_one(unit, folder):
+    Path(folder, f"ran_{unit}").write_text("x")
+    if unit == 1:
+        raise RuntimeError("deterministic failure")
+    return unit
+
+
+def die_once(unit, marker_dir):
+    """Kill this worker process on the unit's first attempt (a marker file remembers it)."""
+    marker = Path(marker_dir, f"attempt_{unit}")
+    if not marker.exists():
+        marker.write_text(str(os.getpid()))
+        os.kill(os.getpid(), signal.SIGKILL)
+    return {"unit": unit, "value": unit * 10}
+
+
+def sleep_long(unit):
+    time.sleep(60)
+    return unit
+
+
+# ------------------------------------------------------------------------------------- local
+@pytest.mark.parametrize("n_jobs", [1, 2])
+def test_local_map_is_in_unit_order_with_shared(n_jobs):
+    assert LocalExecutor(n_jobs).map(square_plus, range(6), shared={"offset": 1}) == [1, 2, 5, 10, 17, 26]
+
+
+@pytest.mark.parametrize("n_jobs", [1, 2])
+def test_local_failure_is_reported_after_the_others_finish(n_jobs, tmp_path):
+    with pytest.raises(UnitsFailed, match=r"1 of 3 units failed: unit 1 \(1\): RuntimeError: deterministic") as err:
+        LocalExecutor(n_jobs).map(record_and_fail_on_one, range(3), shared={"folder": str(tmp_path)})
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ran_0", "ran_1", "ran_2"]
+    assert err.value.results[0] == 0 and err.value.results[2] == 2
+    assert isinstance(err.value.results[1], UnitFailure) and "Traceback" in err.value.failures[0].traceback
+
+
+def test_local_collect_puts_the_failure_in_its_place():
+    out = LocalExecutor().map(fails_on_three, range(5), on_error="collect")
+    assert [r for i, r in enumerate(out) if i != 3] == [0, 1, 2, 4]
+    assert isinstance(out[3], UnitFailure) and out[3].index == 3 and "unit 3 is broken" in out[3].error
+
+
+def test_bad_arguments_are_named():
+    with pytest.raises(ValueError, match="on_error='ignore' must be 'raise'"):
+        LocalExecutor().map(square_plus, [1], on_error="ignore")
+    with pytest.raises(ValueError, match="n_jobs=0 must be a positive integer"):
+        LocalExecutor(0)
+    with pytest.raises(ValueError, match="executor='dask' is unknown; choose from"):
+        make_executor("dask")
+    with pytest.raises(ValueError, match="address='auto' is a Ray option"):
+        make_executor("local", "auto")
+    with pytest.raises(ValueError, match="ray address='nohost' must be 'auto' or 'HOST:PORT'"):
+        make_executor("ray", "nohost")
+    with pytest.raises(ValueError, match="max_retries=-1 must be an integer >= 0"):
+        RayExecutor(max_retries=-1)
+    with pytest.raises(TypeError, match="must be an Executor"):
+        with use_executor("ray"):
+            pass
+
+
+def test_use_executor_sets_the_current_one():
+    assert current_executor() is None
+    ex = LocalExecutor()
+    with use_executor(ex):
+        assert current_executor() is ex
+    assert current_executor() is None
+    assert isinstance(make_executor("local"), Executor) and make_executor("ray", "10.0.0.1:6379").address
+
+
+def test_cli_executor_options(tmp_path):
+    from sa_gym.cli import build_parser, executor_context, main
+
+    for cmd in (["reproduce"], ["train", "excavator"], ["evaluate", "guidance"], ["assist-eval"]):
+        args = build_parser().parse_args(cmd + ["--executor", "ray", "--ray-address", "auto"])
+        assert (args.executor, args.ray_address) == ("ray", "auto")
+        assert build_parser().parse_args(cmd).executor == "local"
+    with executor_context(build_parser().parse_args(["reproduce"])):
+        assert current_executor() is None  # local: each study keeps its own default
+    assert main(["assist-eval", "--ray-address", "auto", "--size", "tiny", "--out", str(tmp_path)]) == 2
+
+
+# --------------------------------------------------------------------------------------- ray
+@pytest.fixture(scope="module")
+def ray_executor():
+    pytest.importorskip("ray", reason="the Ray executor needs the ray extra: pip install -e '.[ray]'")
+    import ray
+
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    ex = RayExecutor(num_cpus=2)
+    ex.start()
+    assert ray.is_initialized()
+    yield ex
+    ex.close()
+    assert not ray.is_initialized()
+
+
+def test_ray_map_matches_local_and_puts_shared_once(ray_executor, monkeypatch):
+    import ray
+
+    puts = []
+    real_put = ray.put
+    monkeypatch.setattr(ray, "put", lambda v, **kw: puts.append(v) or real_put(v, **kw))
+    assert ray_executor.map(square_plus, range(8), shared={"offset": 3}) == LocalExecutor().map(
+        square_plus, range(8), shared={"offset": 3})
+    assert puts == [3]  # one object in the store for eight tasks
+
+
+def test_ray_failure_is_reported_while_the_others_finish(ray_executor, tmp_path):
+    out = ray_executor.map(fails_on_three, range(5), on_error="collect")
+    assert [r for i, r in enumerate(out) if i != 3] == [0, 1, 2, 4]
+    assert isinstance(out[3], UnitFailure) and "ValueError: unit 3 is broken" in out[3].error
+    with pytest.raises(UnitsFailed, match="unit 1 \\(1\\): RuntimeError: deterministic failure"):
+        ray_executor.map(record_and_fail_on_one, range(3), shared={"folder": str(tmp_path)})
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["ran_0", "ran_1", "ran_2"]
+
+
+def test_ray_killed_worker_is_retried_with_the_same_result(ray_executor, tmp_path):
+    out = ray_executor.map(die_once, range(3), shared={"marker_dir": str(tmp_path)})
+    assert out == [{"unit": u, "value": u * 10} for u in range(3)]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["attempt_0", "attempt_1", "attempt_2"]
+    no_retry = RayExecutor(max_retries=0)  # joins the running instance
+    out = no_retry.map(die_once, [7], shared={"marker_dir": str(tmp_path)}, on_error="collect")
+    assert isinstance(out[0], UnitFailure) and "died" in out[0].error.lower()
+
+
+def test_ray_ctrl_c_cancels_the_outstanding_tasks(ray_executor, monkeypatch):
+    import ray
+
+    cancelled = []
+    real_cancel = ray.cancel
+    monkeypatch.setattr(ray, "cancel", lambda ref, **kw: cancelled.append(ref) or real_cancel(ref, **kw))
+
+    def interrupted(*a, **kw):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ray, "wait", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        ray_executor.map(sleep_long, range(2))
+    monkeypatch.undo()
+    assert len(cancelled) == 2
+    for ref in cancelled:
+        with pytest.raises((ray.exceptions.TaskCancelledError, ray.exceptions.WorkerCrashedError)):
+            ray.get(ref, timeout=30)
+
+
+def _results(path: Path) -> dict:
+    def strip(o):
+        if isinstance(o, dict):
+            return {k: strip(v) for k, v in o.items() if k not in TIMING_KEYS}
+        if isinstance(o, list):
+            return [strip(v) for v in o]
+        return o
+
+    return strip(json.loads(path.read_text()))
+
+
+def test_tiny_study_results_are_the_same_under_local_and_ray(ray_executor, tmp_path):
+    from sa_gym.reproduce import reproduce
+
+    local = reproduce(tmp_path / "local", "tiny", stages="guidance", progress=False)
+    on_ray = reproduce(tmp_path / "ray", "tiny", stages="guidance", progress=False, executor=ray_executor)
+    assert local["ok"] and on_ray["ok"]
+    a, b = _results(tmp_path / "local" / "results.json"), _results(tmp_path / "ray" / "results.json")
+    assert a["guidance"]["guided"]["completion_time"]  # the study ran
+    assert a == b
+    assert (_results(tmp_path / "local" / "guidance" / "guidance.json")
+            == _results(tmp_path / "ray" / "guidance" / "guidance.json"))
+
+
+# ------------------------------------------------------------------------------- ray cluster
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.slow
+def test_ray_start_head_and_ray_address(tmp_path):
+    """``ray start --head`` in its own process, the study run from the command line with
+    ``--ray-address``: the same results.json as the local run."""
+    pytest.importorskip("ray", reason="needs the ray extra")
+    ray_bin = Path(sys.executable).with_name("ray")
+    port = _free_port()
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    head = subprocess.Popen([str(ray_bin), "start", "--head", f"--port={port}", "--num-cpus=2", "--block",
+                             "--include-dashboard=false"], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        time.sleep(15)  # the head's GCS and raylet come up
+        assert head.poll() is None, head.stdout.read().decode()[-2000:]
+        cli = [sys.executable, "-m", "sa_gym", "reproduce", "--size", "tiny", "--stages", "guidance", "--no-progress"]
+        subprocess.run(cli + ["--out", str(tmp_path / "local")], env=env, check=True)
+        subprocess.run(cli + ["--out", str(tmp_path / "ray"), "--executor", "ray", "--ray-address",
+                              f"127.0.0.1:{port}"], env=env, check=True)
+        assert _results(tmp_path / "local" / "results.json") == _results(tmp_path / "ray" / "results.json")
+    finally:
+        head.send_signal(signal.SIGTERM)  # --block: the head stops its own processes
+        try:
+            head.wait(60)
+        except subprocess.TimeoutExpired:
+            head.kill()
