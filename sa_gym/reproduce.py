@@ -89,6 +89,7 @@ from sa_gym._io import atomic_write as _atomic_write
 from sa_gym._io import dumps_json, to_json
 from sa_gym._lock import lock_directory
 from sa_gym._workers import watched_workers
+from sa_gym.executors import current_executor, use_executor
 from sa_gym.evaluation.presets import StudyConfig, check_size
 
 #: 2: the markers record every setting of the stage (:meth:`StudyConfig.to_dict`)
@@ -350,7 +351,13 @@ def _stage_rl(ctx: StageContext):
     # the runs are built in ctx.work and moved to DIR/rl/ afterwards: their JSON files record
     # the final paths, relative to DIR like every path in results.json
     final = Path("rl")
-    for guidance in ("none", "hint"):
+    executor = current_executor()
+    if executor is not None:  # conditions x seeds as units of one map
+        specs = [dict(recipe=p["recipe"], guidance=g, seeds=seeds, out_dir=ctx.work / f"excavator_{g}",
+                      record_dir=final / f"excavator_{g}", **common) for g in ("none", "hint")]
+        runs.update(zip(("excavator_none", "excavator_hint"),
+                        training.train_runs(specs, executor, progress=ctx.progress)))
+    for guidance in () if executor is not None else ("none", "hint"):
         runs[f"excavator_{guidance}"] = training.train(
             p["recipe"], guidance=guidance, seeds=seeds, out_dir=ctx.work / f"excavator_{guidance}",
             record_dir=final / f"excavator_{guidance}", **common)
@@ -373,7 +380,14 @@ def _stage_rl(ctx: StageContext):
         rec, fit_s = _indoor_recognizer(p["recognizer_episodes"], ctx.seed, ctx.progress)
         iseeds = [int(s) + ctx.seed for s in p["indoor_seeds"]]
         icommon = {**common, "total_timesteps": int(p["indoor_timesteps"])}
-        for assistance in ("none", "blend"):
+        if executor is not None:
+            specs = [dict(recipe=p["indoor_recipe"], assistance=a, seeds=iseeds, out_dir=ctx.work / f"indoor_{a}",
+                          record_dir=final / f"indoor_{a}", **icommon,
+                          **({"assistance_kwargs": {"recognizer": rec}} if a == "blend" else {}))
+                     for a in ("none", "blend")]
+            runs.update(zip(("indoor_none", "indoor_blend"), training.train_runs(specs, executor,
+                                                                                  progress=ctx.progress)))
+        for assistance in () if executor is not None else ("none", "blend"):
             kw = {"assistance_kwargs": {"recognizer": rec}} if assistance == "blend" else {}
             runs[f"indoor_{assistance}"] = training.train(
                 p["indoor_recipe"], assistance=assistance, seeds=iseeds,
@@ -561,7 +575,7 @@ def _run_one(name: str, out: Path, cfg: dict, size: str, seed: int, config: Stud
 
 def reproduce(out_dir: str | os.PathLike = "results", size: str = "full", seed: int = 0,
               stages: Sequence[str] | str | None = None, force: bool = False, progress: bool = True, *,
-              params: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, Any]:
+              params: Mapping[str, Mapping[str, Any]] | None = None, executor=None) -> dict[str, Any]:
     """Run the selected stages (module docstring) into ``out_dir``; rebuild ``results.json`` and
     ``report.md``; return the ``results.json`` dict (its ``"stages"`` holds every stage's
     status and duration, ``"ok"`` whether every selected stage finished).
@@ -578,6 +592,9 @@ def reproduce(out_dir: str | os.PathLike = "results", size: str = "full", seed: 
         progress: tqdm bars (over the stages, and the stages' own).
         params: per stage, settings changed from the size's (:func:`stage_settings`; recorded
             in the marker), e.g. ``{"guidance": {"n_novices": 40}}``.
+        executor: where the stages' independent units run (:mod:`sa_gym.executors`: guidance
+            novices, assistance cells, RL conditions x seeds); ``None``: each stage's local
+            default. No result depends on it; it is not recorded in the markers.
 
     Raises:
         ValueError: bad arguments, or a finished stage with other settings without ``force``.
@@ -603,7 +620,7 @@ def reproduce(out_dir: str | os.PathLike = "results", size: str = "full", seed: 
         except TypeError as exc:
             raise TypeError(f"params[{n!r}]: {exc}") from None
     configs = {n: _stage_config(n, size, seed, settings[n]) for n in STAGES}
-    with lock_directory(out), watched_workers():  # one run per out_dir; no orphaned workers
+    with lock_directory(out), watched_workers(), use_executor(executor):  # one run per out_dir; no orphans
         return _reproduce_locked(out, configs, settings, size, seed, selected, force, progress)
 
 

@@ -332,8 +332,13 @@ def _summarise(records: list[dict], config: AssistEvalConfig) -> tuple[list[dict
 
 # --------------------------------------------------------------------------------------------
 # the protocol
+def _cell_unit(cell: tuple[str, float, str], recognizer, config: AssistEvalConfig, arbitration_override=None):
+    """One executor unit: a cell ``(operator, latency, policy)`` (:func:`_run_cell`)."""
+    return _run_cell(recognizer, *cell, config, arbitration_override)
+
+
 def evaluate_assistance(config: AssistEvalConfig | str | None = None, out_dir: str | Path | None = None, *,
-                        recognizer=None, progress: bool = True) -> dict[str, Any]:
+                        recognizer=None, progress: bool = True, executor=None) -> dict[str, Any]:
     """Run the assistance evaluation (module docstring) and return a JSON-able dict with
     ``config``, ``models``, ``records`` (one per episode), ``cells`` (per operator x latency x
     policy: mean and 95% CI over seeds of every metric), ``claims`` (paired differences to no
@@ -346,7 +351,12 @@ def evaluate_assistance(config: AssistEvalConfig | str | None = None, out_dir: s
         recognizer: a fitted recogniser to use instead of fitting one on fresh demonstrations
             (it must have been fitted on demonstrations, not on test episodes).
         progress: progress bar over the cells.
+        executor: where the cells run (:mod:`sa_gym.executors`; default the current one, else
+            ``config.n_jobs`` joblib processes here); the recogniser goes to the workers once.
     """
+    from sa_gym.executors import current_executor
+
+    executor = executor if executor is not None else current_executor()
     config = AssistEvalConfig.coerce(config)
     config.validate()
     t_start = time.perf_counter()
@@ -358,7 +368,10 @@ def evaluate_assistance(config: AssistEvalConfig | str | None = None, out_dir: s
         models = {"source": "given recogniser"}
     models.update(n_clusters=int(recognizer.n_clusters_), classifier=type(recognizer.classifier_).__name__)
     jobs = [(op, float(lat), pol) for op in config.operators for lat in config.latencies for pol in config.policies]
-    if config.n_jobs == 1:
+    if executor is not None:
+        out = executor.map(_cell_unit, jobs, shared={"recognizer": recognizer, "config": config},
+                           progress=progress, desc="assist-eval cells")
+    elif config.n_jobs == 1:
         from tqdm.auto import tqdm
 
         out = [_run_cell(recognizer, *j, config) for j in tqdm(jobs, disable=not progress, desc="assist-eval cells")]

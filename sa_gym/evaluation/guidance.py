@@ -78,6 +78,7 @@ Protocol (:func:`guidance_study`, settings :class:`GuidanceConfig`; one function
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import itertools
 import json
@@ -535,34 +536,71 @@ class GuidanceStructures:
                 "guided_phases": self.phase_structure}.get(condition)
 
 
+def _novice_unit(unit: tuple[int, int, str], run_kw: Mapping[str, Any], structures: Mapping[Any, Any]):
+    """One executor unit of the study: ``unit = (env seed, operator seed, condition)``; a
+    condition's flash cards are ``structures[condition]`` (shared by every unit)."""
+    e, o, cond = unit
+    guided = cond in ("guided", "guided_default", "guided_phases") or not isinstance(cond, str)
+    return run_novice(e, o, "guided" if guided else cond, structure=structures.get(cond), **run_kw)
+
+
 def select_structure(demos, candidates: Sequence[Mapping[str, Any]], pilot_seeds: Sequence[tuple[int, int]],
                      run_kw: Mapping[str, Any], structure_kwargs: Mapping[str, Any] | None = None, *,
-                     progress: bool = True) -> tuple[Any, dict[str, Any], dict[str, Any], Any]:
+                     progress: bool = True, executor=None) -> tuple[Any, dict[str, Any], dict[str, Any], Any]:
     """Pilot selection (module docstring, step 2): each candidate segmenter config segments
     ``demos`` into a structure that guides the pilot novices; the best :func:`pilot_objective`
     wins (ties: lower pilot median time, then the earlier candidate).
+
+    ``executor`` (:mod:`sa_gym.executors`; default the current one, else this process): where
+    the pilot novices run (the candidates' structures are learned here first).
 
     Returns ``(structure, config, pilot record, the first candidate's structure)``.
     """
     from tqdm.auto import tqdm
 
+    from sa_gym.executors import current_executor
+
+    executor = executor if executor is not None else current_executor()
     n_tuning = len(pilot_seeds)
     cands = [copy.deepcopy(dict(c)) for c in candidates]
-    pilots_u = [run_novice(e, o, "unguided", **run_kw) for e, o in
-                tqdm(pilot_seeds, desc="pilot novices (unguided)", disable=not progress)]
+    learned: dict[int, Any] = {}
+    if executor is not None:  # learn every candidate's cards, then run all pilots as units
+        for i, cfg in enumerate(cands):
+            try:
+                learned[i] = learn_structure(demos, cfg, **dict(structure_kwargs or {}))
+            except (ValueError, np.linalg.LinAlgError) as exc:  # a degenerate segmentation
+                learned[i] = exc
+        units = [(e, o, "unguided") for e, o in pilot_seeds] + [
+            (e, o, i) for i in range(len(cands)) if not isinstance(learned[i], Exception) for e, o in pilot_seeds]
+        out = executor.map(_novice_unit, units, shared={"run_kw": dict(run_kw), "structures": {
+            i: v[0] for i, v in learned.items() if not isinstance(v, Exception)}}, progress=progress,
+            desc="pilot novices")
+        pilots_u = out[:n_tuning]
+        pilot_runs: dict[int, list] = {}
+        for (_, _, c), r in zip(units[n_tuning:], out[n_tuning:]):
+            pilot_runs.setdefault(c, []).append(r)
+    else:
+        pilots_u = [run_novice(e, o, "unguided", **run_kw) for e, o in
+                    tqdm(pilot_seeds, desc="pilot novices (unguided)", disable=not progress)]
     table, default_structure = [], None
-    bar = tqdm(total=len(cands) * n_tuning, desc="pilot selection", disable=not progress)
+    bar = tqdm(total=len(cands) * n_tuning, desc="pilot selection", disable=not progress or executor is not None)
     for i, cfg in enumerate(cands):
         try:
-            st, sg = learn_structure(demos, cfg, **dict(structure_kwargs or {}))
+            if i in learned and isinstance(learned[i], Exception):
+                raise learned[i]
+            st, sg = learned[i] if i in learned else learn_structure(demos, cfg, **dict(structure_kwargs or {}))
         except (ValueError, np.linalg.LinAlgError) as exc:  # a degenerate segmentation
             table.append({"index": i, "config": cfg, "objective": float("-inf"), "error": str(exc)})
             bar.update(n_tuning)
             continue
-        pg = []
-        for e, o in pilot_seeds:
-            pg.append(run_novice(e, o, "guided", structure=st, **run_kw))
-            bar.update(1)
+        if executor is not None:
+            pg = pilot_runs[i]
+            bar.update(n_tuning)
+        else:
+            pg = []
+            for e, o in pilot_seeds:
+                pg.append(run_novice(e, o, "guided", structure=st, **run_kw))
+                bar.update(1)
         table.append({"index": i, "config": cfg, "objective": pilot_objective(pg, pilots_u),
                       "median_time": float(np.median([r["completion_time"] for r in pg])),
                       "pilot_success_rate": float(np.mean([r["success"] for r in pg])),
@@ -643,16 +681,29 @@ def learn_guidance_structure(config: GuidanceConfig | str | None = None, *, stru
 
 
 def run_conditions(config: GuidanceConfig | str | None, structures: GuidanceStructures, *,
-                   progress: bool = True) -> dict[str, list[dict[str, Any]]]:
+                   progress: bool = True, executor=None) -> dict[str, list[dict[str, Any]]]:
     """Step 3 of the study: every study novice in every condition (same profile, operator seed
-    and env seed); condition -> one :func:`run_novice` record per novice."""
+    and env seed); condition -> one :func:`run_novice` record per novice.
+
+    ``executor`` (:mod:`sa_gym.executors`; default the current one, else a loop here): where
+    the units (novice x condition) run; the flash cards go to the workers once."""
     from tqdm.auto import tqdm
+
+    from sa_gym.executors import current_executor
 
     cfg = GuidanceConfig.coerce(config)
     cfg.validate()
     run_kw = cfg.run_kwargs()
     conds = structures.conditions(cfg.oracle)
     records: dict[str, list] = {c: [] for c in conds}
+    executor = executor if executor is not None else current_executor()
+    if executor is not None:
+        units = [(e, o, c) for e, o in novice_seeds(cfg.seed, cfg.n_novices, _NOVICE_TAG) for c in conds]
+        out = executor.map(_novice_unit, units, shared={"run_kw": run_kw, "structures": {
+            c: structures.structure_of(c) for c in conds}}, progress=progress, desc="guidance study")
+        for (_, _, c), r in zip(units, out):
+            records[c].append(r)
+        return records
     bar = tqdm(total=len(conds) * cfg.n_novices, desc="guidance study", disable=not progress)
     for e, o in novice_seeds(cfg.seed, cfg.n_novices, _NOVICE_TAG):
         for c in conds:
@@ -709,7 +760,8 @@ def write_guidance(results: dict[str, Any], out_dir: str | os.PathLike, *, figur
 
 
 def guidance_study(out_dir: str | os.PathLike | None = None, config: GuidanceConfig | str | None = None, *,
-                   structure=None, progress: bool = True, figures: bool = True, **changes: Any) -> dict[str, Any]:
+                   structure=None, progress: bool = True, figures: bool = True, executor=None,
+                   **changes: Any) -> dict[str, Any]:
     """Run the guidance study (module docstring) and return the ``guidance`` results dict:
     :func:`learn_guidance_structure` -> :func:`run_conditions` -> :func:`compare_conditions`
     -> :func:`write_guidance`.
@@ -723,6 +775,8 @@ def guidance_study(out_dir: str | os.PathLike | None = None, config: GuidanceCon
             demonstrations, no selection); ``None``: learned (module docstring, steps 1-2).
         progress: tqdm progress bars.
         figures: write the PNGs (with ``out_dir``).
+        executor: where the pilot and study novices run (:mod:`sa_gym.executors`; default the
+            current one, else this process); the results do not depend on it.
         **changes: settings of :class:`GuidanceConfig` changed from ``config``'s.
 
     Returns:
@@ -735,8 +789,11 @@ def guidance_study(out_dir: str | os.PathLike | None = None, config: GuidanceCon
     cfg = GuidanceConfig.coerce(config, **changes)
     cfg.validate()
     t0 = time.perf_counter()
-    structures = learn_guidance_structure(cfg, structure=structure, progress=progress)
-    records = run_conditions(cfg, structures, progress=progress)
+    from sa_gym.executors import use_executor
+
+    with use_executor(executor) if executor is not None else contextlib.nullcontext():
+        structures = learn_guidance_structure(cfg, structure=structure, progress=progress)
+        records = run_conditions(cfg, structures, progress=progress)
     conds = list(records)
     results: dict[str, Any] = {
         "settings": {"n_novices": int(cfg.n_novices), "profile": cfg.profile_name, "seed": int(cfg.seed),

@@ -40,6 +40,7 @@ from sa_gym.training.run import (
     summarize_episodes,
     summarize_training,
     train,
+    train_runs,
     train_seed,
 )
 
@@ -70,5 +71,6 @@ __all__ = [
     "summarize_episodes",
     "summarize_training",
     "train",
+    "train_runs",
     "train_seed",
 ]

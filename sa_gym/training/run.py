@@ -729,7 +729,7 @@ def train(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = 
           wrapper_kwargs: Mapping[str, Any] | None = None, assistance_kwargs: Mapping[str, Any] | None = None,
           n_envs: int | None = None, eval_every: int | None = None, eval_episodes: int | None = None,
           vec_env: str = "dummy", retention: bool = True,
-          record_dir: str | Path | None = None) -> dict[str, Any]:
+          record_dir: str | Path | None = None, executor=None) -> dict[str, Any]:
     """Train one recipe on several seeds; save models, learning curves and logs; summarize:
     :func:`plan_training` -> the run folder's settings -> :func:`train_seed` per seed ->
     :func:`summarize_training` (``out_dir/summary.json``).
@@ -759,11 +759,23 @@ def train(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = 
     while training; a second run on the same folder raises
     :class:`~sa_gym._lock.DirectoryBusyError` before touching anything.
 
+        executor: where the seeds run (:mod:`sa_gym.executors`; default the current one, else
+            one after the other here): :func:`train_runs`.
+
     Returns:
         The JSON-able summary also written to ``out_dir/summary.json``: settings, one result
         per seed (curve, final evaluation, retention, steps_to_threshold, steps/s) and the
         aggregate over seeds.
     """
+    from sa_gym.executors import current_executor
+
+    executor = executor if executor is not None else current_executor()
+    if executor is not None:
+        return train_runs([dict(recipe=recipe, env_id=env_id, guidance=guidance, assistance=assistance, seeds=seeds,
+                                total_timesteps=total_timesteps, out_dir=out_dir, env_kwargs=env_kwargs,
+                                wrapper_kwargs=wrapper_kwargs, assistance_kwargs=assistance_kwargs, n_envs=n_envs,
+                                eval_every=eval_every, eval_episodes=eval_episodes, vec_env=vec_env,
+                                retention=retention, record_dir=record_dir)], executor, progress=progress)[0]
     plan = plan_training(recipe, env_id, guidance=guidance, assistance=assistance, seeds=seeds,
                          total_timesteps=total_timesteps, env_kwargs=env_kwargs, wrapper_kwargs=wrapper_kwargs,
                          assistance_kwargs=assistance_kwargs, n_envs=n_envs, eval_every=eval_every,
@@ -791,6 +803,63 @@ def train(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = 
         return jsonable(summary)
 
 
+def _seed_unit(unit: tuple[int, int], plans: Sequence[TrainingPlan], dirs: Sequence[tuple[str, str]],
+               log_formats: Sequence[str]) -> dict[str, Any]:
+    """One executor unit of :func:`train_runs`: seed ``unit[1]`` of run ``unit[0]``."""
+    run, seed = unit
+    out, shown = (Path(d) for d in dirs[run])
+    return train_seed(plans[run], seed, out / f"seed_{seed}", shown_dir=shown / f"seed_{seed}",
+                      log_formats=log_formats, progress=False)
+
+
+def train_runs(runs: Sequence[Mapping[str, Any]], executor=None, *, progress: bool = True) -> list[dict[str, Any]]:
+    """Several :func:`train` runs (each a dict of its keyword arguments: ``recipe``,
+    ``out_dir``, ``seeds``, ...) with every seed of every run one unit of ``executor``
+    (:mod:`sa_gym.executors`; default a loop here): conditions x seeds run side by side.
+
+    Every plan is validated and every run folder locked and claimed (``config.json``) before
+    any unit starts; the units write only their own ``seed_<s>/`` files (finished seeds are
+    skipped, as in :func:`train`), and the driver writes each ``summary.json`` at the end.
+    On a cluster the output folders must be on a filesystem every node shares. A seed that
+    raises is reported (:class:`~sa_gym.executors.UnitsFailed`) after the others finish;
+    re-running trains only what is missing. Returns the summaries in the order of ``runs``.
+    """
+    import contextlib
+
+    from sa_gym.executors import LocalExecutor
+
+    executor = LocalExecutor() if executor is None else executor
+    plans, dirs = [], []
+    for kw in runs:
+        kw = dict(kw)
+        out = Path(kw.pop("out_dir", "runs/train"))
+        record_dir = kw.pop("record_dir", None)
+        kw.pop("progress", None)
+        plans.append(plan_training(kw.pop("recipe"), kw.pop("env_id", None), **kw))
+        dirs.append((str(out), str(out if record_dir is None else Path(record_dir))))
+    if len({d for d, _ in dirs}) != len(dirs):
+        raise ValueError(f"runs share an out_dir ({[d for d, _ in dirs]}); give every run its own folder")
+    log_formats = ["csv"] + (["tensorboard"] if _tensorboard_available() else [])
+    with contextlib.ExitStack() as stack:
+        for (out, _), plan in zip(dirs, plans):
+            stack.enter_context(lock_directory(Path(out)))
+            _claim_run_folder(Path(out), plan.run_config())
+        units = [(r, seed) for r, plan in enumerate(plans) for seed in plan.seeds]
+        rec = plans[0].recipe
+        out = executor.map(_seed_unit, units, shared={"plans": plans, "dirs": dirs, "log_formats": log_formats},
+                           resources={"num_cpus": max(int(p.recipe.torch_threads) for p in plans)},
+                           progress=progress, desc=f"{rec.name}: runs x seeds")
+        results: list[dict[int, dict]] = [{} for _ in plans]
+        for (r, seed), res in zip(units, out):
+            results[r][seed] = res
+        summaries = []
+        for (d, shown), plan, res in zip(dirs, plans, results):
+            summary = summarize_training(plan, res, Path(shown), log_formats)
+            atomic_write_json(Path(d) / "summary.json", summary)
+            summaries.append(jsonable(summary))
+    return summaries
+
+
 def format_summary(summary: Mapping[str, Any]) -> str:
     """A Markdown table of a :func:`train` summary (one row per seed, then the mean)."""
     rows = ["| seed | steps | final success | final return | steps to threshold | retention success | steps/s |",
@@ -814,5 +883,5 @@ def format_summary(summary: Mapping[str, Any]) -> str:
 
 __all__ = ["CURVE_INFO_KEYS", "EVAL_SEED_BASE", "ENV_SEED_STRIDE", "compare_learning_speed", "evaluate", "fig8_metrics", "format_summary",
            "plan_training", "run_episodes", "steps_to_threshold", "summarize_episodes", "summarize_training",
-           "train", "train_seed", "TrainingPlan"]
+           "train", "train_runs", "train_seed", "TrainingPlan"]
 
