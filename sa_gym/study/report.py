@@ -14,8 +14,9 @@ skipped; participants run with different protocols are refused) and writes ``rep
   (:func:`~sa_gym.evaluation.stats.compare`): two-sided Mann-Whitney U with Cliff's delta,
   two-sided Wilcoxon signed-rank paired by participant with the matched-pairs rank-biserial
   correlation, Cohen's d; negative effects mean the condition is lower than the reference
-  (for times, actions, errors, collisions and effort: better). ``x_better``: lower median and
-  both p-values below ``alpha``.
+  (for times, actions, errors, collisions and effort: better). ``better``: the condition's median
+  is lower (higher for the success rate, :data:`HIGHER_IS_BETTER`) and both p-values are below
+  ``alpha`` (``x_better`` of ``compare`` is the lower-is-better reading).
 * **Carry-over check**: the reference metric by condition position (first vs second ...).
 * **Questionnaire**: the raw NASA-TLX per condition with the same statistics when people
   answered it; otherwise the report says it was skipped (simulated participants).
@@ -38,7 +39,7 @@ from sa_gym._io import atomic_write, format_table, save_figure, write_json
 from sa_gym.evaluation.stats import compare, summarize
 from sa_gym.study.runner import PARTICIPANT_FILE, RESULTS_FILE
 
-__all__ = ["EXCAVATOR_METRICS", "INDOOR_METRICS", "format_report", "participant_values", "study_report"]
+__all__ = ["EXCAVATOR_METRICS", "HIGHER_IS_BETTER", "INDOOR_METRICS", "format_report", "participant_values", "study_report"]
 
 #: excavator metrics of the report (the Fig. 8 measures, whole task) and their labels
 EXCAVATOR_METRICS: dict[str, str] = {"completion_time": "completion time (s)", "n_actions": "lever actions",
@@ -48,6 +49,8 @@ INDOOR_METRICS: dict[str, str] = {"success": "success rate", "time_s": "time (s)
                                   "effort": "effort (stick units x steps)", "path_m": "path (m)",
                                   "alpha": "mean alpha"}
 _CYCLE_METRICS = ("completion_time", "n_actions", "n_errors")
+#: metrics where a higher value is better (``better`` of the statistics reads them that way)
+HIGHER_IS_BETTER = frozenset({"success"})
 
 
 def _mean(values: Sequence[Any]) -> float | None:
@@ -71,6 +74,17 @@ def participant_values(results: Sequence[Mapping[str, Any]], conditions: Sequenc
             for m in _CYCLE_METRICS:
                 out[c][f"cycle{k + 1}/{m}"] = [_mean([t["metrics"]["per_cycle"][m][k] for t in ts]) for ts in per]
     return out
+
+
+def _compare(x, y, metric: str, alpha: float) -> dict[str, Any]:
+    r = compare(x, y, alpha=alpha)
+    if metric in HIGHER_IS_BETTER:
+        mx, my = r["x"]["median"], r["y"]["median"]
+        r["better"] = bool(mx is not None and my is not None and mx > my and r["mann_whitney"]["p"] < alpha
+                           and r["wilcoxon"]["p"] < alpha)
+    else:
+        r["better"] = r["x_better"]
+    return r
 
 
 def _load(study_dir: Path) -> list[dict[str, Any]]:
@@ -111,7 +125,7 @@ def study_report(study_dir: str | os.PathLike, *, alpha: float = 0.05, figures: 
     values = participant_values(results, conds, list(metrics), n_cycles)
     keys = list(metrics) + [f"cycle{k + 1}/{m}" for k in range(n_cycles) for m in _CYCLE_METRICS]
     ref = proto.reference
-    stats = {f"{c}_vs_{ref}": {m: compare(values[c][m], values[ref][m], alpha=alpha) for m in keys}
+    stats = {f"{c}_vs_{ref}": {m: _compare(values[c][m], values[ref][m], m, alpha) for m in keys}
              for c in conds if c != ref}
     summary = {c: {m: summarize(values[c][m]) for m in keys} for c in conds}
     # carry-over: the first metric by position in the order
@@ -193,14 +207,15 @@ def format_report(report: Mapping[str, Any]) -> str:
     lines += ["## Statistics", "",
               f"Each condition against `{ref}`: two-sided Mann-Whitney U (unpaired) and Wilcoxon signed-rank "
               "(paired by participant); Cliff's delta (= rank-biserial of U), matched-pairs rank-biserial r, "
-              f"Cohen's d; negative = lower than `{ref}`. better: lower median and both p < {report['alpha']}.", ""]
+              f"Cohen's d; negative = lower than `{ref}`. better: lower median (higher for the success rate) and "
+              f"both p < {report['alpha']}.", ""]
     rows = []
     for key, per in report["stats"].items():
         for m, r in per.items():
             rows.append([key, m, _fmt(r["x"], 2), _fmt(r["y"], 2), f"{r['mann_whitney']['u']:.1f}",
                          _p(r["mann_whitney"]["p"]), _p(r["wilcoxon"]["p"]), f"{r['wilcoxon']['n_pairs']}",
                          f"{r['cliffs_delta']:+.2f}", f"{r['wilcoxon']['rank_biserial']:+.2f}",
-                         f"{r['cohens_d']:+.2f}", "yes" if r["x_better"] else "no"])
+                         f"{r['cohens_d']:+.2f}", "yes" if r["better"] else "no"])
     lines += [format_table(["comparison", "metric", "condition", ref, "MW U", "MW p", "Wilcoxon p", "pairs",
                             "Cliff's delta", "paired r", "Cohen's d", "better"], rows), ""]
     m = report["by_position_metric"]

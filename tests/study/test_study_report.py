@@ -64,7 +64,7 @@ def test_known_inputs_give_known_statistics(tmp_path, proto):
     assert rep["summary"]["guided"]["completion_time"]["median"] == 3.0
     assert rep["summary"]["unguided"]["completion_time"]["median"] == 16.0
     st = rep["stats"]["guided_vs_unguided"]["completion_time"]
-    assert st == compare(GUIDED, UNGUIDED)
+    assert st == {**compare(GUIDED, UNGUIDED), "better": st["x_better"]}
     # every guided value below every unguided: U = 0, Cliff's delta = -1, exact MW p = 2 / C(10, 5)
     assert st["mann_whitney"]["u"] == 0.0 and st["cliffs_delta"] == -1.0
     assert st["mann_whitney"]["p"] == pytest.approx(2 / 252)
@@ -108,6 +108,14 @@ def test_tlx_is_aggregated_when_answered(tmp_path, proto):
     q = rep["questionnaire"]
     assert q["values"] == {"guided": [21.0, 22.0, 23.0], "unguided": [52.0, 54.0, 56.0]}
     assert q["stats"]["guided_vs_unguided"] == compare([21.0, 22.0, 23.0], [52.0, 54.0, 56.0])
+
+
+def test_success_rate_is_better_when_higher(tmp_path):
+    from sa_gym.study.report import _compare
+
+    hi, lo = [1.0, 1.0, 0.9, 1.0, 0.95, 1.0, 1.0, 0.9], [0.5, 0.4, 0.6, 0.3, 0.5, 0.45, 0.2, 0.35]
+    assert _compare(hi, lo, "success", 0.05)["better"] and not _compare(lo, hi, "success", 0.05)["better"]
+    assert _compare(lo, hi, "completion_time", 0.05)["better"]
 
 
 def test_report_errors(tmp_path, proto):
