@@ -228,8 +228,9 @@ def make_vec_env(env_id: str, n_envs: int = 4, seed: int = 0, guidance: str = "n
             ``"subproc"`` (``SubprocVecEnv``; every wrapper and its kwargs must pickle) or
             ``"native"`` (:class:`~sa_gym.training.vec.NativeVecEnv` over the id's native
             vector env under a ``VecMonitor``: the same observations, rewards and dones as
-            ``"dummy"`` with the same seeds, faster; only without guidance, assistance,
-            intent observation and reward shaping, which are single-env wrappers).
+            ``"dummy"`` with the same seeds, faster; with ``guidance="hint"`` through
+            :class:`~sa_gym.wrappers.vector_hint.VectorSubgoalHint`; not with assistance,
+            intent observation or reward shaping, which have no vector version yet).
 
     The other arguments are those of :func:`make_env`; all envs share ``wrapper_kwargs`` (one
     task structure).
@@ -270,19 +271,30 @@ def _native_vec_env(env_id: str, n_envs: int, seed: int, *, guidance, assistance
 
     from sa_gym.training.vec import NativeVecEnv
 
-    wrapped = {"guidance": guidance != "none", "assistance": assistance != "none",
+    lookup(GUIDANCE_WRAPPERS, "guidance", guidance)
+    lookup(ASSISTANCE_WRAPPERS, "assistance", assistance)
+    wrapped = {f"guidance={guidance!r}": guidance not in ("none", "hint"), "assistance": assistance != "none",
                "intent_observation": bool(intent_observation), "reward_shaping": reward_shaping is not None,
-               "wrapper_kwargs": bool(wrapper_kwargs), "assistance_kwargs": bool(assistance_kwargs)}
+               "assistance_kwargs": bool(assistance_kwargs)}
     if any(wrapped.values()):
         names = [k for k, v in wrapped.items() if v]
-        raise ValueError(f"vec_env='native' steps the bare env, but {names} ask for single-env wrappers; "
-                         "use vec_env='dummy' with them")
+        raise ValueError(f"vec_env='native' has vector versions of guidance='hint' only, but {names} ask for "
+                         "single-env wrappers; use vec_env='dummy' with them")
+    if wrapper_kwargs and guidance == "none":
+        raise ValueError(f"wrapper_kwargs={dict(wrapper_kwargs)!r} were given but guidance='none' builds "
+                         "no wrapper; drop them or choose a guidance")
     if env_id not in gym.registry or gym.registry[env_id].vector_entry_point is None:
         raise ValueError(f"env_id={env_id!r} has no native vector env (vector_entry_point); use vec_env='dummy'")
     make_kwargs = dict(env_kwargs or {})
     if max_episode_steps is not None:
         make_kwargs["max_episode_steps"] = int(max_episode_steps)
     venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", **make_kwargs)
+    if guidance == "hint":  # SubgoalHintWrapper per env, the same trackers (sa_gym.wrappers.vector_hint)
+        from sa_gym.wrappers.vector_hint import VectorSubgoalHint
+
+        kwargs = dict(wrapper_kwargs or {})
+        structure = kwargs.pop("structure", None)
+        venv = VectorSubgoalHint(venv, default_task_structure() if structure is None else structure, **kwargs)
     out = VecMonitor(NativeVecEnv(venv), info_keywords=("success",))
     out.seed(seed)
     return out

@@ -15,10 +15,12 @@ def _same_obs(a: dict, b: dict) -> bool:
     return a.keys() == b.keys() and all(a[k].dtype == b[k].dtype and np.array_equal(a[k], b[k]) for k in a)
 
 
-@pytest.mark.parametrize("env_id, steps", [("sa_gym/IndoorTeleop-v0", 150), ("sa_gym/ExcavatorTruckLoading-v0", 80)])
-def test_native_adapter_steps_and_resets_as_dummy_vec_env(env_id, steps):
-    native = make_vec_env(env_id, 3, seed=4, vec_env="native", max_episode_steps=25)
-    dummy = make_vec_env(env_id, 3, seed=4, vec_env="dummy", max_episode_steps=25)
+@pytest.mark.parametrize("env_id, steps, guidance", [("sa_gym/IndoorTeleop-v0", 150, "none"),
+                                                     ("sa_gym/ExcavatorTruckLoading-v0", 80, "none"),
+                                                     ("sa_gym/ExcavatorTruckLoading-v0", 80, "hint")])
+def test_native_adapter_steps_and_resets_as_dummy_vec_env(env_id, steps, guidance):
+    native = make_vec_env(env_id, 3, seed=4, guidance=guidance, vec_env="native", max_episode_steps=25)
+    dummy = make_vec_env(env_id, 3, seed=4, guidance=guidance, vec_env="dummy", max_episode_steps=25)
     assert _same_obs(native.reset(), dummy.reset())
     rng = np.random.default_rng(1)
     done_seen = 0
@@ -57,7 +59,10 @@ def test_ppo_trains_on_the_native_backend():
 
 
 def test_native_backend_refuses_single_env_wrappers():
-    with pytest.raises(ValueError, match=r"vec_env='native' steps the bare env, but \['intent_observation'\]"):
+    with pytest.raises(ValueError, match=r"vec_env='native' has vector versions of guidance='hint' only, but "
+                                         r"\['intent_observation'\]"):
         make_vec_env("sa_gym/IndoorTeleop-v0", 2, vec_env="native", intent_observation=True)
+    with pytest.raises(ValueError, match="guidance='none' builds no wrapper"):
+        make_vec_env("sa_gym/IndoorTeleop-v0", 2, vec_env="native", wrapper_kwargs={"mode": "pose"})
     with pytest.raises(ValueError, match="must be 'dummy', 'subproc' or 'native'"):
         make_vec_env("sa_gym/IndoorTeleop-v0", 2, vec_env="threads")
