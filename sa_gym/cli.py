@@ -648,6 +648,10 @@ def _cmd_teleop(args: argparse.Namespace) -> int:
         result = run_session(env, operator, window=window, episodes=args.episodes, seed=args.seed,
                              seconds=args.seconds, record=args.record, screenshot=args.screenshot,
                              realtime=not args.no_realtime)
+    except RuntimeError as exc:  # the MuJoCo view failed (OpenGL); the recording is saved
+        print(f"sa-gym teleop: error: {exc}" + (f"; the recording is in {args.record}" if args.record else ""),
+              file=sys.stderr)
+        return 1
     finally:
         window.close()
     rows = [(i, e.get("seed"), e.get("steps"), f"{e.get('time', 0.0):.1f}", e.get("success"), e.get("collisions"),

@@ -137,7 +137,8 @@ def replay_episode(dataset, episode: int = 0, *, window=None, video: str | os.Pa
             hud = {"time": (k + 1) * float(env.unwrapped.dt), "episode": f"replay {episode}",
                    "task": str(ep.metadata.get("participant") or ep.operator_profile or "-"),
                    "collisions": collisions, "missed": clock.missed}
-            window.draw(obs, shown, hud)
+            frame = window.view_frame(first=k == 0) if window.renderer is not None else None
+            window.draw(obs, shown, hud, frame=frame)
             if video is not None:
                 frames.append(window.pixels())
             clock.tick()

@@ -20,8 +20,10 @@ error): the episode in progress is kept, with ``metadata["interrupted"] = True``
 
 Timing (:attr:`SessionResult.timing`, ms per frame): ``sim`` (the bare env's ``step``),
 ``recognition`` (the wrappers around it: recognition and blending, or the flash card),
-``render`` (MuJoCo offscreen), ``draw`` (the pygame panel, overlays, HUD), ``frame`` (all of a
-frame's work); ``missed_per_minute`` of wall-clock time while running.
+``render`` (MuJoCo offscreen, per render: on the window's render thread by default, so not
+part of the loop's frame), ``draw`` (the pygame panel, overlays, HUD, flip), ``frame`` (all of
+a frame's work in the loop); ``missed_per_minute`` of wall-clock time while running;
+``view_renders`` (fresh MuJoCo images shown).
 """
 
 from __future__ import annotations
@@ -314,7 +316,8 @@ def run_session(env, operator: HumanOperator, *, window=None, episodes: int = 1,
         realtime: sleep to the control rate (False: as fast as possible).
         screenshot: write the window's last frame to this PNG at the end.
         on_step: ``f(action, obs, reward, terminated, truncated, info)`` after every step.
-        render_every: draw a fresh MuJoCo frame every this many frames, or ``"auto"``: every
+        render_every: without the window's render thread (``TeleopWindow(render_thread=
+            False)``): draw a fresh MuJoCo frame every this many frames, or ``"auto"``: every
             ``ceil(render / (period - rest))`` frames from running averages of the render
             time and the rest of a frame's work, so that software OpenGL (llvmpipe, ~100 ms a
             frame on a loaded CPU) does not miss every deadline; the 2D panel and the
@@ -412,7 +415,9 @@ def run_session(env, operator: HumanOperator, *, window=None, episodes: int = 1,
                         on_step(action, obs, reward, terminated, truncated, info)
                 if window is not None:
                     tr = time.perf_counter()
-                    if frame is None or since_render + 1 >= _render_interval(render_every, ema, dt):
+                    if window.renderer is not None:  # the MuJoCo view renders on its own thread
+                        frame = window.view_frame(first=frame is None)
+                    elif frame is None or since_render + 1 >= _render_interval(render_every, ema, dt):
                         frame = window.base.render()
                         since_render = 0
                         ema["render"] = _ema(ema.get("render"), 1e3 * (time.perf_counter() - tr))
@@ -445,7 +450,11 @@ def run_session(env, operator: HumanOperator, *, window=None, episodes: int = 1,
         raise
     finally:
         result.frames, result.missed = clock.frames, clock.missed
+        if window is not None and window.renderer is not None:
+            samples["render"] = list(window.renderer.render_ms)
         result.timing = _timing_summary(samples, clock)
+        if window is not None and window.renderer is not None:
+            result.timing["view_renders"] = window.renderer.renders
         if window is not None and screenshot is not None and window.last_frame is not None:
             window.screenshot(screenshot)
         with contextlib.suppress(Exception):

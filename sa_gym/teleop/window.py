@@ -28,6 +28,8 @@ from __future__ import annotations
 
 import math
 import os
+import threading
+import time
 from collections.abc import Mapping
 from typing import Any
 
@@ -35,7 +37,7 @@ import numpy as np
 
 from sa_gym._io import atomic_write_stream
 
-__all__ = ["CAMERAS", "LEVER_WORDS", "TeleopWindow", "import_pygame"]
+__all__ = ["CAMERAS", "LEVER_WORDS", "BackgroundRenderer", "TeleopWindow", "import_pygame"]
 
 #: the cameras ``C`` cycles through, per env kind
 CAMERAS = {"indoor": ("overview", "chase"), "excavator": ("overview", "operator")}
@@ -72,6 +74,91 @@ def env_kind(env) -> str:
     raise ValueError(f"the teleop window draws the sa_gym indoor and excavator envs, not {type(base).__name__}")
 
 
+class BackgroundRenderer:
+    """The MuJoCo view rendered on a thread of its own, so that a slow (software) OpenGL
+    render does not hold up the fixed-step loop: :meth:`submit` (main thread, after a step)
+    copies the env's state into a snapshot (``mj_copyData``: microseconds) and wakes the
+    thread, which renders the newest snapshot with its own ``mujoco.Renderer`` (the same model
+    and camera as ``env.render()``) while the loop goes on; :meth:`latest` is the newest
+    finished image (one or more control steps old when the render is slower than the loop).
+    MuJoCo releases the GIL while it renders. ``render_ms`` holds the render times.
+
+    The excavator's soil visuals (pile height, soil in the bucket) are model geoms that its
+    ``render()`` updates first; :meth:`submit` does the same update in the main thread.
+    """
+
+    def __init__(self, base, width: int, height: int):
+        import mujoco
+
+        self._mj = mujoco
+        self.base = base
+        self.width, self.height = int(width), int(height)
+        self._snapshot = mujoco.MjData(base.model)
+        self._lock = threading.Lock()
+        self._wake = threading.Event()
+        self._stop = False
+        self._frame: np.ndarray | None = None
+        self._camera = getattr(base, "camera", None)
+        self._error: BaseException | None = None
+        self.render_ms: list[float] = []
+        self.renders = 0
+        self._thread = threading.Thread(target=self._run, name="sa-gym-render", daemon=True)
+        self._thread.start()
+
+    def submit(self) -> None:
+        """Hand the current state to the render thread (called after each env step)."""
+        if self._error is not None:
+            raise RuntimeError(f"the MuJoCo render thread failed: {self._error}") from self._error
+        sync = getattr(self.base, "_sync_visuals", None)
+        if callable(sync):
+            sync()
+        with self._lock:
+            self._mj.mj_copyData(self._snapshot, self.base.model, self.base.data)
+            self._camera = getattr(self.base, "camera", None)
+        self._wake.set()
+
+    def latest(self, wait: float = 0.0) -> np.ndarray | None:
+        """The newest finished image (``wait`` s for the first one)."""
+        deadline = time.perf_counter() + wait
+        while self._frame is None and time.perf_counter() < deadline and self._error is None:
+            time.sleep(0.002)
+        return self._frame
+
+    def _run(self) -> None:
+        mj = self._mj
+        try:
+            renderer = mj.Renderer(self.base.model, self.height, self.width)
+        except Exception as exc:  # noqa: BLE001 -- no OpenGL platform here: submit() raises it in the loop
+            self._error = exc
+            return
+        work = mj.MjData(self.base.model)
+        try:
+            while True:
+                self._wake.wait()
+                self._wake.clear()
+                if self._stop:
+                    return
+                t0 = time.perf_counter()
+                with self._lock:
+                    mj.mj_copyData(work, self.base.model, self._snapshot)
+                    camera = self._camera
+                mj.mj_kinematics(self.base.model, work)
+                renderer.update_scene(work, camera=camera if camera is not None else -1)
+                image = renderer.render().copy()
+                self._frame = image
+                self.renders += 1
+                self.render_ms.append(1e3 * (time.perf_counter() - t0))
+        except Exception as exc:  # noqa: BLE001 -- handed to the loop: submit() raises it there
+            self._error = exc
+        finally:
+            renderer.close()
+
+    def close(self) -> None:
+        self._stop = True
+        self._wake.set()
+        self._thread.join(timeout=10)
+
+
 class TeleopWindow:
     """The window for ``env`` (an sa_gym env made with ``render_mode="rgb_array"``, any
     wrappers around it).
@@ -88,10 +175,14 @@ class TeleopWindow:
             ``n_steps``), None: take it from ``info["hint_n_steps"]`` when present.
         antialias: keep the model's multisampling (``vis.quality.offsamples``); by default
             the window sets it to 0 before the first render.
+        render_thread: render the MuJoCo view on a :class:`BackgroundRenderer` thread
+            (default: with a display) -- :meth:`view_frame` -- instead of ``env.render()`` in
+            the loop.
     """
 
     def __init__(self, env, *, title: str = "sa-gym teleop", size: tuple[int, int] = (960, 540),
-                 display: bool = True, overlays: bool = True, n_steps: int | None = None, antialias: bool = False):
+                 display: bool = True, overlays: bool = True, n_steps: int | None = None, antialias: bool = False,
+                 render_thread: bool | None = None):
         pg = self.pg = import_pygame()
         self.kind = env_kind(env)
         self.base = env.unwrapped
@@ -118,9 +209,12 @@ class TeleopWindow:
             pg.display.set_caption(title)
         else:
             self.surface = pg.Surface((self.width, self.height))
+        self.renderer = (BackgroundRenderer(self.base, self.base.width, self.base.height)
+                         if (self.display if render_thread is None else render_thread) else None)
         self.font = pg.font.Font(None, 20)
         self.big = pg.font.Font(None, 26)
         self.last_frame = None
+        self._view_cache = None
         self.closed = False
         self._map = None
 
@@ -130,6 +224,15 @@ class TeleopWindow:
         if not self.display:
             return []
         return self.pg.event.get()
+
+    def view_frame(self, first: bool = False) -> np.ndarray | None:
+        """The MuJoCo image for this frame: with the render thread, the state is handed to
+        it and its newest image returned (``first``: wait up to 10 s for one); else
+        ``env.render()``."""
+        if self.renderer is None:
+            return self.base.render()
+        self.renderer.submit()
+        return self.renderer.latest(wait=10.0 if first else 0.0)
 
     def cycle_camera(self) -> str:
         cams = CAMERAS[self.kind]
@@ -148,10 +251,13 @@ class TeleopWindow:
         if frame is None:
             frame = self.base.render()
         if frame is not None:
-            img = pg.surfarray.make_surface(np.ascontiguousarray(np.swapaxes(frame, 0, 1)))
-            if img.get_size() != (self.view, self.view):
-                img = pg.transform.smoothscale(img, (self.view, self.view))
-            s.blit(img, (0, self.hud_h))
+            if self._view_cache is None or self._view_cache[0] is not frame:  # the same image: no conversion
+                buf = np.ascontiguousarray(frame, dtype=np.uint8)
+                img = pg.image.frombuffer(buf, (buf.shape[1], buf.shape[0]), "RGB")
+                if img.get_size() != (self.view, self.view):
+                    img = pg.transform.smoothscale(img, (self.view, self.view))
+                self._view_cache = (frame, buf, img)
+            s.blit(self._view_cache[2], (0, self.hud_h))
         panel = pg.Rect(self.view, self.hud_h, self.width - self.view, self.height - self.hud_h)
         if self.kind == "indoor":
             self._draw_indoor(panel, obs, info)
@@ -179,6 +285,8 @@ class TeleopWindow:
         return atomic_write_stream(path, lambda f: self.pg.image.save(surf, f, "frame.png"))
 
     def close(self) -> None:
+        if self.renderer is not None:
+            self.renderer.close()
         if not self.closed and self.display:
             self.pg.display.quit()
         self.closed = True

@@ -91,7 +91,7 @@ def test_cli_screenshot_under_a_real_x_server_shows_the_overlays(tmp_path):
     script.write_text("t,u0,u1,u2,u3\n0,0.5,0.5,-0.3,0.2\n")
     shot = tmp_path / "shot.png"
     env = {k: v for k, v in os.environ.items() if k != "SDL_VIDEODRIVER"}
-    env["MUJOCO_GL"] = "glx"  # under an X server; EGL's context clashes with SDL's X11 window
+    env["MUJOCO_GL"] = "egl"  # the headless default; the view renders on its own thread, beside SDL's X11 window
     proc = subprocess.run(
         ["xvfb-run", "-a", sys.executable, "-m", "sa_gym", "teleop", "sa_gym/ExcavatorTruckLoading-v0",
          "--device", f"script:{script}", "--hints", "oracle", "--seconds", "1", "--no-realtime",
@@ -105,3 +105,36 @@ def test_cli_screenshot_under_a_real_x_server_shows_the_overlays(tmp_path):
     card = px[56:, 480:]
     orange = np.all(np.abs(card - np.array([240, 140, 20])) < 12, axis=-1).sum()
     assert orange > 50  # the target pose and the lever arrows of the flash card
+
+
+def test_background_renderer_shows_the_state_it_was_handed(headless):
+    import time
+
+    from sa_gym.teleop.window import BackgroundRenderer
+
+    env = gym.make("sa_gym/IndoorTeleop-v0", task="DC", render_mode="rgb_array", width=96, height=96,
+                   camera="chase")
+    env.reset(seed=4)
+    bg = BackgroundRenderer(env.unwrapped, 96, 96)
+
+    def differ(a, b):  # fraction of pixels that differ clearly
+        return float(np.mean(np.any(np.abs(a.astype(int) - b.astype(int)) > 30, axis=-1)))
+
+    try:
+        bg.submit()
+        first = bg.latest(wait=20.0)
+        assert first is not None and first.shape == (96, 96, 3) and first.dtype == np.uint8
+        assert differ(first, env.render()) < 0.01  # the env's own view of the same state
+        for _ in range(15):
+            env.step(np.array([1.0, 0.0, 0.5]))
+        bg.submit()
+        for _ in range(2000):  # until the thread has rendered the new state
+            if bg.renders >= 2:
+                break
+            time.sleep(0.01)
+        moved = bg.latest()
+        assert bg.renders >= 2
+        assert differ(moved, env.render()) < 0.01 and differ(moved, first) > 0.05
+    finally:
+        bg.close()
+        env.close()
