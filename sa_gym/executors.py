@@ -48,8 +48,12 @@ __all__ = [
     "UnitsFailed",
     "current_executor",
     "make_executor",
+    "tune_grid",
     "use_executor",
 ]
+
+#: the backends of :func:`tune_grid` (the sweeps' ``backend=``)
+TUNE_BACKENDS = ("local", "ray")
 
 #: the executor names of :func:`make_executor` (the command line's ``--executor``)
 EXECUTORS = ("local", "ray")
@@ -334,6 +338,71 @@ def make_executor(name: str = "local", address: str | None = None, *, n_jobs: in
     if name == "ray":
         return RayExecutor(address, num_cpus=num_cpus, **kwargs)
     raise ValueError(f"executor={name!r} is unknown; choose from {list(EXECUTORS)}")
+
+
+class _Trial:
+    """A Ray Tune function trainable: candidate ``config["index"]`` of the grid; its result
+    travels as JSON (Tune flattens and filters nested metrics; the driver ranks, not Tune)."""
+
+    def __init__(self, fn: Callable[..., Any], candidates: Sequence[Any]):
+        self.fn, self.candidates = fn, list(candidates)
+
+    def __call__(self, config: Mapping[str, Any], **shared: Any) -> None:
+        import json
+
+        from ray import tune
+
+        i = int(config["index"])
+        tune.report({"index": i, "result_json": json.dumps(self.fn(self.candidates[i], **shared))})
+
+
+def tune_grid(fn: Callable[..., Any], candidates: Sequence[Any], *, shared: Mapping[str, Any] | None = None,
+              backend: str = "local", resources: Mapping[str, Any] | None = None, name: str = "sa_gym_sweep",
+              progress: bool = False, desc: str | None = None) -> list[Any]:
+    """A sweep: ``[fn(candidate, **shared) for candidate in candidates]`` in candidate order.
+
+    ``backend="local"`` runs them here, one after the other; ``"ray"`` runs them as one Ray Tune
+    experiment (``tune.Tuner`` with a grid over the candidates, ``shared`` put in the object
+    store once with ``tune.with_parameters``), on the Ray instance already running or a local
+    one it starts and shuts down. ``fn`` must return JSON-able results (they are compared and
+    ranked by the caller, so both backends choose the same candidate).
+    """
+    if backend not in TUNE_BACKENDS:
+        raise ValueError(f"backend={backend!r} must be one of {list(TUNE_BACKENDS)}")
+    candidates = list(candidates)
+    shared = dict(shared or {})
+    if backend == "local" or not candidates:
+        from tqdm.auto import tqdm
+
+        return [fn(c, **shared) for c in tqdm(candidates, desc=desc, disable=not progress)]
+    import json
+    import tempfile
+
+    ray = _import_ray()
+    from ray import tune
+
+    started = not ray.is_initialized()
+    if started:
+        RayExecutor().start()
+    try:
+        with tempfile.TemporaryDirectory(prefix="sa_gym_tune_") as storage:
+            trainable = tune.with_resources(tune.with_parameters(_Trial(fn, candidates), **shared),
+                                            dict(resources or {"cpu": 1}))
+            tuner = tune.Tuner(trainable, param_space={"index": tune.grid_search(list(range(len(candidates))))},
+                               tune_config=tune.TuneConfig(reuse_actors=False),
+                               run_config=tune.RunConfig(name=name, storage_path=storage,
+                                                         verbose=1 if progress else 0))
+            grid = tuner.fit()
+            errors = [str(r.error) for r in grid if r.error is not None]
+            if errors:
+                raise RuntimeError(f"{len(errors)} of {len(candidates)} sweep candidates failed: {errors[0]}")
+            out: list[Any] = [None] * len(candidates)
+            for r in grid:
+                out[int(r.metrics["index"])] = json.loads(r.metrics["result_json"])
+            return out
+    finally:
+        if started:
+            ray.shutdown()
 
 
 _CURRENT: contextvars.ContextVar[Executor | None] = contextvars.ContextVar("sa_gym_executor", default=None)

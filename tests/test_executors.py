@@ -235,3 +235,66 @@ def test_ray_start_head_and_ray_address(tmp_path):
             head.wait(60)
         except subprocess.TimeoutExpired:
             head.kill()
+
+
+# ------------------------------------------------------------------------------ Ray Tune sweeps
+def test_tune_grid_local_and_ray_give_the_same_results(ray_executor):
+    from sa_gym.executors import tune_grid
+
+    cands = [{"a": 1}, {"a": 2}, {"a": 5}]
+    local = tune_grid(sweep_candidate, cands, shared={"scale": 0.5})
+    assert local == tune_grid(sweep_candidate, cands, shared={"scale": 0.5}, backend="ray")
+    assert [r["value"] for r in local] == [0.5, 1.0, 2.5]
+    with pytest.raises(ValueError, match="backend='dask' must be one of"):
+        tune_grid(sweep_candidate, cands, backend="dask")
+
+
+def sweep_candidate(candidate, scale):
+    return {"value": candidate["a"] * scale, "name": f"a={candidate['a']}"}
+
+
+@pytest.mark.slow
+def test_segmenter_search_on_ray_tune_chooses_the_same_settings(ray_executor):
+    from sa_gym.evaluation import segmentation as sg
+
+    tuning = {"one_cycle_30s": sg.collect_expert_demos("one_cycle_30s", 1, 0, progress=False)}
+    grid = {"length_scale": (1.0, 4.0), "min_segment": (0, 5)}
+    best_l, table_l = sg.tune_segmenter("paper", tuning, grid=grid)
+    best_r, table_r = sg.tune_segmenter("paper", tuning, grid=grid, backend="ray")
+    assert best_l == best_r
+    assert json.dumps(table_l) == json.dumps(table_r)
+    assert len(table_l) == 4 and table_l[0]["objective"] >= table_l[-1]["objective"]
+
+
+@pytest.mark.slow
+def test_confidence_tuning_on_ray_tune_chooses_the_same_ramp(ray_executor):
+    from sa_gym.evaluation.assistance import AssistEvalConfig, fit_assistance_models, tune_confidence
+
+    cfg = AssistEvalConfig.preset("tiny")
+    recognizer, _, _ = fit_assistance_models(cfg)
+    grid = ({"measure": "probability", "low": 0.1, "high": 0.4}, {"measure": "entropy", "low": 0.3, "high": 0.75})
+    kw = dict(grid=grid, operators=("novice",), n_seeds=1, progress=False)
+    local = tune_confidence(recognizer, cfg, **kw)
+    on_ray = tune_confidence(recognizer, cfg, backend="ray", **kw)
+    assert local["best"] == on_ray["best"]
+    assert json.dumps(local) == json.dumps(on_ray)
+
+
+@pytest.mark.slow
+def test_rl_seeds_on_ray_give_the_same_runs(ray_executor, tmp_path):
+    """The reproduce ``rl`` stage with conditions x seeds as Ray units: the same results.json
+    (curves, final evaluations) as the local run; the driver wrote the summaries."""
+    from sa_gym.reproduce import reproduce
+
+    assert reproduce(tmp_path / "local", "tiny", stages="rl", progress=False)["ok"]
+    assert reproduce(tmp_path / "ray", "tiny", stages="rl", progress=False, executor=ray_executor)["ok"]
+    a, b = _results(tmp_path / "local" / "results.json"), _results(tmp_path / "ray" / "results.json")
+    for cond in ("unguided", "guided"):
+        for run in (a, b):  # the per-seed training speed is a timing figure too
+            for seed in run["rl"]["excavator"][cond]["seeds"].values():
+                seed.pop("steps_per_second")
+                seed.pop("wall_seconds", None)
+                seed.pop("eval_seconds", None)
+    assert a["rl"]["excavator"]["guided"]["seeds"]  # trained
+    assert a == b
+    assert (tmp_path / "ray" / "rl" / "excavator_hint" / "summary.json").exists()

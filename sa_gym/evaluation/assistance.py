@@ -40,7 +40,7 @@ import math
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
 import numpy as np
@@ -242,10 +242,25 @@ CONFIDENCE_GRID: tuple[dict[str, Any], ...] = tuple(
     for m in ("probability", "entropy") for lo in (0.1, 0.2, 0.3, 0.5) for w in (0.3, 0.45))
 
 
+def _confidence_candidate(kwargs: Mapping[str, Any] | None, recognizer, config: AssistEvalConfig,
+                          operators: Sequence[str], latency: float) -> dict[str, dict[str, float]]:
+    """One candidate of :func:`tune_confidence`: the ``"confidence"`` policy with the ramp
+    ``ConfidenceAlpha(**kwargs)`` (``None``: the no-assistance reference), per operator the mean
+    success, collisions, time and alpha over the tuning episodes."""
+    from sa_gym.assist.arbitration import ConfidenceAlpha
+
+    policy, override = ("none", None) if kwargs is None else ("confidence", ConfidenceAlpha(**kwargs))
+    out = {}
+    for op in (*operators, "expert"):
+        rows = _run_cell(recognizer, op, latency, policy, config, override)
+        out[op] = {k: float(np.mean([r[k] for r in rows])) for k in ("success", "collisions", "time_s", "alpha")}
+    return out
+
+
 def tune_confidence(recognizer, config: AssistEvalConfig | None = None, *, grid=CONFIDENCE_GRID,
                     operators: tuple[str, ...] = ("novice", "laggy"), latency: float = 0.3,
                     tuning_seed: int = 2000, n_seeds: int = 3, expert_margin_s: float = 1.0,
-                    progress: bool = True) -> dict[str, Any]:
+                    progress: bool = True, backend: str = "local") -> dict[str, Any]:
     """Choose the ramp of :class:`~sa_gym.assist.arbitration.ConfidenceAlpha` on *tuning* seeds.
 
     Each candidate of ``grid`` drives the ``"confidence"`` policy for ``operators`` at
@@ -255,27 +270,26 @@ def tune_confidence(recognizer, config: AssistEvalConfig | None = None, *, grid=
     a candidate that costs the expert success or more than ``expert_margin_s`` of mean
     completion time over no assistance is not eligible. Returns the rows (one per candidate,
     plus the no-assistance reference) and the ``best`` keyword arguments.
-    """
-    from tqdm.auto import tqdm
 
-    from sa_gym.assist.arbitration import ConfidenceAlpha
+    ``backend``: ``"local"`` (the candidates one after the other here) or ``"ray"`` (one Ray
+    Tune experiment, a grid over the candidates: :func:`sa_gym.executors.tune_grid`); the
+    same rows and the same choice either way.
+    """
+    from sa_gym.executors import tune_grid
 
     base = AssistEvalConfig() if config is None else config
     if tuning_seed in (base.train_seed, base.test_seed):
         raise ValueError(f"tuning_seed={tuning_seed!r} must differ from train_seed and test_seed")
     cfg = replace(base, test_seed=int(tuning_seed), n_seeds=int(n_seeds))
-
-    def run(policy, override):
-        out = {}
-        for op in (*operators, "expert"):
-            rows = _run_cell(recognizer, op, latency, policy, cfg, override)
-            out[op] = {k: float(np.mean([r[k] for r in rows])) for k in ("success", "collisions", "time_s", "alpha")}
-        return out
-
-    ref = run("none", None)
+    grid = [dict(kw) for kw in grid]
+    # the no-assistance reference is candidate None, run with the ramps
+    results = tune_grid(_confidence_candidate, [None, *grid], backend=backend, progress=progress,
+                        desc="confidence ramps", name="tune_confidence", shared={
+                            "recognizer": recognizer, "config": cfg, "operators": tuple(operators),
+                            "latency": float(latency)})
+    ref = results[0]
     rows = []
-    for kw in tqdm(grid, disable=not progress, desc="confidence ramps"):
-        res = run("confidence", ConfidenceAlpha(**kw))
+    for kw, res in zip(grid, results[1:]):
         helped = float(np.mean([res[o]["success"] for o in operators]))
         coll = float(np.mean([res[o]["collisions"] for o in operators]))
         ok = (res["expert"]["success"] >= ref["expert"]["success"]

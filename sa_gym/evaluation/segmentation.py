@@ -254,8 +254,25 @@ def with_settings(config: Mapping[str, Any], settings: Mapping[str, Any]) -> dic
     return cfg
 
 
+def _segmenter_candidate(params: Mapping[str, Any], base: Mapping[str, Any], datasets: Mapping[str, Any],
+                         tolerance: int) -> dict[str, Any]:
+    """One candidate of :func:`tune_segmenter`: the aggregate metrics and the objective of
+    ``base`` with the grid ``params``."""
+    agg = _aggregate(_evaluate_config(with_settings(base, params), datasets, tolerance))
+    return {**agg, "objective": tuning_objective(agg)}
+
+
+def _sweep_backend() -> str:
+    """``"ray"`` inside a Ray executor's block (:func:`sa_gym.executors.use_executor`), else ``"local"``."""
+    from sa_gym.executors import current_executor
+
+    ex = current_executor()
+    return "ray" if ex is not None and ex.name == "ray" else "local"
+
+
 def tune_segmenter(feature_map: str, datasets: Mapping[str, Any], *, grid: Mapping[str, Sequence[Any]] | None = None,
-                   tolerance: int = 10, base: Mapping[str, Any] | None = None) -> tuple[dict, list[dict]]:
+                   tolerance: int = 10, base: Mapping[str, Any] | None = None,
+                   backend: str = "local") -> tuple[dict, list[dict]]:
     """Grid search of the VGP-NBC settings of one map on *tuning* demonstrations.
 
     Args:
@@ -264,6 +281,9 @@ def tune_segmenter(feature_map: str, datasets: Mapping[str, Any], *, grid: Mappi
         grid: parameter -> values (default :data:`TUNING_GRIDS`); every combination is run.
             A ``"features.<name>"`` key sets a feature argument instead of a VGPNBC one.
         base: the starting config (default :data:`DEFAULT_SEGMENTERS`).
+        backend: ``"local"`` (the combinations one after the other here) or ``"ray"`` (one
+            Ray Tune experiment, a grid over the combinations, the demonstrations in the object
+            store once: :func:`sa_gym.executors.tune_grid`); the same table either way.
 
     Returns:
         ``(best_config, table)``; ``table`` rows hold the parameters, the aggregate metrics and
@@ -273,12 +293,13 @@ def tune_segmenter(feature_map: str, datasets: Mapping[str, Any], *, grid: Mappi
         raise ValueError(f"feature_map={feature_map!r}; use one of {EXCAVATOR_FEATURE_MAPS}")
     grid = dict(TUNING_GRIDS[feature_map] if grid is None else grid)
     base = copy.deepcopy(dict(base or DEFAULT_SEGMENTERS[feature_map]))
-    table = []
+    from sa_gym.executors import tune_grid
+
     names = sorted(grid)
-    for values in itertools.product(*(grid[k] for k in names)):
-        cfg = with_settings(base, dict(zip(names, values)))
-        agg = _aggregate(_evaluate_config(cfg, datasets, tolerance))
-        table.append({"params": dict(zip(names, values)), **agg, "objective": tuning_objective(agg), "config": cfg})
+    params = [dict(zip(names, values)) for values in itertools.product(*(grid[k] for k in names))]
+    results = tune_grid(_segmenter_candidate, params, backend=backend, name=f"tune_segmenter_{feature_map}",
+                        shared={"base": base, "datasets": dict(datasets), "tolerance": int(tolerance)})
+    table = [{"params": p, **r, "config": with_settings(base, p)} for p, r in zip(params, results)]
     table.sort(key=lambda r: -r["objective"])
     return table[0]["config"], table
 
@@ -387,7 +408,7 @@ def evaluate_segmentation(
         cfg = copy.deepcopy(dict((configs or {}).get(fmap, DEFAULT_SEGMENTERS[fmap])))
         tuning_table = None
         if tune:
-            cfg, table = tune_segmenter(fmap, tuning, tolerance=tolerance, base=cfg)
+            cfg, table = tune_segmenter(fmap, tuning, tolerance=tolerance, base=cfg, backend=_sweep_backend())
             tuning_table = [{k: r[k] for k in ("params", "f1", "ari", "reidentification_rate", "n_models",
                                                "objective")} for r in table[:5]]
         per, structures, runs[fmap] = {}, {}, {}
