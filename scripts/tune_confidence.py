@@ -7,7 +7,9 @@ expert, on seeds of ``--tuning-seed`` (never the evaluation's test seed). Prints
 ramp and the chosen one; ``--out`` writes the JSON. The defaults of
 ``sa_gym.assist.arbitration.ConfidenceAlpha`` are this script's choice.
 
-    python scripts/tune_confidence.py [--tuning-seed 2000] [--n-seeds 3] [--out tune.json]
+``--backend ray`` runs the candidates as one Ray Tune experiment (a grid; same rows, same choice).
+
+    python scripts/tune_confidence.py [--tuning-seed 2000] [--n-seeds 3] [--backend local|ray] [--out tune.json]
 """
 
 from __future__ import annotations
@@ -23,12 +25,14 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--tuning-seed", type=int, default=2000)
     p.add_argument("--n-seeds", type=int, default=3)
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="local: one candidate after the other; ray: a Ray Tune grid experiment")
     p.add_argument("--out", default=None, help="write the results as JSON here")
     a = p.parse_args(argv)
     config = AssistEvalConfig()
     recognizer, _, fit_s = fit_assistance_models(config, progress=True)
     print(f"recogniser: {recognizer.n_clusters_} clusters, fitted in {fit_s:.0f} s")
-    res = tune_confidence(recognizer, config, tuning_seed=a.tuning_seed, n_seeds=a.n_seeds)
+    res = tune_confidence(recognizer, config, tuning_seed=a.tuning_seed, n_seeds=a.n_seeds, backend=a.backend)
     ref = res["reference"]
     print(f"no assistance: novice/laggy success "
           f"{(ref['novice']['success'] + ref['laggy']['success']) / 2:.3f}, expert time {ref['expert']['time_s']:.1f} s")
