@@ -371,13 +371,15 @@ class TeleopWindow:
     def _draw_indoor(self, panel, obs, info):
         pg = self.pg
         to_px, scale = self._map_transform(panel)
-        if self._map is None:
-            self._map = self._static_map(panel, to_px)
-        for kind, colour, geo in self._map:
-            if kind == "circle":
-                pg.draw.circle(self.surface, colour, to_px(geo[0]), max(1, int(geo[1] * scale)))
-            else:
-                pg.draw.polygon(self.surface, colour, [tuple(p) for p in to_px(geo)], 0 if kind == "poly" else 2)
+        if self._map is None:  # the static map is drawn once, then blitted
+            self._map = pg.Surface(self.surface.get_size())
+            self._map.fill(_BG)
+            for kind, colour, geo in self._static_map(panel, to_px):
+                if kind == "circle":
+                    pg.draw.circle(self._map, colour, to_px(geo[0]), max(1, int(geo[1] * scale)))
+                else:
+                    pg.draw.polygon(self._map, colour, [tuple(p) for p in to_px(geo)], 0 if kind == "poly" else 2)
+        self.surface.blit(self._map, panel.topleft, panel)
         pose = np.asarray(obs["pose"], dtype=float)
         c, s = math.cos(pose[2]), math.sin(pose[2])
         rot = np.array([[c, -s], [s, c]])
@@ -386,9 +388,15 @@ class TeleopWindow:
         if laser.size and angles is not None and len(angles) == laser.size:
             hit = laser < float(getattr(self.base, "laser_range", np.inf)) - 1e-6
             pts = pose[:2] + (np.stack([laser * np.cos(angles), laser * np.sin(angles)], -1)[hit] @ rot.T)
-            for p in to_px(pts):
-                self.surface.set_at((int(p[0]), int(p[1])), (220, 30, 30))
-                pg.draw.circle(self.surface, (220, 30, 30), p, 1)
+            px = np.rint(to_px(pts)).astype(int)
+            w, h = self.surface.get_size()
+            pixels = pg.surfarray.pixels3d(self.surface)  # 2x2 dots in one vectorised write
+            for dx in (0, 1):
+                for dy in (0, 1):
+                    x, y = px[:, 0] + dx, px[:, 1] + dy
+                    ok = (x >= panel.left) & (x < min(w, panel.right)) & (y >= panel.top) & (y < min(h, panel.bottom))
+                    pixels[x[ok], y[ok]] = (220, 30, 30)
+            del pixels  # unlock the surface
         cand = info.get("candidates") or {}
         points = np.asarray(cand.get("points", np.zeros((0, 2))), dtype=float).reshape(-1, 2)
         world = pose[:2] + points @ rot.T
