@@ -338,8 +338,11 @@ def run_trial(protocol: Protocol, condition: Condition, trial: Mapping[str, Any]
             from sa_gym.teleop.window import TeleopWindow
 
             structure = models.get("structure") if condition.hints == "learned" else None
-            window = TeleopWindow(env, title=f"sa-gym study: {annotation['participant']} {trial['id']}",
-                                  n_steps=None if structure is None else int(structure.n_steps))
+            try:
+                window = TeleopWindow(env, title=f"sa-gym study: {annotation['participant']} {trial['id']}",
+                                      n_steps=None if structure is None else int(structure.n_steps))
+            except RuntimeError as exc:  # no display: a setup error, named with its fixes
+                raise ValueError(f"{exc}; or drive from a file with --device script:FILE") from exc
 
             def on_reset(obs):  # a new attempt (the first, or after R)
                 env.annotate(**annotation)
