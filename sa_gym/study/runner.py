@@ -58,6 +58,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import pickle
 import time
@@ -72,7 +73,7 @@ from sa_gym.study.protocol import Condition, Protocol, load_protocol, participan
 from sa_gym.study.protocol import condition_order as _condition_order
 from sa_gym.study.tlx import raw_tlx
 
-__all__ = ["PARTICIPANT_FILE", "RESULTS_FILE", "check_simulated_profile", "human_operator_factory", "learned_models",
+__all__ = ["PARTICIPANT_FILE", "RESULTS_FILE", "break_screen", "check_simulated_profile", "human_operator_factory", "learned_models",
            "make_env", "run_participant", "run_trial", "simulated_operator_factory"]
 
 PARTICIPANT_FILE = "participant.json"
@@ -418,9 +419,29 @@ def _read_trial(folder: Path, trial_id: str) -> dict[str, Any] | None:
     return None
 
 
-def _console_break(seconds: float, message: str) -> None:  # pragma: no cover - people only
-    print(f"{message}: a break of {seconds:.0f} s", flush=True)
-    time.sleep(seconds)
+def break_screen(seconds: float, message: str, size: tuple[int, int] = (640, 240)) -> None:
+    """A break between conditions for a person: a pygame window counting ``seconds`` down
+    (closing it ends the break early)."""
+    from sa_gym.teleop.window import import_pygame
+
+    pg = import_pygame()
+    pg.display.init()
+    pg.font.init()
+    screen = pg.display.set_mode(size)
+    pg.display.set_caption("sa-gym study: break")
+    font = pg.font.Font(None, 32)
+    end = time.perf_counter() + float(seconds)
+    try:
+        while (left := end - time.perf_counter()) > 0:
+            if any(ev.type == pg.QUIT for ev in pg.event.get()):
+                return
+            screen.fill((245, 245, 245))
+            for i, text in enumerate((f"Break {message}", f"{math.ceil(left):.0f} s left")):
+                screen.blit(font.render(text, True, (20, 20, 20)), (40, 70 + 50 * i))
+            pg.display.flip()
+            time.sleep(min(0.1, max(left, 0.0)))
+    finally:
+        pg.display.quit()
 
 
 def run_participant(
@@ -453,7 +474,8 @@ def run_participant(
         operator_meta: what to record about that participant's operator (``kind``, ``device``...).
         questionnaire: ``f(condition name) -> ratings or None`` asked after each condition
             when the protocol has one (people: the NASA-TLX window by default).
-        pause: ``f(seconds, message)`` for the breaks between conditions (people: a countdown).
+        pause: ``f(seconds, message)`` for the breaks between conditions (people:
+            :func:`break_screen`, a countdown window).
         device: a person's device (``keyboard``, ``gamepad``, ``script:FILE``; default keyboard).
         layout: the excavator control pattern of a person's device (``iso`` or ``sae``).
         progress: a tqdm progress bar over the trials.
@@ -503,7 +525,7 @@ def run_participant(
                 trials = [t for t in plan if t["condition"] == cname]
                 if pos > 0 and proto.break_between_conditions_s > 0 and live and \
                         any(t["id"] not in done for t in trials):
-                    (pause or _console_break)(proto.break_between_conditions_s, f"before condition {pos + 1}")
+                    (pause or break_screen)(proto.break_between_conditions_s, f"before condition {pos + 1}")
                 for t in trials:
                     if t["id"] in done:
                         continue

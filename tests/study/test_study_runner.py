@@ -231,3 +231,13 @@ def test_a_person_at_the_keyboard_in_the_live_window(tmp_path, monkeypatch):
         run_participant(proto, "P02", tmp_path, device="keyboard", pause=lambda s, m: None,
                         questionnaire=lambda c: None, progress=False)
     assert not list((tmp_path / "P02").glob("*-trial1.json"))
+
+
+def test_break_screen_counts_down_headless(monkeypatch):
+    pytest.importorskip("pygame")
+    import time
+
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    t0 = time.perf_counter()
+    runner_mod.break_screen(0.3, "before condition 2")
+    assert time.perf_counter() - t0 >= 0.3
