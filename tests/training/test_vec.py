@@ -47,15 +47,30 @@ def test_native_adapter_steps_and_resets_as_dummy_vec_env(env_id, steps, guidanc
     dummy.close()
 
 
-def test_ppo_trains_on_the_native_backend():
+def test_ppo_trains_on_the_native_backend_exactly_as_on_dummy_vec_env():
+    """Same seeds, same data, same updates: after a few hundred steps with hints and
+    autoresets, the PPO parameters are bit-identical on both backends."""
+    import torch
     from stable_baselines3 import PPO
 
-    venv = make_vec_env("sa_gym/IndoorTeleop-v0", 4, seed=0, vec_env="native", max_episode_steps=40)
-    model = PPO("MultiInputPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, seed=0, device="cpu")
-    model.learn(total_timesteps=512)
-    assert model.num_timesteps >= 512
-    assert len(model.ep_info_buffer) >= 4  # episodes finished through the adapter's resets
-    venv.close()
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    params, episodes = [], []
+    try:
+        for backend in ("native", "dummy"):
+            venv = make_vec_env("sa_gym/ExcavatorTruckLoading-v0", 4, seed=3, guidance="hint", vec_env=backend,
+                                max_episode_steps=30)
+            model = PPO("MultiInputPolicy", venv, n_steps=64, batch_size=64, n_epochs=2, seed=0, device="cpu")
+            venv.seed(3)  # the constructor re-seeded the envs with the model's seed
+            model.learn(total_timesteps=512)
+            assert model.num_timesteps >= 512
+            params.append([p.detach().clone() for p in model.policy.parameters()])
+            episodes.append([e["l"] for e in model.ep_info_buffer])
+            venv.close()
+    finally:
+        torch.set_num_threads(threads)
+    assert len(episodes[0]) >= 4 and episodes[0] == episodes[1]  # episodes ended through the adapter's resets
+    assert all(torch.equal(a, b) for a, b in zip(*params))
 
 
 def test_native_backend_refuses_single_env_wrappers():
