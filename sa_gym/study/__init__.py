@@ -21,6 +21,7 @@ from sa_gym.study.protocol import (
     trial_plan,
     trial_seeds,
 )
+
 _LAZY = {"run_participant": "sa_gym.study.runner", "study_report": "sa_gym.study.report"}
 
 

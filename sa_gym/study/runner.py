@@ -69,7 +69,13 @@ from typing import Any
 import numpy as np
 
 from sa_gym._io import atomic_write, dumps_json, write_json
-from sa_gym.study.protocol import Condition, Protocol, load_protocol, participant_index, trial_plan
+from sa_gym.study.protocol import (
+    Condition,
+    Protocol,
+    load_protocol,
+    participant_index,
+    trial_plan,
+)
 from sa_gym.study.protocol import condition_order as _condition_order
 from sa_gym.study.tlx import raw_tlx
 
@@ -204,7 +210,10 @@ def simulated_operator_factory(protocol: Protocol, profile: str) -> OperatorFact
 
     def factory(env, condition: Condition, trial: Mapping[str, Any]):
         if protocol.kind == "excavator":
-            from sa_gym.operators.excavator import ExcavatorNovice, GuidedExcavatorNovice
+            from sa_gym.operators.excavator import (
+                ExcavatorNovice,
+                GuidedExcavatorNovice,
+            )
 
             base = env.unwrapped
             dt, speed = float(base.control_dt), base.hydraulics.max_speed
@@ -226,7 +235,12 @@ def human_operator_factory(protocol: Protocol, participant: str, device: str = "
     ``"sae"`` for the excavator): a :class:`sa_gym.teleop.HumanOperator` per trial. Keyboard
     and gamepad trials run in the live window (:func:`run_trial` with ``live=True``)."""
     try:
-        from sa_gym.teleop import GamepadDevice, HumanOperator, KeyboardDevice, ScriptDevice
+        from sa_gym.teleop import (
+            GamepadDevice,
+            HumanOperator,
+            KeyboardDevice,
+            ScriptDevice,
+        )
     except ImportError as exc:  # pragma: no cover - the teleop layer ships with the package
         raise ImportError("a person in the study needs sa_gym.teleop (HumanOperator and its devices)") from exc
     if not isinstance(device, str) or not (device in ("keyboard", "gamepad") or device.startswith("script:")):

@@ -5,7 +5,13 @@ from __future__ import annotations
 
 import pytest
 
-from sa_gym.study.tlx import TLX_SCALES, ask_tlx_console, ask_tlx_pygame, raw_tlx, validate_tlx
+from sa_gym.study.tlx import (
+    TLX_SCALES,
+    ask_tlx_console,
+    ask_tlx_pygame,
+    raw_tlx,
+    validate_tlx,
+)
 
 ALL = {k: 50 for k in TLX_SCALES}
 
