@@ -235,12 +235,7 @@ def human_operator_factory(protocol: Protocol, participant: str, device: str = "
     ``"sae"`` for the excavator): a :class:`sa_gym.teleop.HumanOperator` per trial. Keyboard
     and gamepad trials run in the live window (:func:`run_trial` with ``live=True``)."""
     try:
-        from sa_gym.teleop import (
-            GamepadDevice,
-            HumanOperator,
-            KeyboardDevice,
-            ScriptDevice,
-        )
+        from sa_gym.teleop import HumanOperator, make_device
     except ImportError as exc:  # pragma: no cover - the teleop layer ships with the package
         raise ImportError("a person in the study needs sa_gym.teleop (HumanOperator and its devices)") from exc
     if not isinstance(device, str) or not (device in ("keyboard", "gamepad") or device.startswith("script:")):
@@ -248,13 +243,7 @@ def human_operator_factory(protocol: Protocol, participant: str, device: str = "
     exc_layout = layout if protocol.kind == "excavator" else None
     if exc_layout is not None and exc_layout not in ("iso", "sae"):
         raise ValueError(f"layout={layout!r}: the excavator's control patterns are 'iso' and 'sae'")
-    dim = 4 if protocol.kind == "excavator" else 3
-    if device.startswith("script:"):
-        dev = ScriptDevice(device.split(":", 1)[1], action_dim=dim)
-    elif device == "keyboard":
-        dev = KeyboardDevice(layout=exc_layout)
-    else:
-        dev = GamepadDevice(layout=exc_layout)
+    dev = make_device(device, action_dim=4 if protocol.kind == "excavator" else 3, layout=exc_layout)
 
     def factory(env, condition: Condition, trial: Mapping[str, Any]):
         return HumanOperator(dev, participant, dt=float(env.unwrapped.dt))
