@@ -578,6 +578,9 @@ def _teleop_models(args: argparse.Namespace, kind: str, env_kwargs: dict):
     import pickle
 
     from sa_gym._io import atomic_write
+
+    if not ((kind == "indoor" and args.assist != "none") or (kind == "excavator" and args.hints == "learned")):
+        return None  # nothing to fit (and no need to import the training layer)
     from sa_gym.training import envs as tr
 
     if kind == "indoor" and args.assist != "none":

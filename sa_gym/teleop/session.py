@@ -415,7 +415,7 @@ def run_session(env, operator: HumanOperator, *, window=None, episodes: int = 1,
                         on_step(action, obs, reward, terminated, truncated, info)
                 if window is not None:
                     tr = time.perf_counter()
-                    if window.renderer is not None:  # the MuJoCo view renders on its own thread
+                    if window.renderer is not None or not window.show_view:  # on its own thread, or none
                         frame = window.view_frame(first=frame is None)
                     elif frame is None or since_render + 1 >= _render_interval(render_every, ema, dt):
                         frame = window.base.render()

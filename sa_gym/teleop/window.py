@@ -178,11 +178,12 @@ class TeleopWindow:
         render_thread: render the MuJoCo view on a :class:`BackgroundRenderer` thread
             (default: with a display) -- :meth:`view_frame` -- instead of ``env.render()`` in
             the loop.
+        view: draw the MuJoCo view at all (False: the panel and HUD only, no OpenGL).
     """
 
     def __init__(self, env, *, title: str = "sa-gym teleop", size: tuple[int, int] = (960, 540),
                  display: bool = True, overlays: bool = True, n_steps: int | None = None, antialias: bool = False,
-                 render_thread: bool | None = None):
+                 render_thread: bool | None = None, view: bool = True):
         pg = self.pg = import_pygame()
         self.kind = env_kind(env)
         self.base = env.unwrapped
@@ -209,8 +210,9 @@ class TeleopWindow:
             pg.display.set_caption(title)
         else:
             self.surface = pg.Surface((self.width, self.height))
+        self.show_view = bool(view)
         self.renderer = (BackgroundRenderer(self.base, self.base.width, self.base.height)
-                         if (self.display if render_thread is None else render_thread) else None)
+                         if self.show_view and (self.display if render_thread is None else render_thread) else None)
         self.font = pg.font.Font(None, 20)
         self.big = pg.font.Font(None, 26)
         self.last_frame = None
@@ -229,6 +231,8 @@ class TeleopWindow:
         """The MuJoCo image for this frame: with the render thread, the state is handed to
         it and its newest image returned (``first``: wait up to 10 s for one); else
         ``env.render()``."""
+        if not self.show_view:
+            return None
         if self.renderer is None:
             return self.base.render()
         self.renderer.submit()
@@ -248,7 +252,7 @@ class TeleopWindow:
         pg = self.pg
         s = self.surface
         s.fill(_BG)
-        if frame is None:
+        if frame is None and self.show_view:
             frame = self.base.render()
         if frame is not None:
             if self._view_cache is None or self._view_cache[0] is not frame:  # the same image: no conversion

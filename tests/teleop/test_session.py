@@ -40,7 +40,7 @@ def test_posted_key_events_move_the_indoor_robot_as_mapped(headless, tmp_path, k
     from sa_gym.teleop.window import TeleopWindow
 
     env, op = _session(INDOOR, KeyboardDevice(ramp_time=0.2), 12, env_kwargs={"task": "DC"})
-    window = TeleopWindow(env, size=(320, 200))
+    window = TeleopWindow(env, size=(320, 200), view=False)  # the key map under test, not OpenGL
     _post_key(headless, key)  # held from the first frame on
     res = run_session(env, op, window=window, seed=5, realtime=False, render_every=10,
                       record=tmp_path / "k.npz")
@@ -62,7 +62,7 @@ def test_posted_key_events_drive_the_excavator_levers_by_layout(headless):
     # "w" is the left stick forward: stick out under iso, boom down under sae
     for layout, lever in (("iso", 2), ("sae", 1)):
         env, op = _session(EXCAVATOR, KeyboardDevice(layout=layout, ramp_time=0.2), 6)
-        window = TeleopWindow(env, size=(320, 200))
+        window = TeleopWindow(env, size=(320, 200), view=False)
         _post_key(headless, "w")
         seen: list[np.ndarray] = []
         run_session(env, op, window=window, realtime=False, render_every=10,
@@ -111,7 +111,7 @@ def test_window_close_mid_episode_keeps_the_recording(headless, tmp_path):
     from sa_gym.teleop.window import TeleopWindow
 
     env, op = _session(EXCAVATOR, make_device("keyboard", action_dim=4, layout="sae"), 50, hints="oracle")
-    window = TeleopWindow(env, size=(320, 200))
+    window = TeleopWindow(env, size=(320, 200), view=False)
     path = tmp_path / "rec.npz"
     steps = []
 
@@ -193,3 +193,19 @@ def test_replay_resimulates_the_recording_with_its_overlays(headless, tmp_path):
         replay_episode(path, 3)
     with pytest.raises(ValueError, match="must end in .gif or .mp4"):
         replay_episode(path, 0, video=tmp_path / "e.avi")
+
+
+def test_same_seed_same_recording_whatever_the_wall_clock(tmp_path):
+    """The episode is a function of the seed and the commands at env time: a real-time run and
+    an as-fast-as-possible run of the same script record the same dataset."""
+    rows = [[0.0, 0.4, 0.1, 0.3], [0.3, 0.6, -0.2, 0.0]]
+    paths = []
+    for realtime, name in ((True, "a.npz"), (False, "b.npz")):
+        env, op = _session(INDOOR, ScriptDevice(rows=rows), 6, env_kwargs={"task": "DC"})
+        run_session(env, op, seed=9, record=tmp_path / name, realtime=realtime)
+        paths.append(tmp_path / name)
+    a, b = (DemoDataset.load(p) for p in paths)
+    assert a == b and a[0].seed == 9
+    env, op = _session(INDOOR, ScriptDevice(rows=rows), 6, env_kwargs={"task": "DC"})
+    run_session(env, op, seed=10, record=tmp_path / "c.npz", realtime=False)
+    assert DemoDataset.load(tmp_path / "c.npz")[0] != a[0]  # another seed, another episode
