@@ -134,7 +134,7 @@ EXCAVATOR_KEYS: dict[str, tuple[int, float]] = {
 def _pygame_event_types():
     import pygame
 
-    return pygame.KEYDOWN, pygame.KEYUP, pygame.key.name
+    return pygame.KEYDOWN, pygame.KEYUP, pygame.WINDOWFOCUSLOST, pygame.key.name
 
 
 class KeyboardDevice:
@@ -153,8 +153,10 @@ class KeyboardDevice:
         ramp_time, return_time: seconds from centre to full deflection and back (> 0).
         action_dim: the action length (default 3, or 4 with a layout).
 
-    ``command(t, events)`` reads ``KEYDOWN`` / ``KEYUP`` events; :meth:`press` /
-    :meth:`release` do the same by key name (scripts and tests).
+    ``command(t, events)`` reads ``KEYDOWN`` / ``KEYUP`` events (and lets go of every key when
+    the window loses the focus, whose key-up events it would never see); :meth:`press` /
+    :meth:`release` do the same by key name (scripts and tests). The window keeps ``p``,
+    ``r``, ``c`` and ``Esc`` for itself (pause, reset, camera, quit): do not map them.
     """
 
     def __init__(self, key_map: Mapping[str, tuple[int, float]] | None = None, *, layout: str | None = None,
@@ -197,12 +199,14 @@ class KeyboardDevice:
         events = list(events or ())
         if not events:
             return
-        keydown, keyup, name = _pygame_event_types()
+        keydown, keyup, focus_lost, name = _pygame_event_types()
         for ev in events:
             if ev.type == keydown:
                 self.press(name(ev.key))
             elif ev.type == keyup:
                 self.release(name(ev.key))
+            elif ev.type == focus_lost:  # its key-up events go elsewhere: let go of every key
+                self.held.clear()
 
     def targets(self) -> np.ndarray:
         """Where the held keys push each axis (sum of their signs, clipped)."""

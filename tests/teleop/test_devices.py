@@ -187,3 +187,18 @@ def test_script_wrong_width_names_the_action_space(tmp_path):
         ScriptDevice(path, action_dim=4)
     with pytest.raises(ValueError, match="exactly one of path"):
         ScriptDevice()
+
+
+def test_keyboard_reads_pygame_key_events_and_lets_go_when_the_focus_is_lost():
+    pygame = pytest.importorskip("pygame")
+    kb = KeyboardDevice(ramp_time=0.1)
+    kb.command(0.0)
+    down = pygame.event.Event(pygame.KEYDOWN, key=pygame.K_w, mod=0)
+    kb.command(0.5, [down])
+    assert kb.held == {"w"} and kb.command(1.0)[0] == pytest.approx(1.0)
+    kb.command(1.1, [pygame.event.Event(pygame.KEYUP, key=pygame.K_w, mod=0)])
+    assert kb.held == set()
+    kb.command(2.0, [down, pygame.event.Event(pygame.KEYDOWN, key=pygame.K_q, mod=0)])
+    assert kb.held == {"w", "q"}
+    kb.command(2.1, [pygame.event.Event(pygame.WINDOWFOCUSLOST)])
+    assert kb.held == set() and np.all(kb.command(5.0) == 0)
