@@ -331,14 +331,27 @@ class AssistanceWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return self._observation(obs), info
 
     def step(self, action):
+        plan = self._plan(action)
+        obs, reward, terminated, truncated, info = self.env.step(plan[-2])
+        return self._after(plan, obs, reward, terminated, truncated, info)
+
+    def _needs_recognition(self) -> bool:
+        return self._held is None or self._t % self.recognize_every == 0
+
+    def _plan(self, action, held: tuple | None = None) -> tuple:
+        """Everything before the env steps: check, recognise (unless ``held`` is given: a
+        recognition made elsewhere, e.g. batched over many envs), blend, safety. Returns
+        ``(u_h, u_c, held, target, u_auto, alpha, alpha_policy, novel, u_send, u_sent)``;
+        changes no state (:meth:`_after` does, once the env accepted the step)."""
         if self._points is None:
             raise RuntimeError("call reset() before step()")
         u_h = check_action(action, self.action_space, "AssistanceWrapper")
         u_c = np.clip(u_h, -1.0, 1.0)
         self._sync_recognizer()
-        held = self._held
-        if held is None or self._t % self.recognize_every == 0:
-            held = self._recognize(u_c)
+        if held is None:
+            held = self._held
+            if self._needs_recognition():
+                held = self._recognize(u_c)
         comp, cluster, proba, conf, ent, nov = held
         target = self._points[comp]
         u_auto = self.autonomy.predict(target, cluster_proba=proba)
@@ -358,7 +371,12 @@ class AssistanceWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             if self.safety is not None:
                 u_sent = self.safety(u_sent, self._laser, self._beam_angles)
             u_send = u_sent
-        obs, reward, terminated, truncated, info = self.env.step(u_send)
+        return u_h, u_c, held, target, u_auto, alpha, alpha_policy, novel, u_send, u_sent
+
+    def _after(self, plan: tuple, obs, reward, terminated, truncated, info):
+        """Everything after the env accepted the step planned by :meth:`_plan`."""
+        u_h, u_c, held, target, u_auto, alpha, alpha_policy, novel, _, u_sent = plan
+        comp, cluster, proba, conf, ent, nov = held
         # the state changes only once the env has accepted the step
         self._held = held
         self._t += 1
