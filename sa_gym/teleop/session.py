@@ -298,7 +298,8 @@ def run_session(env, operator: HumanOperator, *, window=None, episodes: int = 1,
                 seconds: float | None = None, record: str | os.PathLike | None = None,
                 metadata: Mapping[str, Any] | None = None, realtime: bool = True,
                 screenshot: str | os.PathLike | None = None,
-                on_step: Callable[..., None] | None = None, render_every: int | str = "auto") -> SessionResult:
+                on_step: Callable[..., None] | None = None, render_every: int | str = "auto",
+                options: Mapping[str, Any] | None = None) -> SessionResult:
     """Run ``episodes`` episodes of ``operator`` on ``env`` (module docstring).
 
     Args:
@@ -316,6 +317,8 @@ def run_session(env, operator: HumanOperator, *, window=None, episodes: int = 1,
         realtime: sleep to the control rate (False: as fast as possible).
         screenshot: write the window's last frame to this PNG at the end.
         on_step: ``f(action, obs, reward, terminated, truncated, info)`` after every step.
+        options: the ``env.reset`` options of every episode (indoor: ``{"task": "DC"}``,
+            ``{"start_pose": ...}``).
         render_every: without the window's render thread (``TeleopWindow(render_thread=
             False)``): draw a fresh MuJoCo frame every this many frames, or ``"auto"``: every
             ``ceil(render / (period - rest))`` frames from running averages of the render
@@ -371,7 +374,7 @@ def run_session(env, operator: HumanOperator, *, window=None, episodes: int = 1,
         k = 0
         while k < episodes and result.reason == "done":
             ep_seed = None if seed is None else int(seed) + k
-            obs, info = env.reset(seed=ep_seed)
+            obs, info = env.reset(seed=ep_seed, options=None if options is None else dict(options))
             operator.reset(seed=ep_seed)
             if recorder is not None:
                 record_metadata(recorder, operator)

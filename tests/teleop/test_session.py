@@ -209,3 +209,12 @@ def test_same_seed_same_recording_whatever_the_wall_clock(tmp_path):
     env, op = _session(INDOOR, ScriptDevice(rows=rows), 6, env_kwargs={"task": "DC"})
     run_session(env, op, seed=10, record=tmp_path / "c.npz", realtime=False)
     assert DemoDataset.load(tmp_path / "c.npz")[0] != a[0]  # another seed, another episode
+
+
+def test_reset_options_reach_every_episode(tmp_path):
+    # the constructor's task=OI keeps the build cheap (one task's targets); the options are what is tested
+    env, op = _session(INDOOR, ScriptDevice(rows=[[0.0, 0.2, 0.0, 0.0]]), 3, env_kwargs={"task": "OI"})
+    run_session(env, op, episodes=2, options={"task": "OI", "start_pose": (1.0, 1.0, 0.0)}, record=tmp_path / "o.npz", realtime=False)
+    ds = DemoDataset.load(tmp_path / "o.npz")
+    assert [ep.options for ep in ds] == [{"task": "OI", "start_pose": [1.0, 1.0, 0.0]}] * 2
+    assert all(np.allclose(ep.observations["pose"][0], (1.0, 1.0, 0.0)) for ep in ds)
