@@ -8,7 +8,9 @@ the alternations is reported (never asserted: machines are shared). Figures
 * native ``IndoorTeleop`` N=16 vs gymnasium's ``SyncVectorEnv`` of 16 ``gym.make`` envs
   (env-steps/s; target >= 4x) and vs one ``PointMaze_UMaze-v3`` (target >= 1x);
 * native excavator N=16 vs ``SyncVectorEnv`` of 16 (target >= 3x);
-* one ``IndoorTeleop`` vs one ``PointMaze_UMaze-v3`` (target >= 0.5x).
+* one ``IndoorTeleop`` vs one ``PointMaze_UMaze-v3`` (target >= 0.5x);
+* batched assisted / bare native ``IndoorTeleop`` N=16 (:func:`bench_vector_assistance`,
+  target >= 0.5x).
 
 :func:`bench_scaling` gives env-steps/s for N = 1, 4, 16, 64 and 1 or 2 threads, and
 :func:`physics_floor` the machine's limit for this work: microseconds per env-step of the
@@ -137,6 +139,25 @@ def bench_vector(num_envs: int = 16, seconds: float = 0.5, rounds: int = 3, thre
     return rows
 
 
+def bench_vector_assistance(recognizer, num_envs: int = 16, seconds: float = 0.5, rounds: int = 3,
+                            threads: int | None = None, **kwargs) -> RatioRow:
+    """Batched assisted / bare native ``IndoorTeleop`` (env-steps/s, target >= 0.5x):
+    :class:`~sa_gym.wrappers.vector_assistance.VectorAssistance` with ``recognizer`` (and the
+    wrapper ``kwargs``) over one native env, the bare native env beside it."""
+    from sa_gym.wrappers.vector_assistance import VectorAssistance
+
+    bare = gym.make_vec(INDOOR, num_envs=num_envs, vectorization_mode="vector_entry_point", num_threads=threads)
+    assisted = VectorAssistance(gym.make_vec(INDOOR, num_envs=num_envs, vectorization_mode="vector_entry_point",
+                                             num_threads=threads), recognizer, **kwargs)
+    runners = {"assisted": _Runner(assisted, vector=True), "bare": _Runner(bare, vector=True)}
+    rates = alternate(runners, seconds, rounds)
+    for r in runners.values():
+        r.close()
+    label = ", ".join(f"{k}={v}" for k, v in kwargs.items())
+    return _row(f"VectorAssistance / bare native IndoorTeleop N={num_envs}" + (f" ({label})" if label else ""),
+                rates, "assisted", "bare", 0.5)
+
+
 def bench_scaling(sizes: tuple[int, ...] = (1, 4, 16, 64), threads: tuple[int, ...] = (1, 2),
                   seconds: float = 0.3, rounds: int = 3, env_id: str = INDOOR) -> list[tuple[int, int, float]]:
     """(N, threads, median env-steps/s) of the native env, each size's thread counts alternated."""
@@ -196,5 +217,5 @@ def format_scaling(rows: list[tuple[int, int, float]], floor_us: float | None = 
     return format_table(head, body)
 
 
-__all__ = ["RatioRow", "alternate", "bench_scaling", "bench_vector", "format_ratios", "format_scaling",
-           "physics_floor"]
+__all__ = ["RatioRow", "alternate", "bench_scaling", "bench_vector", "bench_vector_assistance", "format_ratios",
+           "format_scaling", "physics_floor"]

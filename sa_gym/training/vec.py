@@ -179,10 +179,11 @@ def bench_ppo(env_id: str = "sa_gym/ExcavatorTruckLoading-v0", n_envs: int = 8, 
 
 
 def vector_report(seconds: float = 0.5, rounds: int = 3, num_envs: int = 16, ppo: bool = True,
-                  scaling: tuple[int, ...] = (1, 4, 16, 64), progress: bool = True) -> str:
+                  scaling: tuple[int, ...] = (1, 4, 16, 64), progress: bool = True, assistance: bool = True) -> str:
     """The native vector env benchmarks as one Markdown report (``sa-gym bench --vector``,
-    ``scripts/bench_envs.py --vector``): the ratio figures (:func:`sa_gym.bench.vector.bench_vector`
-    and :func:`bench_ppo`), the scaling table and the physics + laser floor."""
+    ``scripts/bench_envs.py --vector``): the ratio figures (:func:`sa_gym.bench.vector.bench_vector`,
+    :func:`sa_gym.bench.vector.bench_vector_assistance` with the default recogniser, and
+    :func:`bench_ppo`), the scaling table and the physics + laser floor."""
     from sa_gym.bench.vector import bench_scaling, bench_vector, format_ratios, format_scaling, physics_floor
 
     def say(msg: str) -> None:
@@ -190,6 +191,14 @@ def vector_report(seconds: float = 0.5, rounds: int = 3, num_envs: int = 16, ppo
             print(f"[bench] {msg}", flush=True)
 
     rows = bench_vector(num_envs, seconds=seconds, rounds=rounds, progress=say)
+    if assistance:
+        from sa_gym.bench.vector import bench_vector_assistance
+        from sa_gym.training.envs import default_recognizer
+
+        say("assistance: VectorAssistance vs bare (fitting the default recogniser first)")
+        recognizer = default_recognizer()
+        for kwargs in ({}, {"recognize_every": 3, "max_candidates": 8}):
+            rows.append(bench_vector_assistance(recognizer, num_envs, seconds=seconds, rounds=rounds, **kwargs))
     if ppo:
         say("PPO: native vs DummyVecEnv")
         rows.append(bench_ppo(rounds=rounds))
