@@ -218,3 +218,19 @@ def test_reset_options_reach_every_episode(tmp_path):
     ds = DemoDataset.load(tmp_path / "o.npz")
     assert [ep.options for ep in ds] == [{"task": "OI", "start_pose": [1.0, 1.0, 0.0]}] * 2
     assert all(np.allclose(ep.observations["pose"][0], (1.0, 1.0, 0.0)) for ep in ds)
+
+
+def test_an_mp4_without_imageio_ffmpeg_names_the_fix(tmp_path):
+    import importlib.util
+
+    from sa_gym.teleop.replay import write_video
+
+    frames = [np.zeros((8, 8, 3), np.uint8)] * 2
+    if importlib.util.find_spec("imageio_ffmpeg") is None:
+        with pytest.raises(ImportError, match="pip install imageio-ffmpeg"):
+            write_video(frames, tmp_path / "v.mp4", fps=10)
+        assert not (tmp_path / "v.mp4").exists()
+    else:  # pragma: no cover - depends on the install
+        assert write_video(frames, tmp_path / "v.mp4", fps=10).stat().st_size > 0
+    with pytest.raises(ValueError, match="no frames"):
+        write_video([], tmp_path / "v.gif", fps=10)
