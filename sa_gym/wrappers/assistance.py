@@ -338,9 +338,10 @@ class AssistanceWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def _needs_recognition(self) -> bool:
         return self._held is None or self._t % self.recognize_every == 0
 
-    def _plan(self, action, held: tuple | None = None) -> tuple:
+    def _plan(self, action, held: tuple | None = None, u_auto: np.ndarray | None = None) -> tuple:
         """Everything before the env steps: check, recognise (unless ``held`` is given: a
-        recognition made elsewhere, e.g. batched over many envs), blend, safety. Returns
+        recognition made elsewhere, e.g. batched over many envs), the autonomous command
+        (unless ``u_auto`` is given, likewise), blend, safety. Returns
         ``(u_h, u_c, held, target, u_auto, alpha, alpha_policy, novel, u_send, u_sent)``;
         changes no state (:meth:`_after` does, once the env accepted the step)."""
         if self._points is None:
@@ -354,7 +355,8 @@ class AssistanceWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
                 held = self._recognize(u_c)
         comp, cluster, proba, conf, ent, nov = held
         target = self._points[comp]
-        u_auto = self.autonomy.predict(target, cluster_proba=proba)
+        if u_auto is None:
+            u_auto = self.autonomy.predict(target, cluster_proba=proba)
         alpha = float(self.arbitration(conf, ent))
         if not 0.0 <= alpha <= 1.0:
             raise ValueError(f"the arbitration policy {self.arbitration!r} returned alpha={alpha!r}; it must be "

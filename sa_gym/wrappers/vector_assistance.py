@@ -6,10 +6,12 @@ every env's command as ``AssistanceWrapper(gym.make(id), recognizer)`` does, and
 ``obs[obs_key]`` ``(num_envs, K + 7)`` and the wrapper's info keys (vector form). Each env keeps
 its own :class:`AssistanceWrapper` as its tracker (over a slot that hands it its row of the
 batch), so held recognitions, uncertainty streaks, blending and safety are the single
-wrapper's code; what is batched is the recognition: the candidates of every env that
-recognises this step are stacked and classified by one
+wrapper's code; what is batched is the recognition and the autonomous command: the
+candidates of every env that recognises this step are stacked and classified by one
 :meth:`~sa_gym.assist.TaskRecognizer.recognize_batch` call (one ``predict_proba`` over all
-envs' candidates, and one ``novelty_scores`` call).
+envs' candidates, and one ``novelty_scores`` call), and every env's ``u_auto`` comes from one
+GMR call (:meth:`~sa_gym.assist.autonomy.ClusterCommandModel.predict` on the stacked target
+points and probabilities).
 
 Results: the same as the single wrapper's up to the last bits of the recognition. The
 classifier's matrix products depend on the number of rows, so the probabilities of a batched
@@ -145,7 +147,13 @@ class VectorAssistance(VectorWrapper):
             space = trackers[0].action_space
             u_c = np.stack([np.clip(check_action(actions[i], space, "VectorAssistance"), -1.0, 1.0) for i in need])
             held = dict(zip(need, recognize_many([trackers[i] for i in need], u_c)))
-        plans = {i: trackers[i]._plan(actions[i], held=held.get(i)) for i in live}
+        plans = {}
+        if live:  # every live env's autonomous command in one GMR call
+            chosen = [held[i] if i in held else trackers[i]._held for i in live]
+            targets = np.stack([trackers[i]._points[h[0]] for i, h in zip(live, chosen)])
+            u_auto = trackers[0].autonomy.predict(targets, cluster_proba=np.stack([h[2] for h in chosen]))
+            plans = {i: trackers[i]._plan(actions[i], held=h, u_auto=u_auto[j])
+                     for j, (i, h) in enumerate(zip(live, chosen))}
         sent = np.array(actions, dtype=np.float64)
         for i, plan in plans.items():
             sent[i] = plan[-2]
