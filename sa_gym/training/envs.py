@@ -229,8 +229,11 @@ def make_vec_env(env_id: str, n_envs: int = 4, seed: int = 0, guidance: str = "n
             ``"native"`` (:class:`~sa_gym.training.vec.NativeVecEnv` over the id's native
             vector env under a ``VecMonitor``: the same observations, rewards and dones as
             ``"dummy"`` with the same seeds, faster; with ``guidance="hint"`` through
-            :class:`~sa_gym.wrappers.vector_hint.VectorSubgoalHint`; not with assistance,
-            intent observation or reward shaping, which have no vector version yet).
+            :class:`~sa_gym.wrappers.vector_hint.VectorSubgoalHint`, with
+            ``assistance="blend"`` through
+            :class:`~sa_gym.wrappers.vector_assistance.VectorAssistance` (recognition batched:
+            floats within 1e-9 of ``"dummy"``); not with intent observation or reward
+            shaping, which have no vector version yet).
 
     The other arguments are those of :func:`make_env`; all envs share ``wrapper_kwargs`` (one
     task structure).
@@ -273,13 +276,16 @@ def _native_vec_env(env_id: str, n_envs: int, seed: int, *, guidance, assistance
 
     lookup(GUIDANCE_WRAPPERS, "guidance", guidance)
     lookup(ASSISTANCE_WRAPPERS, "assistance", assistance)
-    wrapped = {f"guidance={guidance!r}": guidance not in ("none", "hint"), "assistance": assistance != "none",
-               "intent_observation": bool(intent_observation), "reward_shaping": reward_shaping is not None,
-               "assistance_kwargs": bool(assistance_kwargs)}
+    wrapped = {f"guidance={guidance!r}": guidance not in ("none", "hint"),
+               f"assistance={assistance!r}": assistance not in ("none", "blend"),
+               "intent_observation": bool(intent_observation), "reward_shaping": reward_shaping is not None}
     if any(wrapped.values()):
         names = [k for k, v in wrapped.items() if v]
-        raise ValueError(f"vec_env='native' has vector versions of guidance='hint' only, but {names} ask for "
-                         "single-env wrappers; use vec_env='dummy' with them")
+        raise ValueError(f"vec_env='native' has vector versions of guidance='hint' and assistance='blend' only, "
+                         f"but {names} ask for single-env wrappers; use vec_env='dummy' with them")
+    if assistance_kwargs and assistance == "none":
+        raise ValueError(f"assistance_kwargs={dict(assistance_kwargs)!r} were given but assistance='none' "
+                         "builds no wrapper; drop them or choose an assistance")
     if wrapper_kwargs and guidance == "none":
         raise ValueError(f"wrapper_kwargs={dict(wrapper_kwargs)!r} were given but guidance='none' builds "
                          "no wrapper; drop them or choose a guidance")
@@ -295,6 +301,12 @@ def _native_vec_env(env_id: str, n_envs: int, seed: int, *, guidance, assistance
         kwargs = dict(wrapper_kwargs or {})
         structure = kwargs.pop("structure", None)
         venv = VectorSubgoalHint(venv, default_task_structure() if structure is None else structure, **kwargs)
+    if assistance == "blend":  # AssistanceWrapper per env, recognition batched (sa_gym.wrappers.vector_assistance)
+        from sa_gym.wrappers.vector_assistance import VectorAssistance
+
+        kwargs = dict(assistance_kwargs or {})
+        recognizer = kwargs.pop("recognizer", None)
+        venv = VectorAssistance(venv, default_recognizer() if recognizer is None else recognizer, **kwargs)
     out = VecMonitor(NativeVecEnv(venv), info_keywords=("success",))
     out.seed(seed)
     return out

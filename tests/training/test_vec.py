@@ -74,10 +74,34 @@ def test_ppo_trains_on_the_native_backend_exactly_as_on_dummy_vec_env():
 
 
 def test_native_backend_refuses_single_env_wrappers():
-    with pytest.raises(ValueError, match=r"vec_env='native' has vector versions of guidance='hint' only, but "
+    with pytest.raises(ValueError, match=r"vec_env='native' has vector versions of guidance='hint' and assistance='blend' only, but "
                                          r"\['intent_observation'\]"):
         make_vec_env("sa_gym/IndoorTeleop-v0", 2, vec_env="native", intent_observation=True)
     with pytest.raises(ValueError, match="guidance='none' builds no wrapper"):
         make_vec_env("sa_gym/IndoorTeleop-v0", 2, vec_env="native", wrapper_kwargs={"mode": "pose"})
     with pytest.raises(ValueError, match="must be 'dummy', 'subproc' or 'native'"):
         make_vec_env("sa_gym/IndoorTeleop-v0", 2, vec_env="threads")
+
+
+def test_native_backend_with_batched_assistance_follows_dummy_vec_env():
+    """assistance='blend' on the native backend (VectorAssistance): the same dones and, to
+    1e-6 (float32 observations; the batched recognition differs by ~1e-13), the same data."""
+    from sa_gym.assist import TaskRecognizer
+
+    rng = np.random.default_rng(0)
+    labels = np.repeat([0, 1, 2], 100)
+    recognizer = TaskRecognizer(random_state=0).fit(rng.normal(size=(300, 6)) + 1.5 * labels[:, None],
+                                                    cluster_labels=labels)
+    kwargs = dict(assistance="blend", assistance_kwargs={"recognizer": recognizer}, max_episode_steps=25)
+    native = make_vec_env("sa_gym/IndoorTeleop-v0", 3, seed=2, vec_env="native", **kwargs)
+    dummy = make_vec_env("sa_gym/IndoorTeleop-v0", 3, seed=2, vec_env="dummy", **kwargs)
+    obs, robs = native.reset(), dummy.reset()
+    assert obs.keys() == robs.keys() and all(np.allclose(obs[k], robs[k], rtol=0, atol=1e-6) for k in obs)
+    for t in range(60):
+        actions = rng.uniform(-1.0, 1.0, (3, 3)).astype(np.float32)
+        (obs, rew, done, infos), (robs, rrew, rdone, rinfos) = native.step(actions), dummy.step(actions)
+        assert all(np.allclose(obs[k], robs[k], rtol=0, atol=1e-6) for k in obs), t
+        assert np.allclose(rew, rrew, rtol=0, atol=1e-6) and np.array_equal(done, rdone), t
+    native.close()
+    dummy.close()
+
