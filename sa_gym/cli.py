@@ -488,7 +488,7 @@ def add_train_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--subproc", action="store_true", help="SubprocVecEnv instead of DummyVecEnv")
     p.add_argument("--native", action="store_true",
                    help="the id's native vector env instead of DummyVecEnv (same results, faster; guidance "
-                        "none or hint, no assistance or reward shaping)")
+                        "none or hint, assistance none or blend, no reward shaping)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     add_executor_arguments(p)
     p.set_defaults(func=_cmd_train)
