@@ -226,6 +226,7 @@ def make_vec_env(env_id: str, n_envs: int = 4, seed: int = 0, guidance: str = "n
     Args:
         vec_env: ``"dummy"`` (``DummyVecEnv``, one process; the default),
             ``"subproc"`` (``SubprocVecEnv``; every wrapper and its kwargs must pickle) or
+            ``"auto"`` (``"native"`` where :func:`native_supported`, else ``"dummy"``) or
             ``"native"`` (:class:`~sa_gym.training.vec.NativeVecEnv` over the id's native
             vector env under a ``VecMonitor``: the same observations, rewards and dones as
             ``"dummy"`` with the same seeds, faster; with ``guidance="hint"`` through
@@ -244,8 +245,12 @@ def make_vec_env(env_id: str, n_envs: int = 4, seed: int = 0, guidance: str = "n
         raise ValueError(f"n_envs={n_envs!r} must be a positive integer")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"seed={seed!r} must be a non-negative integer")
-    if vec_env not in ("dummy", "subproc", "native"):
-        raise ValueError(f"vec_env={vec_env!r} must be 'dummy', 'subproc' or 'native'")
+    if vec_env not in ("dummy", "subproc", "native", "auto"):
+        raise ValueError(f"vec_env={vec_env!r} must be 'dummy', 'subproc', 'native' or 'auto'")
+    if vec_env == "auto":
+        vec_env = "native" if native_supported(env_id, guidance=guidance, assistance=assistance,
+                                               intent_observation=intent_observation,
+                                               reward_shaping=reward_shaping) else "dummy"
     if vec_env == "native":
         return _native_vec_env(env_id, n_envs, seed, guidance=guidance, assistance=assistance,
                                env_kwargs=env_kwargs, wrapper_kwargs=wrapper_kwargs,
@@ -264,6 +269,20 @@ def make_vec_env(env_id: str, n_envs: int = 4, seed: int = 0, guidance: str = "n
         venv = SubprocVecEnv([functools.partial(make_env, env_id, **kwargs) for _ in range(n_envs)])
     venv.seed(seed)
     return venv
+
+
+def native_supported(env_id: str, *, guidance: str = "none", assistance: str = "none",
+                     intent_observation: bool = False, reward_shaping: str | None = None) -> bool:
+    """Whether ``make_vec_env(..., vec_env="native")`` can build this configuration: the id
+    has one of sa_gym's native vector envs, and the wrappers asked for have vector versions (guidance
+    ``"none"`` or ``"hint"``, assistance ``"none"`` or ``"blend"``, no intent observation, no
+    reward shaping)."""
+    import sa_gym  # noqa: F401  (registers the ids)
+
+    spec = gym.registry.get(env_id)
+    native = spec is not None and str(spec.vector_entry_point or "").startswith("sa_gym.")  # reset_mask support
+    return (native and guidance in ("none", "hint")
+            and assistance in ("none", "blend") and not intent_observation and reward_shaping is None)
 
 
 def _native_vec_env(env_id: str, n_envs: int, seed: int, *, guidance, assistance, env_kwargs, wrapper_kwargs,
@@ -289,8 +308,9 @@ def _native_vec_env(env_id: str, n_envs: int, seed: int, *, guidance, assistance
     if wrapper_kwargs and guidance == "none":
         raise ValueError(f"wrapper_kwargs={dict(wrapper_kwargs)!r} were given but guidance='none' builds "
                          "no wrapper; drop them or choose a guidance")
-    if env_id not in gym.registry or gym.registry[env_id].vector_entry_point is None:
-        raise ValueError(f"env_id={env_id!r} has no native vector env (vector_entry_point); use vec_env='dummy'")
+    if env_id not in gym.registry or not str(gym.registry[env_id].vector_entry_point or "").startswith("sa_gym."):
+        raise ValueError(f"env_id={env_id!r} has no sa_gym native vector env (vector_entry_point); use "
+                         "vec_env='dummy'")
     make_kwargs = dict(env_kwargs or {})
     if max_episode_steps is not None:
         make_kwargs["max_episode_steps"] = int(max_episode_steps)

@@ -79,7 +79,7 @@ def test_native_backend_refuses_single_env_wrappers():
         make_vec_env("sa_gym/IndoorTeleop-v0", 2, vec_env="native", intent_observation=True)
     with pytest.raises(ValueError, match="guidance='none' builds no wrapper"):
         make_vec_env("sa_gym/IndoorTeleop-v0", 2, vec_env="native", wrapper_kwargs={"mode": "pose"})
-    with pytest.raises(ValueError, match="must be 'dummy', 'subproc' or 'native'"):
+    with pytest.raises(ValueError, match="must be 'dummy', 'subproc', 'native' or 'auto'"):
         make_vec_env("sa_gym/IndoorTeleop-v0", 2, vec_env="threads")
 
 
@@ -104,4 +104,21 @@ def test_native_backend_with_batched_assistance_follows_dummy_vec_env():
         assert np.allclose(rew, rrew, rtol=0, atol=1e-6) and np.array_equal(done, rdone), t
     native.close()
     dummy.close()
+
+
+def test_auto_picks_native_where_it_can():
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from sa_gym.training.envs import native_supported
+    from sa_gym.training.vec import NativeVecEnv
+
+    assert native_supported("sa_gym/ExcavatorTruckLoading-v0", guidance="hint")
+    assert not native_supported("sa_gym/IndoorTeleop-v0", intent_observation=True)
+    assert not native_supported("CartPole-v1")
+    auto = make_vec_env("sa_gym/IndoorTeleop-v0", 2, vec_env="auto")
+    assert isinstance(auto.venv, NativeVecEnv)
+    auto.close()
+    auto = make_vec_env("sa_gym/IndoorTeleop-v0", 2, vec_env="auto", intent_observation=True)
+    assert isinstance(auto, DummyVecEnv)
+    auto.close()
 
