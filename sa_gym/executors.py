@@ -257,8 +257,8 @@ class RayExecutor(Executor):
                 rt = dict(kw.get("runtime_env") or {})
                 rt["env_vars"] = {**env_vars, **dict(rt.get("env_vars") or {})}
                 kw["runtime_env"] = rt
-            if self.address is None:
-                ray.init(num_cpus=self.num_cpus, **kw)
+            if self.address is None:  # "local": a new instance, even when another one runs here
+                ray.init(address="local", num_cpus=self.num_cpus, **kw)
             else:
                 ray.init(address=self.address, **kw)
             self._started = True
