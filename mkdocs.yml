@@ -49,6 +49,7 @@ nav:
   - Home: index.md
   - Architecture: architecture.md
   - Algorithms: algorithms.md
+  - Scaling on Ray: scaling.md
   - API reference:
       - Base: api/base.md
       - Environments: api/envs.md
