@@ -25,11 +25,13 @@ ID = "sa_gym/IndoorTeleop-v0"
 
 @pytest.fixture(scope="module")
 def recognizer():
-    """Three well separated clusters of task features (fitted in about a second)."""
+    """Three well separated clusters of task features (fitted in about a second), with a
+    novelty alarm (entropy score) chosen on held-out features."""
     rng = np.random.default_rng(0)
     labels = np.repeat([0, 1, 2], 100)
     X = rng.normal(size=(300, 6)) + 1.5 * labels[:, None]
-    return TaskRecognizer(random_state=0).fit(X, cluster_labels=labels)
+    rec = TaskRecognizer(random_state=0).fit(X, cluster_labels=labels)
+    return rec.fit_novelty(rng.normal(size=(100, 6)) + 1.5 * rng.integers(0, 3, 100)[:, None], score="entropy")
 
 
 def _close(a, b, path):
@@ -50,7 +52,8 @@ def _close(a, b, path):
         assert a == b, f"{path}: {a!r} != {b!r}"
 
 
-@pytest.mark.parametrize("kwargs", [{}, {"recognize_every": 3, "max_candidates": 8, "safety": True}])
+@pytest.mark.parametrize("kwargs", [{}, {"recognize_every": 3, "max_candidates": 8, "safety": True},
+                                    {"novelty": True, "novelty_obs": True}])
 def test_every_env_is_assisted_as_by_the_single_wrapper(recognizer, kwargs):
     n = 3
     native = VectorAssistance(gym.make_vec(ID, n, max_episode_steps=35, num_threads=2), recognizer, **kwargs)
