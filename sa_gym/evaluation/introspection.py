@@ -408,6 +408,8 @@ def ablation(tuning: Mapping[str, Any], evaluation: Mapping[str, Any], *, n_boot
                       "auroc_sogp_variance": a["mean"]["sogp_variance"],
                       "sogp_entropy_unknown_mean": float(np.mean([r["sogp_entropy_mean"]
                                                                   for r in t3["pairs"].values()])),
+                      "sogp_entropy_known_mean": float(np.mean([d["scores"]["sogp_entropy"][~d["unknown"]].mean()
+                                                                for d in pairs.values()])),
                       "svm_entropy_unknown_mean": float(np.mean([r["svm_entropy_mean"]
                                                                  for r in t3["pairs"].values()])),
                       "sogp_higher_pairs": t3["sogp_higher_pairs"], "n_pairs": t3["n_pairs"]}
@@ -423,8 +425,9 @@ def ablation(tuning: Mapping[str, Any], evaluation: Mapping[str, Any], *, n_boot
                    "delta_sogp_higher_pairs": r["sogp_higher_pairs"] - ev["baseline"]["sogp_higher_pairs"]}
                for s, r in ev.items() if s != "baseline"}
     mover = max(effects, key=lambda s: abs(effects[s]["delta_auroc_sogp_entropy"])) if effects else None
+    t3_mover = max(effects, key=lambda s: abs(effects[s]["delta_sogp_entropy_unknown"])) if effects else None
     return {"tuning": tune, "evaluation": ev, "chosen_on_tuning": chosen, "effects": effects,
-            "largest_effect": mover}
+            "largest_effect": mover, "largest_effect_on_table3": t3_mover}
 
 
 # ---------------------------------------------------------------------------------------
@@ -705,18 +708,27 @@ def format_markdown(result: Mapping[str, Any]) -> str:
     ]
     abl = result["ablation"]
     arows = [[s, _ci(r["auroc_sogp_entropy"]), _ci(r["auroc_sogp_probit_entropy"]),
-              f"{r['sogp_entropy_unknown_mean']:.3f}", f"{r['svm_entropy_unknown_mean']:.3f}",
+              f"{r['sogp_entropy_unknown_mean']:.3f}", f"{r['sogp_entropy_known_mean']:.3f}",
+              f"{r['svm_entropy_unknown_mean']:.3f}",
               f"{r['sogp_higher_pairs']}/{r['n_pairs']}"] for s, r in abl["evaluation"].items()]
     lines += ["### Ablation of the SOGP (Table 3 explained)", "",
               "One factor changed at a time; chosen on the tuning data, reported on the evaluation data. "
               "`skip_first` drops the first 3 s of every trajectory (a diagnostic, not a protocol).", "",
               format_table(["setting", "AUROC sogp_entropy", "AUROC sogp_probit_entropy",
-                            "SOGP entropy (unknown)", "SVM entropy (unknown)", "SOGP > SVM pairs"], arows), "",
+                            "SOGP entropy (unknown)", "SOGP entropy (held-out known)", "SVM entropy (unknown)",
+                            "SOGP > SVM pairs"], arows), "",
               f"Chosen on the tuning data: `{abl['chosen_on_tuning']}`. Largest effect on the evaluation data: "
               + (f"`{abl['largest_effect']}` (sogp_entropy AUROC "
                  f"{abl['effects'][abl['largest_effect']]['delta_auroc_sogp_entropy']:+.3f}, SOGP entropy on "
                  f"unknown way points {abl['effects'][abl['largest_effect']]['delta_sogp_entropy_unknown']:+.3f})."
-                 if abl["largest_effect"] else "-"), ""]
+                 if abl["largest_effect"] else "-")
+              + (f" Largest effect on Table 3's comparison: `{abl['largest_effect_on_table3']}` (SOGP entropy on "
+                 f"unknown way points "
+                 f"{abl['effects'][abl['largest_effect_on_table3']]['delta_sogp_entropy_unknown']:+.3f}, pairs "
+                 f"with the SOGP above the SVM "
+                 f"{abl['effects'][abl['largest_effect_on_table3']]['delta_sogp_higher_pairs']:+d}, sogp_entropy "
+                 f"AUROC {abl['effects'][abl['largest_effect_on_table3']]['delta_auroc_sogp_entropy']:+.3f})."
+                 if abl["largest_effect_on_table3"] else ""), ""]
     al = result["active_learning"]
     st = al["settings"]
     lines += ["### Active-learning loop", "",
