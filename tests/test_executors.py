@@ -22,7 +22,7 @@ from sa_gym.executors import (Executor, LocalExecutor, RayExecutor, UnitFailure,
                               make_executor, use_executor)
 
 #: keys of results.json that hold durations, dates or the machine: they differ between any two runs
-TIMING_KEYS = ("seconds", "fit_seconds", "duration_s", "elapsed_s", "generated", "machine")
+TIMING_KEYS = ("seconds", "fit_seconds", "duration_s", "elapsed_s", "generated", "machine", "timings")
 
 
 def square_plus(unit, offset=0):
@@ -298,3 +298,15 @@ def test_rl_seeds_on_ray_give_the_same_runs(ray_executor, tmp_path):
     assert a["rl"]["excavator"]["guided"]["seeds"]  # trained
     assert a == b
     assert (tmp_path / "ray" / "rl" / "excavator_hint" / "summary.json").exists()
+
+
+@pytest.mark.slow
+def test_paper_table_repetitions_on_ray_give_the_same_tables(ray_executor, tmp_path):
+    """Table 1's test fractions and Table 3's training pairs as Ray units: the same tables."""
+    from sa_gym.reproduce import reproduce
+
+    assert reproduce(tmp_path / "local", "tiny", stages="paper_tables", progress=False)["ok"]
+    assert reproduce(tmp_path / "ray", "tiny", stages="paper_tables", progress=False, executor=ray_executor)["ok"]
+    a, b = _results(tmp_path / "local" / "results.json"), _results(tmp_path / "ray" / "results.json")
+    assert a["table1"] and a["table3"]
+    assert a == b

@@ -348,6 +348,34 @@ def _progress(iterable, cfg: EvalConfig, **kw):
 
 # ---------------------------------------------------------------------------------------
 # the protocols
+def _executor():
+    """The current executor of :func:`sa_gym.executors.use_executor` (``None``: loops here)."""
+    from sa_gym.executors import current_executor
+
+    return current_executor()
+
+
+def _unit_resources(cfg: EvalConfig) -> dict:
+    """A fit's cores: the clusterer's joblib workers."""
+    n = dict(cfg.clusterer).get("n_jobs") or 1
+    return {"num_cpus": max(1, int(n))}
+
+
+def _table1_fraction(f: float, feats: _Features, cfg: EvalConfig, seed: int) -> dict:
+    """One repetition of Table 1: the split at test fraction ``f``, the models, the metrics."""
+    test_ids = split_trajectories(feats.episode_task, float(f), seed, cfg.stratify)
+    test = np.isin(feats.episode, test_ids)
+    X_train, g_train = feats.gt.X[~test], feats.episode[~test]
+    clusterer, labels, recs, timings = _fit_models(X_train, g_train, cfg, seed)
+    entry = {"test_fraction": float(f), "n_train": int((~test).sum()),
+             "n_train_trajectories": int(np.unique(g_train).size),
+             "n_clusters": int(clusterer.n_clusters_),
+             "cluster_agreement": _agreement(labels, feats.task[~test])}
+    entry.update(_candidate_metrics(recs, feats, test, X_train, labels))
+    entry["timings"] = timings
+    return entry
+
+
 def table1(dataset, fractions: Sequence[float] = (0.25, 0.5, 0.75), seed: int = 0,
            config: EvalConfig | str | None = None,
            out_dir: str | os.PathLike | None = None) -> dict:
@@ -358,19 +386,15 @@ def table1(dataset, fractions: Sequence[float] = (0.25, 0.5, 0.75), seed: int = 
     """
     cfg = _config(config)
     feats = _Features.of(_select(dataset, "office", OFFICE_TASKS, cfg), cfg.step_stride)
-    result = {}
-    for f in _progress(fractions, cfg, desc="Table 1 (test fractions)"):
-        test_ids = split_trajectories(feats.episode_task, float(f), seed, cfg.stratify)
-        test = np.isin(feats.episode, test_ids)
-        X_train, g_train = feats.gt.X[~test], feats.episode[~test]
-        clusterer, labels, recs, timings = _fit_models(X_train, g_train, cfg, seed)
-        entry = {"test_fraction": float(f), "n_train": int((~test).sum()),
-                 "n_train_trajectories": int(np.unique(g_train).size),
-                 "n_clusters": int(clusterer.n_clusters_),
-                 "cluster_agreement": _agreement(labels, feats.task[~test])}
-        entry.update(_candidate_metrics(recs, feats, test, X_train, labels))
-        entry["timings"] = timings
-        result[_fkey(f)] = entry
+    executor = _executor()
+    if executor is not None:  # one unit per test fraction
+        entries = executor.map(_table1_fraction, [float(f) for f in fractions], shared={
+            "feats": feats, "cfg": cfg, "seed": seed}, resources=_unit_resources(cfg),
+            progress=cfg.progress, desc="Table 1 (test fractions)")
+    else:
+        entries = [_table1_fraction(f, feats, cfg, seed)
+                   for f in _progress(fractions, cfg, desc="Table 1 (test fractions)")]
+    result = {_fkey(f): entry for f, entry in zip(fractions, entries)}
     if out_dir is not None:
         _write(out_dir, "table1", {"table1": result, "paper_table1": PAPER_TABLE1,
                                    "meta": _meta(dataset, cfg, seed, feats)},
@@ -402,6 +426,33 @@ def _pair_key(tasks) -> str:
     return "+".join(sorted(tasks, key=OFFICE_TASKS.index))
 
 
+def _table3_pair(train_pair: tuple[str, str], feats: _Features, cfg: EvalConfig, seed: int) -> dict:
+    """One repetition of Table 3: train on ``train_pair``, classify the other two task types."""
+    test_pair = tuple(t for t in OFFICE_TASKS if t not in train_pair)
+    tr = np.isin(feats.task, train_pair)
+    te = np.isin(feats.task, test_pair)
+    X_train, X_test = feats.gt.X[tr], feats.gt.X[te]
+    clusterer, labels, recs, timings = _fit_models(X_train, feats.episode[tr], cfg, seed)
+    entry = {"train_tasks": list(train_pair), "test_tasks": list(test_pair),
+             "n_train": int(tr.sum()), "n_test": int(te.sum()),
+             "n_clusters": int(clusterer.n_clusters_),
+             "cluster_agreement": _agreement(labels, feats.task[tr])}
+    ent, icad = {}, {}
+    for name, rec in recs.items():
+        b = rec.recognize_features(X_test)
+        icad_std, icad_raw = _icad(X_test, b.cluster, X_train, labels)
+        ent[name], icad[name] = b.normalized_entropy, icad_std
+        entry[name] = {"entropy_mean": float(ent[name].mean()),
+                       "entropy_std": float(ent[name].std(ddof=1)),
+                       "entropy_sem": float(ent[name].std(ddof=1) / np.sqrt(ent[name].size)),
+                       "micad": float(icad_std.mean()), "micad_raw": float(icad_raw.mean()),
+                       **_sparsity(name, rec)}
+    entry["t_test"] = {"entropy": _ttest(ent["sogp"], ent["svm"]),
+                       "icad": _ttest(icad["sogp"], icad["svm"])}
+    entry["timings"] = timings
+    return entry
+
+
 def table3(dataset, seed: int = 0, config: EvalConfig | str | None = None,
            out_dir: str | os.PathLike | None = None) -> dict:
     """Table 3 (Sec. 4.4): for each pair of the 4 office task types, train on the pair and
@@ -413,32 +464,14 @@ def table3(dataset, seed: int = 0, config: EvalConfig | str | None = None,
     """
     cfg = _config(config)
     feats = _Features.of(_select(dataset, "office", OFFICE_TASKS, cfg), cfg.step_stride)
-    result = {}
     pairs = list(itertools.combinations(OFFICE_TASKS, 2))
-    for train_pair in _progress(pairs, cfg, desc="Table 3 (training pairs)"):
-        test_pair = tuple(t for t in OFFICE_TASKS if t not in train_pair)
-        tr = np.isin(feats.task, train_pair)
-        te = np.isin(feats.task, test_pair)
-        X_train, X_test = feats.gt.X[tr], feats.gt.X[te]
-        clusterer, labels, recs, timings = _fit_models(X_train, feats.episode[tr], cfg, seed)
-        entry = {"train_tasks": list(train_pair), "test_tasks": list(test_pair),
-                 "n_train": int(tr.sum()), "n_test": int(te.sum()),
-                 "n_clusters": int(clusterer.n_clusters_),
-                 "cluster_agreement": _agreement(labels, feats.task[tr])}
-        ent, icad = {}, {}
-        for name, rec in recs.items():
-            b = rec.recognize_features(X_test)
-            icad_std, icad_raw = _icad(X_test, b.cluster, X_train, labels)
-            ent[name], icad[name] = b.normalized_entropy, icad_std
-            entry[name] = {"entropy_mean": float(ent[name].mean()),
-                           "entropy_std": float(ent[name].std(ddof=1)),
-                           "entropy_sem": float(ent[name].std(ddof=1) / np.sqrt(ent[name].size)),
-                           "micad": float(icad_std.mean()), "micad_raw": float(icad_raw.mean()),
-                           **_sparsity(name, rec)}
-        entry["t_test"] = {"entropy": _ttest(ent["sogp"], ent["svm"]),
-                           "icad": _ttest(icad["sogp"], icad["svm"])}
-        entry["timings"] = timings
-        result[_pair_key(test_pair)] = entry
+    executor = _executor()
+    if executor is not None:  # one unit per training pair
+        entries = executor.map(_table3_pair, pairs, shared={"feats": feats, "cfg": cfg, "seed": seed},
+                               resources=_unit_resources(cfg), progress=cfg.progress, desc="Table 3 (training pairs)")
+    else:
+        entries = [_table3_pair(p, feats, cfg, seed) for p in _progress(pairs, cfg, desc="Table 3 (training pairs)")]
+    result = {_pair_key(tuple(t for t in OFFICE_TASKS if t not in p)): e for p, e in zip(pairs, entries)}
     if out_dir is not None:
         _write(out_dir, "table3", {"table3": result, "paper_table3": PAPER_TABLE3,
                                    "meta": _meta(dataset, cfg, seed, feats)},
