@@ -347,12 +347,12 @@ class _Trial:
     def __init__(self, fn: Callable[..., Any], candidates: Sequence[Any]):
         self.fn, self.candidates = fn, list(candidates)
 
-    def __call__(self, config: Mapping[str, Any], **shared: Any) -> None:
+    def __call__(self, tune_config: Mapping[str, Any], /, **shared: Any) -> None:
         import json
 
         from ray import tune
 
-        i = int(config["index"])
+        i = int(tune_config["index"])
         tune.report({"index": i, "result_json": json.dumps(self.fn(self.candidates[i], **shared))})
 
 

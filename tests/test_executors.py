@@ -218,7 +218,8 @@ def test_ray_start_head_and_ray_address(tmp_path):
     pytest.importorskip("ray", reason="needs the ray extra")
     ray_bin = Path(sys.executable).with_name("ray")
     port = _free_port()
-    env = {**os.environ, "MUJOCO_GL": "egl"}
+    # token authentication off for this single-machine cluster (a real one shares the token)
+    env = {**os.environ, "MUJOCO_GL": "egl", "RAY_AUTH_MODE": "disabled"}
     head = subprocess.Popen([str(ray_bin), "start", "--head", f"--port={port}", "--num-cpus=2", "--block",
                              "--include-dashboard=false"], env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
     try:
@@ -242,15 +243,15 @@ def test_tune_grid_local_and_ray_give_the_same_results(ray_executor):
     from sa_gym.executors import tune_grid
 
     cands = [{"a": 1}, {"a": 2}, {"a": 5}]
-    local = tune_grid(sweep_candidate, cands, shared={"scale": 0.5})
-    assert local == tune_grid(sweep_candidate, cands, shared={"scale": 0.5}, backend="ray")
+    local = tune_grid(sweep_candidate, cands, shared={"scale": 0.5, "config": "c"})  # "config" is a name Tune uses
+    assert local == tune_grid(sweep_candidate, cands, shared={"scale": 0.5, "config": "c"}, backend="ray")
     assert [r["value"] for r in local] == [0.5, 1.0, 2.5]
     with pytest.raises(ValueError, match="backend='dask' must be one of"):
         tune_grid(sweep_candidate, cands, backend="dask")
 
 
-def sweep_candidate(candidate, scale):
-    return {"value": candidate["a"] * scale, "name": f"a={candidate['a']}"}
+def sweep_candidate(candidate, scale, config=None):
+    return {"value": candidate["a"] * scale, "name": f"a={candidate['a']}", "config": config}
 
 
 @pytest.mark.slow
