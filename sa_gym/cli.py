@@ -4,10 +4,11 @@
     sa-gym rollout ID [--episodes N] ...     run random or scripted rollouts, print a summary
     sa-gym collect [--scenario S --tasks ...] record demonstrations of simulated operators
     sa-gym map SCENARIO --out PNG            draw a scenario with its semantic components
-    sa-gym evaluate table1|table2|table3|fig2|segmentation|all   the papers' protocols
+    sa-gym evaluate TARGET [--size S]        the studies: table1|table2|table3|fig2|all (Gao et al.),
+                                             segmentation|guidance (excavator), introspection
     sa-gym train excavator|indoor [--guidance hint|none] ...   stable-baselines3 novices
-    sa-gym assist-eval [--quick]             task-aware assistance: operators x latency x policy
-    sa-gym reproduce [--quick] [--out DIR]   the whole pipeline: report.md, results.json, figures
+    sa-gym assist-eval [--size S]            task-aware assistance: operators x latency x policy
+    sa-gym reproduce [--size S] [--out DIR]  the whole pipeline: report.md, results.json, figures
     sa-gym bench [--seconds S]               steps/s of every id against reference envs
     sa-gym study run PROTOCOL --participant ID [--simulated PROFILE]   one participant of a user study
     sa-gym study report DIR                  statistics and box plots over a study's participants
