@@ -13,6 +13,9 @@ Stages (:data:`STAGES`, run in this order; each writes under ``DIR/<stage>/``):
                       (:func:`~sa_gym.evaluation.assistance.evaluate_assistance`)
 ``guidance``          scripted novices guided vs unguided, Fig. 8
                       (:func:`~sa_gym.evaluation.guidance.guidance_study`)
+``introspection``     introspection scores on unknown task types, the Table 3 ablation and
+                      the active-learning loop
+                      (:func:`~sa_gym.evaluation.introspection.run_introspection`)
 ``rl``                PPO novices with and without flash-card hints (recipe ``ppo_excavator_bc``:
                       5 expert demonstrations cloned, then PPO), same seeds, demonstrations and
                       budget, learning curves and
@@ -154,7 +157,8 @@ def _config_class(stage: str) -> type[StudyConfig]:
     module, name = {"paper_tables": ("paper_tables", "EvalConfig"),
                     "segmentation": ("segmentation", "SegmentationConfig"),
                     "assistance": ("assistance", "AssistEvalConfig"),
-                    "guidance": ("guidance", "GuidanceConfig")}[stage]
+                    "guidance": ("guidance", "GuidanceConfig"),
+                    "introspection": ("introspection", "IntrospectionConfig")}[stage]
     return getattr(importlib.import_module(f"sa_gym.evaluation.{module}"), name)
 
 
@@ -286,6 +290,15 @@ def _stage_guidance(ctx: StageContext):
     res = gd.guidance_study(ctx.work, ctx.config, progress=ctx.progress)
     md_path = ctx.work / "guidance.md"
     md = md_path.read_text() if md_path.exists() else gd.format_markdown(res)
+    return res, md
+
+
+def _stage_introspection(ctx: StageContext):
+    from sa_gym.evaluation import introspection as it
+
+    res = it.run_introspection(ctx.work, ctx.config, seed=ctx.seed, progress=ctx.progress)
+    md_path = ctx.work / "introspection.md"
+    md = md_path.read_text() if md_path.exists() else it.format_markdown(res)
     return res, md
 
 
@@ -448,13 +461,15 @@ STAGES: dict[str, Stage] = {s.name: s for s in (
     Stage("segmentation", (), "Excavator: VGP-NBC segmentation (Fig. 5, Fig. 7)"),
     Stage("assistance", (), "Indoor: task-aware assistance evaluation"),
     Stage("guidance", (), "Excavator: scripted novices guided vs unguided (Fig. 8)"),
+    Stage("introspection", (), "Gao et al. 2016: introspection on unknown task types, the active-learning loop"),
     Stage("rl", (), "RL novices (PPO) with and without guidance / assistance", resume_work=True),
 )}
 
 #: Stage name -> function (tests monkeypatch entries).
 STAGE_FUNCS: dict[str, StageFn] = {
     "demos": _stage_demos, "paper_tables": _stage_paper_tables, "segmentation": _stage_segmentation,
-    "assistance": _stage_assistance, "guidance": _stage_guidance, "rl": _stage_rl,
+    "assistance": _stage_assistance, "guidance": _stage_guidance, "introspection": _stage_introspection,
+    "rl": _stage_rl,
 }
 
 
@@ -710,7 +725,7 @@ def build_report(out_dir: str | os.PathLike, run_status: Mapping[str, Mapping] |
     run_status = dict(run_status or {})
     results: dict[str, Any] = {"schema_version": SCHEMA_VERSION, "table1": None, "table2": None, "table3": None,
                                "fig2": None, "assistance": None, "segmentation": None, "guidance": None,
-                               "rl": None, "demos": None}
+                               "introspection": None, "rl": None, "demos": None}
     stages, sections = {}, []
     for name, st in STAGES.items():
         disk = stage_status(out, name)

@@ -52,7 +52,8 @@ def test_runs_every_stage_and_writes_results_and_report(tmp_path, fakes):
     res = rp.reproduce(tmp_path, size="tiny", progress=False)
     assert res["ok"] and fakes == ALL
     data = json.loads((tmp_path / "results.json").read_text())
-    for key in ("table1", "table2", "table3", "assistance", "segmentation", "guidance", "rl", "machine"):
+    for key in ("table1", "table2", "table3", "assistance", "segmentation", "guidance", "introspection", "rl",
+                "machine"):
         assert key in data
     assert data["guidance"] == {"stage": "guidance", "seed": 0}
     for name in ALL:
@@ -96,7 +97,7 @@ def test_interrupted_stage_leaves_no_marker_and_resumes(tmp_path, fakes, monkeyp
         monkeypatch.setitem(rp.STAGE_FUNCS, name, _raiser(AssertionError(f"{name} recomputed")))
     fakes.clear()
     res = rp.reproduce(tmp_path, size="tiny", progress=False)
-    assert res["ok"] and fakes == ["segmentation", "assistance", "guidance", "rl"]
+    assert res["ok"] and fakes == ["segmentation", "assistance", "guidance", "introspection", "rl"]
     assert not (tmp_path / "segmentation" / "half.txt").exists()  # the stale partial work was discarded
 
 
@@ -104,7 +105,7 @@ def test_failing_stage_is_isolated_and_reported(tmp_path, fakes, monkeypatch, ca
     monkeypatch.setitem(rp.STAGE_FUNCS, "assistance", _raiser(RuntimeError("no recogniser here")))
     res = rp.reproduce(tmp_path, size="tiny", progress=False)
     assert not res["ok"]
-    assert fakes == ["demos", "paper_tables", "segmentation", "guidance", "rl"]
+    assert fakes == ["demos", "paper_tables", "segmentation", "guidance", "introspection", "rl"]
     assert res["stages"]["assistance"]["status"] == "failed"
     assert res["assistance"] is None and res["guidance"] == {"stage": "guidance", "seed": 0}
     err = (tmp_path / "assistance" / "error.txt").read_text()

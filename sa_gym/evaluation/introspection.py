@@ -58,6 +58,13 @@ re-clustered (``refit``); to measure the learning apart from the detection they 
 absorbed in every run (``acr_absorbed``). ACR (recognition over every candidate component, the chosen one
 against the ground-truth target, Sec. 4.1) on the new task's and the known tasks' evaluation
 trajectories before and after. Not flagged: nothing is requested and "after" equals "before".
+After a re-clustering the novelty alarm is chosen again on the same known-task tuning
+trajectories (the mixture it scores is a new one). Assisted success (``assist_episodes``):
+a scripted ``assist_operator`` drives the new task and the known ones under the
+:class:`~sa_gym.wrappers.AssistanceWrapper` of the assistance evaluation (confidence
+arbitration, laser safety) with the novelty hold (alpha = 0 while the alarm is on), with the
+recogniser before and after the loop, and the new task once without assistance; the same
+episode seeds in every condition.
 
 Targets of the study (reported whichever way they fall): the best score's mean AUROC >= 0.8;
 after the loop, the new task's ACR >= 0.7 and the known tasks' ACR down by <= 0.05.
@@ -131,6 +138,8 @@ class IntrospectionConfig(StudyConfig):
         budget: expert demonstrations of the new task requested when it is flagged.
         false_alarm: false-alarm rate of the novelty alarm on the tuning trajectories.
         demo_steps: consecutive novel way points that flag a trajectory.
+        assist_episodes: assisted episodes per task and condition of every loop run (0: none).
+        assist_operator: the operator profile of those episodes.
         max_episode_steps: episode limit of every collection (None: the registration's).
     """
 
@@ -147,6 +156,8 @@ class IntrospectionConfig(StudyConfig):
     budget: int = 3
     false_alarm: float = 0.05
     demo_steps: int = 20
+    assist_episodes: int = 2
+    assist_operator: str = "novice"
     max_episode_steps: int | None = None
 
     #: ``"full"``: 12 trajectories per task, all 12 loop combinations; ``"quick"``: 4 per task,
@@ -158,11 +169,19 @@ class IntrospectionConfig(StudyConfig):
                   "loop_split": (3, 1, 2)},
         "tiny": {"eval_preset": "tiny", "episodes_per_task": 2, "n_bootstrap": 50, "separate_tuning": False,
                  "ablation": ("baseline", "noise_0.1"), "loop_combos": 1, "loop_seeds": 1,
-                 "loop_split": (1, 1, 1), "budget": 1, "max_episode_steps": 120},
+                 "loop_split": (1, 1, 1), "budget": 1, "assist_episodes": 1, "max_episode_steps": 120},
     }
 
     def __post_init__(self):
         check_size(self.eval_preset, "eval_preset")
+        if isinstance(self.assist_episodes, bool) or not isinstance(self.assist_episodes, (int, np.integer)) \
+                or self.assist_episodes < 0:
+            raise ValueError(f"assist_episodes={self.assist_episodes!r} must be an integer >= 0 (0: no assisted "
+                             "episodes).")
+        from sa_gym.operators import PROFILES
+
+        if self.assist_operator not in PROFILES:
+            raise ValueError(f"assist_operator={self.assist_operator!r} is unknown; choose from {sorted(PROFILES)}.")
         for name in ("episodes_per_task", "loop_seeds", "budget", "demo_steps"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < (2 if name == "episodes_per_task"
@@ -432,6 +451,10 @@ def ablation(tuning: Mapping[str, Any], evaluation: Mapping[str, Any], *, n_boot
 
 # ---------------------------------------------------------------------------------------
 # the active-learning loop
+_ASSIST_KEYS = ("success_unassisted", "success_before", "success_after", "known_success_before",
+                "known_success_after")
+
+
 def _streak_flag(novel: np.ndarray, u: np.ndarray, demo_steps: int, min_command: float) -> bool:
     """The AssistanceWrapper rule: ``demo_steps`` consecutive novel steps; steps with
     ``max|u| < min_command`` neither extend nor break a streak."""
@@ -466,13 +489,61 @@ def _loop_combos(n: int | None) -> list[tuple[tuple[str, str], str]]:
     return combos if n is None else combos[: int(n)]
 
 
+#: seed base of the assisted episodes of the loop (apart from every collection's seeds)
+_ASSIST_SEED_BASE = 2_000_003
+
+
+def _assisted_success(rec, tasks: Sequence[str], episodes: int, seed: int, operator: str,
+                      assisted: bool = True, max_episode_steps: int | None = None) -> float:
+    """Success rate of ``operator`` on ``episodes`` office episodes of each of ``tasks`` with
+    the assistance of ``rec`` (confidence arbitration, laser safety, novelty hold: the
+    :class:`~sa_gym.wrappers.AssistanceWrapper` of the assistance evaluation) or, with
+    ``assisted=False``, without any. Episode ``i`` of a task uses the env and operator seeds
+    :func:`~sa_gym.data.collect.episode_seeds` ``(2_000_003 + seed, task, i)`` in every
+    condition (paired)."""
+    import gymnasium as gym
+
+    import sa_gym  # noqa: F401
+    from sa_gym.data.collect import episode_seeds
+    from sa_gym.operators import make_operator
+    from sa_gym.operators.base import play_episode
+    from sa_gym.wrappers import AssistanceWrapper
+
+    kw = {} if max_episode_steps is None else {"max_episode_steps": int(max_episode_steps)}
+    env = gym.make("sa_gym/IndoorTeleop-v0", scenario="office", **kw)
+    if assisted:
+        env = AssistanceWrapper(env, rec, "confidence", safety=True, novelty=True)
+    op = make_operator(env, profile=operator, seed=_ASSIST_SEED_BASE + int(seed))
+    wins = []
+    try:
+        for task in tasks:
+            for i in range(int(episodes)):
+                env_seed, op_seed = episode_seeds(_ASSIST_SEED_BASE + int(seed), task, i)
+                obs, info = env.reset(seed=env_seed, options={"task": task})
+                op.reset(op_seed)
+                won = False
+
+                def on_step(action, obs, reward, terminated, truncated, info):
+                    nonlocal won
+                    won = won or bool(info.get("success", False))
+
+                play_episode(env, op, obs, info, on_step=on_step)
+                wins.append(float(won))
+    finally:
+        env.close()
+    return float(np.mean(wins))
+
+
 def active_learning(*, seeds: Sequence[int], config: Any = "quick", split=(3, 1, 2), budget: int = 3,
                     combos: int | None = None, score: str = "density", false_alarm: float = 0.05,
                     demo_steps: int = 20, min_command: float = 0.05, max_episode_steps: int | None = None,
+                    assist_episodes: int = 2, assist_operator: str = "novice",
                     progress: bool = False) -> dict:
     """The loop of the module docstring over ``seeds`` and the ordered (known pair -> new
     task) ``combos`` (None: all 12). Returns per unit and mean ACRs before/after, flags and
-    the false flags on known-task trajectories."""
+    the false flags on known-task trajectories; with ``assist_episodes > 0`` also the
+    assisted success (:func:`_assisted_success`, ``assist_operator``) on the new task without
+    assistance, before and after, and on the known tasks before and after."""
     from tqdm.auto import tqdm
 
     from sa_gym.assist import TaskRecognizer
@@ -488,6 +559,9 @@ def active_learning(*, seeds: Sequence[int], config: Any = "quick", split=(3, 1,
         raise ValueError(f"split={tuple(split)!r} must be three positive trajectory counts (train, tune, eval).")
     if isinstance(budget, bool) or int(budget) != budget or budget < 1:
         raise ValueError(f"budget={budget!r} must be a positive number of demonstrations.")
+    if isinstance(assist_episodes, bool) or int(assist_episodes) != assist_episodes or assist_episodes < 0:
+        raise ValueError(f"assist_episodes={assist_episodes!r} must be a number of episodes >= 0 (0: no "
+                         "assisted episodes).")
     todo = _loop_combos(combos)
     units = []
     bar = tqdm(total=len(seeds) * len(todo), disable=not progress, desc="active learning", leave=False)
@@ -508,6 +582,7 @@ def active_learning(*, seeds: Sequence[int], config: Any = "quick", split=(3, 1,
         ep_task = np.array([keys[e][0] for e in gt.episode])
         ep_role = np.array([roles[keys[e]] for e in gt.episode])
         requested: dict[str, Any] = {}
+        unassisted: dict[str, float] = {}
         base_models: dict = {}
         for pair, new in todo:
             known = np.isin(ep_task, pair)
@@ -547,8 +622,25 @@ def active_learning(*, seeds: Sequence[int], config: Any = "quick", split=(3, 1,
                 if len(rec.pending_features_):
                     rec.refit()
                     refit = True
+            if refit:  # a new mixture: the alarm is chosen again on the same known-task tuning data
+                rec.fit_novelty(gt.X[known & (ep_role == "tune")], false_alarm=false_alarm, score=score)
             absorbed = {"new": _acr(rec, cand, new_eval), "known": _acr(rec, cand, known_eval)}
             after = absorbed if flagged else dict(before)
+            assist = {}
+            if assist_episodes:
+                def success(model, tasks, assisted=True):
+                    return _assisted_success(model, tasks, assist_episodes, int(s), assist_operator, assisted,
+                                             max_episode_steps)
+
+                if new not in unassisted:
+                    unassisted[new] = success(None, (new,), assisted=False)
+                base = base_models[pair]
+                assist = {"success_unassisted": unassisted[new], "success_before": success(base, (new,)),
+                          "known_success_before": success(base, pair)}
+                model = rec if flagged else base
+                assist["success_after"] = success(model, (new,)) if flagged else assist["success_before"]
+                assist["known_success_after"] = (success(model, pair) if flagged
+                                                  else assist["known_success_before"])
             units.append({"seed": int(s), "known": list(pair), "new": new, "flagged": bool(flagged),
                           "new_trajectories_flagged": int(sum(new_flags)), "new_trajectories": len(new_flags),
                           "known_trajectories_flagged": int(sum(known_flags)),
@@ -557,12 +649,12 @@ def active_learning(*, seeds: Sequence[int], config: Any = "quick", split=(3, 1,
                           "n_clusters_after": int(rec.n_clusters_),
                           "acr_before": before["new"], "acr_after": after["new"],
                           "known_acr_before": before["known"], "known_acr_after": after["known"],
-                          "acr_absorbed": absorbed["new"], "known_acr_absorbed": absorbed["known"]})
+                          "acr_absorbed": absorbed["new"], "known_acr_absorbed": absorbed["known"], **assist})
             bar.update(1)
     bar.close()
-    mean = {k: float(np.mean([u[k] for u in units])) for k in ("acr_before", "acr_after", "known_acr_before",
-                                                                  "known_acr_after", "acr_absorbed",
-                                                                  "known_acr_absorbed")}
+    keys = ("acr_before", "acr_after", "known_acr_before", "known_acr_after", "acr_absorbed", "known_acr_absorbed",
+            *(_ASSIST_KEYS if assist_episodes else ()))
+    mean = {k: float(np.mean([u[k] for u in units])) for k in keys}
     sem = {k: float(np.std([u[k] for u in units], ddof=1) / np.sqrt(len(units))) if len(units) > 1 else None
            for k in mean}
     return {**mean, "sem": sem, "flag_rate": float(np.mean([u["flagged"] for u in units])),
@@ -572,6 +664,7 @@ def active_learning(*, seeds: Sequence[int], config: Any = "quick", split=(3, 1,
             "settings": {"seeds": [int(s) for s in seeds], "split": [n_train, n_tune, n_eval],
                          "budget": int(budget), "score": score, "false_alarm": float(false_alarm),
                          "demo_steps": int(demo_steps), "min_command": float(min_command),
+                         "assist_episodes": int(assist_episodes), "assist_operator": assist_operator,
                          "combinations": [f"{'+'.join(p)}->{n}" for p, n in todo]},
             "units": units}
 
@@ -635,7 +728,8 @@ def run_introspection(out_dir: str | os.PathLike | None, config: IntrospectionCo
     loop = active_learning(seeds=[seed + 2 + i for i in range(sz.loop_seeds)], config=sz.eval_preset,
                            split=sz.loop_split, budget=sz.budget, combos=sz.loop_combos,
                            score=lib_scores[chosen_score], false_alarm=sz.false_alarm, demo_steps=sz.demo_steps,
-                           max_episode_steps=sz.max_episode_steps, progress=progress)
+                           max_episode_steps=sz.max_episode_steps, assist_episodes=sz.assist_episodes,
+                           assist_operator=sz.assist_operator, progress=progress)
     stages.update(1)
     stages.close()
     best = max(aur["mean"], key=lambda n: aur["mean"][n]["auroc"])
@@ -742,12 +836,31 @@ def format_markdown(result: Mapping[str, Any]) -> str:
                              f"{al['acr_absorbed']:.3f}"],
                             ["known tasks", f"{al['known_acr_before']:.3f}", f"{al['known_acr_after']:.3f}",
                              f"{al['known_acr_absorbed']:.3f}"]]), "",
+              *(_assist_lines(al) if "success_before" in al else []),
               f"Targets: new-task ACR after >= 0.7: "
               f"{'met' if result['targets']['new_task_acr_after']['met'] else 'missed'} ({al['acr_after']:.3f}); "
               f"known-task ACR drop <= 0.05: {'met' if result['targets']['known_acr_drop']['met'] else 'missed'} "
               f"({al['known_acr_drop']:+.3f}).", "",
               "![ACR before and after](introspection_acr.png)"]
     return "\n".join(lines)
+
+
+def _assist_lines(al: Mapping[str, Any]) -> list[str]:
+    """The assisted-success table of the loop (Markdown lines)."""
+    from sa_gym._io import format_table
+
+    st, sem = al["settings"], al["sem"]
+
+    def cell(k):
+        return f"{al[k]:.2f}" + (f" ± {sem[k]:.2f}" if sem.get(k) is not None else "")
+
+    return [f"Assisted success (operator `{st['assist_operator']}`, {st['assist_episodes']} episodes per task and "
+            f"condition in every run, the same episode seeds in every condition; confidence arbitration with the "
+            f"laser safety layer and the novelty hold, alpha = 0 while the alarm is on; mean ± s.e.m. over the "
+            f"runs):", "",
+            format_table(["success", "no assistance", "assisted, before", "assisted, after (closed loop)"],
+                         [["new task", cell("success_unassisted"), cell("success_before"), cell("success_after")],
+                          ["known tasks", "-", cell("known_success_before"), cell("known_success_after")]]), ""]
 
 
 def _plot_roc(path: Path, pairs: Mapping[str, Any], aur: Mapping[str, Any]) -> None:
@@ -782,16 +895,20 @@ def _plot_acr(path: Path, loop: Mapping[str, Any]) -> None:
 
     units = loop["units"]
     combos = list(dict.fromkeys(f"{'+'.join(u['known'])}->{u['new']}" for u in units))
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.5))
-    for ax, (kb, ka, title) in zip(axes, (("acr_before", "acr_after", "new task"),
-                                          ("known_acr_before", "known_acr_after", "known tasks"))):
+    panels = [("acr_before", "acr_after", "ACR", "new task"),
+              ("known_acr_before", "known_acr_after", "ACR", "known tasks")]
+    if "success_before" in loop:
+        panels += [("success_before", "success_after", "assisted success", "new task"),
+                   ("known_success_before", "known_success_after", "assisted success", "known tasks")]
+    fig, axes = plt.subplots(len(panels) // 2, 2, figsize=(12, 4.5 * (len(panels) // 2)), squeeze=False)
+    for ax, (kb, ka, what, title) in zip(axes.ravel(), panels):
         x = np.arange(len(combos))
         for off, k, lab in ((-0.2, kb, "before"), (0.2, ka, "after")):
             vals = [[u[k] for u in units if f"{'+'.join(u['known'])}->{u['new']}" == c] for c in combos]
             ax.bar(x + off, [np.mean(v) for v in vals], width=0.4, label=lab,
                    yerr=[np.std(v) if len(v) > 1 else 0 for v in vals], capsize=2)
         ax.set_xticks(x, combos, rotation=45, ha="right", fontsize=7)
-        ax.set(ylim=(0, 1), ylabel="ACR", title=f"ACR on the {title} (mean, std over seeds)")
+        ax.set(ylim=(0, 1), ylabel=what, title=f"{what} on the {title} (mean, std over seeds)")
         ax.legend()
     fig.tight_layout()
     save_figure(fig, path, dpi=100)

@@ -4,6 +4,7 @@ bootstrap, the streak rule, the tiny run's files and keys, determinism, bad inpu
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -98,6 +99,12 @@ def test_bad_input_raises_clear_errors():
         intro.run_introspection(None, size="tiny", seed=-1)
     with pytest.raises(ValueError, match=r"split=\(1, 0, 1\) must be three positive"):
         intro.active_learning(seeds=[0], split=(1, 0, 1))
+    with pytest.raises(ValueError, match=r"assist_episodes=-1 must be an integer >= 0"):
+        intro.IntrospectionConfig(assist_episodes=-1)
+    with pytest.raises(ValueError, match=r"assist_operator='robot' is unknown; choose from"):
+        intro.IntrospectionConfig(assist_operator="robot")
+    with pytest.raises(ValueError, match=r"assist_episodes=1.5 must be a number of episodes >= 0"):
+        intro.active_learning(seeds=[0], assist_episodes=1.5)
 
 
 def test_streak_rule_is_the_wrappers():
@@ -138,13 +145,49 @@ def test_tiny_run_writes_the_files_and_keys(tiny):
         assert set(pair) == set(intro.SCORES)
         for e in pair.values():
             assert 0.0 <= e["auroc"] <= 1.0 and len(e["ci"]) == 2 and e["ci"][0] <= e["ci"][1]
-    for k in ("acr_before", "acr_after", "known_acr_before", "known_acr_after"):
+    for k in ("acr_before", "acr_after", "known_acr_before", "known_acr_after", "success_unassisted",
+              "success_before", "success_after", "known_success_before", "known_success_after"):
         assert 0.0 <= data["active_learning"][k] <= 1.0
+    for unit in data["active_learning"]["units"]:
+        if not unit["flagged"]:  # nothing requested: the closed loop's "after" is its "before"
+            assert unit["success_after"] == unit["success_before"]
+            assert unit["acr_after"] == unit["acr_before"]
     assert data["best_score"] in intro.SCORES
     assert set(data["targets"]) == {"best_mean_auroc", "new_task_acr_after", "known_acr_drop"}
     assert "baseline" in data["ablation"]["evaluation"] and data["ablation"]["chosen_on_tuning"]
     md = (out / "introspection.md").read_text()
     assert "## Introspection" in md and "Active-learning loop" in md and "introspection_roc.png" in md
+    assert "Assisted success (operator `novice`" in md
+
+
+def test_assisted_success_measures_the_episodes():
+    # the expert completes a doorway crossing unassisted (the measure reads the env's success),
+    # and the same seed gives the same episode; a zero-step budget cannot succeed
+    one = intro._assisted_success(None, ("DC",), 1, 0, "expert", assisted=False)
+    assert one == 1.0
+    assert intro._assisted_success(None, ("DC",), 1, 0, "expert", assisted=False) == one
+    assert intro._assisted_success(None, ("DC",), 1, 0, "expert", assisted=False, max_episode_steps=5) == 0.0
+
+
+def test_reproduce_runs_the_introspection_stage(tiny, tmp_path, monkeypatch):
+    import sa_gym.reproduce as rp
+
+    out, res = tiny
+    seen = []
+
+    def fake(out_dir, config, *, seed, progress):
+        seen.append((config, seed))
+        (Path(out_dir) / "introspection.md").write_text((out / "introspection.md").read_text())
+        return res
+
+    monkeypatch.setattr(intro, "run_introspection", fake)
+    got = rp.reproduce(tmp_path, size="tiny", seed=4, stages=["introspection"], progress=False)
+    assert got["ok"] and seen == [(rp.stage_settings("introspection", "tiny", 4), 4)]
+    data = json.loads((tmp_path / "results.json").read_text())
+    assert data["introspection"]["best_score"] == res["best_score"]
+    assert data["stages"]["introspection"]["status"] == "done"
+    report = (tmp_path / "report.md").read_text()
+    assert "(`introspection`)" in report and "Active-learning loop" in report
 
 
 def test_same_seed_same_scores(tiny):
