@@ -232,7 +232,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                     env_kwargs=env_kwargs, wrapper_kwargs=wrapper_kwargs or None,
                     assistance_kwargs=assistance_kwargs or None, n_envs=args.n_envs,
                     eval_every=args.eval_every, eval_episodes=args.eval_episodes,
-                    vec_env="subproc" if args.subproc else ("native" if args.native else "dummy"))
+                    vec_env="subproc" if args.subproc else ("native" if args.native else args.vec_env))
     print(format_summary(summary))
     print(f"models, curves and logs in {out}/seed_<s>/; summary in {out}/summary.json")
     return 0
@@ -486,10 +486,13 @@ def add_train_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--recognizer", default=None, metavar="PKL",
                    help="pickled TaskRecognizer for --assistance blend (default: fitted on 6 expert "
                         "doorway-crossing demonstrations, sa_gym.training.default_recognizer)")
-    p.add_argument("--subproc", action="store_true", help="SubprocVecEnv instead of DummyVecEnv")
-    p.add_argument("--native", action="store_true",
-                   help="the id's native vector env instead of DummyVecEnv (same results, faster; guidance "
-                        "none or hint, assistance none or blend, no reward shaping)")
+    p.add_argument("--vec-env", choices=("auto", "native", "dummy", "subproc"), default="auto",
+                   help="the training envs: auto (default: the id's native vector env where it supports the "
+                        "run -- guidance none or hint, assistance none or blend, no intent observation or "
+                        "reward shaping -- else DummyVecEnv), native (refuse otherwise), dummy (DummyVecEnv) "
+                        "or subproc (SubprocVecEnv)")
+    p.add_argument("--subproc", action="store_true", help="--vec-env subproc")
+    p.add_argument("--native", action="store_true", help="--vec-env native")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     add_executor_arguments(p)
     p.set_defaults(func=_cmd_train)

@@ -19,7 +19,7 @@ likewise, values typed as :meth:`gymnasium.vector.VectorEnv._add_info` types the
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
@@ -124,6 +124,28 @@ def merge_infos(dst: dict[str, Any], src: dict[str, Any]) -> dict[str, Any]:
             dst[key][mask] = value[mask]
             dst[f"_{key}"] = dst[f"_{key}"] | mask
     return dst
+
+
+def _row(value: np.ndarray, i: int) -> Any:
+    """Env ``i``'s value: the object itself, a Python scalar, or a copy of its array row."""
+    if value.dtype == object:
+        return value[i]
+    if value.ndim == 1:
+        return value[i].item()
+    return value[i].copy()
+
+
+def info_row(info: dict[str, Any], i: int, keys: Iterable[str] | None = None) -> dict[str, Any]:
+    """Env ``i``'s single-env info from a vector-form ``info`` (the inverse of
+    :func:`stack_infos` for one env): the entries its masks give env ``i``, nested dicts
+    recursively, numbers as Python scalars; ``keys``: those top-level keys only."""
+    out = {}
+    for key in (info if keys is None else keys):
+        if key.startswith("_") or key not in info or not info[f"_{key}"][i]:
+            continue
+        value = info[key]
+        out[key] = info_row(value, i) if isinstance(value, dict) else _row(value, i)
+    return out
 
 
 # ------------------------------------------------------------------------------------ the base

@@ -219,22 +219,26 @@ def make_vec_env(env_id: str, n_envs: int = 4, seed: int = 0, guidance: str = "n
                  env_kwargs: Mapping[str, Any] | None = None, wrapper_kwargs: Mapping[str, Any] | None = None,
                  *, assistance_kwargs: Mapping[str, Any] | None = None, intent_observation: bool = False,
                  max_episode_steps: int | None = None, reward_shaping: str | None = None,
-                 shaping_kwargs: Mapping[str, Any] | None = None, vec_env: str = "dummy"):
+                 shaping_kwargs: Mapping[str, Any] | None = None, vec_env: str = "auto"):
     """An SB3 VecEnv of ``n_envs`` :func:`make_env` environments; env ``i`` is seeded
     ``seed + i`` at its first reset (SB3's ``VecEnv.seed``), later resets continue its stream.
 
     Args:
-        vec_env: ``"dummy"`` (``DummyVecEnv``, one process; the default),
+        vec_env: ``"auto"`` (the default: ``"native"`` where :func:`native_supported`, else
+            ``"dummy"``), ``"dummy"`` (``DummyVecEnv``, one process),
             ``"subproc"`` (``SubprocVecEnv``; every wrapper and its kwargs must pickle) or
-            ``"auto"`` (``"native"`` where :func:`native_supported`, else ``"dummy"``) or
             ``"native"`` (:class:`~sa_gym.training.vec.NativeVecEnv` over the id's native
-            vector env under a ``VecMonitor``: the same observations, rewards and dones as
-            ``"dummy"`` with the same seeds, faster; with ``guidance="hint"`` through
+            vector env under a :class:`~sa_gym.training.vec.NativeVecMonitor`: the same
+            observations, rewards, dones and episode records as ``"dummy"`` with the same
+            seeds, faster; one physics thread unless ``env_kwargs`` set ``num_threads``; with
+            ``guidance="hint"`` through
             :class:`~sa_gym.wrappers.vector_hint.VectorSubgoalHint`, with
             ``assistance="blend"`` through
             :class:`~sa_gym.wrappers.vector_assistance.VectorAssistance` (recognition batched:
-            floats within 1e-9 of ``"dummy"``); not with intent observation or reward
-            shaping, which have no vector version yet).
+            floats within 1e-9 of ``"dummy"``), with the intent observation through
+            :class:`~sa_gym.wrappers.VectorIntentObservation` and a reward shaping through
+            :data:`~sa_gym.training.shaping.VECTOR_REWARD_SHAPINGS`; not with guidance or
+            assistance names registered without a vector version).
 
     The other arguments are those of :func:`make_env`; all envs share ``wrapper_kwargs`` (one
     task structure).
@@ -255,7 +259,8 @@ def make_vec_env(env_id: str, n_envs: int = 4, seed: int = 0, guidance: str = "n
         return _native_vec_env(env_id, n_envs, seed, guidance=guidance, assistance=assistance,
                                env_kwargs=env_kwargs, wrapper_kwargs=wrapper_kwargs,
                                assistance_kwargs=assistance_kwargs, intent_observation=intent_observation,
-                               max_episode_steps=max_episode_steps, reward_shaping=reward_shaping)
+                               max_episode_steps=max_episode_steps, reward_shaping=reward_shaping,
+                               shaping_kwargs=shaping_kwargs)
     kwargs = dict(guidance=guidance, assistance=assistance, env_kwargs=env_kwargs, wrapper_kwargs=wrapper_kwargs,
                   assistance_kwargs=assistance_kwargs, intent_observation=intent_observation,
                   max_episode_steps=max_episode_steps, reward_shaping=reward_shaping, shaping_kwargs=shaping_kwargs)
@@ -275,33 +280,35 @@ def native_supported(env_id: str, *, guidance: str = "none", assistance: str = "
                      intent_observation: bool = False, reward_shaping: str | None = None) -> bool:
     """Whether ``make_vec_env(..., vec_env="native")`` can build this configuration: the id
     has one of sa_gym's native vector envs, and the wrappers asked for have vector versions (guidance
-    ``"none"`` or ``"hint"``, assistance ``"none"`` or ``"blend"``, no intent observation, no
-    reward shaping)."""
+    ``"none"`` or ``"hint"``, assistance ``"none"`` or ``"blend"``, the intent observation, the
+    reward shapings of :data:`~sa_gym.training.shaping.VECTOR_REWARD_SHAPINGS`)."""
     import sa_gym  # noqa: F401  (registers the ids)
+    from sa_gym.training.shaping import VECTOR_REWARD_SHAPINGS
 
     spec = gym.registry.get(env_id)
     native = spec is not None and str(spec.vector_entry_point or "").startswith("sa_gym.")  # reset_mask support
-    return (native and guidance in ("none", "hint")
-            and assistance in ("none", "blend") and not intent_observation and reward_shaping is None)
+    return (native and guidance in ("none", "hint") and assistance in ("none", "blend")
+            and (reward_shaping is None or reward_shaping in VECTOR_REWARD_SHAPINGS))
 
 
 def _native_vec_env(env_id: str, n_envs: int, seed: int, *, guidance, assistance, env_kwargs, wrapper_kwargs,
-                    assistance_kwargs, intent_observation, max_episode_steps, reward_shaping):
+                    assistance_kwargs, intent_observation, max_episode_steps, reward_shaping, shaping_kwargs):
     """``make_vec_env(..., vec_env="native")``: the id's native vector env, SB3's interface."""
     import sa_gym  # noqa: F401  (registers the ids)
-    from stable_baselines3.common.vec_env import VecMonitor
-
-    from sa_gym.training.vec import NativeVecEnv
+    from sa_gym.training.shaping import VECTOR_REWARD_SHAPINGS
+    from sa_gym.training.vec import NativeVecEnv, NativeVecMonitor
 
     lookup(GUIDANCE_WRAPPERS, "guidance", guidance)
     lookup(ASSISTANCE_WRAPPERS, "assistance", assistance)
     wrapped = {f"guidance={guidance!r}": guidance not in ("none", "hint"),
                f"assistance={assistance!r}": assistance not in ("none", "blend"),
-               "intent_observation": bool(intent_observation), "reward_shaping": reward_shaping is not None}
+               f"reward_shaping={reward_shaping!r}": (reward_shaping is not None
+                                                      and reward_shaping not in VECTOR_REWARD_SHAPINGS)}
     if any(wrapped.values()):
         names = [k for k, v in wrapped.items() if v]
-        raise ValueError(f"vec_env='native' has vector versions of guidance='hint' and assistance='blend' only, "
-                         f"but {names} ask for single-env wrappers; use vec_env='dummy' with them")
+        raise ValueError(f"vec_env='native' has vector versions of guidance='hint', assistance='blend', the intent "
+                         f"observation and reward_shaping in {sorted(VECTOR_REWARD_SHAPINGS)} only, but {names} "
+                         "ask for single-env wrappers; use vec_env='dummy' with them")
     if assistance_kwargs and assistance == "none":
         raise ValueError(f"assistance_kwargs={dict(assistance_kwargs)!r} were given but assistance='none' "
                          "builds no wrapper; drop them or choose an assistance")
@@ -312,9 +319,19 @@ def _native_vec_env(env_id: str, n_envs: int, seed: int, *, guidance, assistance
         raise ValueError(f"env_id={env_id!r} has no sa_gym native vector env (vector_entry_point); use "
                          "vec_env='dummy'")
     make_kwargs = dict(env_kwargs or {})
+    # one thread unless asked: training batches are small (n_envs 4-8), where a thread pool's
+    # hand-offs cost more than they save, and parallel training units each own one core
+    make_kwargs.setdefault("num_threads", 1)
     if max_episode_steps is not None:
         make_kwargs["max_episode_steps"] = int(max_episode_steps)
     venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", **make_kwargs)
+    # the order of make_env: shaping, the intent observation, guidance, assistance
+    if reward_shaping is not None:
+        venv = VECTOR_REWARD_SHAPINGS[reward_shaping](venv, **dict(shaping_kwargs or {}))
+    if intent_observation:
+        from sa_gym.wrappers import VectorIntentObservation
+
+        venv = VectorIntentObservation(venv)
     if guidance == "hint":  # SubgoalHintWrapper per env, the same trackers (sa_gym.wrappers.vector_hint)
         from sa_gym.wrappers.vector_hint import VectorSubgoalHint
 
@@ -327,6 +344,6 @@ def _native_vec_env(env_id: str, n_envs: int, seed: int, *, guidance, assistance
         kwargs = dict(assistance_kwargs or {})
         recognizer = kwargs.pop("recognizer", None)
         venv = VectorAssistance(venv, default_recognizer() if recognizer is None else recognizer, **kwargs)
-    out = VecMonitor(NativeVecEnv(venv), info_keywords=("success",))
+    out = NativeVecMonitor(NativeVecEnv(venv), info_keywords=("success",))
     out.seed(seed)
     return out

@@ -528,7 +528,7 @@ class TrainingPlan:
     algo_kwargs: Mapping[str, Any]
     shaping_kwargs: Mapping[str, Any] | None
     eval_seeds: tuple[int, ...]
-    vec_env: str = "dummy"
+    vec_env: str = "auto"
     retention: bool = True
 
     @property
@@ -569,7 +569,7 @@ def plan_training(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str |
                   total_timesteps: int | None = None, env_kwargs: Mapping[str, Any] | None = None,
                   wrapper_kwargs: Mapping[str, Any] | None = None,
                   assistance_kwargs: Mapping[str, Any] | None = None, n_envs: int | None = None,
-                  eval_every: int | None = None, eval_episodes: int | None = None, vec_env: str = "dummy",
+                  eval_every: int | None = None, eval_episodes: int | None = None, vec_env: str = "auto",
                   retention: bool = True) -> TrainingPlan:
     """Step 1 of :func:`train` (same arguments): the recipe with the overrides applied, the
     wrapper factories and the hyperparameters, all validated before any work."""
@@ -728,7 +728,7 @@ def train(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = 
           out_dir: str | Path = "runs/train", progress: bool = True, env_kwargs: Mapping[str, Any] | None = None,
           wrapper_kwargs: Mapping[str, Any] | None = None, assistance_kwargs: Mapping[str, Any] | None = None,
           n_envs: int | None = None, eval_every: int | None = None, eval_episodes: int | None = None,
-          vec_env: str = "dummy", retention: bool = True,
+          vec_env: str = "auto", retention: bool = True,
           record_dir: str | Path | None = None, executor=None) -> dict[str, Any]:
     """Train one recipe on several seeds; save models, learning curves and logs; summarize:
     :func:`plan_training` -> the run folder's settings -> :func:`train_seed` per seed ->
@@ -748,7 +748,8 @@ def train(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = 
         progress: tqdm bars over seeds and steps.
         env_kwargs: merged over ``recipe.env_kwargs``.
         n_envs, eval_every, eval_episodes: override the recipe.
-        vec_env: ``"dummy"`` or ``"subproc"`` (:func:`make_vec_env`).
+        vec_env: ``"auto"`` (the native vector env where it supports the run, else
+            ``DummyVecEnv``), ``"native"``, ``"dummy"`` or ``"subproc"`` (:func:`make_vec_env`).
         retention: with a guidance/assistance wrapper that has a retention mode, also evaluate
             each final model without the help (``result["retention"]``).
         record_dir: the folder named in the JSON files (``out_dir``, ``model``, ``logs``;

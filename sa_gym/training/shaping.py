@@ -20,9 +20,28 @@ import math
 import gymnasium as gym
 import numpy as np
 
+from sa_gym.envs._vector import info_row, merge_infos
+
 #: the excavator's phase indices (PHASES order: dig, lift, swing_to_truck, dump, swing_back,
 #: lower) -> position in the cycle, which starts at ``lower`` above the pile
 _CYCLE_POSITION = {5: 0, 0: 1, 1: 2, 2: 3, 3: 4, 4: 5}
+
+
+def phase_potential(obs, info, scale: float) -> float:
+    """:class:`PhaseProgressShaping`'s ``Phi(s)`` of an excavator observation and its ``info``."""
+    try:
+        phase, cycle, target = int(info["phase_index"]), int(info["cycle"]), info["target_joint_pos"]
+    except KeyError as exc:
+        raise ValueError(f"PhaseProgressShaping needs the excavator info key {exc.args[0]!r}") from None
+    d = float(np.linalg.norm(np.asarray(obs["joint_pos"], np.float64) - np.asarray(target, np.float64)))
+    return 6.0 * cycle + _CYCLE_POSITION[phase] + math.exp(-d / scale)
+
+
+def _check_shaping(gamma: float, scale: float, weight: float) -> None:
+    for name, value, ok in (("gamma", gamma, 0 < gamma <= 1), ("scale", scale, scale > 0),
+                            ("weight", weight, weight > 0)):
+        if not (math.isfinite(value) and ok):
+            raise ValueError(f"{name}={value!r} is out of range (gamma in (0, 1], scale > 0, weight > 0)")
 
 
 class PhaseProgressShaping(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -43,21 +62,13 @@ class PhaseProgressShaping(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def __init__(self, env: gym.Env, gamma: float = 0.99, scale: float = 0.3, weight: float = 1.0):
         gym.utils.RecordConstructorArgs.__init__(self, gamma=gamma, scale=scale, weight=weight)
         gym.Wrapper.__init__(self, env)
-        for name, value, ok in (("gamma", gamma, 0 < gamma <= 1), ("scale", scale, scale > 0),
-                                ("weight", weight, weight > 0)):
-            if not (math.isfinite(value) and ok):
-                raise ValueError(f"{name}={value!r} is out of range (gamma in (0, 1], scale > 0, weight > 0)")
+        _check_shaping(gamma, scale, weight)
         self.gamma, self.scale, self.weight = float(gamma), float(scale), float(weight)
         self._phi = 0.0
 
     def potential(self, obs, info) -> float:
         """``Phi(s)`` of an observation and its ``info``."""
-        try:
-            phase, cycle, target = int(info["phase_index"]), int(info["cycle"]), info["target_joint_pos"]
-        except KeyError as exc:
-            raise ValueError(f"PhaseProgressShaping needs the excavator info key {exc.args[0]!r}") from None
-        d = float(np.linalg.norm(np.asarray(obs["joint_pos"], np.float64) - np.asarray(target, np.float64)))
-        return 6.0 * cycle + _CYCLE_POSITION[phase] + math.exp(-d / self.scale)
+        return phase_potential(obs, info, self.scale)
 
     def reset(self, *, seed=None, options=None):
         obs, info = self.env.reset(seed=seed, options=options)
@@ -74,5 +85,55 @@ class PhaseProgressShaping(gym.Wrapper, gym.utils.RecordConstructorArgs):
         return obs, float(reward) + f, terminated, truncated, info
 
 
+class VectorPhaseProgressShaping(gym.vector.VectorWrapper):
+    """:class:`PhaseProgressShaping` for every env of a native excavator vector env: env ``i``
+    gets exactly the shaped reward and ``info["reward_terms"]["shaping"]`` that the single
+    wrapper gives ``gym.make(id)`` (the same :func:`phase_potential` of env ``i``'s row). On
+    the step after an episode ended (the vector env's next-step autoreset) the env's potential
+    restarts from the new episode and its reward is left alone, as a reset of the single
+    wrapper; a masked reset restarts the reset envs only."""
+
+    def __init__(self, env: gym.vector.VectorEnv, gamma: float = 0.99, scale: float = 0.3, weight: float = 1.0):
+        super().__init__(env)
+        _check_shaping(gamma, scale, weight)
+        self.gamma, self.scale, self.weight = float(gamma), float(scale), float(weight)
+        self._phi = np.zeros(self.num_envs)
+        self._autoreset = np.zeros(self.num_envs, np.bool_)
+
+    def _potential(self, obs: dict, info: dict, i: int) -> float:
+        row = info_row(info, i, ("phase_index", "cycle", "target_joint_pos"))
+        return phase_potential({"joint_pos": obs["joint_pos"][i]}, row, self.scale)
+
+    def reset(self, *, seed=None, options=None):
+        mask = None if options is None else options.get("reset_mask")
+        obs, info = self.env.reset(seed=seed, options=options)
+        ids = range(self.num_envs) if mask is None else np.flatnonzero(mask)
+        for i in ids:
+            self._phi[i] = self._potential(obs, info, int(i))
+            self._autoreset[i] = False
+        return obs, info
+
+    def step(self, actions):
+        obs, rewards, terminated, truncated, info = self.env.step(actions)
+        rewards = np.array(rewards, dtype=np.float64)
+        shaping = np.zeros(self.num_envs)
+        stepped = ~self._autoreset  # the envs that stepped (the others were reset by the vector env)
+        for i in range(self.num_envs):
+            if self._autoreset[i]:  # the vector env reset env i in this step
+                self._phi[i] = self._potential(obs, info, i)
+                continue
+            phi = 0.0 if terminated[i] else self._potential(obs, info, i)
+            f = self.weight * (self.gamma * phi - self._phi[i])
+            self._phi[i] = phi
+            shaping[i] = f
+            rewards[i] = float(rewards[i]) + f
+        self._autoreset = terminated | truncated
+        merge_infos(info, {"reward_terms": {"shaping": shaping, "_shaping": stepped.copy()},
+                           "_reward_terms": stepped.copy()})
+        return obs, rewards, terminated, truncated, info
+
+
 #: recipe ``reward_shaping`` name -> wrapper class (``gamma`` is passed from the recipe)
 REWARD_SHAPINGS = {"phase_progress": PhaseProgressShaping}
+#: the same names -> their native vector env versions
+VECTOR_REWARD_SHAPINGS = {"phase_progress": VectorPhaseProgressShaping}

@@ -19,32 +19,18 @@ copies into the episode records). The whole vector-form info of the last step st
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from typing import Any
+
+import dataclasses
+import time
 
 import gymnasium as gym
 import numpy as np
+from stable_baselines3.common.vec_env import VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
-
-def _row(value: np.ndarray, i: int) -> Any:
-    """Env ``i``'s value: the object itself, a Python scalar, or a copy of its array row."""
-    if value.dtype == object:
-        return value[i]
-    if value.ndim == 1:
-        return value[i].item()
-    return value[i].copy()
-
-
-def _env_info(info: dict[str, Any], i: int, keys: Iterable[str] | None) -> dict[str, Any]:
-    """Env ``i``'s entries of a vector-form info (``keys``: those only; ``None``: all, nested)."""
-    out = {}
-    for key in (info if keys is None else keys):
-        if key.startswith("_") or key not in info or not info[f"_{key}"][i]:
-            continue
-        value = info[key]
-        out[key] = _env_info(value, i, None) if isinstance(value, dict) else _row(value, i)
-    return out
+from sa_gym.envs._vector import info_row
 
 
 class NativeVecEnv(VecEnv):
@@ -68,6 +54,9 @@ class NativeVecEnv(VecEnv):
         self.render_mode = venv.render_mode
         super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
         self._actions: np.ndarray | None = None
+        self._single_specs()
+        #: the float64 rewards of the last step (the returned ones are float32, as DummyVecEnv's)
+        self.last_rewards = np.zeros(self.num_envs)
         self.vector_info: dict[str, Any] = {}
         self.reset_vector_info: dict[str, Any] = {}
 
@@ -80,10 +69,26 @@ class NativeVecEnv(VecEnv):
                              "takes one options dict for all envs")
         obs, info = self.venv.reset(seed=seeds, options=options or None)
         self.reset_vector_info = info
-        self.reset_infos = [_env_info(info, i, self.info_keys) for i in range(self.num_envs)]
+        self.reset_infos = [info_row(info, i, self.info_keys) for i in range(self.num_envs)]
         self._reset_seeds()
         self._reset_options()
         return obs
+
+    def _single_specs(self) -> None:
+        """Give the batch's envs the spec ``gym.make`` gives one env (``get_attr("spec")``, as
+        on a ``DummyVecEnv``): the id's, with the vector env's episode limit and the single
+        env's keyword arguments."""
+        spec = getattr(self.venv, "spec", None)
+        envs = getattr(self.venv.unwrapped, "envs", ())
+        if spec is None or not envs:
+            return
+        limit = getattr(self.venv.unwrapped, "max_episode_steps", spec.max_episode_steps)
+        kwargs = {k: v for k, v in spec.kwargs.items()
+                  if k not in ("max_episode_steps", "num_envs", "vectorization_mode", "num_threads")}
+        single = dataclasses.replace(spec, max_episode_steps=limit, kwargs=kwargs)
+        for env in envs:
+            if env.spec is None:
+                env.spec = single
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions)
@@ -92,7 +97,7 @@ class NativeVecEnv(VecEnv):
         obs, rewards, terminated, truncated, info = self.venv.step(self._actions)
         self.vector_info = info
         dones = terminated | truncated
-        infos = [_env_info(info, i, self.info_keys) for i in range(self.num_envs)]
+        infos = [info_row(info, i, self.info_keys) for i in range(self.num_envs)]
         for i in range(self.num_envs):
             infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
         if dones.any():
@@ -104,7 +109,8 @@ class NativeVecEnv(VecEnv):
             for k in obs:
                 obs[k][done_ids] = new[k][done_ids]
             for i in done_ids:
-                self.reset_infos[i] = _env_info(reset_info, i, self.info_keys)
+                self.reset_infos[i] = info_row(reset_info, i, self.info_keys)
+        self.last_rewards = rewards
         return obs, rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:
@@ -131,6 +137,50 @@ class NativeVecEnv(VecEnv):
     def get_images(self) -> Sequence[np.ndarray | None]:
         frames = self.venv.render()
         return [None] * self.num_envs if frames is None else list(frames)
+
+
+class NativeVecMonitor(VecMonitor):
+    """``VecMonitor`` over a :class:`NativeVecEnv` that records each episode exactly as SB3's
+    ``Monitor`` does around each env of a ``DummyVecEnv``: the return is the Python sum of the
+    env's float64 rewards rounded to 6 decimals (``VecMonitor`` sums the float32 rewards), so
+    ``info["episode"]`` -- and what PPO logs from it -- is the same on both backends.
+
+    Args:
+        venv: the :class:`NativeVecEnv`.
+        info_keywords: info keys copied into the episode records (``Monitor``'s argument).
+    """
+
+    def __init__(self, venv: NativeVecEnv, info_keywords: tuple[str, ...] = ()):
+        if not isinstance(venv, NativeVecEnv):
+            raise TypeError(f"NativeVecMonitor wraps a NativeVecEnv, got {type(venv).__name__}")
+        super().__init__(venv, info_keywords=info_keywords)
+        self._episode_rewards: list[list[float]] = [[] for _ in range(self.num_envs)]
+
+    def reset(self):
+        obs = super().reset()
+        self._episode_rewards = [[] for _ in range(self.num_envs)]
+        return obs
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        raw = self.venv.last_rewards
+        new_infos = list(infos)
+        for i in range(self.num_envs):
+            self._episode_rewards[i].append(float(raw[i]))
+            if not dones[i]:
+                continue
+            ep = self._episode_rewards[i]
+            record = {"r": round(sum(ep), 6), "l": len(ep), "t": round(time.time() - self.t_start, 6)}
+            for key in self.info_keywords:
+                record[key] = infos[i][key]
+            info = dict(infos[i])
+            info["episode"] = record
+            new_infos[i] = info
+            self.episode_count += 1
+            self._episode_rewards[i] = []
+            if self.results_writer:
+                self.results_writer.write_row(record)
+        return obs, rewards, dones, new_infos
 
 
 def bench_ppo(env_id: str = "sa_gym/ExcavatorTruckLoading-v0", n_envs: int = 8, n_steps: int = 128,
@@ -217,4 +267,4 @@ def vector_report(seconds: float = 0.5, rounds: int = 3, num_envs: int = 16, ppo
     ])
 
 
-__all__ = ["NativeVecEnv", "bench_ppo", "vector_report"]
+__all__ = ["NativeVecEnv", "NativeVecMonitor", "bench_ppo", "vector_report"]

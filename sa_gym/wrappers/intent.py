@@ -11,6 +11,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sa_gym.envs._contract import check_action
+from sa_gym.envs._vector import info_row
 
 
 class IntentObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs):
@@ -80,3 +81,63 @@ class IntentObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArgs)
         out.update(self._intent)
         return out
 
+
+
+class VectorIntentObservation(gym.vector.VectorWrapper):
+    """:class:`IntentObservation` for every env of a native vector env.
+
+    Env ``i``'s observation gains exactly what ``IntentObservation(gym.make(id))`` adds: the
+    env class's own ``encode_intent`` of env ``i``'s info (:func:`~sa_gym.envs._vector.info_row`)
+    of the same ``reset``/``step`` call (on a masked reset: of the reset envs; the others keep
+    their intent). The observation must be a ``Dict`` (the sa_gym envs' are).
+
+    Args:
+        env: a native sa_gym vector env (``gym.make_vec(id, vectorization_mode="vector_entry_point")``,
+            possibly wrapped).
+        target_range: as :class:`IntentObservation`.
+    """
+
+    def __init__(self, env: gym.vector.VectorEnv, target_range: float = 20.0):
+        from gymnasium.vector.utils import batch_space
+
+        super().__init__(env)
+        if not target_range > 0:
+            raise ValueError(f"target_range={target_range!r} must be > 0 (metres)")
+        self.target_range = float(target_range)
+        envs = getattr(env.unwrapped, "envs", None)
+        if not envs:
+            raise TypeError(f"VectorIntentObservation needs a native sa_gym vector env (its envs declare the "
+                            f"intent); {type(env.unwrapped).__name__} has no envs")
+        self._source = envs[0]
+        base = env.single_observation_space
+        if not isinstance(base, spaces.Dict):
+            raise TypeError(f"VectorIntentObservation needs a Dict observation space, got {type(base).__name__}")
+        extra = dict(self._source.intent_spaces(self.target_range))
+        for key in extra:
+            if key in base.spaces:
+                raise ValueError(f"observation key {key!r} already exists; VectorIntentObservation would "
+                                 "overwrite it")
+        self.single_observation_space = spaces.Dict({**base.spaces, **extra})
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self._intent = {k: np.zeros((self.num_envs, *s.shape), np.float32) for k, s in extra.items()}
+
+    def _encode(self, info: dict, ids) -> None:
+        for i in ids:
+            for k, v in self._source.encode_intent(info_row(info, int(i)), self.target_range).items():
+                self._intent[k][i] = v
+
+    def _observation(self, obs: dict) -> dict:
+        out = dict(obs)
+        out.update({k: v.copy() for k, v in self._intent.items()})
+        return out
+
+    def reset(self, *, seed=None, options=None):
+        mask = None if options is None else options.get("reset_mask")
+        obs, info = self.env.reset(seed=seed, options=options)
+        self._encode(info, range(self.num_envs) if mask is None else np.flatnonzero(mask))
+        return self._observation(obs), info
+
+    def step(self, actions):
+        obs, rewards, terminated, truncated, info = self.env.step(actions)
+        self._encode(info, range(self.num_envs))
+        return self._observation(obs), rewards, terminated, truncated, info

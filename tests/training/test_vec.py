@@ -15,12 +15,21 @@ def _same_obs(a: dict, b: dict) -> bool:
     return a.keys() == b.keys() and all(a[k].dtype == b[k].dtype and np.array_equal(a[k], b[k]) for k in a)
 
 
-@pytest.mark.parametrize("env_id, steps, guidance", [("sa_gym/IndoorTeleop-v0", 150, "none"),
-                                                     ("sa_gym/ExcavatorTruckLoading-v0", 80, "none"),
-                                                     ("sa_gym/ExcavatorTruckLoading-v0", 80, "hint")])
-def test_native_adapter_steps_and_resets_as_dummy_vec_env(env_id, steps, guidance):
-    native = make_vec_env(env_id, 3, seed=4, guidance=guidance, vec_env="native", max_episode_steps=25)
-    dummy = make_vec_env(env_id, 3, seed=4, guidance=guidance, vec_env="dummy", max_episode_steps=25)
+_SHAPED = {"reward_shaping": "phase_progress", "shaping_kwargs": {"gamma": 0.995}}
+
+
+@pytest.mark.parametrize("env_id, steps, guidance, extra", [
+    ("sa_gym/IndoorTeleop-v0", 150, "none", {}),
+    ("sa_gym/ExcavatorTruckLoading-v0", 80, "none", {}),
+    ("sa_gym/ExcavatorTruckLoading-v0", 80, "hint", {}),
+    # the bundled recipes' stacks: ppo_excavator_bc (shaping + hints), ppo_indoor (intent)
+    ("sa_gym/ExcavatorTruckLoading-v0", 80, "hint", _SHAPED),
+    ("sa_gym/ExcavatorTruckLoading-v0", 80, "none", {**_SHAPED, "intent_observation": True}),
+    ("sa_gym/DoorwayCrossing-v0", 150, "none", {"intent_observation": True}),
+])
+def test_native_adapter_steps_and_resets_as_dummy_vec_env(env_id, steps, guidance, extra):
+    native = make_vec_env(env_id, 3, seed=4, guidance=guidance, vec_env="native", max_episode_steps=25, **extra)
+    dummy = make_vec_env(env_id, 3, seed=4, guidance=guidance, vec_env="dummy", max_episode_steps=25, **extra)
     assert _same_obs(native.reset(), dummy.reset())
     rng = np.random.default_rng(1)
     done_seen = 0
@@ -39,8 +48,7 @@ def test_native_adapter_steps_and_resets_as_dummy_vec_env(env_id, steps, guidanc
             assert ("episode" in a) == ("episode" in b), (t, i)
             if "episode" in b:
                 assert a["episode"]["l"] == b["episode"]["l"] and a["success"] == b["success"]
-                # VecMonitor sums the float32 rewards, Monitor the float64 ones: equal to float32 rounding
-                assert a["episode"]["r"] == pytest.approx(b["episode"]["r"], rel=1e-5, abs=1e-5)
+                assert a["episode"]["r"] == b["episode"]["r"]  # NativeVecMonitor sums as Monitor does
         done_seen += int(done.sum())
     assert done_seen >= 3 * 2
     native.close()
@@ -73,10 +81,21 @@ def test_ppo_trains_on_the_native_backend_exactly_as_on_dummy_vec_env():
     assert all(torch.equal(a, b) for a, b in zip(*params))
 
 
-def test_native_backend_refuses_single_env_wrappers():
-    with pytest.raises(ValueError, match=r"vec_env='native' has vector versions of guidance='hint' and assistance='blend' only, but "
-                                         r"\['intent_observation'\]"):
-        make_vec_env("sa_gym/IndoorTeleop-v0", 2, vec_env="native", intent_observation=True)
+def test_native_backend_refuses_single_env_wrappers(monkeypatch):
+    from sa_gym.training import envs as T
+
+    monkeypatch.setitem(T.GUIDANCE_WRAPPERS, "plain", T.WrapperFactory("plain", lambda env: env))
+    with pytest.raises(ValueError, match=r"vec_env='native' has vector versions of guidance='hint', "
+                                         r"assistance='blend', "
+                                         r"the intent observation and reward_shaping in \['phase_progress'\] only, "
+                                         r"but \[\"guidance='plain'\"\]"):
+        make_vec_env("sa_gym/IndoorTeleop-v0", 2, vec_env="native", guidance="plain")
+    assert not T.native_supported("sa_gym/IndoorTeleop-v0", guidance="plain")
+    auto = make_vec_env("sa_gym/IndoorTeleop-v0", 2, guidance="plain")  # the default falls back to DummyVecEnv
+    assert type(auto).__name__ == "DummyVecEnv"
+    auto.close()
+    assert T.native_supported("sa_gym/DoorwayCrossing-v0", intent_observation=True, assistance="blend")
+    assert T.native_supported("sa_gym/ExcavatorTruckLoading-v0", guidance="hint", reward_shaping="phase_progress")
     with pytest.raises(ValueError, match="guidance='none' builds no wrapper"):
         make_vec_env("sa_gym/IndoorTeleop-v0", 2, vec_env="native", wrapper_kwargs={"mode": "pose"})
     with pytest.raises(ValueError, match="must be 'dummy', 'subproc', 'native' or 'auto'"):
@@ -113,12 +132,12 @@ def test_auto_picks_native_where_it_can():
     from sa_gym.training.vec import NativeVecEnv
 
     assert native_supported("sa_gym/ExcavatorTruckLoading-v0", guidance="hint")
-    assert not native_supported("sa_gym/IndoorTeleop-v0", intent_observation=True)
+    assert native_supported("sa_gym/IndoorTeleop-v0", intent_observation=True)
     assert not native_supported("CartPole-v1")
-    auto = make_vec_env("sa_gym/IndoorTeleop-v0", 2, vec_env="auto")
+    auto = make_vec_env("sa_gym/IndoorTeleop-v0", 2)  # the default is "auto"
     assert isinstance(auto.venv, NativeVecEnv)
     auto.close()
-    auto = make_vec_env("sa_gym/IndoorTeleop-v0", 2, vec_env="auto", intent_observation=True)
+    auto = make_vec_env("CartPole-v1", 2)
     assert isinstance(auto, DummyVecEnv)
     auto.close()
 
