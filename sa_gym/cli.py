@@ -562,7 +562,7 @@ def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
         "reproduce", help="run every study of both papers into DIR (report.md, results.json, figures); resumable",
         description=rp.__doc__.split("\n\n")[0])
-    add_size_arguments(p, "every stage at its quick size: under 10 minutes on 2 cores")
+    add_size_arguments(p, "every stage at its quick size: about 10 minutes on 2 cores")
     p.add_argument("--out", default="results", help="output folder (default: results)")
     p.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
     p.add_argument("--stages", default=None, help=f"comma-separated subset of {','.join(rp.STAGES)}")

@@ -27,14 +27,16 @@ Stages (:data:`STAGES`, run in this order; each writes under ``DIR/<stage>/``):
 
 Sizes (:data:`~sa_gym.evaluation.presets.SIZES`, one preset of every stage's settings class:
 :func:`stage_settings`): ``"full"`` (the documented protocols), ``"quick"`` (``--quick``: every
-stage at a small size, under 10 minutes on 2 cores; the RL budgets are only large enough to
+stage at a small size, about 10 minutes on 2 cores; the RL budgets are only large enough to
 exercise the pipeline and draw the curves, they cannot show learning) and ``"tiny"`` (tests).
 Expected duration of the full run on 2 cores (measured per stage): demos ~2 min, paper tables
 ~5-10 min, segmentation with its tuning search ~3 min, assistance ~11 min, guidance with
-pilot selection ~2 min, RL 2 x 5 seeds x 4e5 excavator steps (measured 2.9 min unguided, 3.6 min
+pilot selection ~2 min, introspection ~45 min (estimated from the parts of the quick size, whose
+4 trajectories per task took 4-5 min: 12 per task, seven ablation settings, 60 loop runs with
+assisted episodes), RL 2 x 5 seeds x 4e5 excavator steps (measured 2.9 min unguided, 3.6 min
 with hints per seed, evaluations included: ~2,600 and ~2,000 training steps/s) ~33 min, plus
 2 x 5 seeds x 2e5 indoor steps (~1,900 steps/s unassisted, ~420 assisted: ~40 min): about
-1 h 45 min in all.
+2 h 30 min in all.
 
 Resumability and file safety:
 
@@ -597,7 +599,7 @@ def reproduce(out_dir: str | os.PathLike = "results", size: str = "full", seed: 
 
     Args:
         out_dir: output folder (created).
-        size: ``"full"`` (about 1 h 45 min on 2 cores), ``"quick"`` (< 10 min) or ``"tiny"``
+        size: ``"full"`` (about 2 h 30 min on 2 cores), ``"quick"`` (about 10 min) or ``"tiny"``
             (tests): :data:`~sa_gym.evaluation.presets.SIZES`, the same for every stage.
         seed: master seed of every stage (recorded in the markers).
         stages: subset of :data:`STAGES` (names or a comma-separated string; default all).

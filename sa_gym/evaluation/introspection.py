@@ -160,13 +160,15 @@ class IntrospectionConfig(StudyConfig):
     assist_operator: str = "novice"
     max_episode_steps: int | None = None
 
-    #: ``"full"``: 12 trajectories per task, all 12 loop combinations; ``"quick"``: 4 per task,
-    #: 6 combinations (every known pair once, the new task alternating); ``"tiny"``: seconds,
-    #: for tests (one data set, short episodes, one loop run)
+    #: ``"full"``: 12 trajectories per task, every ablation setting, all 12 loop combinations
+    #: over 5 seeds; ``"quick"`` (a few minutes, the size of ``sa-gym reproduce --quick``): 4
+    #: per task, the noise ablation only, 3 combinations in 1 seed, 1 assisted episode per
+    #: condition; ``"tiny"``: seconds, for tests (one data set, short episodes, one loop run)
     PRESETS: ClassVar[Mapping[str, Mapping[str, Any]]] = {
         "full": {},
-        "quick": {"eval_preset": "quick", "episodes_per_task": 4, "n_bootstrap": 500, "loop_combos": 6,
-                  "loop_split": (3, 1, 2)},
+        "quick": {"eval_preset": "quick", "episodes_per_task": 4, "n_bootstrap": 200,
+                  "ablation": ("baseline", "noise_1.0"), "loop_combos": 3, "loop_seeds": 1,
+                  "loop_split": (3, 1, 2), "assist_episodes": 1},
         "tiny": {"eval_preset": "tiny", "episodes_per_task": 2, "n_bootstrap": 50, "separate_tuning": False,
                  "ablation": ("baseline", "noise_0.1"), "loop_combos": 1, "loop_seeds": 1,
                  "loop_split": (1, 1, 1), "budget": 1, "assist_episodes": 1, "max_episode_steps": 120},
@@ -675,7 +677,7 @@ def run_introspection(out_dir: str | os.PathLike | None, config: IntrospectionCo
                       size: str = "full", seed: int = 0, progress: bool = True) -> dict:
     """The three studies of the module docstring with the settings of ``size``
     (:class:`IntrospectionConfig` presets: ``"full"`` 12 trajectories per task and all 12 loop
-    combinations; ``"quick"`` 4 per task, 6 combinations; ``"tiny"`` seconds, for tests: the
+    combinations; ``"quick"`` 4 per task, 3 combinations in 1 seed; ``"tiny"`` seconds, for tests: the
     tuning data is the evaluation data), or of ``config`` when given (an
     :class:`IntrospectionConfig` or a size name; it overrides ``size``). Tuning data: seed
     ``seed``; evaluation: ``seed + 1``; loop seeds ``seed + 2`` on. With ``out_dir`` writes
@@ -806,8 +808,9 @@ def format_markdown(result: Mapping[str, Any]) -> str:
               f"{r['svm_entropy_unknown_mean']:.3f}",
               f"{r['sogp_higher_pairs']}/{r['n_pairs']}"] for s, r in abl["evaluation"].items()]
     lines += ["### Ablation of the SOGP (Table 3 explained)", "",
-              "One factor changed at a time; chosen on the tuning data, reported on the evaluation data. "
-              "`skip_first` drops the first 3 s of every trajectory (a diagnostic, not a protocol).", "",
+              "One factor changed at a time; chosen on the tuning data, reported on the evaluation data."
+              + (f" `skip_first` drops the first {m['skip_seconds']:g} s of every trajectory (a diagnostic, not a "
+                 "protocol)." if "skip_first" in abl["evaluation"] else ""), "",
               format_table(["setting", "AUROC sogp_entropy", "AUROC sogp_probit_entropy",
                             "SOGP entropy (unknown)", "SOGP entropy (held-out known)", "SVM entropy (unknown)",
                             "SOGP > SVM pairs"], arows), "",
@@ -854,7 +857,8 @@ def _assist_lines(al: Mapping[str, Any]) -> list[str]:
     def cell(k):
         return f"{al[k]:.2f}" + (f" ± {sem[k]:.2f}" if sem.get(k) is not None else "")
 
-    return [f"Assisted success (operator `{st['assist_operator']}`, {st['assist_episodes']} episodes per task and "
+    n = st["assist_episodes"]
+    return [f"Assisted success (operator `{st['assist_operator']}`, {n} episode{'' if n == 1 else 's'} per task and "
             f"condition in every run, the same episode seeds in every condition; confidence arbitration with the "
             f"laser safety layer and the novelty hold, alpha = 0 while the alarm is on; mean ± s.e.m. over the "
             f"runs):", "",
