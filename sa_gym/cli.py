@@ -232,7 +232,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
                     env_kwargs=env_kwargs, wrapper_kwargs=wrapper_kwargs or None,
                     assistance_kwargs=assistance_kwargs or None, n_envs=args.n_envs,
                     eval_every=args.eval_every, eval_episodes=args.eval_episodes,
-                    vec_env="subproc" if args.subproc else ("native" if args.native else args.vec_env))
+                    vec_env=args.vec_env)
     print(format_summary(summary))
     print(f"models, curves and logs in {out}/seed_<s>/; summary in {out}/summary.json")
     return 0
@@ -486,13 +486,14 @@ def add_train_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--recognizer", default=None, metavar="PKL",
                    help="pickled TaskRecognizer for --assistance blend (default: fitted on 6 expert "
                         "doorway-crossing demonstrations, sa_gym.training.default_recognizer)")
-    p.add_argument("--vec-env", choices=("auto", "native", "dummy", "subproc"), default="auto",
-                   help="the training envs: auto (default: the id's native vector env where it supports the "
-                        "run -- guidance none or hint, assistance none or blend, no intent observation or "
-                        "reward shaping -- else DummyVecEnv), native (refuse otherwise), dummy (DummyVecEnv) "
-                        "or subproc (SubprocVecEnv)")
-    p.add_argument("--subproc", action="store_true", help="--vec-env subproc")
-    p.add_argument("--native", action="store_true", help="--vec-env native")
+    vec = p.add_mutually_exclusive_group()
+    vec.add_argument("--vec-env", choices=("auto", "native", "dummy", "subproc"), default="auto",
+                     help="the training envs: auto (default: the id's native vector env where it supports the "
+                          "run -- guidance none or hint, assistance none or blend, the intent observation, the "
+                          "phase_progress shaping -- else DummyVecEnv), native (refuse otherwise), dummy "
+                          "(DummyVecEnv) or subproc (SubprocVecEnv)")
+    vec.add_argument("--subproc", dest="vec_env", action="store_const", const="subproc", help="--vec-env subproc")
+    vec.add_argument("--native", dest="vec_env", action="store_const", const="native", help="--vec-env native")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     add_executor_arguments(p)
     p.set_defaults(func=_cmd_train)

@@ -58,8 +58,9 @@ re-clustered (``refit``); to measure the learning apart from the detection they 
 absorbed in every run (``acr_absorbed``). ACR (recognition over every candidate component, the chosen one
 against the ground-truth target, Sec. 4.1) on the new task's and the known tasks' evaluation
 trajectories before and after. Not flagged: nothing is requested and "after" equals "before".
-After a re-clustering the novelty alarm is chosen again on the same known-task tuning
-trajectories (the mixture it scores is a new one). Assisted success (``assist_episodes``):
+After the absorption the novelty alarm is chosen again on the same known-task tuning
+trajectories (the model it scores has changed: the classifier streamed the points, a
+re-clustering made a new mixture). Assisted success (``assist_episodes``):
 a scripted ``assist_operator`` drives the new task and the known ones under the
 :class:`~sa_gym.wrappers.AssistanceWrapper` of the assistance evaluation (confidence
 arbitration, laser safety) with the novelty hold (alpha = 0 while the alarm is on), with the
@@ -479,8 +480,10 @@ def _acr(rec, feats, rows) -> float:
 
 
 def _loop_combos(n: int | None) -> list[tuple[tuple[str, str], str]]:
-    """The ordered (known pair -> new task) combinations: all 12, or ``n`` of them taken in
-    turn from the pairs with the new task alternating, so every task type is new as often."""
+    """The ordered (known pair -> new task) combinations: all 12 (every task type new three
+    times), or the first ``n``: the six known pairs in turn, each with one of its two new
+    tasks (the other follows from ``n`` = 7 on). ``n`` = 6 makes every task type new at least
+    once; ``n`` = 3 (the quick size) keeps DC known in all three."""
     combos = []
     for i, pair in enumerate(itertools.combinations(OFFICE_TASKS, 2)):
         rest = [t for t in OFFICE_TASKS if t not in pair]
@@ -497,12 +500,19 @@ _ASSIST_SEED_BASE = 2_000_003
 
 def _assisted_success(rec, tasks: Sequence[str], episodes: int, seed: int, operator: str,
                       assisted: bool = True, max_episode_steps: int | None = None) -> float:
-    """Success rate of ``operator`` on ``episodes`` office episodes of each of ``tasks`` with
-    the assistance of ``rec`` (confidence arbitration, laser safety, novelty hold: the
+    """Success rate of :func:`_assisted_episodes`."""
+    return float(np.mean([e["success"] for e in _assisted_episodes(rec, tasks, episodes, seed, operator, assisted,
+                                                                   max_episode_steps)]))
+
+
+def _assisted_episodes(rec, tasks: Sequence[str], episodes: int, seed: int, operator: str,
+                       assisted: bool = True, max_episode_steps: int | None = None) -> list[dict]:
+    """``operator`` on ``episodes`` office episodes of each of ``tasks`` with the assistance of
+    ``rec`` (confidence arbitration, laser safety, novelty hold: the
     :class:`~sa_gym.wrappers.AssistanceWrapper` of the assistance evaluation) or, with
     ``assisted=False``, without any. Episode ``i`` of a task uses the env and operator seeds
     :func:`~sa_gym.data.collect.episode_seeds` ``(2_000_003 + seed, task, i)`` in every
-    condition (paired)."""
+    condition (paired). Returns per episode its ``success`` (0/1) and mean ``alpha``."""
     import gymnasium as gym
 
     import sa_gym  # noqa: F401
@@ -516,24 +526,25 @@ def _assisted_success(rec, tasks: Sequence[str], episodes: int, seed: int, opera
     if assisted:
         env = AssistanceWrapper(env, rec, "confidence", safety=True, novelty=True)
     op = make_operator(env, profile=operator, seed=_ASSIST_SEED_BASE + int(seed))
-    wins = []
+    out = []
     try:
         for task in tasks:
             for i in range(int(episodes)):
                 env_seed, op_seed = episode_seeds(_ASSIST_SEED_BASE + int(seed), task, i)
                 obs, info = env.reset(seed=env_seed, options={"task": task})
                 op.reset(op_seed)
-                won = False
+                won, alphas = False, []
 
                 def on_step(action, obs, reward, terminated, truncated, info):
                     nonlocal won
                     won = won or bool(info.get("success", False))
+                    alphas.append(float(info.get("alpha", 0.0)))
 
                 play_episode(env, op, obs, info, on_step=on_step)
-                wins.append(float(won))
+                out.append({"success": float(won), "alpha": float(np.mean(alphas)) if alphas else 0.0})
     finally:
         env.close()
-    return float(np.mean(wins))
+    return out
 
 
 def active_learning(*, seeds: Sequence[int], config: Any = "quick", split=(3, 1, 2), budget: int = 3,
@@ -584,7 +595,8 @@ def active_learning(*, seeds: Sequence[int], config: Any = "quick", split=(3, 1,
         ep_task = np.array([keys[e][0] for e in gt.episode])
         ep_role = np.array([roles[keys[e]] for e in gt.episode])
         requested: dict[str, Any] = {}
-        unassisted: dict[str, float] = {}
+        unassisted: dict[str, float] = {}  # per new task (the same episodes in every unit of the seed)
+        known_before: dict[tuple, float] = {}  # per known pair (the same base model)
         base_models: dict = {}
         for pair, new in todo:
             known = np.isin(ep_task, pair)
@@ -624,8 +636,9 @@ def active_learning(*, seeds: Sequence[int], config: Any = "quick", split=(3, 1,
                 if len(rec.pending_features_):
                     rec.refit()
                     refit = True
-            if refit:  # a new mixture: the alarm is chosen again on the same known-task tuning data
-                rec.fit_novelty(gt.X[known & (ep_role == "tune")], false_alarm=false_alarm, score=score)
+            # a changed model (the classifier streamed the points, or a new mixture): the alarm is
+            # chosen again on the same known-task tuning data
+            rec.fit_novelty(gt.X[known & (ep_role == "tune")], false_alarm=false_alarm, score=score)
             absorbed = {"new": _acr(rec, cand, new_eval), "known": _acr(rec, cand, known_eval)}
             after = absorbed if flagged else dict(before)
             assist = {}
@@ -637,8 +650,10 @@ def active_learning(*, seeds: Sequence[int], config: Any = "quick", split=(3, 1,
                 if new not in unassisted:
                     unassisted[new] = success(None, (new,), assisted=False)
                 base = base_models[pair]
+                if pair not in known_before:
+                    known_before[pair] = success(base, pair)
                 assist = {"success_unassisted": unassisted[new], "success_before": success(base, (new,)),
-                          "known_success_before": success(base, pair)}
+                          "known_success_before": known_before[pair]}
                 model = rec if flagged else base
                 assist["success_after"] = success(model, (new,)) if flagged else assist["success_before"]
                 assist["known_success_after"] = (success(model, pair) if flagged
@@ -657,8 +672,10 @@ def active_learning(*, seeds: Sequence[int], config: Any = "quick", split=(3, 1,
     keys = ("acr_before", "acr_after", "known_acr_before", "known_acr_after", "acr_absorbed", "known_acr_absorbed",
             *(_ASSIST_KEYS if assist_episodes else ()))
     mean = {k: float(np.mean([u[k] for u in units])) for k in keys}
-    sem = {k: float(np.std([u[k] for u in units], ddof=1) / np.sqrt(len(units))) if len(units) > 1 else None
-           for k in mean}
+    # the units of one seed share its data (and some assisted episodes): the s.e.m. is over the
+    # seeds' means, the independent replicates
+    per_seed = {k: [np.mean([u[k] for u in units if u["seed"] == int(s)]) for s in seeds] for k in keys}
+    sem = {k: float(np.std(v, ddof=1) / np.sqrt(len(v))) if len(v) > 1 else None for k, v in per_seed.items()}
     return {**mean, "sem": sem, "flag_rate": float(np.mean([u["flagged"] for u in units])),
             "known_false_flag_rate": float(sum(u["known_trajectories_flagged"] for u in units)
                                            / max(sum(u["known_trajectories"] for u in units), 1)),
@@ -860,8 +877,8 @@ def _assist_lines(al: Mapping[str, Any]) -> list[str]:
     n = st["assist_episodes"]
     return [f"Assisted success (operator `{st['assist_operator']}`, {n} episode{'' if n == 1 else 's'} per task and "
             f"condition in every run, the same episode seeds in every condition; confidence arbitration with the "
-            f"laser safety layer and the novelty hold, alpha = 0 while the alarm is on; mean ± s.e.m. over the "
-            f"runs):", "",
+            f"laser safety layer and the novelty hold, alpha = 0 while the alarm is on; mean over the runs ± "
+            f"s.e.m. over the seeds' means):", "",
             format_table(["success", "no assistance", "assisted, before", "assisted, after (closed loop)"],
                          [["new task", cell("success_unassisted"), cell("success_before"), cell("success_after")],
                           ["known tasks", "-", cell("known_success_before"), cell("known_success_after")]]), ""]

@@ -235,7 +235,8 @@ def make_vec_env(env_id: str, n_envs: int = 4, seed: int = 0, guidance: str = "n
             :class:`~sa_gym.wrappers.vector_hint.VectorSubgoalHint`, with
             ``assistance="blend"`` through
             :class:`~sa_gym.wrappers.vector_assistance.VectorAssistance` (recognition batched:
-            floats within 1e-9 of ``"dummy"``), with the intent observation through
+            floats within 1e-9 of ``"dummy"``: the same in the checks here, not guaranteed
+            bit for bit), with the intent observation through
             :class:`~sa_gym.wrappers.VectorIntentObservation` and a reward shaping through
             :data:`~sa_gym.training.shaping.VECTOR_REWARD_SHAPINGS`; not with guidance or
             assistance names registered without a vector version).
@@ -251,6 +252,12 @@ def make_vec_env(env_id: str, n_envs: int = 4, seed: int = 0, guidance: str = "n
         raise ValueError(f"seed={seed!r} must be a non-negative integer")
     if vec_env not in ("dummy", "subproc", "native", "auto"):
         raise ValueError(f"vec_env={vec_env!r} must be 'dummy', 'subproc', 'native' or 'auto'")
+    if reward_shaping is not None:
+        from sa_gym.training.shaping import REWARD_SHAPINGS
+
+        if reward_shaping not in REWARD_SHAPINGS:
+            raise ValueError(f"reward_shaping={reward_shaping!r} is not known; use None or one of "
+                             f"{sorted(REWARD_SHAPINGS)}")
     if vec_env == "auto":
         vec_env = "native" if native_supported(env_id, guidance=guidance, assistance=assistance,
                                                intent_observation=intent_observation,
@@ -261,6 +268,9 @@ def make_vec_env(env_id: str, n_envs: int = 4, seed: int = 0, guidance: str = "n
                                assistance_kwargs=assistance_kwargs, intent_observation=intent_observation,
                                max_episode_steps=max_episode_steps, reward_shaping=reward_shaping,
                                shaping_kwargs=shaping_kwargs)
+    if env_kwargs and "num_threads" in env_kwargs:
+        raise ValueError(f"env_kwargs num_threads={env_kwargs['num_threads']!r} is a setting of the native vector "
+                         f"env, but vec_env={vec_env!r} builds single envs; drop it or use vec_env='native'")
     kwargs = dict(guidance=guidance, assistance=assistance, env_kwargs=env_kwargs, wrapper_kwargs=wrapper_kwargs,
                   assistance_kwargs=assistance_kwargs, intent_observation=intent_observation,
                   max_episode_steps=max_episode_steps, reward_shaping=reward_shaping, shaping_kwargs=shaping_kwargs)

@@ -169,6 +169,22 @@ def test_assisted_success_measures_the_episodes():
     assert intro._assisted_success(None, ("DC",), 1, 0, "expert", assisted=False, max_episode_steps=5) == 0.0
 
 
+def test_assisted_episodes_hold_the_assistance_while_the_alarm_is_on():
+    # the assisted condition is confidence arbitration with the novelty hold: an alarm that is
+    # always on gives alpha = 0 at every step, one that never fires lets the arbitration act
+    from sa_gym.assist import TaskRecognizer
+
+    rng = np.random.default_rng(0)
+    labels = np.repeat([0, 1, 2], 60)
+    X = rng.normal(size=(180, 6)) + 1.5 * labels[:, None]
+    rec = TaskRecognizer(random_state=0).fit(X, cluster_labels=labels).fit_novelty(X, score="entropy")
+    rec.novelty_alarm_threshold_ = -np.inf
+    held = intro._assisted_episodes(rec, ("DC",), 1, 0, "novice", max_episode_steps=60)
+    rec.novelty_alarm_threshold_ = np.inf
+    free = intro._assisted_episodes(rec, ("DC",), 1, 0, "novice", max_episode_steps=60)
+    assert held[0]["alpha"] == 0.0 and free[0]["alpha"] > 0.0
+
+
 def test_reproduce_runs_the_introspection_stage(tiny, tmp_path, monkeypatch):
     import sa_gym.reproduce as rp
 

@@ -141,3 +141,90 @@ def test_auto_picks_native_where_it_can():
     assert isinstance(auto, DummyVecEnv)
     auto.close()
 
+
+
+@pytest.mark.parametrize("env_id, shaping, intent", [("sa_gym/ExcavatorTruckLoading-v0", True, True),
+                                                     ("sa_gym/ExcavatorTruckLoading-v0", True, False),
+                                                     ("sa_gym/DoorwayCrossing-v0", False, True)])
+def test_vector_shaping_and_intent_follow_the_single_wrappers_through_partial_resets(env_id, shaping, intent):
+    """Env i of the vector wrappers gives what the single wrappers give one env, through the
+    vector env's next-step autoresets (episodes of 13 steps) and masked resets of one env
+    mid-episode, so the envs' episodes are out of step with each other."""
+    import gymnasium as gym
+
+    from sa_gym.training.envs import make_env
+    from sa_gym.training.shaping import VectorPhaseProgressShaping
+    from sa_gym.wrappers import VectorIntentObservation
+
+    n, limit, seed = 3, 13, 5
+    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", max_episode_steps=limit)
+    if shaping:
+        venv = VectorPhaseProgressShaping(venv, gamma=0.995)
+    if intent:
+        venv = VectorIntentObservation(venv)
+    singles = [make_env(env_id, max_episode_steps=limit, reward_shaping="phase_progress" if shaping else None,
+                        shaping_kwargs={"gamma": 0.995} if shaping else None, intent_observation=intent,
+                        monitor=False) for _ in range(n)]
+    assert venv.single_observation_space == singles[0].observation_space
+    obs, _ = venv.reset(seed=seed)
+    ref = [env.reset(seed=seed + i)[0] for i, env in enumerate(singles)]
+
+    def same(obs, ref, where):
+        for i in range(n):
+            for k, v in ref[i].items():
+                assert np.array_equal(obs[k][i], v), (where, i, k)
+
+    same(obs, ref, "reset")
+    rng = np.random.default_rng(0)
+    autoreset = np.zeros(n, bool)
+    partial = 0
+    for t in range(60):
+        if t in (7, 20, 33):  # one env starts a new episode, the others go on
+            i = t % n
+            obs, _ = venv.reset(options={"reset_mask": np.arange(n) == i})
+            ref[i] = singles[i].reset()[0]
+            autoreset[i] = False
+            same(obs, ref, ("masked reset", t))
+        actions = rng.uniform(-1.0, 1.0, (n, *venv.single_action_space.shape))
+        obs, rew, term, trunc, info = venv.step(actions)
+        for i in range(n):
+            if autoreset[i]:  # the vector env started env i's next episode in this step
+                ref[i] = singles[i].reset()[0]
+                assert rew[i] == 0.0 and not term[i] and not trunc[i], (t, i)
+                if shaping:
+                    assert not info["reward_terms"]["_shaping"][i]
+                continue
+            ref[i], r, te, tr, single_info = singles[i].step(actions[i])
+            assert (rew[i], term[i], trunc[i]) == (r, te, tr), (t, i)
+            if shaping:
+                assert info["reward_terms"]["_shaping"][i]
+                assert info["reward_terms"]["shaping"][i] == single_info["reward_terms"]["shaping"], (t, i)
+        same(obs, ref, t)
+        partial += int(0 < (term | trunc).sum() < n)
+        autoreset = term | trunc
+    assert partial >= 3  # episodes ended out of step
+    venv.close()
+
+
+def test_train_command_line_chooses_the_training_envs(capsys):
+    import argparse
+
+    from sa_gym.cli import add_train_parser
+
+    parser = argparse.ArgumentParser()
+    add_train_parser(parser.add_subparsers())
+    assert parser.parse_args(["train", "excavator"]).vec_env == "auto"
+    assert parser.parse_args(["train", "excavator", "--native"]).vec_env == "native"
+    assert parser.parse_args(["train", "excavator", "--subproc"]).vec_env == "subproc"
+    assert parser.parse_args(["train", "excavator", "--vec-env", "dummy"]).vec_env == "dummy"
+    with pytest.raises(SystemExit):  # two choices of the envs at once
+        parser.parse_args(["train", "excavator", "--vec-env", "dummy", "--native"])
+    assert "not allowed with argument" in capsys.readouterr().err
+
+
+def test_make_vec_env_names_settings_that_cannot_apply():
+    with pytest.raises(ValueError, match=r"reward_shaping='phase' is not known; use None or one of \['phase_progress'\]"):
+        make_vec_env("sa_gym/ExcavatorTruckLoading-v0", 2, reward_shaping="phase")
+    with pytest.raises(ValueError, match=r"env_kwargs num_threads=2 is a setting of the native vector env, but "
+                                         r"vec_env='dummy' builds single envs"):
+        make_vec_env("sa_gym/ExcavatorTruckLoading-v0", 2, vec_env="dummy", env_kwargs={"num_threads": 2})
