@@ -21,11 +21,13 @@ from __future__ import annotations
 import argparse
 import contextlib
 import errno
+import json
 import os
 import signal
 import sys
 from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import Any
 
 from sa_gym._io import check_writable, format_table  # noqa: F401 (both part of this module's API)
 
@@ -258,8 +260,14 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     """0 when every selected stage finished, 1 otherwise."""
     from sa_gym.reproduce import reproduce
 
-    res = reproduce(args.out, args.size, seed=args.seed, stages=args.stages, force=args.force,
-                    progress=not args.no_progress)
+    params: dict[str, dict] = {}
+    for stage, field, value in args.settings:
+        params.setdefault(stage, {})[field] = value
+    try:
+        res = reproduce(args.out, args.size, seed=args.seed, stages=args.stages, force=args.force,
+                        progress=not args.no_progress, params=params)
+    except TypeError as exc:  # an unknown setting of a stage: a bad --set
+        raise ValueError(f"--set: {exc}") from None
     failed = [n for n, s in res["stages"].items() if s["this_run"] not in ("done", "reused", "not selected")]
     print(f"report: {Path(args.out) / 'report.md'}; results: {Path(args.out) / 'results.json'}")
     for n, s in res["stages"].items():
@@ -555,8 +563,46 @@ def add_size_arguments(p: argparse.ArgumentParser, quick_help: str) -> None:
     g.add_argument("--quick", dest="size", action="store_const", const="quick", help=f"--size quick: {quick_help}")
 
 
+def _setting_value(text: str) -> Any:
+    """A ``--set`` value: JSON (``10``, ``0.5``, ``true``, ``"x"``, ``[0, 1]``), an inclusive
+    integer range ``A..B``, a comma-separated list of such items, or else the text itself."""
+    text = text.strip()
+    try:
+        return json.loads(text)
+    except ValueError:
+        pass
+    if "," in text:
+        return [_setting_value(item) for item in text.split(",") if item.strip()]
+    a, sep, b = text.partition("..")
+    if sep:
+        try:
+            lo, hi = int(a), int(b)
+        except ValueError:
+            pass
+        else:
+            if hi < lo:
+                raise argparse.ArgumentTypeError(f"the range {text!r} is empty; write A..B with A <= B")
+            return list(range(lo, hi + 1))
+    return text
+
+
+def stage_setting(item: str) -> tuple[str, str, Any]:
+    """``STAGE.SETTING=VALUE`` (``--set`` of ``sa-gym reproduce``) as ``(stage, setting, value)``;
+    the stage is checked here, the setting by the stage's settings class."""
+    from sa_gym.reproduce import STAGES
+
+    key, sep, text = item.partition("=")
+    stage, dot, field = key.strip().partition(".")
+    if not sep or not dot or not stage or not field:
+        raise argparse.ArgumentTypeError(
+            f"{item!r} is not STAGE.SETTING=VALUE (e.g. rl.seeds=0..19 or assistance.n_seeds=10)")
+    if stage not in STAGES:
+        raise argparse.ArgumentTypeError(f"{item!r}: {stage!r} is not a stage; the stages are {', '.join(STAGES)}")
+    return stage, field, _setting_value(text)
+
+
 def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
-    """Register ``reproduce [--quick] [--out DIR] [--seed S] [--stages a,b] [--force]`` on
+    """Register ``reproduce [--quick] [--out DIR] [--seed S] [--stages a,b] [--force] [--set S.K=V]`` on
     ``subparsers`` (from ``ArgumentParser.add_subparsers``)."""
     from sa_gym import reproduce as rp
 
@@ -568,6 +614,12 @@ def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="master seed (default 0)")
     p.add_argument("--stages", default=None, help=f"comma-separated subset of {','.join(rp.STAGES)}")
     p.add_argument("--force", action="store_true", help="recompute the selected stages even if finished")
+    p.add_argument("--set", dest="settings", action="append", type=stage_setting, default=[],
+                   metavar="STAGE.SETTING=VALUE",
+                   help="change one setting of a stage from the size's (repeatable; recorded in the stage's "
+                        "marker), e.g. --set rl.seeds=0..19 --set assistance.n_seeds=10; VALUE is JSON, a "
+                        "comma-separated list or an inclusive integer range A..B; a changed finished stage "
+                        "needs --force")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     add_executor_arguments(p)
     p.set_defaults(func=_cmd_reproduce)

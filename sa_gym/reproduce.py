@@ -483,6 +483,25 @@ def _stage_config(name: str, size: str, seed: int, config: StudyConfig) -> dict[
                     "schema_version": SCHEMA_VERSION})
 
 
+def changed_settings(name: str, marker: Mapping[str, Any]) -> dict[str, Any]:
+    """The settings of a finished stage (its marker) that differ from its size's at its seed:
+    what ``params`` (``--set``) changed; ``{}`` when the marker is not readable as such."""
+    try:
+        default = stage_settings(name, marker["size"], int(marker["seed"])).to_dict()
+    except (KeyError, TypeError, ValueError):
+        return {}
+    params = marker.get("params") or {}
+    return {k: v for k, v in params.items() if default.get(k, v) != v or k not in default}
+
+
+def _format_setting(value: Any) -> str:
+    """A setting for the report: integer runs of more than 3 as ``A..B``."""
+    if isinstance(value, list) and len(value) > 3 and all(type(v) is int for v in value) \
+            and value == list(range(value[0], value[0] + len(value))):
+        return f"{value[0]}..{value[-1]}"
+    return json.dumps(value)
+
+
 def stage_status(out_dir: str | os.PathLike, name: str) -> dict[str, Any]:
     """What the folder says about a stage: ``{"status": "done"|"failed"|"missing", ...}``
     (the marker's content for ``done``, the error's first line for ``failed``)."""
@@ -750,9 +769,14 @@ def build_report(out_dir: str | os.PathLike, run_status: Mapping[str, Mapping] |
         else:
             body = f"**not run** ({status['this_run']}{': ' + status['error'] if status['error'] else ''})."
         dur = "-" if status["duration_s"] is None else f"{status['duration_s']:.1f} s"
+        changed = changed_settings(name, disk) if disk["status"] == "done" else {}
+        if changed:
+            status["changed_settings"] = changed
+        note = ("; changed from the size: " + ", ".join(f"`{k}` = {_format_setting(v)}" for k, v in changed.items())
+                if changed else "")
         sections.append(f"## {st.title} (`{name}`)\n\nStatus: **{disk['status']}** (this run: "
                         f"{status['this_run']}); duration {dur}; size {status['size'] or '-'}, seed "
-                        f"{status['seed'] if status['seed'] is not None else '-'}.\n\n{body.strip()}\n")
+                        f"{status['seed'] if status['seed'] is not None else '-'}{note}.\n\n{body.strip()}\n")
     results["stages"] = stages
     results["machine"] = machine_facts()
     results["generated"] = datetime.now(timezone.utc).isoformat(timespec="seconds")

@@ -219,3 +219,49 @@ def test_rl_work_folder_is_kept_for_resume(tmp_path, fakes, monkeypatch):
     assert not (tmp_path / "rl" / "done.json").exists()
     res = rp.reproduce(tmp_path, size="tiny", stages=["rl"], progress=False)
     assert res["ok"] and "seed_0.done" in seen[1] and res["rl"] == {"ok": True}
+
+
+def test_set_values_parse():
+    parse = cli.stage_setting
+    assert parse("rl.seeds=0..3") == ("rl", "seeds", [0, 1, 2, 3])
+    assert parse("rl.seeds=[5, 7]") == ("rl", "seeds", [5, 7])
+    assert parse("rl.seeds=5,7") == ("rl", "seeds", [5, 7])
+    assert parse("assistance.n_seeds=10") == ("assistance", "n_seeds", 10)
+    assert parse("rl.indoor=false") == ("rl", "indoor", False)
+    assert parse("rl.recipe=ppo_excavator_bc") == ("rl", "recipe", "ppo_excavator_bc")
+    assert parse("guidance.alpha=0.01") == ("guidance", "alpha", 0.01)
+    for bad, match in (("rl=1", "STAGE.SETTING=VALUE"), ("rl.seeds", "STAGE.SETTING=VALUE"),
+                       ("tables.seeds=1", "'tables' is not a stage"), ("rl.seeds=4..2", "empty")):
+        with pytest.raises(argparse.ArgumentTypeError, match=match):
+            parse(bad)
+
+
+def test_set_changes_a_stage_and_the_report_says_so(tmp_path, fakes, capsys):
+    argv = ["reproduce", "--out", str(tmp_path), "--size", "tiny", "--stages", "rl", "--no-progress",
+            "--set", "rl.seeds=0..4", "--set", "rl.total_timesteps=4096"]
+    assert main(argv) == 0 and fakes == ["rl"]
+    marker = json.loads((tmp_path / "rl" / "done.json").read_text())
+    assert marker["params"]["seeds"] == [0, 1, 2, 3, 4] and marker["params"]["total_timesteps"] == 4096
+    assert rp.changed_settings("rl", marker) == {"seeds": [0, 1, 2, 3, 4], "total_timesteps": 4096}
+    report = (tmp_path / "report.md").read_text()
+    assert "changed from the size: `seeds` = 0..4, `total_timesteps` = 4096" in report
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert results["stages"]["rl"]["changed_settings"]["seeds"] == [0, 1, 2, 3, 4]
+    assert "changed_settings" not in results["stages"]["demos"]
+    # the same settings again: reused; other settings: refused without --force, named
+    fakes.clear()
+    assert main(argv) == 0 and fakes == []
+    assert main(argv[:-2]) == 2 and "force" in capsys.readouterr().err
+    assert main(argv[:-2] + ["--force"]) == 0 and fakes == ["rl"]
+    assert rp.changed_settings("rl", json.loads((tmp_path / "rl" / "done.json").read_text())) == {
+        "seeds": [0, 1, 2, 3, 4]}
+
+
+def test_set_errors_name_the_setting(tmp_path, fakes, capsys):
+    assert main(["reproduce", "--out", str(tmp_path), "--size", "tiny", "--stages", "rl", "--no-progress",
+                 "--set", "rl.seedz=1"]) == 2
+    err = capsys.readouterr().err
+    assert "--set" in err and "'seedz'" in err and "seeds" in err and fakes == []
+    with pytest.raises(SystemExit):
+        main(["reproduce", "--out", str(tmp_path), "--set", "rl=1"])
+    assert "STAGE.SETTING=VALUE" in capsys.readouterr().err
