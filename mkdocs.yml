@@ -50,6 +50,7 @@ nav:
   - Architecture: architecture.md
   - Algorithms: algorithms.md
   - Scaling on Ray: scaling.md
+  - Performance: performance.md
   - API reference:
       - Base: api/base.md
       - Environments: api/envs.md

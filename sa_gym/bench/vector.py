@@ -10,7 +10,10 @@ the alternations is reported (never asserted: machines are shared). Figures
 * native excavator N=16 vs ``SyncVectorEnv`` of 16 (target >= 3x);
 * one ``IndoorTeleop`` vs one ``PointMaze_UMaze-v3`` (target >= 0.5x);
 * batched assisted / bare native ``IndoorTeleop`` N=16 (:func:`bench_vector_assistance`,
-  target >= 0.5x).
+  target >= 0.5x);
+* scripted operators on a native vector env against one env after another
+  (:func:`bench_scripted_novices`, no target: whether a study with per-env Python operators
+  gains from it).
 
 :func:`bench_scaling` gives env-steps/s for N = 1, 4, 16, 64 and 1 or 2 threads, and
 :func:`physics_floor` the machine's limit for this work: microseconds per env-step of the
@@ -21,8 +24,9 @@ from __future__ import annotations
 
 import statistics
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import gymnasium as gym
 import mujoco
@@ -171,6 +175,109 @@ def bench_scaling(sizes: tuple[int, ...] = (1, 4, 16, 64), threads: tuple[int, .
     return out
 
 
+# ------------------------------------------------------------------------ scripted operators
+def single_episodes(env_id: str, make_op: Callable[[Any, int], Any], seeds: Sequence[tuple[int, int]],
+                    env_kwargs: Mapping[str, Any] | None = None) -> list[int]:
+    """Steps of each episode ``(env_seed, op_seed)`` of ``seeds``, one after another on one
+    ``gym.make`` env, driven by ``make_op(env, op_seed)`` (a scripted operator) -- the way the
+    studies run them (:func:`~sa_gym.operators.base.play_episode`)."""
+    from sa_gym.operators.base import play_episode
+
+    env = gym.make(env_id, **dict(env_kwargs or {}))
+    steps = []
+    try:
+        for env_seed, op_seed in seeds:
+            op = make_op(env.unwrapped, op_seed)
+            obs, info = env.reset(seed=int(env_seed))
+            op.reset(seed=int(op_seed))
+            steps.append(play_episode(env, op, obs, info).steps)
+    finally:
+        env.close()
+    return steps
+
+
+def vector_episodes(env_id: str, make_op: Callable[[Any, int], Any], seeds: Sequence[tuple[int, int]],
+                    num_envs: int, env_kwargs: Mapping[str, Any] | None = None) -> list[int]:
+    """:func:`single_episodes` on one native vector env of ``num_envs``: every env runs an
+    episode of the queue, and an env whose episode ends is reset at once (``reset_mask``) with
+    the next episode's seed; each operator gets its env's row of the observation and its info
+    as a single-env dict (:func:`~sa_gym.envs._vector.info_row`). Gives the same steps as
+    :func:`single_episodes` (the envs are the same, seed for seed)."""
+    from sa_gym.envs._vector import info_row
+
+    n = min(int(num_envs), len(seeds))
+    v = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", num_threads=1,
+                     **dict(env_kwargs or {}))
+    base = v.unwrapped.envs[0]
+    slot, ops = list(range(n)), [make_op(base, seeds[i][1]) for i in range(n)]
+    obs, infos = v.reset(seed=[int(seeds[i][0]) for i in range(n)])
+    for i in range(n):
+        ops[i].reset(seed=int(seeds[i][1]))
+    rows = [info_row(infos, i) for i in range(n)]
+    steps, active, queued = [0] * len(seeds), np.ones(n, np.bool_), n
+    idle = np.zeros(v.single_action_space.shape, v.single_action_space.dtype)
+    try:
+        while active.any():
+            actions = np.stack([ops[i].act({k: o[i] for k, o in obs.items()}, rows[i]) if active[i] else idle
+                                for i in range(n)])
+            obs, _, terminated, truncated, infos = v.step(actions)
+            rows = [info_row(infos, i) if active[i] else {} for i in range(n)]
+            for i in np.flatnonzero(active):
+                steps[slot[i]] += 1
+            for i in np.flatnonzero(active & (terminated | truncated)):
+                if queued == len(seeds):
+                    active[i] = False  # stepped on idle (its autoresets ignored) until the others end
+                    continue
+                env_seed, op_seed = seeds[queued]
+                mask = np.zeros(n, np.bool_)
+                mask[i] = True
+                fresh, fresh_info = v.reset(seed=[int(env_seed) if j == i else None for j in range(n)],
+                                            options={"reset_mask": mask})
+                for k in obs:
+                    obs[k][i] = fresh[k][i]
+                rows[i] = info_row(fresh_info, i)
+                ops[i] = make_op(base, op_seed)
+                ops[i].reset(seed=int(op_seed))
+                slot[i], queued = queued, queued + 1
+    finally:
+        v.close()
+    return steps
+
+
+def bench_scripted_novices(num_envs: int = 16, episodes: int = 32, rounds: int = 3, seed: int = 0) -> RatioRow:
+    """Unguided scripted novices as in the guidance study (excavator, 2 cycles; env and
+    operator seeds drawn from ``seed``): episodes/s of
+    :func:`vector_episodes` on a native vector env of ``num_envs`` against
+    :func:`single_episodes`, alternated ``rounds`` times; both must give the same steps per
+    episode (else ``RuntimeError``). No target: it shows whether the native env helps a study
+    whose operators act per env in Python."""
+    from sa_gym.operators.excavator import ExcavatorNovice
+
+    if rounds < 3:
+        raise ValueError(f"rounds={rounds!r}: medians need at least 3 alternations")
+    seeds = [(int(a), int(b)) for a, b in np.random.default_rng(seed).integers(0, 2**31 - 1, (int(episodes), 2))]
+
+    def novice(env, op_seed):
+        return ExcavatorNovice("novice", control_dt=env.control_dt, max_speed=env.hydraulics.max_speed, seed=op_seed)
+
+    kw = {"n_cycles": 2}
+    rates, reference = [], None
+    for _ in range(rounds):
+        rate = {}
+        for name, run in (("single", lambda: single_episodes(EXCAVATOR, novice, seeds, kw)),
+                          ("vector", lambda: vector_episodes(EXCAVATOR, novice, seeds, num_envs, kw))):
+            t0 = time.perf_counter()
+            steps = run()
+            rate[name] = len(seeds) / (time.perf_counter() - t0)
+            if reference is None:
+                reference = steps
+            elif steps != reference:
+                raise RuntimeError(f"{name}: steps per episode {steps[:8]}... differ from {reference[:8]}...")
+        rates.append(rate)
+    return _row(f"scripted novices, episodes/s: native excavator N={num_envs} / one env after another",
+                rates, "vector", "single", None)
+
+
 def physics_floor(env_id: str = INDOOR, steps: int = 300, seed: int = 0) -> float:
     """Microseconds per env-step of the MuJoCo work alone: the substeps (``mj_step`` with a
     fixed command) and one ``mj_multiRay`` of the laser, on one thread, no observation, task,
@@ -198,7 +305,10 @@ def physics_floor(env_id: str = INDOOR, steps: int = 300, seed: int = 0) -> floa
 
 
 def format_ratios(rows: list[RatioRow]) -> str:
-    body = [(r.figure, f"{r.subject_rate:,.0f}", f"{r.reference_rate:,.0f}", f"{r.ratio:.2f}x",
+    def rate(x: float) -> str:
+        return f"{x:,.0f}" if x >= 100 else f"{x:.3g}"
+
+    body = [(r.figure, rate(r.subject_rate), rate(r.reference_rate), f"{r.ratio:.2f}x",
              f">= {r.target:g}x" if r.target is not None else "-",
              "met" if r.target is not None and r.ratio >= r.target else ("missed" if r.target is not None else "-"))
             for r in rows]
@@ -217,5 +327,5 @@ def format_scaling(rows: list[tuple[int, int, float]], floor_us: float | None = 
     return format_table(head, body)
 
 
-__all__ = ["RatioRow", "alternate", "bench_scaling", "bench_vector", "bench_vector_assistance", "format_ratios",
-           "format_scaling", "physics_floor"]
+__all__ = ["RatioRow", "alternate", "bench_scaling", "bench_scripted_novices", "bench_vector", "bench_vector_assistance",
+           "format_ratios", "format_scaling", "physics_floor", "single_episodes", "vector_episodes"]
