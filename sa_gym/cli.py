@@ -260,14 +260,20 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
     """0 when every selected stage finished, 1 otherwise."""
     from sa_gym.reproduce import reproduce
 
+    from sa_gym.reproduce import check_setting
+
+    chosen = None if args.stages is None else {s.strip() for s in args.stages.split(",")}
     params: dict[str, dict] = {}
     for stage, field, value in args.settings:
-        params.setdefault(stage, {})[field] = value
-    try:
-        res = reproduce(args.out, args.size, seed=args.seed, stages=args.stages, force=args.force,
-                        progress=not args.no_progress, params=params)
-    except TypeError as exc:  # an unknown setting of a stage: a bad --set
-        raise ValueError(f"--set: {exc}") from None
+        if chosen is not None and stage not in chosen:
+            raise ValueError(f"--set {stage}.{field}: the {stage} stage is not among --stages {args.stages}; "
+                             f"add it there or drop the --set")
+        try:
+            params.setdefault(stage, {})[field] = check_setting(stage, field, value)
+        except ValueError as exc:
+            raise ValueError(f"--set: {exc}") from None
+    res = reproduce(args.out, args.size, seed=args.seed, stages=args.stages, force=args.force,
+                    progress=not args.no_progress, params=params)
     failed = [n for n, s in res["stages"].items() if s["this_run"] not in ("done", "reused", "not selected")]
     print(f"report: {Path(args.out) / 'report.md'}; results: {Path(args.out) / 'results.json'}")
     for n, s in res["stages"].items():
@@ -571,8 +577,12 @@ def _setting_value(text: str) -> Any:
         return json.loads(text)
     except ValueError:
         pass
-    if "," in text:
-        return [_setting_value(item) for item in text.split(",") if item.strip()]
+    if "," in text:  # a list; a range inside it adds its integers
+        items: list = []
+        for part in (p for p in text.split(",") if p.strip()):
+            value = _setting_value(part)
+            items += value if isinstance(value, list) and ".." in part else [value]
+        return items
     a, sep, b = text.partition("..")
     if sep:
         try:
@@ -596,6 +606,8 @@ def stage_setting(item: str) -> tuple[str, str, Any]:
     if not sep or not dot or not stage or not field:
         raise argparse.ArgumentTypeError(
             f"{item!r} is not STAGE.SETTING=VALUE (e.g. rl.seeds=0..19 or assistance.n_seeds=10)")
+    if not text.strip():
+        raise argparse.ArgumentTypeError(f"{item!r} has no value; write {key.strip()}=VALUE")
     if stage not in STAGES:
         raise argparse.ArgumentTypeError(f"{item!r}: {stage!r} is not a stage; the stages are {', '.join(STAGES)}")
     return stage, field, _setting_value(text)
@@ -618,8 +630,9 @@ def add_reproduce_parser(subparsers) -> argparse.ArgumentParser:
                    metavar="STAGE.SETTING=VALUE",
                    help="change one setting of a stage from the size's (repeatable; recorded in the stage's "
                         "marker), e.g. --set rl.seeds=0..19 --set assistance.n_seeds=10; VALUE is JSON, a "
-                        "comma-separated list or an inclusive integer range A..B; a changed finished stage "
-                        "needs --force")
+                        "comma-separated list or an inclusive integer range A..B, checked against the "
+                        "setting's type (one value for a list setting is a one-element list: rl.seeds=5 is "
+                        "seed 5 alone); a changed finished stage needs --force")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     add_executor_arguments(p)
     p.set_defaults(func=_cmd_reproduce)

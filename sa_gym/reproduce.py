@@ -82,6 +82,8 @@ import re
 import shutil
 import time
 import traceback
+import types
+import typing
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -164,9 +166,10 @@ def _config_class(stage: str) -> type[StudyConfig]:
     return getattr(importlib.import_module(f"sa_gym.evaluation.{module}"), name)
 
 
-def stage_settings(stage: str, size: str = "full", seed: int = 0, **changes: Any) -> StudyConfig:
+def stage_settings(stage: str, size: str = "full", seed: int = 0, /, **changes: Any) -> StudyConfig:
     """The settings of ``stage`` at ``size`` for master seed ``seed`` (the studies' own seeds
-    derive from it), with ``changes`` (lists become tuples) applied."""
+    derive from it), with ``changes`` (lists become tuples) applied; a change may name a
+    setting ``seed`` (the guidance study's own seed), which then wins over the derived one."""
     changes = {k: (tuple(v) if isinstance(v, list) else v) for k, v in changes.items()}
     seeds = {"segmentation": {"eval_seed": seed + 1, "tuning_seed": seed},
              "assistance": {"train_seed": seed, "test_seed": seed + 1000},
@@ -483,21 +486,104 @@ def _stage_config(name: str, size: str, seed: int, config: StudyConfig) -> dict[
                     "schema_version": SCHEMA_VERSION})
 
 
+def check_setting(stage: str, name: str, value: Any) -> Any:
+    """``value`` as setting ``name`` of ``stage`` (a ``params`` entry, ``--set`` on the command
+    line), checked against the setting's type: a number, a bool, a string, ``None`` where the
+    setting allows it, a list for a sequence setting (a single value becomes a one-element
+    tuple: ``rl.seeds=5`` is seed 5 alone), an object for a mapping. Raises ``ValueError``
+    naming the stage, the setting, the value and what it takes."""
+    cls = _config_class(stage)
+    if name not in cls.field_names():
+        hint = {"size": " (the size is --size)", "seed": " (the master seed is --seed)"}.get(name, "")
+        raise ValueError(f"the {stage} stage has no setting {name!r}{hint}; its settings are "
+                         f"{', '.join(cls.field_names())}")
+    try:
+        kind = typing.get_type_hints(cls)[name]
+    except Exception:  # an annotation that does not resolve: nothing to check against  # noqa: BLE001
+        return value
+    ok, checked = _fits(kind, value)
+    if not ok:
+        raise ValueError(f"{stage}.{name}={json.dumps(value)} is not {_kind_name(kind)}; e.g. "
+                         f"{stage}.{name}={_format_setting(getattr(cls.preset('full'), name))}")
+    return checked
+
+
+def _fits(kind: Any, value: Any) -> tuple[bool, Any]:
+    """Whether ``value`` fits the annotation ``kind``, and the value to use."""
+    origin, args = typing.get_origin(kind), typing.get_args(kind)
+    if kind is Any:
+        return True, value
+    if origin in (typing.Union, types.UnionType):
+        if value is None:
+            return type(None) in args, None
+        for arg in args:
+            ok, checked = _fits(arg, value) if arg is not type(None) else (False, value)
+            if ok:
+                return True, checked
+        return False, value
+    if kind is bool:
+        return isinstance(value, bool), value
+    if kind is int:  # 1e5 (a float in JSON) is the integer 100000
+        if isinstance(value, float) and value.is_integer():
+            return True, int(value)
+        return isinstance(value, int) and not isinstance(value, bool), value
+    if kind is float:
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        return ok, float(value) if ok else value
+    if kind is str:
+        return isinstance(value, str), value
+    if origin in (tuple, list, Sequence):
+        items = list(value) if isinstance(value, (list, tuple)) else [value]
+        if origin is tuple and args and not (len(args) == 2 and args[1] is Ellipsis):  # fixed length
+            kinds = list(args)
+            if len(kinds) != len(items):
+                return False, value
+        else:
+            kinds = [args[0] if args else Any] * len(items)
+        checked = [_fits(k, v) for k, v in zip(kinds, items)]
+        return all(ok for ok, _ in checked), tuple(v for _, v in checked)
+    if origin in (dict, Mapping):
+        return isinstance(value, Mapping), value
+    return True, value
+
+
+def _kind_name(kind: Any) -> str:
+    names = {int: ("an integer", "integers"), float: ("a number", "numbers"), bool: ("true or false", "bools"),
+             str: ("a string", "strings")}
+    origin, args = typing.get_origin(kind), typing.get_args(kind)
+    if kind in names:
+        return names[kind][0]
+    if origin in (tuple, list, Sequence) and args and args[0] in names and (len(args) == 1 or args[1] is Ellipsis):
+        return f"a list of {names[args[0]][1]}"
+    text = str(kind).replace("typing.", "").replace("collections.abc.", "")
+    return f"of the type {text}"
+
+
 def changed_settings(name: str, marker: Mapping[str, Any]) -> dict[str, Any]:
     """The settings of a finished stage (its marker) that differ from its size's at its seed:
     what ``params`` (``--set``) changed; ``{}`` when the marker is not readable as such."""
+    params = marker.get("params")
+    if marker.get("schema_version") != SCHEMA_VERSION or not isinstance(params, Mapping):
+        return {}  # another version's marker: its settings are not comparable
     try:
         default = stage_settings(name, marker["size"], int(marker["seed"])).to_dict()
     except (KeyError, TypeError, ValueError):
         return {}
-    params = marker.get("params") or {}
-    return {k: v for k, v in params.items() if default.get(k, v) != v or k not in default}
+    return {k: v for k, v in params.items() if k not in default or default[k] != v}
+
+
+def _differing_settings(old: Any, new: Mapping[str, Any]) -> str:
+    """``name: old -> new`` for the settings in which a marker's ``old`` params differ from ``new``."""
+    if not isinstance(old, Mapping):
+        return ""
+    keys = [k for k in {**old, **new} if old.get(k) != new.get(k)]
+    return ", ".join(f"{k}: {_format_setting(old.get(k))} -> {_format_setting(new.get(k))}" for k in keys)
 
 
 def _format_setting(value: Any) -> str:
     """A setting for the report: integer runs of more than 3 as ``A..B``."""
-    if isinstance(value, list) and len(value) > 3 and all(type(v) is int for v in value) \
-            and value == list(range(value[0], value[0] + len(value))):
+    if isinstance(value, (list, tuple)) and len(value) > 3 and all(type(v) is int for v in value) \
+            and list(value) == list(range(value[0], value[0] + len(value))):
         return f"{value[0]}..{value[-1]}"
     return json.dumps(value)
 
@@ -681,7 +767,9 @@ def _reproduce_locked(out: Path, configs: Mapping[str, dict], settings: Mapping[
             if m is not None and not finished(n):
                 older = (f", written by another sa_gym version (schema {m.get('schema_version')!r})"
                          if m.get("schema_version") != SCHEMA_VERSION else "")
-                clash.append(f"{n} (finished with size={m.get('size')!r}, seed={m.get('seed')!r}{older})")
+                differ = _differing_settings(m.get("params"), configs[n]["params"])
+                clash.append(f"{n} (finished with size={m.get('size')!r}, seed={m.get('seed')!r}{older}"
+                             f"{'; settings that differ: ' + differ if differ else ''})")
         if clash:
             raise ValueError(f"{out} holds finished stages with other settings: {', '.join(clash)}; "
                              f"pass force=True (--force) to recompute them, or use another out_dir.")

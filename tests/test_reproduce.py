@@ -230,8 +230,11 @@ def test_set_values_parse():
     assert parse("rl.indoor=false") == ("rl", "indoor", False)
     assert parse("rl.recipe=ppo_excavator_bc") == ("rl", "recipe", "ppo_excavator_bc")
     assert parse("guidance.alpha=0.01") == ("guidance", "alpha", 0.01)
+    assert parse("rl.seeds=1..3,7, 9") == ("rl", "seeds", [1, 2, 3, 7, 9])
+    assert parse("rl.seeds=-2..1") == ("rl", "seeds", [-2, -1, 0, 1])
     for bad, match in (("rl=1", "STAGE.SETTING=VALUE"), ("rl.seeds", "STAGE.SETTING=VALUE"),
-                       ("tables.seeds=1", "'tables' is not a stage"), ("rl.seeds=4..2", "empty")):
+                       ("tables.seeds=1", "'tables' is not a stage"), ("rl.seeds=4..2", "empty"),
+                       ("rl.recipe= ", "no value")):
         with pytest.raises(argparse.ArgumentTypeError, match=match):
             parse(bad)
 
@@ -251,7 +254,10 @@ def test_set_changes_a_stage_and_the_report_says_so(tmp_path, fakes, capsys):
     # the same settings again: reused; other settings: refused without --force, named
     fakes.clear()
     assert main(argv) == 0 and fakes == []
-    assert main(argv[:-2]) == 2 and "force" in capsys.readouterr().err
+    capsys.readouterr()
+    assert main(argv[:-2]) == 2
+    err = capsys.readouterr().err
+    assert "force" in err and "total_timesteps: 4096 -> 2048" in err
     assert main(argv[:-2] + ["--force"]) == 0 and fakes == ["rl"]
     assert rp.changed_settings("rl", json.loads((tmp_path / "rl" / "done.json").read_text())) == {
         "seeds": [0, 1, 2, 3, 4]}
@@ -265,3 +271,42 @@ def test_set_errors_name_the_setting(tmp_path, fakes, capsys):
     with pytest.raises(SystemExit):
         main(["reproduce", "--out", str(tmp_path), "--set", "rl=1"])
     assert "STAGE.SETTING=VALUE" in capsys.readouterr().err
+
+
+def test_set_values_are_checked_against_the_setting_types():
+    check = rp.check_setting
+    assert check("rl", "seeds", 5) == (5,)  # one value for a list setting: a one-element tuple
+    assert check("rl", "seeds", [0, 1]) == (0, 1)
+    assert check("assistance", "operators", "expert") == ("expert",)
+    assert check("guidance", "alpha", 1) == 1.0 and isinstance(check("guidance", "alpha", 1), float)
+    assert check("rl", "eval_every", None) is None
+    assert check("rl", "total_timesteps", 1e5) == 100_000 and type(check("rl", "total_timesteps", 1e5)) is int
+    assert check("paper_tables", "svm", {"C": 2.0}) == {"C": 2.0}
+    assert check("introspection", "loop_split", [3, 1, 2]) == (3, 1, 2)
+    for stage, name, value, match in (
+            ("rl", "seeds", "abc", r"rl.seeds=\"abc\" is not a list of integers"),
+            ("rl", "seeds", [0, True], "rl.seeds"),
+            ("rl", "total_timesteps", 1.5, "is not an integer"),
+            ("rl", "indoor", "yes", "is not true or false"),
+            ("rl", "total_timesteps", None, "is not an integer"),
+            ("introspection", "loop_split", [3, 1], "loop_split"),
+            ("paper_tables", "svm", [1], "svm"),
+            ("rl", "size", "quick", "the size is --size"),
+            ("rl", "seed", 3, "the master seed is --seed")):
+        with pytest.raises(ValueError, match=match):
+            check(stage, name, value)
+    # the guidance study's own seed is a setting: it wins over the one derived from --seed
+    assert rp.stage_settings("guidance", "tiny", 0, seed=5).seed == 5
+
+
+def test_set_on_a_stage_not_selected_is_refused(tmp_path, fakes, capsys):
+    assert main(["reproduce", "--out", str(tmp_path), "--size", "tiny", "--stages", "rl", "--no-progress",
+                 "--set", "guidance.n_novices=3"]) == 2
+    assert "not among --stages rl" in capsys.readouterr().err and fakes == []
+
+
+def test_changed_settings_ignore_markers_of_other_versions():
+    marker = {"stage": "guidance", "size": "full", "seed": 0, "params": {"preset": "full", "quick": False},
+              "schema_version": rp.SCHEMA_VERSION - 1}
+    assert rp.changed_settings("guidance", marker) == {}
+    assert rp.changed_settings("guidance", {**marker, "schema_version": rp.SCHEMA_VERSION, "params": "x"}) == {}
