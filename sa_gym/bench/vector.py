@@ -197,12 +197,16 @@ def single_episodes(env_id: str, make_op: Callable[[Any, int], Any], seeds: Sequ
 
 
 def vector_episodes(env_id: str, make_op: Callable[[Any, int], Any], seeds: Sequence[tuple[int, int]],
-                    num_envs: int, env_kwargs: Mapping[str, Any] | None = None) -> list[int]:
+                    num_envs: int, env_kwargs: Mapping[str, Any] | None = None,
+                    stats: dict[str, int] | None = None) -> list[int]:
     """:func:`single_episodes` on one native vector env of ``num_envs``: every env runs an
     episode of the queue, and an env whose episode ends is reset at once (``reset_mask``) with
     the next episode's seed; each operator gets its env's row of the observation and its info
     as a single-env dict (:func:`~sa_gym.envs._vector.info_row`). Gives the same steps as
-    :func:`single_episodes` (the envs are the same, seed for seed)."""
+    :func:`single_episodes`: env ``i`` is the single env, seeded alike, and a reset clears its
+    step count and its pending autoreset. Once the queue is empty, an env whose episode ended
+    is stepped idle until the last one ends; ``stats`` (a dict) receives ``env_steps`` (all the
+    envs stepped) and ``idle_env_steps`` (those)."""
     from sa_gym.envs._vector import info_row
 
     n = min(int(num_envs), len(seeds))
@@ -214,13 +218,14 @@ def vector_episodes(env_id: str, make_op: Callable[[Any, int], Any], seeds: Sequ
     for i in range(n):
         ops[i].reset(seed=int(seeds[i][1]))
     rows = [info_row(infos, i) for i in range(n)]
-    steps, active, queued = [0] * len(seeds), np.ones(n, np.bool_), n
+    steps, active, queued, stepped = [0] * len(seeds), np.ones(n, np.bool_), n, 0
     idle = np.zeros(v.single_action_space.shape, v.single_action_space.dtype)
     try:
         while active.any():
             actions = np.stack([ops[i].act({k: o[i] for k, o in obs.items()}, rows[i]) if active[i] else idle
                                 for i in range(n)])
             obs, _, terminated, truncated, infos = v.step(actions)
+            stepped += n
             rows = [info_row(infos, i) if active[i] else {} for i in range(n)]
             for i in np.flatnonzero(active):
                 steps[slot[i]] += 1
@@ -241,16 +246,19 @@ def vector_episodes(env_id: str, make_op: Callable[[Any, int], Any], seeds: Sequ
                 slot[i], queued = queued, queued + 1
     finally:
         v.close()
+    if stats is not None:
+        stats.update(env_steps=stepped, idle_env_steps=stepped - sum(steps))
     return steps
 
 
-def bench_scripted_novices(num_envs: int = 16, episodes: int = 32, rounds: int = 3, seed: int = 0) -> RatioRow:
+def bench_scripted_novices(num_envs: int = 16, episodes: int = 48, rounds: int = 3, seed: int = 0) -> RatioRow:
     """Unguided scripted novices as in the guidance study (excavator, 2 cycles; env and
     operator seeds drawn from ``seed``): episodes/s of
     :func:`vector_episodes` on a native vector env of ``num_envs`` against
     :func:`single_episodes`, alternated ``rounds`` times; both must give the same steps per
     episode (else ``RuntimeError``). No target: it shows whether the native env helps a study
-    whose operators act per env in Python."""
+    whose operators act per env in Python. The figure's name gives the share of the vector
+    env's env-steps spent idle at the end (see :func:`vector_episodes`)."""
     from sa_gym.operators.excavator import ExcavatorNovice
 
     if rounds < 3:
@@ -261,11 +269,11 @@ def bench_scripted_novices(num_envs: int = 16, episodes: int = 32, rounds: int =
         return ExcavatorNovice("novice", control_dt=env.control_dt, max_speed=env.hydraulics.max_speed, seed=op_seed)
 
     kw = {"n_cycles": 2}
-    rates, reference = [], None
+    rates, reference, stats = [], None, {}
     for _ in range(rounds):
         rate = {}
         for name, run in (("single", lambda: single_episodes(EXCAVATOR, novice, seeds, kw)),
-                          ("vector", lambda: vector_episodes(EXCAVATOR, novice, seeds, num_envs, kw))):
+                          ("vector", lambda: vector_episodes(EXCAVATOR, novice, seeds, num_envs, kw, stats))):
             t0 = time.perf_counter()
             steps = run()
             rate[name] = len(seeds) / (time.perf_counter() - t0)
@@ -274,8 +282,9 @@ def bench_scripted_novices(num_envs: int = 16, episodes: int = 32, rounds: int =
             elif steps != reference:
                 raise RuntimeError(f"{name}: steps per episode {steps[:8]}... differ from {reference[:8]}...")
         rates.append(rate)
-    return _row(f"scripted novices, episodes/s: native excavator N={num_envs} / one env after another",
-                rates, "vector", "single", None)
+    idle = stats["idle_env_steps"] / stats["env_steps"]
+    return _row(f"scripted novices, episodes/s: native excavator N={num_envs} / one env after another "
+                f"({len(seeds)} episodes; {idle:.0%} of the vector env-steps idle)", rates, "vector", "single", None)
 
 
 def physics_floor(env_id: str = INDOOR, steps: int = 300, seed: int = 0) -> float:

@@ -27,9 +27,11 @@ def _indoor_expert(env, op_seed):
 def test_vector_driver_runs_the_same_episodes(env_id, make_op, kw, seeds):
     # more episodes than envs, so finished envs are refilled mid-run
     single = single_episodes(env_id, make_op, seeds, kw)
-    assert single == vector_episodes(env_id, make_op, seeds, 2, kw)
+    stats = {}
+    assert single == vector_episodes(env_id, make_op, seeds, 2, kw, stats)
     assert single == vector_episodes(env_id, make_op, seeds, 8, kw)  # more envs than episodes
-    assert len(set(single)) > 1  # the episodes end at different steps: the refill is exercised
+    assert len(set(single)) > 1  # episodes of different lengths: a wrong slot or seed would show
+    assert stats["env_steps"] - stats["idle_env_steps"] == sum(single) and stats["idle_env_steps"] >= 0
 
 
 def test_bench_scripted_novices_needs_three_rounds():
