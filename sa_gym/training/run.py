@@ -440,8 +440,16 @@ def compare_learning_speed(guided: Mapping[str, Any], unguided: Mapping[str, Any
     opposite case it is *at least* the censored ratio. Returns ``ratio`` (exact when every seed
     of both reached the threshold), ``bound`` (``"exact"``, ``"upper"``, ``"lower"`` or
     ``None`` when nothing can be said), ``target_met`` (ratio <= ``target``; ``None`` when
-    undetermined) and a one-line ``statement`` naming the conditions and the help by ``names``
-    (e.g. ``("assisted", "unassisted", "assistance")``)."""
+    undetermined) and a ``statement`` naming the conditions and the help by ``names``
+    (e.g. ``("assisted", "unassisted", "assistance")``).
+
+    Also the reliability and the paired view, which the ratio of means hides: ``guided_reached``
+    and ``unguided_reached`` (seeds that reached the threshold), ``reach_p`` (Fisher's exact
+    test, two-sided, of those counts) and ``paired``: over the seeds both summaries trained
+    and both reached the threshold with, how often the guided run got there in fewer steps
+    (``faster``), as many (``equal``) or more (``slower``)."""
+    from scipy.stats import fisher_exact
+
     def side(summary):
         runs = summary["seeds"].values()
         vals = [r["steps_to_threshold"] for r in runs]
@@ -470,8 +478,20 @@ def compare_learning_speed(guided: Mapping[str, Any], unguided: Mapping[str, Any
         cens = "" if bound == "exact" else " (seeds that never reached it counted at their budget)"
         text = (f"{counts}; mean steps {a_name} {g_mean:.0f}, {b_name} {u_mean:.0f}{cens}: ratio {rel}{ratio:.2f} "
                 f"(target <= {target}).")
+    reach_p = float(fisher_exact([[g_n, len(g) - g_n], [u_n, len(u) - u_n]])[1])
+    common = [k for k in guided["seeds"] if k in unguided["seeds"]]
+    diffs = [guided["seeds"][k]["steps_to_threshold"] - unguided["seeds"][k]["steps_to_threshold"] for k in common
+             if guided["seeds"][k]["steps_to_threshold"] is not None
+             and unguided["seeds"][k]["steps_to_threshold"] is not None]
+    paired = {"seeds": len(diffs), "faster": sum(d < 0 for d in diffs), "equal": sum(d == 0 for d in diffs),
+              "slower": sum(d > 0 for d in diffs)}
+    text += f" Reaching it: Fisher's exact p = {reach_p:.2f}."
+    if diffs:
+        text += (f" On the {len(diffs)} seeds both reached it, {a_name} got there first in {paired['faster']}, "
+                 f"at the same evaluation in {paired['equal']}, later in {paired['slower']}.")
     return {"guided_steps": g, "unguided_steps": u, "guided_mean": g_mean, "unguided_mean": u_mean,
-            "ratio": ratio, "bound": bound, "target": target, "target_met": met, "statement": text}
+            "ratio": ratio, "bound": bound, "target": target, "target_met": met,
+            "guided_reached": g_n, "unguided_reached": u_n, "reach_p": reach_p, "paired": paired, "statement": text}
 
 
 def _aggregate(results: Mapping[int, Mapping[str, Any]], threshold: float) -> dict[str, Any]:

@@ -130,3 +130,21 @@ def test_compare_learning_speed_exact_and_censored_bounds():
     assert "every unassisted seed" in both["statement"] and "faster with assistance here" in both["statement"]
     assert "faster with assistance cannot be told" in T.compare_learning_speed(
         _summary([None]), _summary([None]), names=("assisted", "unassisted", "assistance"))["statement"]
+
+
+def test_compare_learning_speed_reliability_and_pairs():
+    # 10/10 against 7/10 seeds reach the threshold: Fisher's exact p = 0.21 (two-sided)
+    g = _summary([100, 200, 300, 100, 100, 200, 200, 300, 400, 500])
+    u = _summary([100, 100, None, 400, None, 100, None, 200, 400, 500])
+    c = T.compare_learning_speed(g, u)
+    assert (c["guided_reached"], c["unguided_reached"]) == (10, 7)
+    assert c["reach_p"] == pytest.approx(0.2105, abs=1e-4)
+    # pairs by seed, only where both reached: seeds 0, 1, 3, 5, 7, 8, 9 -> equal, slower, faster, slower,
+    # slower, equal, equal
+    assert c["paired"] == {"seeds": 7, "faster": 1, "equal": 3, "slower": 3}
+    assert "Fisher's exact p = 0.21" in c["statement"]
+    assert "On the 7 seeds both reached it, guided got there first in 1, at the same evaluation in 3, later in 3" \
+        in c["statement"]
+    # seeds only one summary has are not paired
+    c2 = T.compare_learning_speed(_summary([100, 200]), _summary([300]))
+    assert c2["paired"] == {"seeds": 1, "faster": 1, "equal": 0, "slower": 0} and c2["reach_p"] == 1.0
