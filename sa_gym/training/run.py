@@ -487,7 +487,8 @@ def compare_learning_speed(guided: Mapping[str, Any], unguided: Mapping[str, Any
               "slower": sum(d > 0 for d in diffs)}
     text += f" Reaching it: Fisher's exact p = {reach_p:.2f}."
     if diffs:
-        text += (f" On the {len(diffs)} seeds both reached it, {a_name} got there first in {paired['faster']}, "
+        text += (f" On the {len(diffs)} seed{'s' if len(diffs) != 1 else ''} both reached it, {a_name} got there "
+                 f"first in {paired['faster']}, "
                  f"at the same evaluation in {paired['equal']}, later in {paired['slower']}.")
     return {"guided_steps": g, "unguided_steps": u, "guided_mean": g_mean, "unguided_mean": u_mean,
             "ratio": ratio, "bound": bound, "target": target, "target_met": met,
