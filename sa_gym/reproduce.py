@@ -522,13 +522,15 @@ def _fits(kind: Any, value: Any) -> tuple[bool, Any]:
                 return True, checked
         return False, value
     if kind is bool:
-        return isinstance(value, bool), value
-    if kind is int:  # 1e5 (a float in JSON) is the integer 100000
-        if isinstance(value, float) and value.is_integer():
+        ok = isinstance(value, (bool, np.bool_))
+        return ok, bool(value) if ok else value
+    if kind is int:  # 1e5 (a float in JSON) is the integer 100000; NumPy integers are integers
+        if isinstance(value, (float, np.floating)) and float(value).is_integer():
             return True, int(value)
-        return isinstance(value, int) and not isinstance(value, bool), value
+        ok = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+        return ok, int(value) if ok else value
     if kind is float:
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+        ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
         return ok, float(value) if ok else value
     if kind is str:
         return isinstance(value, str), value
@@ -713,7 +715,8 @@ def reproduce(out_dir: str | os.PathLike = "results", size: str = "full", seed: 
             holds other settings (else ``ValueError``).
         progress: tqdm bars (over the stages, and the stages' own).
         params: per stage, settings changed from the size's (:func:`stage_settings`; recorded
-            in the marker), e.g. ``{"guidance": {"n_novices": 40}}``.
+            in the marker), e.g. ``{"guidance": {"n_novices": 40}}``; each value is checked
+            against the setting's type (:func:`check_setting`).
         executor: where the stages' independent units run (:mod:`sa_gym.executors`: guidance
             novices, assistance cells, RL conditions x seeds); ``None``: each stage's local
             default. No result depends on it; it is not recorded in the markers.
@@ -737,8 +740,10 @@ def reproduce(out_dir: str | os.PathLike = "results", size: str = "full", seed: 
     out.mkdir(parents=True, exist_ok=True)
     settings = {}
     for n in STAGES:
+        known = _config_class(n).field_names()
+        changes = {k: check_setting(n, k, v) if k in known else v for k, v in dict(params.get(n, {})).items()}
         try:
-            settings[n] = stage_settings(n, size, seed, **dict(params.get(n, {})))
+            settings[n] = stage_settings(n, size, seed, **changes)
         except TypeError as exc:
             raise TypeError(f"params[{n!r}]: {exc}") from None
     configs = {n: _stage_config(n, size, seed, settings[n]) for n in STAGES}

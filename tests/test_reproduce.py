@@ -7,6 +7,7 @@ import json
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from sa_gym import cli
@@ -277,6 +278,7 @@ def test_set_values_are_checked_against_the_setting_types():
     check = rp.check_setting
     assert check("rl", "seeds", 5) == (5,)  # one value for a list setting: a one-element tuple
     assert check("rl", "seeds", [0, 1]) == (0, 1)
+    assert check("rl", "seeds", [np.int64(2)]) == (2,) and type(check("rl", "seeds", [np.int64(2)])[0]) is int
     assert check("assistance", "operators", "expert") == ("expert",)
     assert check("guidance", "alpha", 1) == 1.0 and isinstance(check("guidance", "alpha", 1), float)
     assert check("rl", "eval_every", None) is None

@@ -90,4 +90,6 @@ def test_reproduce_stage_settings_derive_the_studies_seeds(size):
 def test_reproduce_refuses_unknown_stage_settings(tmp_path):
     with pytest.raises(TypeError, match=r"params\['guidance'\]: GuidanceConfig has no setting\(s\) \['novices'\]"):
         rp.reproduce(tmp_path, "tiny", params={"guidance": {"novices": 3}}, progress=False)
+    with pytest.raises(ValueError, match=r"guidance.n_novices=\"3\" is not an integer"):
+        rp.reproduce(tmp_path, "tiny", params={"guidance": {"n_novices": "3"}}, progress=False)
     assert not any(tmp_path.iterdir())  # refused before anything was written
