@@ -196,6 +196,7 @@ def bench_ppo(env_id: str = "sa_gym/ExcavatorTruckLoading-v0", n_envs: int = 8, 
 
     import torch
     from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import Logger
 
     from sa_gym.bench.vector import RatioRow
     from sa_gym.training.envs import make_vec_env
@@ -210,6 +211,8 @@ def bench_ppo(env_id: str = "sa_gym/ExcavatorTruckLoading-v0", n_envs: int = 8, 
             venv = make_vec_env(env_id, n_envs, seed, vec_env=backend, max_episode_steps=max_episode_steps)
             models[backend] = PPO("MultiInputPolicy", venv, n_steps=n_steps, batch_size=256, n_epochs=10,
                                   policy_kwargs={"net_arch": [64, 64]}, seed=seed, device="cpu")
+            # a logger that writes nothing: SB3's default one makes an SB3-<time> folder in the temp dir
+            models[backend].set_logger(Logger(folder=None, output_formats=[]))
         batch = n_envs * n_steps
         rates = []
         for _ in range(rounds):

@@ -60,6 +60,7 @@ def test_ppo_trains_on_the_native_backend_exactly_as_on_dummy_vec_env():
     autoresets, the PPO parameters are bit-identical on both backends."""
     import torch
     from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import Logger
 
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
@@ -69,6 +70,7 @@ def test_ppo_trains_on_the_native_backend_exactly_as_on_dummy_vec_env():
             venv = make_vec_env("sa_gym/ExcavatorTruckLoading-v0", 4, seed=3, guidance="hint", vec_env=backend,
                                 max_episode_steps=30)
             model = PPO("MultiInputPolicy", venv, n_steps=64, batch_size=64, n_epochs=2, seed=0, device="cpu")
+            model.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-<time> folder in the temp dir
             venv.seed(3)  # the constructor re-seeded the envs with the model's seed
             model.learn(total_timesteps=512)
             assert model.num_timesteps >= 512
