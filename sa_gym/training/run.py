@@ -447,8 +447,9 @@ def compare_learning_speed(guided: Mapping[str, Any], unguided: Mapping[str, Any
     and ``unguided_reached`` (seeds that reached the threshold), ``reach_p`` (Fisher's exact
     test, two-sided, of those counts) and ``paired``: over the seeds both summaries trained
     and both reached the threshold with, how often the guided run got there in fewer steps
-    (``faster``), as many (``equal``) or more (``slower``)."""
-    from scipy.stats import fisher_exact
+    (``faster``), as many (``equal``) or more (``slower``), with ``sign_p``, the two-sided sign
+    test of faster against slower (ties left out; ``None`` without untied pairs)."""
+    from scipy.stats import binomtest, fisher_exact
 
     def side(summary):
         runs = summary["seeds"].values()
@@ -485,11 +486,13 @@ def compare_learning_speed(guided: Mapping[str, Any], unguided: Mapping[str, Any
              and unguided["seeds"][k]["steps_to_threshold"] is not None]
     paired = {"seeds": len(diffs), "faster": sum(d < 0 for d in diffs), "equal": sum(d == 0 for d in diffs),
               "slower": sum(d > 0 for d in diffs)}
+    untied = paired["faster"] + paired["slower"]
+    paired["sign_p"] = float(binomtest(paired["faster"], untied, 0.5).pvalue) if untied else None
     text += f" Reaching it: Fisher's exact p = {reach_p:.2f}."
     if diffs:
         text += (f" On the {len(diffs)} seed{'s' if len(diffs) != 1 else ''} both reached it, {a_name} got there "
-                 f"first in {paired['faster']}, "
-                 f"at the same evaluation in {paired['equal']}, later in {paired['slower']}.")
+                 f"first in {paired['faster']}, at the same evaluation in {paired['equal']}, later in "
+                 f"{paired['slower']}" + (f" (sign test p = {paired['sign_p']:.3f})." if untied else "."))
     return {"guided_steps": g, "unguided_steps": u, "guided_mean": g_mean, "unguided_mean": u_mean,
             "ratio": ratio, "bound": bound, "target": target, "target_met": met,
             "guided_reached": g_n, "unguided_reached": u_n, "reach_p": reach_p, "paired": paired, "statement": text}

@@ -141,10 +141,16 @@ def test_compare_learning_speed_reliability_and_pairs():
     assert c["reach_p"] == pytest.approx(0.2105, abs=1e-4)
     # pairs by seed, only where both reached: seeds 0, 1, 3, 5, 7, 8, 9 -> equal, slower, faster, slower,
     # slower, equal, equal
-    assert c["paired"] == {"seeds": 7, "faster": 1, "equal": 3, "slower": 3}
+    assert c["paired"] == {"seeds": 7, "faster": 1, "equal": 3, "slower": 3, "sign_p": 0.625}  # 2 * 5/16
     assert "Fisher's exact p = 0.21" in c["statement"]
-    assert "On the 7 seeds both reached it, guided got there first in 1, at the same evaluation in 3, later in 3" \
+    assert "On the 7 seeds both reached it, guided got there first in 1, at the same evaluation in 3, later in 3 (sign test p = 0.625)" \
         in c["statement"]
     # seeds only one summary has are not paired
     c2 = T.compare_learning_speed(_summary([100, 200]), _summary([300]))
-    assert c2["paired"] == {"seeds": 1, "faster": 1, "equal": 0, "slower": 0} and c2["reach_p"] == 1.0
+    assert c2["paired"] == {"seeds": 1, "faster": 1, "equal": 0, "slower": 0, "sign_p": 1.0} and c2["reach_p"] == 1.0
+    # only ties: no sign test
+    c3 = T.compare_learning_speed(_summary([100]), _summary([100]))
+    assert c3["paired"]["sign_p"] is None and "sign test" not in c3["statement"]
+    # 1 faster against 10 slower: p = 2 * 12 / 2048
+    c4 = T.compare_learning_speed(_summary([100] + [300] * 10), _summary([200] + [100] * 10))
+    assert c4["paired"]["sign_p"] == pytest.approx(24 / 2048)
