@@ -340,19 +340,29 @@ def _agreement(labels, tasks) -> dict:
     return cluster_agreement(labels, tasks)
 
 
-def _progress(iterable, cfg: EvalConfig, **kw):
-    from tqdm.auto import tqdm
-
-    return tqdm(iterable, disable=not cfg.progress, **kw)
-
-
 # ---------------------------------------------------------------------------------------
 # the protocols
 def _executor():
-    """The current executor of :func:`sa_gym.executors.use_executor` (``None``: loops here)."""
-    from sa_gym.executors import current_executor
+    """The current executor of :func:`sa_gym.executors.use_executor`, else a loop here."""
+    from sa_gym.executors import Executor, current_executor
 
-    return current_executor()
+    return current_executor() or Executor()
+
+
+def _office(dataset, cfg: EvalConfig) -> _Features:
+    return _Features.of(_select(dataset, "office", OFFICE_TASKS, cfg), cfg.step_stride)
+
+
+def _cluttered(dataset, cfg: EvalConfig) -> _Features:
+    return _Features.of(_select(dataset, "cluttered", NEW_TASKS, cfg), cfg.step_stride)
+
+
+def _save(out_dir, name: str, result: Mapping, dataset, cfg: EvalConfig, seed: int, feats: _Features) -> None:
+    """``<name>.json`` (ours, the paper's, the run's metadata) and ``<name>.md`` in ``out_dir``."""
+    paper, fmt = {"table1": (PAPER_TABLE1, format_table1), "table2": (PAPER_TABLE2, format_table2),
+                  "table3": (PAPER_TABLE3, format_table3)}[name]
+    _write(out_dir, name, {name: result, f"paper_{name}": paper, "meta": _meta(dataset, cfg, seed, feats)},
+           fmt(result))
 
 
 def _unit_resources(cfg: EvalConfig) -> dict:
@@ -385,20 +395,13 @@ def table1(dataset, fractions: Sequence[float] = (0.25, 0.5, 0.75), seed: int = 
     capacity, n_basis, ...}, svm: {acr, micad, n_support, ...}, t_test: {cr, icad}}, ...}``.
     """
     cfg = _config(config)
-    feats = _Features.of(_select(dataset, "office", OFFICE_TASKS, cfg), cfg.step_stride)
-    executor = _executor()
-    if executor is not None:  # one unit per test fraction
-        entries = executor.map(_table1_fraction, [float(f) for f in fractions], shared={
-            "feats": feats, "cfg": cfg, "seed": seed}, resources=_unit_resources(cfg),
-            progress=cfg.progress, desc="Table 1 (test fractions)")
-    else:
-        entries = [_table1_fraction(f, feats, cfg, seed)
-                   for f in _progress(fractions, cfg, desc="Table 1 (test fractions)")]
+    feats = _office(dataset, cfg)
+    entries = _executor().map(_table1_fraction, [float(f) for f in fractions], shared={  # a unit per fraction
+        "feats": feats, "cfg": cfg, "seed": seed}, resources=_unit_resources(cfg),
+        progress=cfg.progress, desc="Table 1 (test fractions)")
     result = {_fkey(f): entry for f, entry in zip(fractions, entries)}
     if out_dir is not None:
-        _write(out_dir, "table1", {"table1": result, "paper_table1": PAPER_TABLE1,
-                                   "meta": _meta(dataset, cfg, seed, feats)},
-               format_table1(result))
+        _save(out_dir, "table1", result, dataset, cfg, seed, feats)
     return result
 
 
@@ -407,19 +410,22 @@ def table2(dataset, seed: int = 0, config: EvalConfig | str | None = None,
     """Table 2 (Sec. 4.3): train on all office demonstrations (DC/OI/WF/OB), recognise the new
     task types WI/RD/GC in ``cluttered`` over the cluttered scenario's candidates."""
     cfg = _config(config)
-    train = _Features.of(_select(dataset, "office", OFFICE_TASKS, cfg), cfg.step_stride)
-    test = _Features.of(_select(dataset, "cluttered", NEW_TASKS, cfg), cfg.step_stride)
+    train = _office(dataset, cfg)
+    result, _ = _table2_fit(train, _cluttered(dataset, cfg), cfg, seed)
+    if out_dir is not None:
+        _save(out_dir, "table2", result, dataset, cfg, seed, train)
+    return result
+
+
+def _table2_fit(train: _Features, test: _Features, cfg: EvalConfig, seed: int):
+    """Table 2 and the clusterer of all office features it fitted (Fig. 2 plots the same fit)."""
     X_train = train.gt.X
     clusterer, labels, recs, timings = _fit_models(X_train, train.episode, cfg, seed)
     result = {"n_train": int(X_train.shape[0]), "n_clusters": int(clusterer.n_clusters_),
               "cluster_agreement": _agreement(labels, train.task)}
     result.update(_candidate_metrics(recs, test, np.ones(test.episode.size, bool), X_train, labels))
     result["timings"] = timings
-    if out_dir is not None:
-        _write(out_dir, "table2", {"table2": result, "paper_table2": PAPER_TABLE2,
-                                   "meta": _meta(dataset, cfg, seed, train)},
-               format_table2(result))
-    return result
+    return result, clusterer
 
 
 def _pair_key(tasks) -> str:
@@ -463,20 +469,22 @@ def table3(dataset, seed: int = 0, config: EvalConfig | str | None = None,
     keyed by the TEST task types, like the paper's rows.
     """
     cfg = _config(config)
-    feats = _Features.of(_select(dataset, "office", OFFICE_TASKS, cfg), cfg.step_stride)
-    pairs = list(itertools.combinations(OFFICE_TASKS, 2))
-    executor = _executor()
-    if executor is not None:  # one unit per training pair
-        entries = executor.map(_table3_pair, pairs, shared={"feats": feats, "cfg": cfg, "seed": seed},
-                               resources=_unit_resources(cfg), progress=cfg.progress, desc="Table 3 (training pairs)")
-    else:
-        entries = [_table3_pair(p, feats, cfg, seed) for p in _progress(pairs, cfg, desc="Table 3 (training pairs)")]
-    result = {_pair_key(tuple(t for t in OFFICE_TASKS if t not in p)): e for p, e in zip(pairs, entries)}
+    feats = _office(dataset, cfg)
+    pairs = _TABLE3_PAIRS
+    entries = _executor().map(_table3_pair, pairs, shared={"feats": feats, "cfg": cfg, "seed": seed},  # a unit per pair
+                              resources=_unit_resources(cfg), progress=cfg.progress, desc="Table 3 (training pairs)")
+    result = _table3_result(entries)
     if out_dir is not None:
-        _write(out_dir, "table3", {"table3": result, "paper_table3": PAPER_TABLE3,
-                                   "meta": _meta(dataset, cfg, seed, feats)},
-               format_table3(result))
+        _save(out_dir, "table3", result, dataset, cfg, seed, feats)
     return result
+
+
+#: Table 3's training pairs (the table's rows are the other two task types)
+_TABLE3_PAIRS = list(itertools.combinations(OFFICE_TASKS, 2))
+
+
+def _table3_result(entries: Sequence[dict]) -> dict:
+    return {_pair_key(tuple(t for t in OFFICE_TASKS if t not in p)): e for p, e in zip(_TABLE3_PAIRS, entries)}
 
 
 def fig2(dataset, seed: int = 0, config: EvalConfig | str | None = None,
@@ -490,15 +498,19 @@ def fig2(dataset, seed: int = 0, config: EvalConfig | str | None = None,
     from sa_gym.learning import MotionClusterer
 
     cfg = _config(config)
-    feats = _Features.of(_select(dataset, "office", OFFICE_TASKS, cfg), cfg.step_stride)
-    X = feats.gt.X
+    feats = _office(dataset, cfg)
     if clusterer is None:
         clusterer = MotionClusterer(**{"random_state": seed, "progress": cfg.progress,
-                                       **dict(cfg.clusterer)}).fit(X)
-    elif getattr(clusterer, "labels_", np.zeros(0)).shape != (X.shape[0],):
+                                       **dict(cfg.clusterer)}).fit(feats.gt.X)
+    elif getattr(clusterer, "labels_", np.zeros(0)).shape != (feats.gt.X.shape[0],):
         raise ValueError("clusterer was not fitted on these features (labels_ has a different "
                          "length); pass clusterer=None to fit one.")
-    labels = np.asarray(clusterer.labels_)
+    return _fig2_of(feats, np.asarray(clusterer.labels_), dataset, cfg, seed, out_dir)
+
+
+def _fig2_of(feats: _Features, labels: np.ndarray, dataset, cfg: EvalConfig, seed: int, out_dir) -> dict:
+    """Fig. 2 from the cluster labels of all office features."""
+    X = feats.gt.X
     counts = {int(c): {t: int(np.sum((labels == c) & (feats.task == t))) for t in OFFICE_TASKS}
               for c in np.unique(labels)}
     result = {"n_points": int(X.shape[0]), "n_clusters": int(np.unique(labels).size),
@@ -514,21 +526,42 @@ def fig2(dataset, seed: int = 0, config: EvalConfig | str | None = None,
     return result
 
 
-def run_all(dataset, seed: int = 0, config: EvalConfig | str | None = None,
-            out_dir: str | os.PathLike | None = None) -> dict:
-    """Tables 1-3 and Fig. 2 (Fig. 2 reuses Table 2's clustering of all office data); with
-    ``out_dir`` also ``results.json`` and ``report.md`` holding all of them."""
-    from sa_gym.learning import MotionClusterer
+def _paper_unit(unit: tuple[str, Any], feats: _Features, cluttered: _Features, cfg: EvalConfig, seed: int):
+    """One unit of :func:`run_all`: a Table 1 fraction, Table 2 (with its clusterer), a Table 3 pair."""
+    kind, arg = unit
+    if kind == "table1":
+        return _table1_fraction(arg, feats, cfg, seed)
+    if kind == "table2":
+        return _table2_fit(feats, cluttered, cfg, seed)
+    return _table3_pair(arg, feats, cfg, seed)
 
+
+def run_all(dataset, seed: int = 0, config: EvalConfig | str | None = None,
+            out_dir: str | os.PathLike | None = None, fractions: Sequence[float] = (0.25, 0.5, 0.75)) -> dict:
+    """Tables 1-3 and Fig. 2; with ``out_dir`` also ``results.json`` and ``report.md`` holding
+    all of them.
+
+    Every fit is one unit of the current executor (:func:`sa_gym.executors.use_executor`; else
+    one after the other here): Table 2 (first: the longest), Table 1's test fractions, Table 3's
+    training pairs. Fig. 2 plots Table 2's clustering of all office features (the same data,
+    seed and settings), so it needs no fit of its own. The results are those of
+    :func:`table1`, :func:`table2`, :func:`fig2` and :func:`table3` called one by one.
+    """
     cfg = _config(config)
     t0 = time.perf_counter()
-    res = {"table1": table1(dataset, seed=seed, config=cfg, out_dir=out_dir)}
-    res["table2"] = table2(dataset, seed=seed, config=cfg, out_dir=out_dir)
-    # the same fit as Table 2's (same data, same seed, same settings): deterministic
-    feats = _Features.of(_select(dataset, "office", OFFICE_TASKS, cfg), cfg.step_stride)
-    clu = MotionClusterer(**{"random_state": seed, **dict(cfg.clusterer)}).fit(feats.gt.X)
-    res["fig2"] = fig2(dataset, seed=seed, config=cfg, out_dir=out_dir, clusterer=clu)
-    res["table3"] = table3(dataset, seed=seed, config=cfg, out_dir=out_dir)
+    feats = _office(dataset, cfg)
+    units = ([("table2", None)] + [("table1", float(f)) for f in fractions]
+             + [("table3", p) for p in _TABLE3_PAIRS])
+    out = _executor().map(_paper_unit, units, shared={"feats": feats, "cluttered": _cluttered(dataset, cfg),
+                                                      "cfg": cfg, "seed": seed},
+                          resources=_unit_resources(cfg), progress=cfg.progress, desc="Tables 1-3 (fits)")
+    (table2_result, clusterer), t1, t3 = out[0], out[1:1 + len(fractions)], out[1 + len(fractions):]
+    res = {"table1": {_fkey(f): e for f, e in zip(fractions, t1)}, "table2": table2_result}
+    res["fig2"] = _fig2_of(feats, np.asarray(clusterer.labels_), dataset, cfg, seed, out_dir)
+    res["table3"] = _table3_result(t3)
+    if out_dir is not None:
+        for name in ("table1", "table2", "table3"):
+            _save(out_dir, name, res[name], dataset, cfg, seed, feats)
     res["meta"] = {**_meta(dataset, cfg, seed, feats), "seconds": time.perf_counter() - t0}
     if out_dir is not None:
         md = "\n\n".join([format_findings(res), format_table1(res["table1"]), format_table2(res["table2"]),

@@ -15,6 +15,7 @@ from sa_gym.evaluation import (
     PAPER_TABLE3,
     EvalConfig,
     fig2,
+    run_all,
     split_trajectories,
     table1,
     table2,
@@ -117,6 +118,30 @@ def test_fig2_writes_a_png(demos, tiny, tmp_path):
     counts = sum(sum(c.values()) for c in res["counts"].values())
     assert counts == res["n_points"] == sum(res["points_by_task"].values())
     assert not list(tmp_path.glob(".*"))  # no temporary files left behind
+
+
+def _without_timings(o):
+    if isinstance(o, dict):
+        return {k: _without_timings(v) for k, v in o.items() if k not in ("timings", "seconds")}
+    return o
+
+
+def test_run_all_gives_the_tables_of_the_separate_calls(demos, tiny, tmp_path):
+    """All fits as units of one map, Fig. 2 from Table 2's clustering: the same as one by one."""
+    res = run_all(demos, seed=0, config=tiny, out_dir=tmp_path / "all")
+    one = tmp_path / "one"
+    separate = {"table1": table1(demos, seed=0, config=tiny, out_dir=one),
+                "table2": table2(demos, seed=0, config=tiny, out_dir=one),
+                "fig2": fig2(demos, seed=0, config=tiny, out_dir=one),
+                "table3": table3(demos, seed=0, config=tiny, out_dir=one)}
+    for name, value in separate.items():
+        assert _without_timings(res[name]) == _without_timings(value), name
+        a = json.loads((tmp_path / "all" / f"{name}.json").read_text())
+        b = json.loads((one / f"{name}.json").read_text())
+        assert _without_timings(a) == _without_timings(b), name
+    assert (tmp_path / "all" / "fig2.png").read_bytes() == (one / "fig2.png").read_bytes()
+    saved = json.loads((tmp_path / "all" / "results.json").read_text())
+    assert list(saved) == ["table1", "table2", "fig2", "table3", "meta", "paper"]
 
 
 def test_missing_scenario_raises(demos, tiny):
