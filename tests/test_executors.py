@@ -204,6 +204,24 @@ def test_tiny_study_results_are_the_same_under_local_and_ray(ray_executor, tmp_p
             == _results(tmp_path / "ray" / "guidance" / "guidance.json"))
 
 
+def test_segmentation_units_on_ray_give_the_same_results(ray_executor, tmp_path):
+    """The demonstrations per variant and every (map, variant) segmentation as Ray units."""
+    from sa_gym.evaluation.segmentation import evaluate_segmentation
+
+    kw = dict(variants=("one_cycle_30s", "two_cycles_30s"), feature_maps=("paper", "levers"))
+    local = evaluate_segmentation(tmp_path / "local", "tiny", **kw)
+    with use_executor(ray_executor):
+        on_ray = evaluate_segmentation(tmp_path / "ray", "tiny", **kw)
+    def strip(r):  # as JSON text: a one-cycle variant's re-identification rate is NaN
+        return json.dumps({**r, "elapsed_s": None, "maps": {
+            m: {k: v for k, v in x.items() if k != "throughput_samples_per_s"} for m, x in r["maps"].items()}})
+
+    assert set(local["maps"]) == {"paper", "levers"} and len(local["maps"]["levers"]["variants"]) == 2
+    assert strip(local) == strip(on_ray)
+    assert local["figures"] == on_ray["figures"] == ["fig5_paper.png", "fig7_paper.png", "fig5_levers.png",
+                                                     "fig7_levers.png"]
+
+
 # ------------------------------------------------------------------------------- ray cluster
 def _free_port() -> int:
     with socket.socket() as s:

@@ -369,7 +369,6 @@ def evaluate_segmentation(
         ``variants`` (per-variant metrics), ``summary`` (means and the targets' checks) and
         ``key_poses``; ``throughput_samples_per_s`` per map.
     """
-    from sa_gym.assist.task_structure import TaskStructure
     from sa_gym.operators.excavator import FIG7_VARIANTS
 
     cfg_ = SegmentationConfig.coerce(config, **changes)
@@ -389,12 +388,16 @@ def evaluate_segmentation(
     n_tuning_episodes = int(cfg_.n_tuning_episodes or n_episodes)
     tune = bool(cfg_.tune)
     t_start = time.perf_counter()
-    data = {v: collect_expert_demos(v, n_episodes, eval_seed, lever_noise=lever_noise, progress=progress)
-            for v in variants}
-    tuning = None
+    from sa_gym.executors import Executor, current_executor
+
+    executor = current_executor() or Executor()
+    collections = [(v, n_episodes, int(eval_seed)) for v in variants]
     if tune:
-        tuning = {v: collect_expert_demos(v, n_tuning_episodes, tuning_seed, lever_noise=lever_noise,
-                                          progress=progress) for v in variants}
+        collections += [(v, n_tuning_episodes, int(tuning_seed)) for v in variants]
+    demos = executor.map(_collect_unit, collections, shared={"lever_noise": float(lever_noise)},
+                         progress=progress, desc="expert demonstrations")
+    data = dict(zip(variants, demos[:len(variants)]))
+    tuning = dict(zip(variants, demos[len(variants):])) if tune else None
     results: dict[str, Any] = {
         "settings": {"n_episodes": n_episodes, "eval_seed": int(eval_seed),
                      "tuning_seed": int(tuning_seed), "tuned": tune,
@@ -403,32 +406,27 @@ def evaluate_segmentation(
                      "durations_s": {v: [float(ep.n_steps * 0.1) for ep in data[v]] for v in variants}},
         "maps": {},
     }
-    runs: dict[str, dict[str, Any]] = {}
+    chosen, tuning_tables = {}, {}
     for fmap in feature_maps:
         cfg = copy.deepcopy(dict((configs or {}).get(fmap, DEFAULT_SEGMENTERS[fmap])))
-        tuning_table = None
+        tuning_tables[fmap] = None
         if tune:
             cfg, table = tune_segmenter(fmap, tuning, tolerance=tolerance, base=cfg, backend=_sweep_backend())
-            tuning_table = [{k: r[k] for k in ("params", "f1", "ari", "reidentification_rate", "n_models",
-                                               "objective")} for r in table[:5]]
-        per, structures, runs[fmap] = {}, {}, {}
-        n_samples, seconds = 0, 0.0
-        for v in variants:
-            t0 = time.perf_counter()
-            seg, fs, lab = segment_demos(data[v], cfg)
-            seconds += time.perf_counter() - t0
-            n_samples += fs.X.shape[0]
-            per[v] = segmentation_metrics(lab, fs.labels["phase"], tolerance=tolerance, n_models=seg.n_models_)
-            eps = [lab[fs.episode == e] for e in np.unique(fs.episode)]
-            poses = [fs.pose[fs.episode == e] for e in np.unique(fs.episode)]
-            st = TaskStructure.from_segmentation(eps, poses)
-            structures[v] = st
-            kp = key_poses_found(st.end_poses_, _true_key_poses(data[v]))
-            per[v]["n_clusters_structure"] = st.n_clusters
-            per[v]["order"] = list(st.order_)
-            per[v]["key_poses_found"] = kp["found"]
-            per[v]["key_pose_distance"] = kp["mean_distance"]
-            runs[fmap][v] = (seg, fs, lab, st)
+            tuning_tables[fmap] = [{k: r[k] for k in ("params", "f1", "ari", "reidentification_rate", "n_models",
+                                                      "objective")} for r in table[:5]]
+        chosen[fmap] = cfg
+    units = [(fmap, v) for fmap in feature_maps for v in variants]
+    done = dict(zip(units, executor.map(_variant_unit, units, shared={
+        "data": data, "configs": chosen, "tolerance": int(tolerance)}, progress=progress,
+        desc="segmentation (map x variant)")))
+    runs: dict[str, dict[str, Any]] = {}
+    for fmap in feature_maps:
+        cfg, tuning_table = chosen[fmap], tuning_tables[fmap]
+        per = {v: done[fmap, v]["metrics"] for v in variants}
+        structures = {v: done[fmap, v]["structure"] for v in variants}
+        runs[fmap] = {v: done[fmap, v] for v in variants}
+        n_samples = sum(done[fmap, v]["n_samples"] for v in variants)
+        seconds = sum(done[fmap, v]["seconds"] for v in variants)
         agg = _aggregate(per)
         summary = {
             **agg,
@@ -453,6 +451,35 @@ def evaluate_segmentation(
         _atomic_write(out / "segmentation.json", dumps_json(results))
         _atomic_write(out / "segmentation.md", format_markdown(results))
     return results
+
+
+def _collect_unit(unit: tuple[str, int, int], lever_noise: float):
+    """One unit of :func:`evaluate_segmentation`: ``n`` expert demonstrations of a variant."""
+    variant, n, seed = unit
+    return collect_expert_demos(variant, n, seed, lever_noise=lever_noise, progress=False)
+
+
+def _variant_unit(unit: tuple[str, str], data: Mapping[str, Any], configs: Mapping[str, Mapping[str, Any]],
+                  tolerance: int) -> dict[str, Any]:
+    """One unit of :func:`evaluate_segmentation`: a variant's demonstrations segmented with a
+    map's settings; the metrics, the task structure, and what the figures show."""
+    from sa_gym.assist.task_structure import TaskStructure
+
+    fmap, v = unit
+    t0 = time.perf_counter()
+    seg, fs, lab = segment_demos(data[v], configs[fmap])
+    seconds = time.perf_counter() - t0
+    metrics = segmentation_metrics(lab, fs.labels["phase"], tolerance=tolerance, n_models=seg.n_models_)
+    eps = [lab[fs.episode == e] for e in np.unique(fs.episode)]
+    poses = [fs.pose[fs.episode == e] for e in np.unique(fs.episode)]
+    st = TaskStructure.from_segmentation(eps, poses)
+    kp = key_poses_found(st.end_poses_, _true_key_poses(data[v]))
+    metrics["n_clusters_structure"] = st.n_clusters
+    metrics["order"] = list(st.order_)
+    metrics["key_poses_found"] = kp["found"]
+    metrics["key_pose_distance"] = kp["mean_distance"]
+    return {"metrics": metrics, "structure": st, "features": fs, "labels": lab, "n_models": int(seg.n_models_),
+            "seconds": seconds, "n_samples": int(fs.X.shape[0])}
 
 
 def _jsonable_config(cfg: Mapping[str, Any]) -> dict[str, Any]:
@@ -536,7 +563,7 @@ def _figures(out: Path, runs, data, variants) -> list[str]:
     for fmap, per in runs.items():
         # Fig. 5: input and observation of the first demonstration of the first variant
         v0 = variants[0]
-        seg, fs, lab, st = per[v0]
+        fs, lab = per[v0]["features"], per[v0]["labels"]
         rows = fs.episode == 0
         t = np.arange(rows.sum())
         ep = data[v0][0]
@@ -572,20 +599,20 @@ def _figures(out: Path, runs, data, variants) -> list[str]:
         # Fig. 7: the three variants and the cluster end poses found
         fig, axes = plt.subplots(len(variants) + 1, 1, figsize=(9, 2.3 * (len(variants) + 1)))
         for ax, v in zip(axes, variants):
-            seg, fs, lab, st = per[v]
+            fs, lab = per[v]["features"], per[v]["labels"]
             rows = fs.episode == 0
             t = np.arange(rows.sum())
             for i, nm in enumerate(("h", "r", "theta", "beta")):
                 ax.plot(t, fs.pose[rows][:, i], color=colors(i), label=nm)
             for c in np.flatnonzero(lab[rows][1:] != lab[rows][:-1]) + 1:
                 ax.axvline(c, color="k", ls=":", lw=1)
-            ax.set_title(f"{v}: {seg.n_models_} models", fontsize=9)
+            ax.set_title(f"{v}: {per[v]['n_models']} models", fontsize=9)
         axes[0].legend(fontsize=7, ncol=4)
         ax = axes[-1]
         key = _true_key_poses(data[variants[0]])
         ax.scatter(key[:, 2], key[:, 0], marker="x", s=80, color="k", label="true key poses")
         for j, v in enumerate(variants):
-            st = per[v][3]
+            st = per[v]["structure"]
             ax.scatter(st.end_poses_[:, 2], st.end_poses_[:, 0], s=30, facecolors="none",
                        edgecolors=colors(j), label=f"end poses {v}")
         ax.set_xlabel("theta (rad)")
