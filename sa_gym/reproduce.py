@@ -369,16 +369,10 @@ def _stage_rl(ctx: StageContext):
     # the runs are built in ctx.work and moved to DIR/rl/ afterwards: their JSON files record
     # the final paths, relative to DIR like every path in results.json
     final = Path("rl")
-    executor = current_executor()
-    if executor is not None:  # conditions x seeds as units of one map
-        specs = [dict(recipe=p["recipe"], guidance=g, seeds=seeds, out_dir=ctx.work / f"excavator_{g}",
-                      record_dir=final / f"excavator_{g}", **common) for g in ("none", "hint")]
-        runs.update(zip(("excavator_none", "excavator_hint"),
-                        training.train_runs(specs, executor, progress=ctx.progress)))
-    for guidance in () if executor is not None else ("none", "hint"):
-        runs[f"excavator_{guidance}"] = training.train(
-            p["recipe"], guidance=guidance, seeds=seeds, out_dir=ctx.work / f"excavator_{guidance}",
-            record_dir=final / f"excavator_{guidance}", **common)
+    executor = current_executor()  # conditions x seeds as units of one map (None: one after the other here)
+    specs = [dict(recipe=p["recipe"], guidance=g, seeds=seeds, out_dir=ctx.work / f"excavator_{g}",
+                  record_dir=final / f"excavator_{g}", **common) for g in ("none", "hint")]
+    runs.update(zip(("excavator_none", "excavator_hint"), training.train_runs(specs, executor, progress=ctx.progress)))
     result: dict[str, Any] = {"recipe": p["recipe"], "seeds": seeds, "total_timesteps": int(p["total_timesteps"]),
                               "excavator": {"unguided": runs["excavator_none"], "guided": runs["excavator_hint"]}}
     panels = [("excavator (PPO)", {"unguided": runs["excavator_none"], "hint (guided)": runs["excavator_hint"]})]
@@ -398,19 +392,11 @@ def _stage_rl(ctx: StageContext):
         rec, fit_s = _indoor_recognizer(p["recognizer_episodes"], ctx.seed, ctx.progress)
         iseeds = [int(s) + ctx.seed for s in p["indoor_seeds"]]
         icommon = {**common, "total_timesteps": int(p["indoor_timesteps"])}
-        if executor is not None:
-            specs = [dict(recipe=p["indoor_recipe"], assistance=a, seeds=iseeds, out_dir=ctx.work / f"indoor_{a}",
-                          record_dir=final / f"indoor_{a}", **icommon,
-                          **({"assistance_kwargs": {"recognizer": rec}} if a == "blend" else {}))
-                     for a in ("none", "blend")]
-            runs.update(zip(("indoor_none", "indoor_blend"), training.train_runs(specs, executor,
-                                                                                  progress=ctx.progress)))
-        for assistance in () if executor is not None else ("none", "blend"):
-            kw = {"assistance_kwargs": {"recognizer": rec}} if assistance == "blend" else {}
-            runs[f"indoor_{assistance}"] = training.train(
-                p["indoor_recipe"], assistance=assistance, seeds=iseeds,
-                out_dir=ctx.work / f"indoor_{assistance}", record_dir=final / f"indoor_{assistance}",
-                **icommon, **kw)
+        specs = [dict(recipe=p["indoor_recipe"], assistance=a, seeds=iseeds, out_dir=ctx.work / f"indoor_{a}",
+                      record_dir=final / f"indoor_{a}", **icommon,
+                      **({"assistance_kwargs": {"recognizer": rec}} if a == "blend" else {}))
+                 for a in ("none", "blend")]
+        runs.update(zip(("indoor_none", "indoor_blend"), training.train_runs(specs, executor, progress=ctx.progress)))
         result["indoor"] = {"recipe": p["indoor_recipe"], "recognizer_fit_seconds": fit_s,
                             "unassisted": runs["indoor_none"], "assisted": runs["indoor_blend"],
                             "assistance_speeds_learning": training.compare_learning_speed(

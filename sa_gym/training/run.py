@@ -780,12 +780,12 @@ def train(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = 
             default ``out_dir``): for a run built in a scratch folder and moved to
             ``record_dir`` afterwards, so that every recorded path exists once it is in place.
 
+        executor: where the seeds run (:mod:`sa_gym.executors`; default the current one, else
+            one after the other here): :func:`train_runs`.
+
     One run per ``out_dir``: the lock ``out_dir/.sa_gym.lock`` (:mod:`sa_gym._lock`) is held
     while training; a second run on the same folder raises
     :class:`~sa_gym._lock.DirectoryBusyError` before touching anything.
-
-        executor: where the seeds run (:mod:`sa_gym.executors`; default the current one, else
-            one after the other here): :func:`train_runs`.
 
     Returns:
         The JSON-able summary also written to ``out_dir/summary.json``: settings, one result
@@ -795,46 +795,20 @@ def train(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str | None = 
     from sa_gym.executors import current_executor
 
     executor = executor if executor is not None else current_executor()
-    if executor is not None:
-        return train_runs([dict(recipe=recipe, env_id=env_id, guidance=guidance, assistance=assistance, seeds=seeds,
-                                total_timesteps=total_timesteps, out_dir=out_dir, env_kwargs=env_kwargs,
-                                wrapper_kwargs=wrapper_kwargs, assistance_kwargs=assistance_kwargs, n_envs=n_envs,
-                                eval_every=eval_every, eval_episodes=eval_episodes, vec_env=vec_env,
-                                retention=retention, record_dir=record_dir)], executor, progress=progress)[0]
-    plan = plan_training(recipe, env_id, guidance=guidance, assistance=assistance, seeds=seeds,
-                         total_timesteps=total_timesteps, env_kwargs=env_kwargs, wrapper_kwargs=wrapper_kwargs,
-                         assistance_kwargs=assistance_kwargs, n_envs=n_envs, eval_every=eval_every,
-                         eval_episodes=eval_episodes, vec_env=vec_env, retention=retention)
-    out = Path(out_dir)
-    shown = out if record_dir is None else Path(record_dir)  # the folder the JSON files name
-    with lock_directory(out):  # one run per out_dir: no interleaved logs, no clobbered models
-        from tqdm.auto import tqdm
-
-        _claim_run_folder(out, plan.run_config())
-        log_formats = ["csv"] + (["tensorboard"] if _tensorboard_available() else [])
-        results: dict[int, dict] = {}
-        bar = tqdm(plan.seeds, desc=f"{plan.recipe.name} guidance={guidance} assistance={assistance}", unit="seed",
-                   disable=not progress, dynamic_ncols=True)
-        try:
-            for seed in bar:
-                results[seed] = train_seed(plan, seed, out / f"seed_{seed}", shown_dir=shown / f"seed_{seed}",
-                                           log_formats=log_formats, progress=progress)
-                if progress and not results[seed].get("skipped"):
-                    bar.set_postfix(success=f"{results[seed]['final']['success_rate']:.2f}")
-        finally:
-            bar.close()
-        summary = summarize_training(plan, results, shown, log_formats)
-        atomic_write_json(out / "summary.json", summary)
-        return jsonable(summary)
+    return train_runs([dict(recipe=recipe, env_id=env_id, guidance=guidance, assistance=assistance, seeds=seeds,
+                            total_timesteps=total_timesteps, out_dir=out_dir, env_kwargs=env_kwargs,
+                            wrapper_kwargs=wrapper_kwargs, assistance_kwargs=assistance_kwargs, n_envs=n_envs,
+                            eval_every=eval_every, eval_episodes=eval_episodes, vec_env=vec_env,
+                            retention=retention, record_dir=record_dir)], executor, progress=progress)[0]
 
 
 def _seed_unit(unit: tuple[int, int], plans: Sequence[TrainingPlan], dirs: Sequence[tuple[str, str]],
-               log_formats: Sequence[str]) -> dict[str, Any]:
+               log_formats: Sequence[str], progress: bool = False) -> dict[str, Any]:
     """One executor unit of :func:`train_runs`: seed ``unit[1]`` of run ``unit[0]``."""
     run, seed = unit
     out, shown = (Path(d) for d in dirs[run])
     return train_seed(plans[run], seed, out / f"seed_{seed}", shown_dir=shown / f"seed_{seed}",
-                      log_formats=log_formats, progress=False)
+                      log_formats=log_formats, progress=progress)
 
 
 def train_runs(runs: Sequence[Mapping[str, Any]], executor=None, *, progress: bool = True) -> list[dict[str, Any]]:
@@ -871,7 +845,10 @@ def train_runs(runs: Sequence[Mapping[str, Any]], executor=None, *, progress: bo
             _claim_run_folder(Path(out), plan.run_config())
         units = [(r, seed) for r, plan in enumerate(plans) for seed in plan.seeds]
         rec = plans[0].recipe
-        out = executor.map(_seed_unit, units, shared={"plans": plans, "dirs": dirs, "log_formats": log_formats},
+        # a bar over each seed's steps too when the seeds run one after the other in this process
+        in_process = executor.is_local and getattr(executor, "n_jobs", 1) == 1
+        out = executor.map(_seed_unit, units, shared={"plans": plans, "dirs": dirs, "log_formats": log_formats,
+                                                      "progress": bool(progress and in_process)},
                            resources={"num_cpus": max(int(p.recipe.torch_threads) for p in plans)},
                            progress=progress, desc=f"{rec.name}: runs x seeds")
         results: list[dict[int, dict]] = [{} for _ in plans]
