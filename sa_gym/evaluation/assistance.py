@@ -368,11 +368,11 @@ def evaluate_assistance(config: AssistEvalConfig | str | None = None, out_dir: s
         executor: where the cells run (:mod:`sa_gym.executors`; default the current one, else
             ``config.n_jobs`` joblib processes here); the recogniser goes to the workers once.
     """
-    from sa_gym.executors import current_executor
+    from sa_gym.executors import LocalExecutor, current_executor
 
-    executor = executor if executor is not None else current_executor()
     config = AssistEvalConfig.coerce(config)
     config.validate()
+    executor = executor or current_executor() or LocalExecutor(n_jobs=config.n_jobs)
     t_start = time.perf_counter()
     if recognizer is None:
         recognizer, ds, fit_s = fit_assistance_models(config)
@@ -382,18 +382,8 @@ def evaluate_assistance(config: AssistEvalConfig | str | None = None, out_dir: s
         models = {"source": "given recogniser"}
     models.update(n_clusters=int(recognizer.n_clusters_), classifier=type(recognizer.classifier_).__name__)
     jobs = [(op, float(lat), pol) for op in config.operators for lat in config.latencies for pol in config.policies]
-    if executor is not None:
-        out = executor.map(_cell_unit, jobs, shared={"recognizer": recognizer, "config": config},
-                           progress=progress, desc="assist-eval cells")
-    elif config.n_jobs == 1:
-        from tqdm.auto import tqdm
-
-        out = [_run_cell(recognizer, *j, config) for j in tqdm(jobs, disable=not progress, desc="assist-eval cells")]
-    else:
-        from joblib import Parallel, delayed
-
-        out = Parallel(n_jobs=config.n_jobs, verbose=5 if progress else 0)(
-            delayed(_run_cell)(recognizer, *j, config) for j in jobs)
+    out = executor.map(_cell_unit, jobs, shared={"recognizer": recognizer, "config": config},
+                       progress=progress, desc="assist-eval cells")
     records = [r for rows in out for r in rows]
     cells, claims = _summarise(records, config)
     bench = None
