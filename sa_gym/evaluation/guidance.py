@@ -444,6 +444,8 @@ class GuidanceConfig(StudyConfig):
             segmentation errors from the rest of the pipeline, not a result).
         max_episode_steps: episode limit (``None``: the registration's 3000 steps = 300 s).
         alpha: significance level of the checks.
+        n_jobs: worker processes over the novices when no executor is given (joblib; the
+            results do not depend on it).
     """
 
     n_novices: int = 20
@@ -463,6 +465,7 @@ class GuidanceConfig(StudyConfig):
     phase_diagnostic: bool = False
     max_episode_steps: int | None = None
     alpha: float = 0.05
+    n_jobs: int = 2
 
     #: ``"full"``: 20 novices, 3 demonstrations, pilot selection, the oracle bound (~2 min on
     #: 2 cores); ``"quick"``: 2 demonstrations, the default segmenter, no oracle;
@@ -470,8 +473,9 @@ class GuidanceConfig(StudyConfig):
     PRESETS: ClassVar[Mapping[str, Mapping[str, Any]]] = {
         "full": {},
         "quick": {"n_demos": 2, "select": False, "oracle": False},
-        "tiny": {"n_novices": 2, "n_demos": 2, "select": False, "oracle": False},
+        "tiny": {"n_novices": 2, "n_demos": 2, "select": False, "oracle": False, "n_jobs": 1},
     }
+    UNRECORDED: ClassVar[tuple[str, ...]] = ("n_jobs",)
 
     def validate(self) -> None:
         """``ValueError`` / ``TypeError`` naming the first bad setting."""
@@ -480,6 +484,7 @@ class GuidanceConfig(StudyConfig):
         _check_positive_int("n_novices", self.n_novices, 2)
         _check_positive_int("n_tuning", self.n_tuning, 1)
         _check_positive_int("n_demos", self.n_demos, 1)
+        _check_positive_int("n_jobs", self.n_jobs, 1)
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
             raise ValueError(f"seed={self.seed!r} must be a non-negative integer")
         if self.hint_mode not in ("pose+levers", "pose"):
@@ -556,51 +561,33 @@ def select_structure(demos, candidates: Sequence[Mapping[str, Any]], pilot_seeds
 
     Returns ``(structure, config, pilot record, the first candidate's structure)``.
     """
-    from tqdm.auto import tqdm
+    from sa_gym.executors import Executor, current_executor
 
-    from sa_gym.executors import current_executor
-
-    executor = executor if executor is not None else current_executor()
+    executor = executor or current_executor() or Executor()
     n_tuning = len(pilot_seeds)
     cands = [copy.deepcopy(dict(c)) for c in candidates]
-    learned: dict[int, Any] = {}
-    if executor is not None:  # learn every candidate's cards, then run all pilots as units
-        for i, cfg in enumerate(cands):
-            try:
-                learned[i] = learn_structure(demos, cfg, **dict(structure_kwargs or {}))
-            except (ValueError, np.linalg.LinAlgError) as exc:  # a degenerate segmentation
-                learned[i] = exc
-        units = [(e, o, "unguided") for e, o in pilot_seeds] + [
-            (e, o, i) for i in range(len(cands)) if not isinstance(learned[i], Exception) for e, o in pilot_seeds]
-        out = executor.map(_novice_unit, units, shared={"run_kw": dict(run_kw), "structures": {
-            i: v[0] for i, v in learned.items() if not isinstance(v, Exception)}}, progress=progress,
-            desc="pilot novices")
-        pilots_u = out[:n_tuning]
-        pilot_runs: dict[int, list] = {}
-        for (_, _, c), r in zip(units[n_tuning:], out[n_tuning:]):
-            pilot_runs.setdefault(c, []).append(r)
-    else:
-        pilots_u = [run_novice(e, o, "unguided", **run_kw) for e, o in
-                    tqdm(pilot_seeds, desc="pilot novices (unguided)", disable=not progress)]
-    table, default_structure = [], None
-    bar = tqdm(total=len(cands) * n_tuning, desc="pilot selection", disable=not progress or executor is not None)
+    learned: dict[int, Any] = {}  # every candidate's cards first, then all pilots as units
     for i, cfg in enumerate(cands):
         try:
-            if i in learned and isinstance(learned[i], Exception):
-                raise learned[i]
-            st, sg = learned[i] if i in learned else learn_structure(demos, cfg, **dict(structure_kwargs or {}))
+            learned[i] = learn_structure(demos, cfg, **dict(structure_kwargs or {}))
         except (ValueError, np.linalg.LinAlgError) as exc:  # a degenerate segmentation
-            table.append({"index": i, "config": cfg, "objective": float("-inf"), "error": str(exc)})
-            bar.update(n_tuning)
+            learned[i] = exc
+    units = [(e, o, "unguided") for e, o in pilot_seeds] + [
+        (e, o, i) for i in range(len(cands)) if not isinstance(learned[i], Exception) for e, o in pilot_seeds]
+    out = executor.map(_novice_unit, units, shared={"run_kw": dict(run_kw), "structures": {
+        i: v[0] for i, v in learned.items() if not isinstance(v, Exception)}}, progress=progress,
+        desc="pilot novices")
+    pilots_u = out[:n_tuning]
+    pilot_runs: dict[int, list] = {}
+    for (_, _, c), r in zip(units[n_tuning:], out[n_tuning:]):
+        pilot_runs.setdefault(c, []).append(r)
+    table, default_structure = [], None
+    for i, cfg in enumerate(cands):
+        if isinstance(learned[i], Exception):
+            table.append({"index": i, "config": cfg, "objective": float("-inf"), "error": str(learned[i])})
             continue
-        if executor is not None:
-            pg = pilot_runs[i]
-            bar.update(n_tuning)
-        else:
-            pg = []
-            for e, o in pilot_seeds:
-                pg.append(run_novice(e, o, "guided", structure=st, **run_kw))
-                bar.update(1)
+        st, sg = learned[i]
+        pg = pilot_runs[i]
         table.append({"index": i, "config": cfg, "objective": pilot_objective(pg, pilots_u),
                       "median_time": float(np.median([r["completion_time"] for r in pg])),
                       "pilot_success_rate": float(np.mean([r["success"] for r in pg])),
@@ -608,7 +595,6 @@ def select_structure(demos, candidates: Sequence[Mapping[str, Any]], pilot_seeds
                       "sequence": st.sequence_clusters_.tolist(), "structure": st})
         if i == 0:
             default_structure = st
-    bar.close()
     ranked = sorted(table, key=lambda r: (-r["objective"], r.get("median_time", np.inf), r["index"]))
     best = ranked[0]
     if not np.isfinite(best["objective"]):
@@ -649,8 +635,11 @@ def learn_guidance_structure(config: GuidanceConfig | str | None = None, *, stru
         if select:
             cands = (cfg.candidate_configs if cfg.candidate_configs is not None
                      else candidate_segmenter_configs(cfg.feature_map))
+            from sa_gym.executors import LocalExecutor, current_executor
+
             out.structure, chosen, pilot, default_structure = select_structure(
-                demos, cands, pilot_seeds, run_kw, skw, progress=progress)
+                demos, cands, pilot_seeds, run_kw, skw, progress=progress,
+                executor=current_executor() or LocalExecutor(n_jobs=cfg.n_jobs))
             out.pipeline["pilot"] = pilot
             if pilot["chosen_index"] != 0:
                 out.default_structure = default_structure
@@ -685,33 +674,22 @@ def run_conditions(config: GuidanceConfig | str | None, structures: GuidanceStru
     """Step 3 of the study: every study novice in every condition (same profile, operator seed
     and env seed); condition -> one :func:`run_novice` record per novice.
 
-    ``executor`` (:mod:`sa_gym.executors`; default the current one, else a loop here): where
-    the units (novice x condition) run; the flash cards go to the workers once."""
-    from tqdm.auto import tqdm
-
-    from sa_gym.executors import current_executor
+    ``executor`` (:mod:`sa_gym.executors`; default the current one, else ``config.n_jobs``
+    joblib processes here): where the units (novice x condition) run; the flash cards go to
+    the workers once."""
+    from sa_gym.executors import LocalExecutor, current_executor
 
     cfg = GuidanceConfig.coerce(config)
     cfg.validate()
     run_kw = cfg.run_kwargs()
     conds = structures.conditions(cfg.oracle)
     records: dict[str, list] = {c: [] for c in conds}
-    executor = executor if executor is not None else current_executor()
-    if executor is not None:
-        units = [(e, o, c) for e, o in novice_seeds(cfg.seed, cfg.n_novices, _NOVICE_TAG) for c in conds]
-        out = executor.map(_novice_unit, units, shared={"run_kw": run_kw, "structures": {
-            c: structures.structure_of(c) for c in conds}}, progress=progress, desc="guidance study")
-        for (_, _, c), r in zip(units, out):
-            records[c].append(r)
-        return records
-    bar = tqdm(total=len(conds) * cfg.n_novices, desc="guidance study", disable=not progress)
-    for e, o in novice_seeds(cfg.seed, cfg.n_novices, _NOVICE_TAG):
-        for c in conds:
-            guided = c in ("guided", "guided_default", "guided_phases")
-            records[c].append(run_novice(e, o, "guided" if guided else c,
-                                         structure=structures.structure_of(c), **run_kw))
-            bar.update(1)
-    bar.close()
+    executor = executor or current_executor() or LocalExecutor(n_jobs=cfg.n_jobs)
+    units = [(e, o, c) for e, o in novice_seeds(cfg.seed, cfg.n_novices, _NOVICE_TAG) for c in conds]
+    out = executor.map(_novice_unit, units, shared={"run_kw": run_kw, "structures": {
+        c: structures.structure_of(c) for c in conds}}, progress=progress, desc="guidance study")
+    for (_, _, c), r in zip(units, out):
+        records[c].append(r)
     return records
 
 
@@ -776,7 +754,7 @@ def guidance_study(out_dir: str | os.PathLike | None = None, config: GuidanceCon
         progress: tqdm progress bars.
         figures: write the PNGs (with ``out_dir``).
         executor: where the pilot and study novices run (:mod:`sa_gym.executors`; default the
-            current one, else this process); the results do not depend on it.
+            current one, else ``n_jobs`` joblib processes here); the results do not depend on it.
         **changes: settings of :class:`GuidanceConfig` changed from ``config``'s.
 
     Returns:
