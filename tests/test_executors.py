@@ -222,6 +222,18 @@ def test_segmentation_units_on_ray_give_the_same_results(ray_executor, tmp_path)
                                                      "fig7_levers.png"]
 
 
+def test_active_learning_units_on_ray_give_the_same_loop(ray_executor):
+    """The loop's data and its seed x known pair units (one pair with two new tasks) on Ray."""
+    from sa_gym.evaluation import introspection as intro
+
+    kw = dict(seeds=[2], config="tiny", split=(1, 1, 1), budget=1, combos=7, assist_episodes=1, max_episode_steps=30)
+    local = intro.active_learning(**kw)
+    with use_executor(ray_executor):
+        on_ray = intro.active_learning(**kw)
+    assert [(u["known"], u["new"]) for u in local["units"]][-1] == (["DC", "OI"], "OB")  # DC+OI's second new task
+    assert json.dumps(local) == json.dumps(on_ray)
+
+
 # ------------------------------------------------------------------------------- ray cluster
 def _free_port() -> int:
     with socket.socket() as s:

@@ -372,29 +372,55 @@ def pair_scores(dataset, *, seed: int = 0, config: Any = "quick", holdout: float
         "trajectory" (n,), "task" (n,), "scores": {score: (n,)}}}}``, pairs keyed by the
         unknown (test) task types as Table 3's rows.
     """
-    from tqdm.auto import tqdm
-
     from sa_gym.evaluation.paper_tables import EvalConfig
 
     cfg = EvalConfig.preset(config) if isinstance(config, str) else config
+    return _scores_of([_scores_job(dataset, cfg, seed, holdout, skip_seconds, settings)], progress)[0]
+
+
+def _scores_job(dataset, cfg, seed: int, holdout: float, skip_seconds: float, settings: Sequence[str]) -> dict:
+    """What :func:`_scores_of` needs of one :func:`pair_scores` call."""
     X, task, traj, _ = _office_features(dataset, cfg.step_stride, int(round(skip_seconds * _CONTROL_HZ)))
-    out: dict = {s: {} for s in settings}
+    return {"X": X, "task": task, "traj": traj, "cfg": cfg, "seed": int(seed), "holdout": holdout,
+            "settings": tuple(settings)}
+
+
+def _scores_of(jobs: Sequence[Mapping[str, Any]], progress: bool = False) -> list[dict]:
+    """:func:`pair_scores` of several feature sets (``jobs``: their features and settings),
+    every (job, training pair) one unit of the current executor."""
+    from sa_gym.evaluation.paper_tables import _executor, _unit_resources
+
     pairs = list(itertools.combinations(OFFICE_TASKS, 2))
-    for train_pair in tqdm(pairs, disable=not progress, desc="introspection (training pairs)", leave=False):
-        test_pair = tuple(t for t in OFFICE_TASKS if t not in train_pair)
-        key = "+".join(test_pair)
-        held = _held_out(task, traj, train_pair, holdout, seed)
-        tr = np.isin(task, train_pair) & ~np.isin(traj, held)
-        te = np.isin(task, test_pair) | np.isin(traj, held)
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message="MotionClusterer. the best fit uses all")
-            sogp, svm = _fit_recognizers(X[tr], traj[tr], cfg, seed, settings)
-        for s in settings:
-            rec = {"sogp": sogp[s], "svm": svm}
-            scores = {name: rec[who].novelty_scores(X[te], score=kind) for name, (who, kind) in SCORES.items()}
-            out[s][key] = {"train_tasks": list(train_pair), "test_tasks": list(test_pair),
-                           "n_clusters": int(sogp[s].n_clusters_), "unknown": np.isin(task[te], test_pair),
-                           "trajectory": traj[te], "task": task[te], "scores": scores}
+    units = [(j, p) for j in range(len(jobs)) for p in pairs]
+    out = _executor().map(_pair_unit, units, shared={"jobs": list(jobs)}, resources=_unit_resources(jobs[0]["cfg"]),
+                          progress=progress, desc="introspection (training pairs)")
+    results: list[dict] = [{s: {} for s in job["settings"]} for job in jobs]
+    for (j, train_pair), per_setting in zip(units, out):
+        key = "+".join(t for t in OFFICE_TASKS if t not in train_pair)
+        for s, entry in per_setting.items():
+            results[j][s][key] = entry
+    return results
+
+
+def _pair_unit(unit: tuple[int, tuple[str, str]], jobs: Sequence[Mapping[str, Any]]) -> dict:
+    """One unit of :func:`_scores_of`: the models of one training pair, their scores per setting."""
+    j, train_pair = unit
+    job = jobs[j]
+    X, task, traj, cfg, seed, settings = (job[k] for k in ("X", "task", "traj", "cfg", "seed", "settings"))
+    test_pair = tuple(t for t in OFFICE_TASKS if t not in train_pair)
+    held = _held_out(task, traj, train_pair, job["holdout"], seed)
+    tr = np.isin(task, train_pair) & ~np.isin(traj, held)
+    te = np.isin(task, test_pair) | np.isin(traj, held)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="MotionClusterer. the best fit uses all")
+        sogp, svm = _fit_recognizers(X[tr], traj[tr], cfg, seed, settings)
+    out = {}
+    for s in settings:
+        rec = {"sogp": sogp[s], "svm": svm}
+        scores = {name: rec[who].novelty_scores(X[te], score=kind) for name, (who, kind) in SCORES.items()}
+        out[s] = {"train_tasks": list(train_pair), "test_tasks": list(test_pair),
+                  "n_clusters": int(sogp[s].n_clusters_), "unknown": np.isin(task[te], test_pair),
+                  "trajectory": traj[te], "task": task[te], "scores": scores}
     return out
 
 
@@ -547,6 +573,116 @@ def _assisted_episodes(rec, tasks: Sequence[str], episodes: int, seed: int, oper
     return out
 
 
+def _loop_prep_unit(unit: tuple[str, int, Any], settings: Mapping[str, Any]):
+    """A first unit of :func:`active_learning`: ``("data", seed, tasks)`` the seed's expert
+    demonstrations and their features, split by role; ``("request", seed, new)`` the features of
+    the ``budget`` demonstrations the loop requests of the new task; ``("unassisted", seed,
+    new)`` the new task's success without assistance."""
+    from sa_gym.data import DemoDataset
+    from sa_gym.data.collect import collect_demonstrations
+    from sa_gym.features import task_features
+
+    kind, s, what = unit
+    steps = settings["max_episode_steps"]
+    if kind == "request":  # the scripted expert's demonstrations of the new task
+        demos = collect_demonstrations("office", (what,), settings["budget"], "expert", 1_000_003 + s,
+                                       progress=False, max_episode_steps=steps)
+        return task_features(demos, "ground_truth").X
+    if kind == "unassisted":
+        return _assisted_success(None, (what,), settings["assist_episodes"], s, settings["assist_operator"], False,
+                                 steps)
+    n_train, n_tune, n_eval = settings["split"]
+    ds = collect_demonstrations("office", what, n_train + n_tune + n_eval, "expert", s, progress=False,
+                                max_episode_steps=steps)
+    part = {}
+    for ep in ds:
+        k = sum(1 for e in part if e[0] == ep.task)
+        part[(ep.task, k)] = ep
+    roles = {(t, k): ("train" if k < n_train else "tune" if k < n_train + n_tune else "eval") for (t, k) in part}
+    keys = sorted(part, key=lambda tk: (OFFICE_TASKS.index(tk[0]), tk[1]))
+    data = DemoDataset([part[k] for k in keys])
+    gt = task_features(data, "ground_truth")
+    return {"gt": gt, "cand": task_features(data, "candidates"),
+            "ep_task": np.array([keys[e][0] for e in gt.episode]),
+            "ep_role": np.array([roles[keys[e]] for e in gt.episode])}
+
+
+def _loop_unit(unit: tuple[int, tuple[str, str], tuple[str, ...]], prep: Mapping[tuple, Any],
+               settings: Mapping[str, Any]) -> list[dict]:
+    """A second unit of :func:`active_learning`: seed ``s``'s recogniser of the known ``pair``,
+    then the loop for each of its ``news`` (the module docstring); one record per new task."""
+    from sa_gym.assist import TaskRecognizer
+    from sa_gym.learning import MotionClusterer, SOGPClassifier
+
+    s, pair, news = unit
+    d = prep["data", s, None]
+    gt, cand, ep_task, ep_role = d["gt"], d["cand"], d["ep_task"], d["ep_role"]
+    cfg, score, false_alarm = settings["cfg"], settings["score"], settings["false_alarm"]
+    demo_steps, min_command = settings["demo_steps"], settings["min_command"]
+    assist_episodes, steps = settings["assist_episodes"], settings["max_episode_steps"]
+    known = np.isin(ep_task, pair)
+    tr = known & (ep_role == "train")
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="MotionClusterer. the best fit uses all")
+        base = TaskRecognizer(
+            clusterer=MotionClusterer(**{"random_state": s, **dict(cfg.clusterer)}),
+            classifier=SOGPClassifier(**{"random_state": s, **dict(cfg.sogp)}),
+            score=cfg.score, new_clusters="buffer", random_state=s).fit(gt.X[tr], groups=gt.episode[tr])
+    base.fit_novelty(gt.X[known & (ep_role == "tune")], false_alarm=false_alarm, score=score)
+
+    def success(model, tasks):
+        return _assisted_success(model, tasks, assist_episodes, s, settings["assist_operator"], True, steps)
+
+    known_before = None  # of the base model: the same for every new task, measured at the first one's end
+    rows = []
+    for new in news:
+        rec = copy.deepcopy(base)
+        new_eval = (ep_task == new) & (ep_role == "eval")
+        known_eval = known & (ep_role == "eval")
+        before = {"new": _acr(rec, cand, new_eval), "known": _acr(rec, cand, known_eval)}
+
+        def flags(rows_):
+            b = rec.recognize_features(cand.X[rows_])
+            nov = rec.is_novel(b.chosen_features)
+            return [_streak_flag(nov[gt.episode[rows_] == e], cand.X[rows_][gt.episode[rows_] == e, 0, 3:6],
+                                 demo_steps, min_command) for e in np.unique(gt.episode[rows_])]
+
+        new_flags, known_flags = flags(new_eval), flags(known_eval)
+        flagged = any(new_flags)
+        # the demonstrations are absorbed in every run so that learning is measured apart
+        # from detection ("absorbed"); the closed loop's "after" uses them only when flagged
+        refit = False
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="MotionClusterer. the best fit uses all")
+            rec.partial_fit(prep["request", s, new])
+            if len(rec.pending_features_):
+                rec.refit()
+                refit = True
+        # a changed model (the classifier streamed the points, or a new mixture): the alarm is
+        # chosen again on the same known-task tuning data
+        rec.fit_novelty(gt.X[known & (ep_role == "tune")], false_alarm=false_alarm, score=score)
+        absorbed = {"new": _acr(rec, cand, new_eval), "known": _acr(rec, cand, known_eval)}
+        after = absorbed if flagged else dict(before)
+        assist = {}
+        if assist_episodes:
+            if known_before is None:
+                known_before = success(base, pair)
+            assist = {"success_unassisted": prep["unassisted", s, new], "success_before": success(base, (new,)),
+                      "known_success_before": known_before}
+            model = rec if flagged else base
+            assist["success_after"] = success(model, (new,)) if flagged else assist["success_before"]
+            assist["known_success_after"] = success(model, pair) if flagged else assist["known_success_before"]
+        rows.append({"seed": s, "known": list(pair), "new": new, "flagged": bool(flagged),
+                     "new_trajectories_flagged": int(sum(new_flags)), "new_trajectories": len(new_flags),
+                     "known_trajectories_flagged": int(sum(known_flags)),
+                     "known_trajectories": len(known_flags), "refit": refit,
+                     "n_clusters_before": int(base.n_clusters_), "n_clusters_after": int(rec.n_clusters_),
+                     "acr_before": before["new"], "acr_after": after["new"],
+                     "known_acr_before": before["known"], "known_acr_after": after["known"],
+                     "acr_absorbed": absorbed["new"], "known_acr_absorbed": absorbed["known"], **assist})
+    return rows
+
+
 def active_learning(*, seeds: Sequence[int], config: Any = "quick", split=(3, 1, 2), budget: int = 3,
                     combos: int | None = None, score: str = "density", false_alarm: float = 0.05,
                     demo_steps: int = 20, min_command: float = 0.05, max_episode_steps: int | None = None,
@@ -557,14 +693,7 @@ def active_learning(*, seeds: Sequence[int], config: Any = "quick", split=(3, 1,
     the false flags on known-task trajectories; with ``assist_episodes > 0`` also the
     assisted success (:func:`_assisted_success`, ``assist_operator``) on the new task without
     assistance, before and after, and on the known tasks before and after."""
-    from tqdm.auto import tqdm
-
-    from sa_gym.assist import TaskRecognizer
-    from sa_gym.data import DemoDataset
-    from sa_gym.data.collect import collect_demonstrations
-    from sa_gym.evaluation.paper_tables import EvalConfig
-    from sa_gym.features import task_features
-    from sa_gym.learning import MotionClusterer, SOGPClassifier
+    from sa_gym.evaluation.paper_tables import EvalConfig, _executor
 
     cfg = EvalConfig.preset(config) if isinstance(config, str) else config
     n_train, n_tune, n_eval = (int(v) for v in split)
@@ -576,99 +705,28 @@ def active_learning(*, seeds: Sequence[int], config: Any = "quick", split=(3, 1,
         raise ValueError(f"assist_episodes={assist_episodes!r} must be a number of episodes >= 0 (0: no "
                          "assisted episodes).")
     todo = _loop_combos(combos)
-    units = []
-    bar = tqdm(total=len(seeds) * len(todo), disable=not progress, desc="active learning", leave=False)
-    for s in seeds:
-        tasks = sorted({t for pair, new in todo for t in (*pair, new)}, key=OFFICE_TASKS.index)
-        ds = collect_demonstrations("office", tuple(tasks), n_train + n_tune + n_eval, "expert", int(s),
-                                    progress=False, max_episode_steps=max_episode_steps)
-        part = {}
-        for ep in ds:
-            k = sum(1 for e in part if e[0] == ep.task)
-            part[(ep.task, k)] = ep
-        roles = {(t, k): ("train" if k < n_train else "tune" if k < n_train + n_tune else "eval")
-                 for (t, k) in part}
-        keys = sorted(part, key=lambda tk: (OFFICE_TASKS.index(tk[0]), tk[1]))
-        data = DemoDataset([part[k] for k in keys])
-        gt = task_features(data, "ground_truth")
-        cand = task_features(data, "candidates")
-        ep_task = np.array([keys[e][0] for e in gt.episode])
-        ep_role = np.array([roles[keys[e]] for e in gt.episode])
-        requested: dict[str, Any] = {}
-        unassisted: dict[str, float] = {}  # per new task (the same episodes in every unit of the seed)
-        known_before: dict[tuple, float] = {}  # per known pair (the same base model)
-        base_models: dict = {}
-        for pair, new in todo:
-            known = np.isin(ep_task, pair)
-            if pair not in base_models:
-                tr = known & (ep_role == "train")
-                with warnings.catch_warnings():
-                    warnings.filterwarnings("ignore", message="MotionClusterer. the best fit uses all")
-                    rec = TaskRecognizer(
-                        clusterer=MotionClusterer(**{"random_state": int(s), **dict(cfg.clusterer)}),
-                        classifier=SOGPClassifier(**{"random_state": int(s), **dict(cfg.sogp)}),
-                        score=cfg.score, new_clusters="buffer", random_state=int(s)).fit(gt.X[tr], groups=gt.episode[tr])
-                rec.fit_novelty(gt.X[known & (ep_role == "tune")], false_alarm=false_alarm, score=score)
-                base_models[pair] = rec
-            rec = copy.deepcopy(base_models[pair])
-            new_eval = (ep_task == new) & (ep_role == "eval")
-            known_eval = known & (ep_role == "eval")
-            before = {"new": _acr(rec, cand, new_eval), "known": _acr(rec, cand, known_eval)}
-
-            def flags(rows):
-                b = rec.recognize_features(cand.X[rows])
-                nov = rec.is_novel(b.chosen_features)
-                return [_streak_flag(nov[gt.episode[rows] == e], cand.X[rows][gt.episode[rows] == e, 0, 3:6],
-                                     demo_steps, min_command) for e in np.unique(gt.episode[rows])]
-
-            new_flags, known_flags = flags(new_eval), flags(known_eval)
-            flagged = any(new_flags)
-            # the demonstrations are absorbed in every run so that learning is measured apart
-            # from detection ("absorbed"); the closed loop's "after" uses them only when flagged
-            if new not in requested:  # the scripted expert's demonstrations of the new task
-                demos = collect_demonstrations("office", (new,), int(budget), "expert", 1_000_003 + int(s),
-                                               progress=False, max_episode_steps=max_episode_steps)
-                requested[new] = task_features(demos, "ground_truth").X
-            refit = False
-            with warnings.catch_warnings():
-                warnings.filterwarnings("ignore", message="MotionClusterer. the best fit uses all")
-                rec.partial_fit(requested[new])
-                if len(rec.pending_features_):
-                    rec.refit()
-                    refit = True
-            # a changed model (the classifier streamed the points, or a new mixture): the alarm is
-            # chosen again on the same known-task tuning data
-            rec.fit_novelty(gt.X[known & (ep_role == "tune")], false_alarm=false_alarm, score=score)
-            absorbed = {"new": _acr(rec, cand, new_eval), "known": _acr(rec, cand, known_eval)}
-            after = absorbed if flagged else dict(before)
-            assist = {}
-            if assist_episodes:
-                def success(model, tasks, assisted=True):
-                    return _assisted_success(model, tasks, assist_episodes, int(s), assist_operator, assisted,
-                                             max_episode_steps)
-
-                if new not in unassisted:
-                    unassisted[new] = success(None, (new,), assisted=False)
-                base = base_models[pair]
-                if pair not in known_before:
-                    known_before[pair] = success(base, pair)
-                assist = {"success_unassisted": unassisted[new], "success_before": success(base, (new,)),
-                          "known_success_before": known_before[pair]}
-                model = rec if flagged else base
-                assist["success_after"] = success(model, (new,)) if flagged else assist["success_before"]
-                assist["known_success_after"] = (success(model, pair) if flagged
-                                                  else assist["known_success_before"])
-            units.append({"seed": int(s), "known": list(pair), "new": new, "flagged": bool(flagged),
-                          "new_trajectories_flagged": int(sum(new_flags)), "new_trajectories": len(new_flags),
-                          "known_trajectories_flagged": int(sum(known_flags)),
-                          "known_trajectories": len(known_flags), "refit": refit,
-                          "n_clusters_before": int(base_models[pair].n_clusters_),
-                          "n_clusters_after": int(rec.n_clusters_),
-                          "acr_before": before["new"], "acr_after": after["new"],
-                          "known_acr_before": before["known"], "known_acr_after": after["known"],
-                          "acr_absorbed": absorbed["new"], "known_acr_absorbed": absorbed["known"], **assist})
-            bar.update(1)
-    bar.close()
+    executor = _executor()
+    settings = {"split": (n_train, n_tune, n_eval), "budget": int(budget), "score": score,
+                "false_alarm": float(false_alarm), "demo_steps": int(demo_steps), "min_command": float(min_command),
+                "max_episode_steps": max_episode_steps, "assist_episodes": int(assist_episodes),
+                "assist_operator": assist_operator, "cfg": cfg}
+    # units 1: per seed its demonstrations, per (seed, new task) the expert's requested
+    # demonstrations and the unassisted episodes (every unit of the seed uses the same)
+    tasks = tuple(sorted({t for pair, new in todo for t in (*pair, new)}, key=OFFICE_TASKS.index))
+    news = list(dict.fromkeys(new for _, new in todo))
+    prep_units = ([("data", int(s), tasks) for s in seeds]
+                  + [("request", int(s), new) for s in seeds for new in news]
+                  + ([("unassisted", int(s), new) for s in seeds for new in news] if assist_episodes else []))
+    prep = dict(zip(((kind, s, x if kind != "data" else None) for kind, s, x in prep_units),
+                    executor.map(_loop_prep_unit, prep_units, shared={"settings": settings}, progress=progress,
+                                 desc="active learning (data)")))
+    # units 2: per (seed, known pair) its base model and every new task of the pair in turn
+    pairs = list(dict.fromkeys(pair for pair, _ in todo))
+    loop_units = [(int(s), pair, tuple(new for q, new in todo if q == pair)) for s in seeds for pair in pairs]
+    done = executor.map(_loop_unit, loop_units, shared={"prep": prep, "settings": settings}, progress=progress,
+                        desc="active learning (seed x known pair)")
+    by_combo = {(s, pair, u["new"]): u for (s, pair, _), rows in zip(loop_units, done) for u in rows}
+    units = [by_combo[int(s), pair, new] for s in seeds for pair, new in todo]
     keys = ("acr_before", "acr_after", "known_acr_before", "known_acr_after", "acr_absorbed", "known_acr_absorbed",
             *(_ASSIST_KEYS if assist_episodes else ()))
     mean = {k: float(np.mean([u[k] for u in units])) for k in keys}
@@ -690,6 +748,14 @@ def active_learning(*, seeds: Sequence[int], config: Any = "quick", split=(3, 1,
 
 # ---------------------------------------------------------------------------------------
 # the whole study
+def _collect_unit(seed: int, episodes: int, max_episode_steps: int | None):
+    """One unit of :func:`run_introspection`: expert office demonstrations of every task type."""
+    from sa_gym.data.collect import collect_demonstrations
+
+    return collect_demonstrations("office", OFFICE_TASKS, episodes, "expert", int(seed), progress=False,
+                                  max_episode_steps=max_episode_steps)
+
+
 def run_introspection(out_dir: str | os.PathLike | None, config: IntrospectionConfig | str | None = None, *,
                       size: str = "full", seed: int = 0, progress: bool = True) -> dict:
     """The three studies of the module docstring with the settings of ``size``
@@ -699,10 +765,15 @@ def run_introspection(out_dir: str | os.PathLike | None, config: IntrospectionCo
     :class:`IntrospectionConfig` or a size name; it overrides ``size``). Tuning data: seed
     ``seed``; evaluation: ``seed + 1``; loop seeds ``seed + 2`` on. With ``out_dir`` writes
     ``introspection.json``, ``introspection.md``, ``introspection_roc.png`` and
-    ``introspection_acr.png`` atomically. Returns the JSON's content."""
+    ``introspection_acr.png`` atomically. Returns the JSON's content.
+
+    The independent parts are units of the current executor (:func:`sa_gym.executors.use_executor`;
+    else one after the other here): the two collections of demonstrations, the models of every
+    training pair of every feature set (:func:`pair_scores`), and the loop's data and its seed x
+    known pair (:func:`active_learning`); the results do not depend on where they run."""
     from tqdm.auto import tqdm
 
-    from sa_gym.data.collect import collect_demonstrations
+    from sa_gym.evaluation.paper_tables import EvalConfig, _executor
 
     sz = IntrospectionConfig.coerce(check_size(size) if config is None else config)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -715,28 +786,27 @@ def run_introspection(out_dir: str | os.PathLike | None, config: IntrospectionCo
     t0 = time.perf_counter()
     stages = tqdm(total=4, disable=not progress, desc="introspection")
 
-    def collect(s):
-        return collect_demonstrations("office", OFFICE_TASKS, sz.episodes_per_task, "expert", s, progress=False,
-                                      max_episode_steps=sz.max_episode_steps)
-
     settings = sz.ablation
     skip = float(sz.skip_seconds)
-    ds_tune = collect(seed)
-    tune = pair_scores(ds_tune, seed=seed, config=sz.eval_preset, holdout=sz.holdout,
-                       settings=[s for s in settings if s != "skip_first"], progress=progress)
-    if "skip_first" in settings:
-        tune.update(pair_scores(ds_tune, seed=seed, config=sz.eval_preset, holdout=sz.holdout, skip_seconds=skip,
-                                settings=["skip_first"]))
+    cfg = EvalConfig.preset(sz.eval_preset) if isinstance(sz.eval_preset, str) else sz.eval_preset
+    data_seeds = [seed, seed + 1] if sz.separate_tuning else [seed]  # tuning, evaluation
+    datasets = _executor().map(_collect_unit, data_seeds, shared={
+        "episodes": sz.episodes_per_task, "max_episode_steps": sz.max_episode_steps},
+        progress=progress, desc="introspection (demonstrations)")
     stages.update(1)
-    if sz.separate_tuning:
-        ds_eval = collect(seed + 1)
-        ev = pair_scores(ds_eval, seed=seed + 1, config=sz.eval_preset, holdout=sz.holdout,
-                         settings=[s for s in settings if s != "skip_first"], progress=progress)
+    plain = [s for s in settings if s != "skip_first"]
+    jobs, owner = [], []  # every feature set of both data sets: one map over their training pairs
+    for ds, s in zip(datasets, data_seeds):
+        jobs.append(_scores_job(ds, cfg, s, sz.holdout, 0.0, plain))
+        owner.append(s)
         if "skip_first" in settings:
-            ev.update(pair_scores(ds_eval, seed=seed + 1, config=sz.eval_preset, holdout=sz.holdout,
-                                  skip_seconds=skip, settings=["skip_first"]))
-    else:
-        ev = tune
+            jobs.append(_scores_job(ds, cfg, s, sz.holdout, skip, ["skip_first"]))
+            owner.append(s)
+    scored = _scores_of(jobs, progress)
+    by_seed: dict[int, dict] = {s: {} for s in data_seeds}
+    for s, res in zip(owner, scored):
+        by_seed[s].update(res)
+    tune, ev = by_seed[seed], by_seed[data_seeds[-1]]
     stages.update(1)
     aur = score_aurocs(ev["baseline"], n_bootstrap=sz.n_bootstrap, seed=seed)
     aur_tune = score_aurocs(tune["baseline"], n_bootstrap=0, seed=seed)
