@@ -130,6 +130,9 @@ class RLStageConfig(StudyConfig):
         indoor_recipe, indoor_timesteps, indoor_seeds: the indoor runs.
         recognizer_episodes: expert doorway-crossing demonstrations of the assistance's
             recogniser.
+        vec_env: the training envs of every run (:func:`~sa_gym.training.make_vec_env`:
+            ``"auto"``, the native vector env where it supports the run, ``"dummy"``,
+            ``"subproc"`` or ``"native"``).
     """
 
     recipe: str = "ppo_excavator_bc"
@@ -142,6 +145,7 @@ class RLStageConfig(StudyConfig):
     indoor_timesteps: int = 200_000
     indoor_seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
     recognizer_episodes: int = 6
+    vec_env: str = "auto"
 
     PRESETS: ClassVar[Mapping[str, Mapping[str, Any]]] = {
         "full": {},
@@ -363,7 +367,7 @@ def _stage_rl(ctx: StageContext):
 
     p = ctx.params
     seeds = [int(s) + ctx.seed for s in p["seeds"]]
-    common = dict(total_timesteps=int(p["total_timesteps"]), progress=ctx.progress,
+    common = dict(total_timesteps=int(p["total_timesteps"]), progress=ctx.progress, vec_env=p["vec_env"],
                   eval_every=p.get("eval_every"), eval_episodes=p.get("eval_episodes"))
     runs: dict[str, dict] = {}
     # the runs are built in ctx.work and moved to DIR/rl/ afterwards: their JSON files record

@@ -215,6 +215,10 @@ def make_env(env_id: str, *, guidance: str = "none", assistance: str = "none",
     return env
 
 
+#: the training env backends of :func:`make_vec_env` (``vec_env=``)
+VEC_ENVS = ("auto", "native", "dummy", "subproc")
+
+
 def make_vec_env(env_id: str, n_envs: int = 4, seed: int = 0, guidance: str = "none", assistance: str = "none",
                  env_kwargs: Mapping[str, Any] | None = None, wrapper_kwargs: Mapping[str, Any] | None = None,
                  *, assistance_kwargs: Mapping[str, Any] | None = None, intent_observation: bool = False,
@@ -250,7 +254,7 @@ def make_vec_env(env_id: str, n_envs: int = 4, seed: int = 0, guidance: str = "n
         raise ValueError(f"n_envs={n_envs!r} must be a positive integer")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ValueError(f"seed={seed!r} must be a non-negative integer")
-    if vec_env not in ("dummy", "subproc", "native", "auto"):
+    if vec_env not in VEC_ENVS:
         raise ValueError(f"vec_env={vec_env!r} must be 'dummy', 'subproc', 'native' or 'auto'")
     if reward_shaping is not None:
         from sa_gym.training.shaping import REWARD_SHAPINGS

@@ -45,7 +45,7 @@ import numpy as np
 
 from sa_gym._lock import lock_directory
 from sa_gym.training._io import atomic_write_bytes, atomic_write_json, atomic_write_text, jsonable, read_json
-from sa_gym.training.envs import ASSISTANCE_WRAPPERS, GUIDANCE_WRAPPERS, lookup, make_env, make_vec_env
+from sa_gym.training.envs import ASSISTANCE_WRAPPERS, GUIDANCE_WRAPPERS, VEC_ENVS, lookup, make_env, make_vec_env
 from sa_gym.training.recipes import Recipe, algorithm_class, algorithm_kwargs, load_recipe
 
 #: evaluation episodes use the seeds EVAL_SEED_BASE + k
@@ -609,6 +609,9 @@ def plan_training(recipe: str | Path | Recipe | Mapping[str, Any], env_id: str |
             changes[name] = value
     rec = rec.replace(**changes) if changes else rec
     seeds = _check_seeds(seeds)
+    if vec_env not in VEC_ENVS:
+        raise ValueError(f"vec_env={vec_env!r} must be one of {list(VEC_ENVS)} ('auto': the native vector env "
+                         "where it supports the run, else DummyVecEnv)")
     lookup(GUIDANCE_WRAPPERS, "guidance", guidance)
     lookup(ASSISTANCE_WRAPPERS, "assistance", assistance)
     algo_kwargs = algorithm_kwargs(rec)  # validates the hyperparameters before any work

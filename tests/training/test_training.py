@@ -466,6 +466,8 @@ def test_the_steps_of_train_give_its_result(exc_run, tmp_path):
     out, summary = exc_run
     with pytest.raises(ValueError, match="guidance='oracle' is not registered"):
         T.plan_training(tiny(), guidance="oracle")
+    with pytest.raises(ValueError, match="vec_env='vector' must be one of .*'auto'"):
+        T.plan_training(tiny(), vec_env="vector")
     assert not any(tmp_path.iterdir())  # refused before any file
     plan = T.plan_training(tiny(), seeds=(0,))
     assert plan.seeds == (0,) and plan.run_config() == json.loads((out / "config.json").read_text())
