@@ -839,6 +839,7 @@ _OUTPUT_ARGS = ("out", "save_frame", "demos", "record", "screenshot", "video")
 def main(argv: Sequence[str] | None = None) -> int:
     from sa_gym._lock import DirectoryBusyError, command_line, lock_directory
     from sa_gym._workers import watched_workers
+    from sa_gym.executors import UnitsFailed
 
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
@@ -869,6 +870,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, ImportError) as exc:
         print(f"sa-gym {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except UnitsFailed as exc:  # units on an executor: one line per failed unit, the others finished
+        shown = "".join(f"\n  {f}" for f in exc.failures[:10])
+        more = f"\n  (and {len(exc.failures) - 10} more)" if len(exc.failures) > 10 else ""
+        print(f"sa-gym {args.command}: error: {len(exc.failures)} of {len(exc.results)} units failed:{shown}{more}",
+              file=sys.stderr)
+        return 2 if all(f.error.startswith("ValueError") for f in exc.failures) else 1
     except KeyboardInterrupt:
         again = (f"; run the same command again to resume: {command_line('sa-gym', argv)}"
                  if args.command in RESUMABLE else "")

@@ -21,9 +21,12 @@ default) the remaining units still finish, then :class:`UnitsFailed` names every
 with its error (``.results`` holds the others); with ``on_error="collect"`` a failed unit's
 place in the returned list holds a :class:`UnitFailure`.
 
-:func:`use_executor` makes an executor the current one for a block (:func:`current_executor`,
-default a sequential :class:`LocalExecutor`): the studies' functions take ``executor=None`` and
-use the current one, so ``sa-gym reproduce --executor ray`` reaches every stage.
+:func:`use_executor` makes an executor the current one for a block (:func:`current_executor`;
+``None`` outside one): the studies' functions take ``executor=None`` and
+use the current one, so ``sa-gym reproduce --executor ray`` reaches every stage. Outside such a
+block a study runs its units with :func:`default_executor`: here, one after the other (or on
+its ``n_jobs`` joblib processes), stopping at the first unit that raises with that unit's own
+exception (``fail_fast``), as a plain loop would.
 
 This module imports only the standard library at import time; joblib, tqdm and Ray are imported
 when used (``pip install "sa_gym[ray]"`` for Ray).
@@ -33,6 +36,7 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import operator
 import os
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
@@ -47,6 +51,7 @@ __all__ = [
     "UnitFailure",
     "UnitsFailed",
     "current_executor",
+    "default_executor",
     "make_executor",
     "tune_grid",
     "use_executor",
@@ -114,9 +119,19 @@ class _Catching:
 
 
 class Executor:
-    """Runs independent units (base class: a sequential loop). Subclasses override :meth:`map`."""
+    """Runs independent units (base class: a sequential loop). Subclasses override :meth:`map`.
+
+    Args:
+        fail_fast: with ``on_error="raise"``, stop at the first unit that raises and raise its
+            own exception (a study's default when no executor is given: a bad setting found in a
+            unit surfaces as the ``ValueError`` it is, before the other units spend their time),
+            instead of finishing the others and raising :class:`UnitsFailed`.
+    """
 
     name = "local"
+
+    def __init__(self, *, fail_fast: bool = False):
+        self.fail_fast = bool(fail_fast)
 
     def map(self, fn: Callable[..., Any], units: Iterable[Any], *, shared: Mapping[str, Any] | None = None,
             resources: Mapping[str, Any] | None = None, on_error: str = "raise", progress: bool = False,
@@ -136,12 +151,18 @@ class Executor:
         """
         _check_on_error(on_error)
         units = list(units)
-        call = _Catching(fn)
         shared = dict(shared or {})
         from tqdm.auto import tqdm
 
-        results = [call(i, u, shared) for i, u in enumerate(tqdm(units, desc=desc, disable=not progress))]
+        bar = tqdm(units, desc=desc, disable=not progress)
+        if self._fails_fast(on_error):
+            return [fn(u, **shared) for u in bar]
+        call = _Catching(fn)
+        results = [call(i, u, shared) for i, u in enumerate(bar)]
         return _finish(results, on_error)
+
+    def _fails_fast(self, on_error: str) -> bool:
+        return self.fail_fast and on_error == "raise"
 
     def close(self) -> None:
         """Release what the executor started (nothing here)."""
@@ -168,10 +189,15 @@ class LocalExecutor(Executor):
 
     name = "local"
 
-    def __init__(self, n_jobs: int = 1):
-        if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs < 1:
+    def __init__(self, n_jobs: int = 1, *, fail_fast: bool = False):
+        super().__init__(fail_fast=fail_fast)
+        try:  # Python and NumPy integers, not bools or floats
+            n = -1 if isinstance(n_jobs, bool) else operator.index(n_jobs)
+        except TypeError:
+            n = -1
+        if n < 1:
             raise ValueError(f"n_jobs={n_jobs!r} must be a positive integer (1: run the units in this process)")
-        self.n_jobs = n_jobs
+        self.n_jobs = n
 
     def map(self, fn, units, *, shared=None, resources=None, on_error="raise", progress=False, desc=None):
         if self.n_jobs == 1:
@@ -179,11 +205,17 @@ class LocalExecutor(Executor):
                                progress=progress, desc=desc)
         _check_on_error(on_error)
         from joblib import Parallel, delayed
+        from tqdm.auto import tqdm
 
-        call, shared = _Catching(fn), dict(shared or {})
-        results = Parallel(n_jobs=self.n_jobs, verbose=5 if progress else 0)(
-            delayed(call)(i, u, shared) for i, u in enumerate(units))
-        return _finish(list(results), on_error)
+        units, shared = list(units), dict(shared or {})
+        parallel = Parallel(n_jobs=self.n_jobs, return_as="generator")  # results in unit order, as they come
+        if self._fails_fast(on_error):  # joblib raises the first failed unit's own exception
+            jobs = (delayed(fn)(u, **shared) for u in units)
+        else:
+            call = _Catching(fn)
+            jobs = (delayed(call)(i, u, shared) for i, u in enumerate(units))
+        results = list(tqdm(parallel(jobs), total=len(units), desc=desc, disable=not progress))
+        return results if self._fails_fast(on_error) else _finish(results, on_error)
 
     def describe(self) -> dict[str, Any]:
         return {"executor": self.name, "n_jobs": self.n_jobs}
@@ -229,6 +261,7 @@ class RayExecutor(Executor):
 
     def __init__(self, address: str | None = None, num_cpus: int | None = None, *, max_retries: int = 3,
                  num_cpus_per_unit: float = 1, init_kwargs: Mapping[str, Any] | None = None):
+        super().__init__()
         self.address = _check_address(address)
         if num_cpus is not None and (isinstance(num_cpus, bool) or not isinstance(num_cpus, int) or num_cpus < 1):
             raise ValueError(f"num_cpus={num_cpus!r} must be a positive integer or None (all CPUs)")
@@ -406,6 +439,13 @@ def tune_grid(fn: Callable[..., Any], candidates: Sequence[Any], *, shared: Mapp
 
 
 _CURRENT: contextvars.ContextVar[Executor | None] = contextvars.ContextVar("sa_gym_executor", default=None)
+
+
+def default_executor(n_jobs: int = 1) -> Executor:
+    """The executor a study uses: the current one (:func:`use_executor`), else units here, one
+    after the other (or on ``n_jobs`` joblib processes), stopping at the first unit that raises
+    with its own exception (``fail_fast``)."""
+    return _CURRENT.get() or LocalExecutor(n_jobs, fail_fast=True)
 
 
 def current_executor() -> Executor | None:

@@ -707,9 +707,11 @@ def reproduce(out_dir: str | os.PathLike = "results", size: str = "full", seed: 
         params: per stage, settings changed from the size's (:func:`stage_settings`; recorded
             in the marker), e.g. ``{"guidance": {"n_novices": 40}}``; each value is checked
             against the setting's type (:func:`check_setting`).
-        executor: where the stages' independent units run (:mod:`sa_gym.executors`: guidance
-            novices, assistance cells, RL conditions x seeds); ``None``: each stage's local
-            default. No result depends on it; it is not recorded in the markers.
+        executor: where the stages' independent units run (:mod:`sa_gym.executors`: the paper
+            tables' fits, the segmentations, assistance cells, guidance novices, the
+            introspection study's fits and loop runs, RL conditions x seeds); ``None``: each
+            stage's local default (:func:`~sa_gym.executors.default_executor`). No result
+            depends on it; it is not recorded in the markers.
 
     Raises:
         ValueError: bad arguments, or a finished stage with other settings without ``force``.

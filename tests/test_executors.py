@@ -16,10 +16,11 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from sa_gym.executors import (Executor, LocalExecutor, RayExecutor, UnitFailure, UnitsFailed, current_executor,
-                              make_executor, use_executor)
+                              default_executor, make_executor, use_executor)
 
 #: keys of results.json that hold durations, dates or the machine: they differ between any two runs
 TIMING_KEYS = ("seconds", "fit_seconds", "duration_s", "elapsed_s", "generated", "machine", "timings")
@@ -71,6 +72,36 @@ def test_local_failure_is_reported_after_the_others_finish(n_jobs, tmp_path):
     assert isinstance(err.value.results[1], UnitFailure) and "Traceback" in err.value.failures[0].traceback
 
 
+@pytest.mark.parametrize("n_jobs", [1, 2])
+def test_default_executor_stops_at_the_first_failure_with_its_own_exception(n_jobs, tmp_path):
+    """A study's default (no executor given): the unit's own exception, the later units not run."""
+    ex = default_executor(n_jobs)
+    assert ex.fail_fast and ex.n_jobs == n_jobs
+    with pytest.raises(ValueError, match="unit 3 is broken"):
+        ex.map(fails_on_three, range(5))
+    if n_jobs == 1:
+        with pytest.raises(RuntimeError, match="deterministic failure"):
+            ex.map(record_and_fail_on_one, range(3), shared={"folder": str(tmp_path)})
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["ran_0", "ran_1"]
+    assert ex.map(square_plus, range(4), shared={"offset": 1}, progress=True, desc="units") == [1, 2, 5, 10]
+    assert isinstance(ex.map(fails_on_three, range(5), on_error="collect")[3], UnitFailure)
+    with use_executor(LocalExecutor()) as current:
+        assert default_executor(n_jobs) is current
+
+
+def test_cli_reports_failed_units_one_line_each(monkeypatch, capsys, tmp_path):
+    import sa_gym.cli as cli
+
+    def fails(args):
+        return LocalExecutor().map(fails_on_three, range(5))
+
+    monkeypatch.setattr(cli, "_cmd_assist_eval", fails)
+    assert cli.main(["assist-eval", "--size", "tiny", "--out", str(tmp_path)]) == 2  # a ValueError: bad input
+    err = capsys.readouterr().err
+    assert "error: 1 of 5 units failed:\n  unit 3 (3): ValueError: unit 3 is broken" in err
+    assert "Traceback" not in err
+
+
 def test_local_collect_puts_the_failure_in_its_place():
     out = LocalExecutor().map(fails_on_three, range(5), on_error="collect")
     assert [r for i, r in enumerate(out) if i != 3] == [0, 1, 2, 4]
@@ -82,6 +113,9 @@ def test_bad_arguments_are_named():
         LocalExecutor().map(square_plus, [1], on_error="ignore")
     with pytest.raises(ValueError, match="n_jobs=0 must be a positive integer"):
         LocalExecutor(0)
+    with pytest.raises(ValueError, match="n_jobs=2.0 must be a positive integer"):
+        LocalExecutor(2.0)
+    assert LocalExecutor(np.int64(2)).n_jobs == 2
     with pytest.raises(ValueError, match="executor='dask' is unknown; choose from"):
         make_executor("dask")
     with pytest.raises(ValueError, match="address='auto' is a Ray option"):

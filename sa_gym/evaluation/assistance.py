@@ -368,11 +368,11 @@ def evaluate_assistance(config: AssistEvalConfig | str | None = None, out_dir: s
         executor: where the cells run (:mod:`sa_gym.executors`; default the current one, else
             ``config.n_jobs`` joblib processes here); the recogniser goes to the workers once.
     """
-    from sa_gym.executors import LocalExecutor, current_executor
+    from sa_gym.executors import default_executor
 
     config = AssistEvalConfig.coerce(config)
     config.validate()
-    executor = executor or current_executor() or LocalExecutor(n_jobs=config.n_jobs)
+    executor = executor or default_executor(config.n_jobs)
     t_start = time.perf_counter()
     if recognizer is None:
         recognizer, ds, fit_s = fit_assistance_models(config)

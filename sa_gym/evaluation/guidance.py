@@ -444,8 +444,8 @@ class GuidanceConfig(StudyConfig):
             segmentation errors from the rest of the pipeline, not a result).
         max_episode_steps: episode limit (``None``: the registration's 3000 steps = 300 s).
         alpha: significance level of the checks.
-        n_jobs: worker processes over the novices when no executor is given (joblib; the
-            results do not depend on it).
+        n_jobs: worker processes over the novices when no executor is given (joblib; 1: one
+            after the other here; the results do not depend on it).
     """
 
     n_novices: int = 20
@@ -465,7 +465,7 @@ class GuidanceConfig(StudyConfig):
     phase_diagnostic: bool = False
     max_episode_steps: int | None = None
     alpha: float = 0.05
-    n_jobs: int = 2
+    n_jobs: int = 1
 
     #: ``"full"``: 20 novices, 3 demonstrations, pilot selection, the oracle bound (~2 min on
     #: 2 cores); ``"quick"``: 2 demonstrations, the default segmenter, no oracle;
@@ -473,7 +473,7 @@ class GuidanceConfig(StudyConfig):
     PRESETS: ClassVar[Mapping[str, Mapping[str, Any]]] = {
         "full": {},
         "quick": {"n_demos": 2, "select": False, "oracle": False},
-        "tiny": {"n_novices": 2, "n_demos": 2, "select": False, "oracle": False, "n_jobs": 1},
+        "tiny": {"n_novices": 2, "n_demos": 2, "select": False, "oracle": False},
     }
     UNRECORDED: ClassVar[tuple[str, ...]] = ("n_jobs",)
 
@@ -561,9 +561,9 @@ def select_structure(demos, candidates: Sequence[Mapping[str, Any]], pilot_seeds
 
     Returns ``(structure, config, pilot record, the first candidate's structure)``.
     """
-    from sa_gym.executors import Executor, current_executor
+    from sa_gym.executors import default_executor
 
-    executor = executor or current_executor() or Executor()
+    executor = executor or default_executor()
     n_tuning = len(pilot_seeds)
     cands = [copy.deepcopy(dict(c)) for c in candidates]
     learned: dict[int, Any] = {}  # every candidate's cards first, then all pilots as units
@@ -635,11 +635,10 @@ def learn_guidance_structure(config: GuidanceConfig | str | None = None, *, stru
         if select:
             cands = (cfg.candidate_configs if cfg.candidate_configs is not None
                      else candidate_segmenter_configs(cfg.feature_map))
-            from sa_gym.executors import LocalExecutor, current_executor
+            from sa_gym.executors import default_executor
 
             out.structure, chosen, pilot, default_structure = select_structure(
-                demos, cands, pilot_seeds, run_kw, skw, progress=progress,
-                executor=current_executor() or LocalExecutor(n_jobs=cfg.n_jobs))
+                demos, cands, pilot_seeds, run_kw, skw, progress=progress, executor=default_executor(cfg.n_jobs))
             out.pipeline["pilot"] = pilot
             if pilot["chosen_index"] != 0:
                 out.default_structure = default_structure
@@ -677,14 +676,14 @@ def run_conditions(config: GuidanceConfig | str | None, structures: GuidanceStru
     ``executor`` (:mod:`sa_gym.executors`; default the current one, else ``config.n_jobs``
     joblib processes here): where the units (novice x condition) run; the flash cards go to
     the workers once."""
-    from sa_gym.executors import LocalExecutor, current_executor
+    from sa_gym.executors import default_executor
 
     cfg = GuidanceConfig.coerce(config)
     cfg.validate()
     run_kw = cfg.run_kwargs()
     conds = structures.conditions(cfg.oracle)
     records: dict[str, list] = {c: [] for c in conds}
-    executor = executor or current_executor() or LocalExecutor(n_jobs=cfg.n_jobs)
+    executor = executor or default_executor(cfg.n_jobs)
     units = [(e, o, c) for e, o in novice_seeds(cfg.seed, cfg.n_novices, _NOVICE_TAG) for c in conds]
     out = executor.map(_novice_unit, units, shared={"run_kw": run_kw, "structures": {
         c: structures.structure_of(c) for c in conds}}, progress=progress, desc="guidance study")

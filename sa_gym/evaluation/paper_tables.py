@@ -343,10 +343,11 @@ def _agreement(labels, tasks) -> dict:
 # ---------------------------------------------------------------------------------------
 # the protocols
 def _executor():
-    """The current executor of :func:`sa_gym.executors.use_executor`, else a loop here."""
-    from sa_gym.executors import Executor, current_executor
+    """The current executor of :func:`sa_gym.executors.use_executor`, else a loop here
+    (:func:`~sa_gym.executors.default_executor`)."""
+    from sa_gym.executors import default_executor
 
-    return current_executor() or Executor()
+    return default_executor()
 
 
 def _office(dataset, cfg: EvalConfig) -> _Features:
@@ -418,14 +419,14 @@ def table2(dataset, seed: int = 0, config: EvalConfig | str | None = None,
 
 
 def _table2_fit(train: _Features, test: _Features, cfg: EvalConfig, seed: int):
-    """Table 2 and the clusterer of all office features it fitted (Fig. 2 plots the same fit)."""
+    """Table 2 and the cluster labels of all office features it fitted (Fig. 2 plots the same fit)."""
     X_train = train.gt.X
     clusterer, labels, recs, timings = _fit_models(X_train, train.episode, cfg, seed)
     result = {"n_train": int(X_train.shape[0]), "n_clusters": int(clusterer.n_clusters_),
               "cluster_agreement": _agreement(labels, train.task)}
     result.update(_candidate_metrics(recs, test, np.ones(test.episode.size, bool), X_train, labels))
     result["timings"] = timings
-    return result, clusterer
+    return result, np.asarray(labels)
 
 
 def _pair_key(tasks) -> str:
@@ -555,9 +556,9 @@ def run_all(dataset, seed: int = 0, config: EvalConfig | str | None = None,
     out = _executor().map(_paper_unit, units, shared={"feats": feats, "cluttered": _cluttered(dataset, cfg),
                                                       "cfg": cfg, "seed": seed},
                           resources=_unit_resources(cfg), progress=cfg.progress, desc="Tables 1-3 (fits)")
-    (table2_result, clusterer), t1, t3 = out[0], out[1:1 + len(fractions)], out[1 + len(fractions):]
+    (table2_result, labels), t1, t3 = out[0], out[1:1 + len(fractions)], out[1 + len(fractions):]
     res = {"table1": {_fkey(f): e for f, e in zip(fractions, t1)}, "table2": table2_result}
-    res["fig2"] = _fig2_of(feats, np.asarray(clusterer.labels_), dataset, cfg, seed, out_dir)
+    res["fig2"] = _fig2_of(feats, labels, dataset, cfg, seed, out_dir)
     res["table3"] = _table3_result(t3)
     if out_dir is not None:
         for name in ("table1", "table2", "table3"):

@@ -376,6 +376,8 @@ def evaluate_segmentation(
     feature_maps, lever_noise, configs = tuple(cfg_.feature_maps), cfg_.lever_noise, cfg_.configs
     if eval_seed == tuning_seed:
         raise ValueError(f"eval_seed and tuning_seed must differ (both {eval_seed}); never tune on the evaluation data")
+    if isinstance(tolerance, bool) or not isinstance(tolerance, (int, np.integer)) or tolerance < 0:
+        raise ValueError(f"tolerance={tolerance!r} must be a non-negative integer number of samples (10 = 1 s at 10 Hz)")
     for m in feature_maps:
         if m not in EXCAVATOR_FEATURE_MAPS:
             raise ValueError(f"feature map {m!r} is unknown; choose from {EXCAVATOR_FEATURE_MAPS}")
@@ -388,9 +390,9 @@ def evaluate_segmentation(
     n_tuning_episodes = int(cfg_.n_tuning_episodes or n_episodes)
     tune = bool(cfg_.tune)
     t_start = time.perf_counter()
-    from sa_gym.executors import Executor, current_executor
+    from sa_gym.executors import default_executor
 
-    executor = current_executor() or Executor()
+    executor = default_executor()
     collections = [(v, n_episodes, int(eval_seed)) for v in variants]
     if tune:
         collections += [(v, n_tuning_episodes, int(tuning_seed)) for v in variants]

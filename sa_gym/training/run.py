@@ -830,7 +830,7 @@ def train_runs(runs: Sequence[Mapping[str, Any]], executor=None, *, progress: bo
 
     from sa_gym.executors import LocalExecutor
 
-    executor = LocalExecutor() if executor is None else executor
+    executor = LocalExecutor(fail_fast=True) if executor is None else executor  # here: stop at a failed seed
     plans, dirs = [], []
     for kw in runs:
         kw = dict(kw)
@@ -847,13 +847,15 @@ def train_runs(runs: Sequence[Mapping[str, Any]], executor=None, *, progress: bo
             stack.enter_context(lock_directory(Path(out)))
             _claim_run_folder(Path(out), plan.run_config())
         units = [(r, seed) for r, plan in enumerate(plans) for seed in plan.seeds]
-        rec = plans[0].recipe
+        p0 = plans[0]
+        desc = (f"{p0.recipe.name} guidance={p0.guidance} assistance={p0.assistance}" if len(plans) == 1
+                else f"{p0.recipe.name}: runs x seeds")
         # a bar over each seed's steps too when the seeds run one after the other in this process
         in_process = executor.is_local and getattr(executor, "n_jobs", 1) == 1
         out = executor.map(_seed_unit, units, shared={"plans": plans, "dirs": dirs, "log_formats": log_formats,
                                                       "progress": bool(progress and in_process)},
                            resources={"num_cpus": max(int(p.recipe.torch_threads) for p in plans)},
-                           progress=progress, desc=f"{rec.name}: runs x seeds")
+                           progress=progress, desc=desc)
         results: list[dict[int, dict]] = [{} for _ in plans]
         for (r, seed), res in zip(units, out):
             results[r][seed] = res

@@ -145,6 +145,8 @@ def test_run_all_gives_the_tables_of_the_separate_calls(demos, tiny, tmp_path):
 
 
 def test_missing_scenario_raises(demos, tiny):
+    with pytest.raises(ValueError, match="test fraction 1.0"):  # a unit's own error, not a wrapped one
+        table1(demos, fractions=(1.0, 0.5), config=tiny)
     office_only = demos.filter(scenario="office")
     with pytest.raises(ValueError, match="no 'cluttered' episodes"):
         table2(office_only, config=tiny)
