@@ -693,7 +693,7 @@ def active_learning(*, seeds: Sequence[int], config: Any = "quick", split=(3, 1,
     the false flags on known-task trajectories; with ``assist_episodes > 0`` also the
     assisted success (:func:`_assisted_success`, ``assist_operator``) on the new task without
     assistance, before and after, and on the known tasks before and after."""
-    from sa_gym.evaluation.paper_tables import EvalConfig, _executor
+    from sa_gym.evaluation.paper_tables import EvalConfig, _executor, _unit_resources
 
     cfg = EvalConfig.preset(config) if isinstance(config, str) else config
     n_train, n_tune, n_eval = (int(v) for v in split)
@@ -724,7 +724,7 @@ def active_learning(*, seeds: Sequence[int], config: Any = "quick", split=(3, 1,
     pairs = list(dict.fromkeys(pair for pair, _ in todo))
     loop_units = [(int(s), pair, tuple(new for q, new in todo if q == pair)) for s in seeds for pair in pairs]
     done = executor.map(_loop_unit, loop_units, shared={"prep": prep, "settings": settings}, progress=progress,
-                        desc="active learning (seed x known pair)")
+                        resources=_unit_resources(cfg), desc="active learning (seed x known pair)")
     by_combo = {(s, pair, u["new"]): u for (s, pair, _), rows in zip(loop_units, done) for u in rows}
     units = [by_combo[int(s), pair, new] for s in seeds for pair, new in todo]
     keys = ("acr_before", "acr_after", "known_acr_before", "known_acr_after", "acr_absorbed", "known_acr_absorbed",

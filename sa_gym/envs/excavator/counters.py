@@ -29,7 +29,6 @@ after a dump. Per-cycle lists hold the completed cycles; the running cycle's fig
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from sa_gym.envs._params import real, reals, set_fields
