@@ -817,7 +817,8 @@ def _seed_unit(unit: tuple[int, int], plans: Sequence[TrainingPlan], dirs: Seque
 def train_runs(runs: Sequence[Mapping[str, Any]], executor=None, *, progress: bool = True) -> list[dict[str, Any]]:
     """Several :func:`train` runs (each a dict of its keyword arguments: ``recipe``,
     ``out_dir``, ``seeds``, ...) with every seed of every run one unit of ``executor``
-    (:mod:`sa_gym.executors`; default a loop here): conditions x seeds run side by side.
+    (:mod:`sa_gym.executors`; default the current one, else a loop here): conditions x seeds
+    run side by side.
 
     Every plan is validated and every run folder locked and claimed (``config.json``) before
     any unit starts; the units write only their own ``seed_<s>/`` files (finished seeds are
@@ -828,9 +829,9 @@ def train_runs(runs: Sequence[Mapping[str, Any]], executor=None, *, progress: bo
     """
     import contextlib
 
-    from sa_gym.executors import LocalExecutor
+    from sa_gym.executors import default_executor
 
-    executor = LocalExecutor(fail_fast=True) if executor is None else executor  # here: stop at a failed seed
+    executor = default_executor() if executor is None else executor  # here: stop at a failed seed
     plans, dirs = [], []
     for kw in runs:
         kw = dict(kw)
