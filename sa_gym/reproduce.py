@@ -73,6 +73,7 @@ Resumability and file safety:
 from __future__ import annotations
 
 import errno
+import contextlib
 import importlib
 import importlib.metadata
 import json
@@ -739,7 +740,9 @@ def reproduce(out_dir: str | os.PathLike = "results", size: str = "full", seed: 
         except TypeError as exc:
             raise TypeError(f"params[{n!r}]: {exc}") from None
     configs = {n: _stage_config(n, size, seed, settings[n]) for n in STAGES}
-    with lock_directory(out), watched_workers(), use_executor(executor):  # one run per out_dir; no orphans
+    # executor=None keeps the enclosing block's executor (``sa-gym reproduce --executor ray`` sets it)
+    chosen = use_executor(executor) if executor is not None else contextlib.nullcontext()
+    with lock_directory(out), watched_workers(), chosen:  # one run per out_dir; no orphans
         return _reproduce_locked(out, configs, settings, size, seed, selected, force, progress)
 
 

@@ -45,6 +45,33 @@ def fakes(monkeypatch):
     return calls
 
 
+def test_the_command_lines_executor_reaches_the_stages(monkeypatch, tmp_path):
+    """``sa-gym reproduce --executor X``: the stages run inside X's block (reproduce() with
+    executor=None keeps the enclosing executor instead of resetting it)."""
+    from sa_gym.executors import LocalExecutor, current_executor, use_executor
+
+    seen = []
+
+    def stage(ctx):
+        seen.append(current_executor())
+        return {}, "# segmentation"
+
+    monkeypatch.setitem(rp.STAGE_FUNCS, "segmentation", stage)
+    ex = LocalExecutor()
+    with use_executor(ex):
+        assert rp.reproduce(tmp_path / "a", "tiny", stages="segmentation", progress=False)["ok"]
+    other = LocalExecutor()
+    with use_executor(ex):
+        rp.reproduce(tmp_path / "b", "tiny", stages="segmentation", progress=False, executor=other)
+    assert rp.reproduce(tmp_path / "c", "tiny", stages="segmentation", progress=False)["ok"]
+    assert seen == [ex, other, None]
+    made = []
+    monkeypatch.setattr("sa_gym.executors.make_executor", lambda name, address=None: made.append(name) or ex)
+    assert main(["reproduce", "--size", "tiny", "--stages", "segmentation", "--executor", "ray", "--no-progress",
+                 "--out", str(tmp_path / "d")]) == 0
+    assert made == ["ray"] and seen[-1] is ex
+
+
 def _no_temp_files(out: Path):
     return [p for p in out.rglob("*") if p.name.endswith(".tmp")]
 
