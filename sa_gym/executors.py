@@ -38,6 +38,7 @@ import contextlib
 import contextvars
 import operator
 import os
+import time
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -53,6 +54,7 @@ __all__ = [
     "current_executor",
     "default_executor",
     "make_executor",
+    "record_units",
     "tune_grid",
     "use_executor",
 ]
@@ -104,18 +106,81 @@ def _finish(results: list, on_error: str) -> list:
     return results
 
 
-class _Catching:
-    """``fn(unit, **shared)`` with an exception turned into a :class:`UnitFailure` (picklable:
-    it crosses to joblib and Ray workers)."""
+#: the maps recorded by the enclosing :func:`record_units` block (``None``: not recording)
+_UNIT_LOG: contextvars.ContextVar[list | None] = contextvars.ContextVar("sa_gym_unit_log", default=None)
+
+
+@contextlib.contextmanager
+def record_units() -> Iterator[list[dict[str, Any]]]:
+    """Record what every :meth:`Executor.map` inside the block ran: the yielded list receives one
+    dict per map, in order -- ``desc``, ``function``, ``executor``, ``workers`` (how many units
+    ran at a time here; ``None`` on Ray: as many as the cluster fits), ``units`` (how many),
+    ``resources`` (what one unit declared), ``wall_s`` (the map, start to last result),
+    ``unit_s`` (each unit's own duration where it ran, in unit order) and ``peak_rss_mb`` (the
+    peak resident memory of the process that ran it, when the unit ended: the driver's own
+    for units run in this process); ``None`` for a unit whose worker died. Maps inside a unit are part of that unit's duration and are not recorded
+    again. ``sa-gym reproduce`` writes each stage's record to ``<stage>/units.json``; the scaling
+    projection (``scripts/project_scaling.py``) reads it."""
+    log: list[dict[str, Any]] = []
+    token = _UNIT_LOG.set(log)
+    try:
+        yield log
+    finally:
+        _UNIT_LOG.reset(token)
+
+
+def _log_map(executor: str, fn: Callable[..., Any], desc: str | None, resources: Mapping[str, Any] | None,
+             t0: float, costs: Sequence[tuple], workers: int | None = None) -> None:
+    log = _UNIT_LOG.get()
+    if log is not None:
+        log.append({"desc": desc, "function": f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', fn)}",
+                    "executor": executor, "workers": workers, "units": len(costs), "resources": dict(resources or {}),
+                    "wall_s": time.perf_counter() - t0, "unit_s": [c[0] for c in costs],
+                    "peak_rss_mb": [c[1] for c in costs]})
+
+
+def _peak_rss_mb() -> float | None:
+    """The peak resident memory of this process so far, in MB (``None`` where it is unknown)."""
+    try:
+        import resource
+    except ImportError:  # pragma: no cover - not POSIX
+        return None
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+class _Timed:
+    """``fn(*args, **kwargs)`` as ``(result, (seconds, peak RSS MB of the process that ran it))``,
+    with no unit log inside it (picklable: it crosses to joblib and Ray workers)."""
 
     def __init__(self, fn: Callable[..., Any]):
         self.fn = fn
 
-    def __call__(self, index: int, unit: Any, shared: Mapping[str, Any]) -> Any:
+    def __call__(self, *args: Any, **kwargs: Any) -> tuple[Any, tuple[float, float | None]]:
+        token = _UNIT_LOG.set(None)  # a map inside a unit is part of the unit
+        t = time.perf_counter()
         try:
-            return self.fn(unit, **shared)
+            return self.fn(*args, **kwargs), (time.perf_counter() - t, _peak_rss_mb())
+        finally:
+            _UNIT_LOG.reset(token)
+
+
+class _Catching(_Timed):
+    """:class:`_Timed` ``fn(unit, **shared)`` with an exception turned into a :class:`UnitFailure`."""
+
+    def __call__(self, index: int, unit: Any, shared: Mapping[str, Any]) -> tuple[Any, tuple[float, float | None]]:
+        t = time.perf_counter()
+        try:
+            return super().__call__(unit, **shared)
         except Exception as exc:  # reported by the driver with the unit it belongs to
-            return UnitFailure(index, unit, f"{type(exc).__name__}: {exc}", traceback.format_exc())
+            return (UnitFailure(index, unit, f"{type(exc).__name__}: {exc}", traceback.format_exc()),
+                    (time.perf_counter() - t, _peak_rss_mb()))
+
+
+_UNKNOWN = (None, None)  # the cost of a unit whose worker died
+
+
+def _split(timed: Sequence[tuple[Any, tuple]]) -> tuple[list[Any], list[tuple]]:
+    return [r for r, _ in timed], [c for _, c in timed]
 
 
 class Executor:
@@ -154,11 +219,15 @@ class Executor:
         shared = dict(shared or {})
         from tqdm.auto import tqdm
 
+        t0 = time.perf_counter()
         bar = tqdm(units, desc=desc, disable=not progress)
         if self._fails_fast(on_error):
-            return [fn(u, **shared) for u in bar]
-        call = _Catching(fn)
-        results = [call(i, u, shared) for i, u in enumerate(bar)]
+            timed = _Timed(fn)
+            results, costs = _split([timed(u, **shared) for u in bar])
+        else:
+            call = _Catching(fn)
+            results, costs = _split([call(i, u, shared) for i, u in enumerate(bar)])
+        _log_map(self.name, fn, desc, resources, t0, costs, workers=1)
         return _finish(results, on_error)
 
     def _fails_fast(self, on_error: str) -> bool:
@@ -208,13 +277,15 @@ class LocalExecutor(Executor):
         from tqdm.auto import tqdm
 
         units, shared = list(units), dict(shared or {})
+        t0 = time.perf_counter()
         parallel = Parallel(n_jobs=self.n_jobs, return_as="generator")  # results in unit order, as they come
         if self._fails_fast(on_error):  # joblib raises the first failed unit's own exception
-            jobs = (delayed(fn)(u, **shared) for u in units)
+            jobs = (delayed(_Timed(fn))(u, **shared) for u in units)
         else:
             call = _Catching(fn)
             jobs = (delayed(call)(i, u, shared) for i, u in enumerate(units))
-        results = list(tqdm(parallel(jobs), total=len(units), desc=desc, disable=not progress))
+        results, costs = _split(list(tqdm(parallel(jobs), total=len(units), desc=desc, disable=not progress)))
+        _log_map(self.name, fn, desc, resources, t0, costs, workers=self.n_jobs)
         return results if self._fails_fast(on_error) else _finish(results, on_error)
 
     def describe(self) -> dict[str, Any]:
@@ -314,6 +385,7 @@ class RayExecutor(Executor):
         units = list(units)
         if not units:
             return []
+        t0 = time.perf_counter()
         opts = {"num_cpus": self.num_cpus_per_unit, **dict(resources or {})}
         task = ray.remote(_ray_unit).options(max_retries=self.max_retries, retry_exceptions=False, **opts)
         # every shared object goes to the object store once; the tasks get its reference
@@ -322,6 +394,7 @@ class RayExecutor(Executor):
         refs = [task.remote(call, i, u, *shared_refs.values(), names=tuple(shared_refs)) for i, u in enumerate(units)]
         index = {r: i for i, r in enumerate(refs)}
         results: list[Any] = [None] * len(refs)
+        costs: list[tuple] = [_UNKNOWN] * len(refs)
         from tqdm.auto import tqdm
 
         bar = tqdm(total=len(refs), desc=desc, disable=not progress)
@@ -332,7 +405,7 @@ class RayExecutor(Executor):
                 for r in done:
                     i = index[r]
                     try:
-                        results[i] = ray.get(r)
+                        results[i], costs[i] = ray.get(r)
                     except ray.exceptions.RayError as exc:  # the worker died more than max_retries times
                         results[i] = UnitFailure(i, units[i], f"{type(exc).__name__}: {exc}", "")
                     bar.update(1)
@@ -342,6 +415,7 @@ class RayExecutor(Executor):
             raise
         finally:
             bar.close()
+        _log_map(self.name, fn, desc, opts, t0, costs)
         return _finish(results, on_error)
 
     def describe(self) -> dict[str, Any]:
@@ -386,7 +460,8 @@ class _Trial:
         from ray import tune
 
         i = int(tune_config["index"])
-        tune.report({"index": i, "result_json": json.dumps(self.fn(self.candidates[i], **shared))})
+        result, (seconds, rss) = _Timed(self.fn)(self.candidates[i], **shared)
+        tune.report({"index": i, "result_json": json.dumps(result), "unit_seconds": seconds, "unit_peak_rss_mb": rss})
 
 
 def tune_grid(fn: Callable[..., Any], candidates: Sequence[Any], *, shared: Mapping[str, Any] | None = None,
@@ -404,10 +479,14 @@ def tune_grid(fn: Callable[..., Any], candidates: Sequence[Any], *, shared: Mapp
         raise ValueError(f"backend={backend!r} must be one of {list(TUNE_BACKENDS)}")
     candidates = list(candidates)
     shared = dict(shared or {})
+    t0 = time.perf_counter()
     if backend == "local" or not candidates:
         from tqdm.auto import tqdm
 
-        return [fn(c, **shared) for c in tqdm(candidates, desc=desc, disable=not progress)]
+        timed = _Timed(fn)
+        results, costs = _split([timed(c, **shared) for c in tqdm(candidates, desc=desc, disable=not progress)])
+        _log_map("local", fn, desc, resources, t0, costs, workers=1)
+        return results
     import json
     import tempfile
 
@@ -430,8 +509,12 @@ def tune_grid(fn: Callable[..., Any], candidates: Sequence[Any], *, shared: Mapp
             if errors:
                 raise RuntimeError(f"{len(errors)} of {len(candidates)} sweep candidates failed: {errors[0]}")
             out: list[Any] = [None] * len(candidates)
+            costs: list[tuple] = [_UNKNOWN] * len(candidates)
             for r in grid:
-                out[int(r.metrics["index"])] = json.loads(r.metrics["result_json"])
+                i = int(r.metrics["index"])
+                out[i] = json.loads(r.metrics["result_json"])
+                costs[i] = (r.metrics.get("unit_seconds"), r.metrics.get("unit_peak_rss_mb"))
+            _log_map("ray tune", fn, desc, resources or {"cpu": 1}, t0, costs)
             return out
     finally:
         if started:

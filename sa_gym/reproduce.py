@@ -97,13 +97,15 @@ from sa_gym._io import atomic_write as _atomic_write
 from sa_gym._io import dumps_json, to_json
 from sa_gym._lock import lock_directory
 from sa_gym._workers import watched_workers
-from sa_gym.executors import current_executor, use_executor
+from sa_gym.executors import current_executor, record_units, use_executor
 from sa_gym.evaluation.presets import StudyConfig, check_size
 
 #: 2: the markers record every setting of the stage (:meth:`StudyConfig.to_dict`)
 SCHEMA_VERSION = 2
 MARKER = "done.json"
 ERROR = "error.txt"
+#: each stage's record of its executor units (:func:`~sa_gym.executors.record_units`)
+UNITS = "units.json"
 #: operating-system errors that end the whole run (every later stage would fail the same way)
 _FATAL_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS)
 
@@ -659,9 +661,11 @@ def _run_one(name: str, out: Path, cfg: dict, size: str, seed: int, config: Stud
     t0 = time.perf_counter()
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")
     try:
-        result, md = STAGE_FUNCS[name](StageContext(work=work, out_dir=out, size=size, seed=seed,
-                                                    config=config, progress=progress))
+        with record_units() as maps:
+            result, md = STAGE_FUNCS[name](StageContext(work=work, out_dir=out, size=size, seed=seed,
+                                                        config=config, progress=progress))
         duration = time.perf_counter() - t0
+        _write_json(work / UNITS, {"stage": name, "duration_s": duration, "maps": maps})
         _write_json(work / "result.json", result)
         _atomic_write(work / "section.md", _rel_images(md, name) + _figure_links(work, md, name) + "\n")
         (work / ".config.json").unlink()
@@ -809,6 +813,26 @@ _VERSION_PACKAGES = ("sa_gym", "numpy", "scipy", "scikit-learn", "mujoco", "gymn
                      "torch", "stable-baselines3", "matplotlib", "tqdm")
 
 
+def _units_summary(path: Path) -> dict[str, Any] | None:
+    """A stage's units (``units.json``): how many, their summed and longest durations, the time
+    of its maps from start to last result, and the rest of the stage (the driver's share)."""
+    rec = _read_json(path)
+    if rec is None:
+        return None
+    secs = [t for m in rec["maps"] for t in m["unit_s"] if t is not None]
+    mapped = sum(m["wall_s"] for m in rec["maps"])
+    return {"units": sum(m["units"] for m in rec["maps"]), "maps": len(rec["maps"]),
+            "unit_seconds": sum(secs), "longest_unit_s": max(secs, default=None), "map_wall_s": mapped,
+            "driver_s": max(rec["duration_s"] - mapped, 0.0)}
+
+
+def _units_cell(units: Mapping[str, Any] | None) -> str:
+    if not units or not units["units"]:
+        return "-"
+    longest = units["longest_unit_s"]
+    return f"{units['units']}, {units['unit_seconds']:.0f}, {'-' if longest is None else format(longest, '.0f')}"
+
+
 def machine_facts() -> dict[str, Any]:
     """Cores, Python, platform and the versions of the packages the results depend on."""
     versions = {}
@@ -842,6 +866,9 @@ def build_report(out_dir: str | os.PathLike, run_status: Mapping[str, Mapping] |
         status = {"status": disk["status"], "this_run": this.get("status", "not selected"),
                   "duration_s": disk.get("duration_s", this.get("duration_s")),
                   "size": disk.get("size"), "seed": disk.get("seed"), "error": disk.get("error", this.get("error"))}
+        units = _units_summary(out / name / UNITS) if disk["status"] == "done" else None
+        if units is not None:
+            status["timings"] = units
         stages[name] = status
         if disk["status"] == "done":
             res = _read_json(out / name / "result.json") or {}
@@ -873,16 +900,19 @@ def build_report(out_dir: str | os.PathLike, run_status: Mapping[str, Mapping] |
     m = results["machine"]
     rows = "\n".join(
         f"| `{n}` | {s['status']} | {s['this_run']} | "
-        f"{'-' if s['duration_s'] is None else format(s['duration_s'], '.1f')} | {s['size'] or '-'} | "
-        f"{(s['error'] or '').replace('|', '/')[:120]} |" for n, s in stages.items())
+        f"{'-' if s['duration_s'] is None else format(s['duration_s'], '.1f')} | {_units_cell(s.get('timings'))} | "
+        f"{s['size'] or '-'} | {(s['error'] or '').replace('|', '/')[:120]} |" for n, s in stages.items())
     total = sum(s["duration_s"] or 0.0 for s in stages.values() if s["status"] == "done")
     pkgs = ", ".join(f"{k} {v}" for k, v in m["packages"].items() if v)
     md = (f"# sa_gym reproduction report\n\nGenerated {results['generated']} by `sa-gym reproduce`"
           f"{' (size ' + size + ')' if size else ''}. Numbers labelled *paper* are the published ones, "
           f"copied for comparison; every other number and figure was computed by this run from data it "
           f"produced. Machine-readable results: [`results.json`](results.json).\n\n"
-          f"## Stages\n\n| stage | status | this run | duration (s) | size | error |\n|---|---|---|---|---|---|\n"
-          f"{rows}\n\nTotal computing time of the finished stages: {total:.0f} s.\n\n"
+          f"## Stages\n\n| stage | status | this run | duration (s) | units: count, sum, longest (s) | size | error |\n"
+          f"|---|---|---|---|---|---|---|\n{rows}\n\nTotal computing time of the finished stages: {total:.0f} s. "
+          f"Units are what the stage ran on its executor (the rest ran on the driver); each one's "
+          f"duration is in `<stage>/{UNITS}`, and `scripts/project_scaling.py` projects the run onto "
+          f"a cluster from them.\n\n"
           f"## Machine\n\n{m['usable_cores']} usable cores ({m['cpu_count']} CPUs), Python {m['python']}, "
           f"{m['platform']}.\n\nPackages: {pkgs}.\n\n" + "\n".join(sections))
     _atomic_write(out / "report.md", md)

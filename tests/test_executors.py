@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from sa_gym.executors import (Executor, LocalExecutor, RayExecutor, UnitFailure, UnitsFailed, current_executor,
-                              default_executor, make_executor, use_executor)
+                              default_executor, make_executor, record_units, use_executor)
 
 #: keys of results.json that hold durations, dates or the machine: they differ between any two runs
 TIMING_KEYS = ("seconds", "fit_seconds", "duration_s", "elapsed_s", "generated", "machine", "timings")
@@ -102,6 +102,53 @@ def test_cli_reports_failed_units_one_line_each(monkeypatch, capsys, tmp_path):
     assert "Traceback" not in err
 
 
+def sleep_for(unit):
+    time.sleep(unit)
+    return unit
+
+
+def maps_inside(unit):
+    """A unit that runs a map of its own (part of this unit's duration, not recorded apart)."""
+    return sum(LocalExecutor().map(sleep_for, [unit, unit]))
+
+
+def _check_record(maps, durations, executor, resources=None):
+    assert [m["units"] for m in maps] == [len(durations)]
+    m = maps[0]
+    assert m["executor"] == executor and m["desc"] == "units" and m["function"].endswith(".sleep_for")
+    assert m["resources"] == (resources or {})
+    assert len(m["unit_s"]) == len(durations)
+    for got, slept in zip(m["unit_s"], durations):  # a unit lasts at least its sleep
+        assert slept <= got < slept + 30
+    assert m["wall_s"] >= max(durations)
+    assert len(m["peak_rss_mb"]) == len(durations) and all(mb > 10 for mb in m["peak_rss_mb"])
+
+
+@pytest.mark.parametrize("n_jobs", [1, 2])
+@pytest.mark.parametrize("fail_fast", [False, True])
+def test_record_units_gives_each_units_duration(n_jobs, fail_fast):
+    durations = [0.05, 0.0, 0.2]
+    with record_units() as maps:
+        LocalExecutor(n_jobs, fail_fast=fail_fast).map(sleep_for, durations, desc="units",
+                                                       resources={"num_cpus": 2})
+    _check_record(maps, durations, "local", {"num_cpus": 2})
+    with record_units() as inner:
+        assert LocalExecutor(n_jobs).map(maps_inside, [0.05, 0.1]) == [0.1, 0.2]
+    assert [m["units"] for m in inner] == [2] and inner[0]["unit_s"][1] >= 0.2  # the inner maps are the unit's
+    with record_units() as failed:
+        LocalExecutor(n_jobs).map(fails_on_three, range(5), on_error="collect")
+    assert failed[0]["units"] == 5 and all(t is not None for t in failed[0]["unit_s"])
+    assert LocalExecutor(n_jobs).map(square_plus, range(3)) == [0, 1, 4]  # outside a block: nothing to record
+
+
+def test_record_units_covers_local_sweeps():
+    from sa_gym.executors import tune_grid
+
+    with record_units() as maps:
+        assert tune_grid(sleep_for, [0.05, 0.1], desc="units") == [0.05, 0.1]
+    _check_record(maps, [0.05, 0.1], "local")
+
+
 def test_local_collect_puts_the_failure_in_its_place():
     out = LocalExecutor().map(fails_on_three, range(5), on_error="collect")
     assert [r for i, r in enumerate(out) if i != 3] == [0, 1, 2, 4]
@@ -174,6 +221,13 @@ def test_ray_map_matches_local_and_puts_shared_once(ray_executor, monkeypatch):
     assert ray_executor.map(square_plus, range(8), shared={"offset": 3}) == LocalExecutor().map(
         square_plus, range(8), shared={"offset": 3})
     assert puts == [3]  # one object in the store for eight tasks
+
+
+def test_ray_records_each_units_duration_on_its_worker(ray_executor):
+    durations = [0.1, 0.0, 0.3]
+    with record_units() as maps:
+        assert ray_executor.map(sleep_for, durations, desc="units") == durations
+    _check_record(maps, durations, "ray", {"num_cpus": 1})
 
 
 def test_ray_failure_is_reported_while_the_others_finish(ray_executor, tmp_path):
@@ -310,6 +364,9 @@ def test_tune_grid_local_and_ray_give_the_same_results(ray_executor):
     local = tune_grid(sweep_candidate, cands, shared={"scale": 0.5, "config": "c"})  # "config" is a name Tune uses
     assert local == tune_grid(sweep_candidate, cands, shared={"scale": 0.5, "config": "c"}, backend="ray")
     assert [r["value"] for r in local] == [0.5, 1.0, 2.5]
+    with record_units() as maps:
+        tune_grid(sleep_for, [0.05, 0.1], desc="units", backend="ray")
+    _check_record(maps, [0.05, 0.1], "ray tune", {"cpu": 1})
     with pytest.raises(ValueError, match="backend='dask' must be one of"):
         tune_grid(sweep_candidate, cands, backend="dask")
 

@@ -211,6 +211,12 @@ def test_miniature_real_run_end_to_end(tmp_path, monkeypatch):
         assert 0.0 <= entry["sogp"]["entropy_mean"] <= 1.0 and "micad" in entry["svm"]
     report = (tmp_path / "report.md").read_text()
     assert "paper (Gao et al. 2016)" in report and "Table 3" in report
+    units = json.loads((tmp_path / "paper_tables" / "units.json").read_text())  # the 10 fits of one map
+    assert units["stage"] == "paper_tables" and [m["units"] for m in units["maps"]] == [10]
+    timings = res["stages"]["paper_tables"]["timings"]
+    assert timings["units"] == 10 and timings["unit_seconds"] == pytest.approx(sum(units["maps"][0]["unit_s"]))
+    assert timings["driver_s"] <= res["stages"]["paper_tables"]["duration_s"]
+    assert re.search(r"\| `paper_tables` \| done \| done \| [0-9.]+ \| 10, [0-9]+, [0-9]+ \|", report)
     for link in re.findall(r"!\[[^\]]*\]\(([^)]+\.png)\)", report):
         assert (tmp_path / link).exists(), link
     assert res["stages"]["rl"]["status"] == "missing" and res["rl"] is None

@@ -1,0 +1,189 @@
+"""Project a finished ``sa-gym reproduce`` run onto a Ray cluster from its measured units.
+
+Every stage of ``sa-gym reproduce`` writes ``<stage>/units.json``: what it ran on its executor
+(one record per ``Executor.map``, each unit's own duration and peak memory) and its whole
+duration; the rest of the stage ran on the driver. This script schedules those units onto
+``nodes x cores`` and prints the projected wall time of every stage and of the whole run.
+
+Model (stated in the output too):
+
+* the stages run one after the other, as ``reproduce`` does; inside a stage its driver part
+  (stage duration minus the time of its maps) stays serial and its maps run in turn;
+* a map's units are scheduled longest first onto the free slots (a unit that declares
+  ``num_cpus=c`` takes ``c`` cores; a node of ``C`` cores holds ``C // c`` such units), and
+  each unit lasts what it lasted in the measured run;
+* Ray adds its start once and ``--task-overhead-ms`` per unit (``scripts/bench_executors.py``
+  measures both on this machine);
+* the RL stage's seeds cost what their own files say (pretraining plus training, so a seed
+  reused by a resumed run still counts what it cost), and larger studies repeat the measured
+  seeds of each condition (``--rl-seeds``) and scale each assistance cell by the seeds per cell
+  (``--assistance-seeds``; a cell is that many episodes of every task).
+
+The column "model as run" schedules the run as it ran (its cores; a local executor's workers):
+beside the measured duration it checks the model. The RL seeds and the assistance cells of a
+larger study are projected onto the measured cores too, in the same column.
+
+    python scripts/project_scaling.py RUN_DIR [--cores-per-node 16] [--nodes 1 8 64]
+        [--rl-seeds 50] [--assistance-seeds 30] [--out projection.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import heapq
+import itertools
+import json
+import math
+import sys
+from pathlib import Path
+
+STAGE_ORDER = ("demos", "paper_tables", "segmentation", "assistance", "guidance", "introspection", "rl")
+
+
+def read_json(path: Path):
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def makespan(durations, slots: int) -> float:
+    """Longest-first list scheduling of ``durations`` onto ``slots`` identical slots."""
+    if not durations:
+        return 0.0
+    loads = [0.0] * min(slots, len(durations))
+    heapq.heapify(loads)
+    for d in sorted(durations, reverse=True):
+        heapq.heappush(loads, heapq.heappop(loads) + d)
+    return max(loads)
+
+
+def rl_seed_costs(stage_dir: Path) -> dict[str, list[float]]:
+    """Each RL condition's seeds: pretraining plus training seconds, from the seeds' own files."""
+    out = {}
+    for cond in sorted(p for p in stage_dir.iterdir() if p.is_dir()):
+        costs = []
+        for seed in sorted(cond.glob("seed_*"), key=lambda p: int(p.name.split("_")[1])):
+            r = read_json(seed / "result.json")
+            if r is not None and r.get("wall_seconds") is not None:
+                costs.append(float(r["wall_seconds"]) + float((r.get("pretrain") or {}).get("seconds") or 0.0))
+        if costs:
+            out[cond.name] = costs
+    return out
+
+
+def stage_maps(run: Path, name: str, *, rl_seeds: int | None, assistance_seeds: int | None):
+    """``(driver seconds, [(map desc, cores per unit, [unit seconds])], note)`` of one stage."""
+    rec = read_json(run / name / "units.json")
+    marker = read_json(run / name / "done.json")
+    if rec is None or marker is None:
+        return None
+    maps = [(m["desc"] or m["function"], max(1, math.ceil(float(m["resources"].get("num_cpus", 1)))),
+             [t for t in m["unit_s"] if t is not None], m.get("workers")) for m in rec["maps"]]
+    driver = max(rec["duration_s"] - sum(m["wall_s"] for m in rec["maps"]), 0.0)
+    note = ""
+    if name == "rl":
+        seeds = rl_seed_costs(run / name)
+        cores = max((c for _, c, _, _ in maps), default=1)
+        if rl_seeds:
+            seeds = {k: list(itertools.islice(itertools.cycle(v), rl_seeds)) for k, v in seeds.items()}
+            note = f"{rl_seeds} seeds per condition (the measured seeds repeated)"
+        workers = {w for *_, w in maps}
+        maps = [("seeds", cores, [t for v in seeds.values() for t in v], workers.pop() if len(workers) == 1 else None)]
+        note = note or ", ".join(f"{k}: {len(v)} seeds" for k, v in seeds.items())
+    if name == "assistance" and assistance_seeds:
+        n = int(marker["params"]["n_seeds"])
+        cells = {m["desc"] for m in rec["maps"] if m["function"].endswith("._cell_unit")}
+        maps = [(d, c, [t * assistance_seeds / n for t in ts] if d in cells else ts, w) for d, c, ts, w in maps]
+        note = f"{assistance_seeds} seeds per cell (measured at {n}, cells scaled linearly)"
+    return driver, maps, note
+
+
+def project(driver: float, maps, nodes: int, cores: int, task_overhead_s: float, as_run: bool = False) -> float:
+    """The stage's projected wall time; ``as_run``: with the measured run's own parallelism
+    (a local executor's workers) where it is known."""
+    total = driver
+    for _, c, ts, workers in maps:
+        if c > cores:
+            raise SystemExit(f"a unit declares num_cpus={c}, more than --cores-per-node={cores}")
+        slots = workers if as_run and workers else nodes * (cores // c)
+        total += makespan(ts, slots) + task_overhead_s * math.ceil(len(ts) / slots)
+    return total
+
+
+def fmt(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 2 * 3600:
+        return f"{seconds / 60:.1f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("run", type=Path, help="a sa-gym reproduce output folder")
+    p.add_argument("--measured-cores", type=int, default=None,
+                   help="cores of the machine the run was measured on (default: its results.json)")
+    p.add_argument("--cores-per-node", type=int, default=16)
+    p.add_argument("--nodes", type=int, nargs="+", default=[1, 8, 64])
+    p.add_argument("--rl-seeds", type=int, default=None, help="project the RL stage at this many seeds per condition")
+    p.add_argument("--assistance-seeds", type=int, default=None, help="project the assistance at this many seeds per cell")
+    p.add_argument("--ray-start-s", type=float, default=8.1, help="Ray's start (scripts/bench_executors.py)")
+    p.add_argument("--task-overhead-ms", type=float, default=3.5, help="Ray's cost per task (bench_executors.py)")
+    p.add_argument("--out", type=Path, default=None, help="also write the projection as JSON here")
+    a = p.parse_args(argv)
+
+    results = read_json(a.run / "results.json") or {}
+    measured_cores = a.measured_cores or (results.get("machine") or {}).get("usable_cores")
+    if not measured_cores:
+        print(f"error: {a.run}/results.json names no usable_cores; pass --measured-cores N", file=sys.stderr)
+        return 2
+    overhead = a.task_overhead_ms / 1e3
+    rows, missing = [], []
+    for name in STAGE_ORDER:
+        st = stage_maps(a.run, name, rl_seeds=a.rl_seeds, assistance_seeds=a.assistance_seeds)
+        if st is None:
+            missing.append(name)
+            continue
+        driver, maps, note = st
+        measured = read_json(a.run / name / "done.json")["duration_s"]
+        units = [t for _, _, ts, _ in maps for t in ts]
+        row = {"stage": name, "measured_s": measured, "driver_s": driver, "units": len(units),
+               "unit_seconds": sum(units), "longest_unit_s": max(units, default=0.0), "note": note,
+               "cores_per_unit": sorted({c for _, c, _, _ in maps}),
+               "model_measured_cores_s": project(driver, maps, 1, measured_cores, 0.0, as_run=True),
+               "nodes": {n: project(driver, maps, n, a.cores_per_node, overhead) for n in a.nodes}}
+        rows.append(row)
+    if not rows:
+        print(f"error: {a.run} holds no finished stage with a units.json (run sa-gym reproduce into it)",
+              file=sys.stderr)
+        return 2
+
+    head = (f"| stage | measured ({measured_cores} cores) | model as run | driver | units | "
+            f"unit time | longest unit | " + " | ".join(f"{n} x {a.cores_per_node} cores" for n in a.nodes) + " |")
+    print(head)
+    print("|" + "---|" * (7 + len(a.nodes)))
+    for r in rows:
+        extra = f" ({r['note']})" if r["note"] else ""
+        print(f"| `{r['stage']}`{extra} | {fmt(r['measured_s'])} | {fmt(r['model_measured_cores_s'])} | "
+              f"{fmt(r['driver_s'])} | {r['units']} | {fmt(r['unit_seconds'])} | {fmt(r['longest_unit_s'])} | "
+              + " | ".join(fmt(r["nodes"][n]) for n in a.nodes) + " |")
+    total = {n: a.ray_start_s + sum(r["nodes"][n] for r in rows) for n in a.nodes}
+    print(f"| **all** | {fmt(sum(r['measured_s'] for r in rows))} | "
+          f"{fmt(sum(r['model_measured_cores_s'] for r in rows))} | {fmt(sum(r['driver_s'] for r in rows))} | "
+          f"{sum(r['units'] for r in rows)} | {fmt(sum(r['unit_seconds'] for r in rows))} | | "
+          + " | ".join(fmt(total[n]) for n in a.nodes) + " |")
+    if missing:
+        print(f"\nNot in this run (no finished stage with units.json): {', '.join(missing)}.")
+    print(f"\nModel: stages in turn; each stage's driver part serial, its maps in turn, each map's units "
+          f"longest first onto the slots; Ray start {a.ray_start_s} s once, {a.task_overhead_ms} ms per task. "
+          f"The units' durations were measured with {measured_cores} cores shared by the units running side "
+          f"by side, so they may be longer than on an idle node.")
+    if a.out:
+        a.out.write_text(json.dumps({"run": str(a.run), "measured_cores": measured_cores,
+                                     "cores_per_node": a.cores_per_node, "rl_seeds": a.rl_seeds,
+                                     "assistance_seeds": a.assistance_seeds, "ray_start_s": a.ray_start_s,
+                                     "task_overhead_ms": a.task_overhead_ms, "stages": rows,
+                                     "total_s": total, "missing": missing}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,103 @@
+"""scripts/project_scaling.py: a reproduce run's measured units scheduled onto a cluster."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def ps():
+    spec = importlib.util.spec_from_file_location("project_scaling", ROOT / "scripts" / "project_scaling.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _write(path: Path, obj) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(obj))
+
+
+def _stage(run: Path, name: str, duration: float, maps, params=None) -> None:
+    _write(run / name / "done.json", {"duration_s": duration, "params": params or {}})
+    _write(run / name / "units.json", {"stage": name, "duration_s": duration, "maps": maps})
+
+
+def _map(function, unit_s, *, num_cpus=1, workers=1, wall=None, desc="units"):
+    return {"desc": desc, "function": function, "executor": "local", "workers": workers, "units": len(unit_s),
+            "resources": {"num_cpus": num_cpus}, "wall_s": sum(unit_s) if wall is None else wall,
+            "unit_s": unit_s, "peak_rss_mb": [300.0] * len(unit_s)}
+
+
+@pytest.fixture
+def run(tmp_path):
+    _write(tmp_path / "results.json", {"machine": {"usable_cores": 2}})
+    # 4 fits of 2 cores each, one at a time, plus 2 s on the driver
+    _stage(tmp_path, "paper_tables", 12.0, [_map("m._paper_unit", [4.0, 3.0, 2.0, 1.0], num_cpus=2)])
+    _stage(tmp_path, "assistance", 31.0, [_map("m._cell_unit", [10.0, 20.0], workers=2, wall=20.0)],
+           params={"n_seeds": 5})
+    # a resumed RL stage: the units of reused seeds lasted nothing; the seeds' files hold their cost
+    _stage(tmp_path, "rl", 5.0, [_map("m._seed_unit", [0.01, 0.01, 0.01], wall=0.03)])
+    for cond, costs in {"excavator_none": (100.0, 200.0), "excavator_hint": (300.0,)}.items():
+        for s, wall in enumerate(costs):
+            _write(tmp_path / "rl" / cond / f"seed_{s}" / "result.json",
+                   {"wall_seconds": wall, "pretrain": {"seconds": 10.0}})
+    return tmp_path
+
+
+def test_longest_first_scheduling(ps):
+    assert ps.makespan([], 4) == 0.0
+    assert ps.makespan([3.0, 1.0, 2.0], 8) == 3.0
+    assert ps.makespan([5.0, 4.0, 3.0, 3.0, 3.0], 2) == 10.0  # 5+3 | 4+3+3
+    assert ps.makespan([1.0] * 10, 1) == 10.0
+
+
+def test_projection_of_a_run(ps, run, tmp_path, capsys):
+    out = tmp_path / "projection.json"
+    assert ps.main([str(run), "--nodes", "1", "2", "--task-overhead-ms", "0", "--ray-start-s", "0",
+                    "--out", str(out)]) == 0
+    proj = json.loads(out.read_text())
+    st = {r["stage"]: r for r in proj["stages"]}
+    pt = st["paper_tables"]
+    assert pt["driver_s"] == 2.0 and pt["units"] == 4 and pt["unit_seconds"] == 10.0
+    assert pt["model_measured_cores_s"] == 12.0  # as it ran: one unit at a time
+    assert pt["nodes"] == {"1": 6.0, "2": 6.0}  # 8 two-core slots per node: the longest fit
+    a = st["assistance"]
+    assert a["driver_s"] == 11.0 and a["model_measured_cores_s"] == 31.0 and a["nodes"]["1"] == 31.0
+    rl = st["rl"]  # 110, 210 and 310 s, from the seeds' files
+    assert rl["units"] == 3 and rl["unit_seconds"] == 630.0 and rl["longest_unit_s"] == 310.0
+    assert rl["driver_s"] == pytest.approx(4.97)
+    assert rl["model_measured_cores_s"] == pytest.approx(4.97 + 630.0)  # one seed at a time, as run
+    assert rl["nodes"]["1"] == pytest.approx(4.97 + 310.0)
+    assert proj["missing"] == ["demos", "segmentation", "guidance", "introspection"]
+    text = capsys.readouterr().out
+    assert "| `paper_tables` | 12 s | 12 s | 2 s | 4 | 10 s | 4 s | 6 s | 6 s |" in text
+    assert "Not in this run (no finished stage with units.json): demos, segmentation" in text
+
+
+def test_larger_studies(ps, run, tmp_path):
+    out = tmp_path / "projection.json"
+    assert ps.main([str(run), "--nodes", "1", "--cores-per-node", "2", "--rl-seeds", "4", "--assistance-seeds", "30",
+                    "--task-overhead-ms", "0", "--ray-start-s", "0", "--out", str(out)]) == 0
+    st = {r["stage"]: r for r in json.loads(out.read_text())["stages"]}
+    assert st["assistance"]["unit_seconds"] == 180.0  # 10 and 20 s at 5 seeds: 60 and 120 s at 30
+    assert st["assistance"]["nodes"]["1"] == 11.0 + 120.0
+    # 4 seeds per condition, the measured ones repeated: 110, 210, 110, 210 and 4 x 310
+    assert st["rl"]["units"] == 8 and st["rl"]["unit_seconds"] == 640.0 + 1240.0
+    assert st["rl"]["nodes"]["1"] == pytest.approx(4.97 + ps.makespan([110, 210, 110, 210] + [310] * 4, 2))
+
+
+def test_errors_name_the_problem(ps, run, tmp_path, capsys):
+    assert ps.main([str(tmp_path / "empty")]) == 2
+    assert "names no usable_cores; pass --measured-cores N" in capsys.readouterr().err
+    (tmp_path / "empty").mkdir()
+    assert ps.main([str(tmp_path / "empty"), "--measured-cores", "2"]) == 2
+    assert "holds no finished stage with a units.json" in capsys.readouterr().err
+    with pytest.raises(SystemExit, match="num_cpus=2, more than --cores-per-node=1"):
+        ps.main([str(run), "--cores-per-node", "1"])
