@@ -48,6 +48,9 @@ Resumability and file safety:
   except the RL stage (:attr:`Stage.resume_work`), whose ``.partial`` folder is kept when the
   settings are the same: :func:`~sa_gym.training.train` then skips the seeds already trained
   (it writes every file atomically and marks a seed by its ``model.zip``).
+* Beside its results a stage writes ``units.json``: what it ran on its executor, each unit's
+  duration and peak memory (:func:`~sa_gym.executors.record_units`); the report's stage table
+  counts them and ``scripts/project_scaling.py`` projects the run onto a cluster from them.
 * A stage whose marker holds the same settings (size, seed, stage parameters) is reused, not
   recomputed. A marker with *other* settings makes :func:`reproduce` refuse (``ValueError``,
   before anything runs) unless ``force=True``, which recomputes the selected stages: a full run
