@@ -36,10 +36,13 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import hashlib
 import operator
 import os
+import pickle
 import time
 import traceback
+from pathlib import Path
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -55,6 +58,7 @@ __all__ = [
     "default_executor",
     "make_executor",
     "record_units",
+    "resume_units",
     "tune_grid",
     "use_executor",
 ]
@@ -130,11 +134,11 @@ def record_units() -> Iterator[list[dict[str, Any]]]:
 
 
 def _log_map(executor: str, fn: Callable[..., Any], desc: str | None, resources: Mapping[str, Any] | None,
-             t0: float, costs: Sequence[tuple], workers: int | None = None) -> None:
+             t0: float, costs: Sequence[tuple], workers: int | None = None, resumed: int = 0) -> None:
     log = _UNIT_LOG.get()
     if log is not None:
         log.append({"desc": desc, "function": f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', fn)}",
-                    "executor": executor, "workers": workers, "units": len(costs), "resources": dict(resources or {}),
+                    "executor": executor, "workers": workers, "units": len(costs), "resumed": resumed, "resources": dict(resources or {}),
                     "wall_s": time.perf_counter() - t0, "unit_s": [c[0] for c in costs],
                     "peak_rss_mb": [c[1] for c in costs]})
 
@@ -148,6 +152,104 @@ def _peak_rss_mb() -> float | None:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+#: the finished units kept by the enclosing :func:`resume_units` block (``None``: none kept)
+_UNIT_STORE: contextvars.ContextVar["_UnitStore | None"] = contextvars.ContextVar("sa_gym_unit_store", default=None)
+
+
+class _UnitStore:
+    """Finished units on disk, one folder per map in the order the maps run."""
+
+    def __init__(self, folder: Path):
+        self.folder = folder
+        self.maps = 0
+
+    def open(self, fn: Callable[..., Any], units: Sequence[Any]) -> "_MapStore | None":
+        k, self.maps = self.maps, self.maps + 1
+        try:  # a unit is known again by its pickle: a changed unit at the same place runs again
+            keys = [hashlib.sha256(pickle.dumps(u, protocol=4)).hexdigest() for u in units]
+        except Exception:  # an unpicklable unit: this map is not kept
+            return None
+        return _MapStore(self.folder / f"map_{k:03d}_{getattr(fn, '__name__', 'fn')}", keys)
+
+
+class _MapStore:
+    def __init__(self, folder: Path, keys: Sequence[str]):
+        self.folder, self.keys = folder, list(keys)
+
+    def _path(self, i: int) -> Path:
+        return self.folder / f"unit_{i:05d}.pkl"
+
+    def get(self, i: int) -> tuple[Any, tuple] | None:
+        try:
+            rec = pickle.loads(self._path(i).read_bytes())
+        except (OSError, EOFError, pickle.UnpicklingError, AttributeError, ImportError, IndexError, ValueError):
+            return None
+        return (rec["result"], tuple(rec["cost"])) if rec.get("key") == self.keys[i] else None
+
+    def put(self, i: int, result: Any, cost: tuple) -> None:
+        self.folder.mkdir(parents=True, exist_ok=True)
+        path = self._path(i)
+        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        tmp.write_bytes(pickle.dumps({"key": self.keys[i], "result": result, "cost": list(cost)}, protocol=4))
+        os.replace(tmp, path)  # a unit is kept whole or not at all
+
+
+@contextlib.contextmanager
+def resume_units(folder: str | os.PathLike) -> Iterator[Path]:
+    """Keep every finished unit of the maps inside the block in ``folder`` (the driver writes
+    each one atomically as it arrives), and take the units already there instead of running
+    them again: a study interrupted (Ctrl-C, a crash, a lost driver) and run again inside the
+    same block resumes where it stopped, with the same results. The maps are told apart by
+    their order in the block and a unit by its place and its pickle, so the block must run the
+    same study with the same settings (``sa-gym reproduce`` keeps one such folder per stage,
+    ``DIR/.<stage>.units/``, for as long as the stage's settings stay the same). A failed unit
+    is not kept: it runs again. Maps inside a unit are part of it and are not kept apart."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    token = _UNIT_STORE.set(_UnitStore(folder))
+    try:
+        yield folder
+    finally:
+        _UNIT_STORE.reset(token)
+
+
+class _MapRun:
+    """One map's bookkeeping: the units still to run (those not kept by :func:`resume_units`),
+    the results and costs in unit order, each finished unit kept as it arrives, the record."""
+
+    def __init__(self, executor: str, fn: Callable[..., Any], units: Sequence[Any], desc: str | None,
+                 resources: Mapping[str, Any] | None, workers: int | None):
+        self.t0 = time.perf_counter()
+        self.executor, self.fn, self.desc, self.resources, self.workers = executor, fn, desc, resources, workers
+        self.results: list[Any] = [None] * len(units)
+        self.costs: list[tuple] = [_UNKNOWN] * len(units)
+        store = _UNIT_STORE.get()
+        self.store = store.open(fn, units) if store is not None and units else None
+        self.todo = []
+        for i in range(len(units)):
+            kept = self.store.get(i) if self.store is not None else None
+            if kept is None:
+                self.todo.append(i)
+            else:
+                self.results[i], self.costs[i] = kept
+
+    def done(self, i: int, result: Any, cost: tuple) -> None:
+        self.results[i], self.costs[i] = result, cost
+        if self.store is not None and not isinstance(result, UnitFailure):
+            self.store.put(i, result, cost)
+
+    def bar(self, progress: bool):
+        from tqdm.auto import tqdm
+
+        return tqdm(total=len(self.results), initial=len(self.results) - len(self.todo), desc=self.desc,
+                    disable=not progress)
+
+    def finish(self, on_error: str) -> list[Any]:
+        _log_map(self.executor, self.fn, self.desc, self.resources, self.t0, self.costs, self.workers,
+                 resumed=len(self.results) - len(self.todo))
+        return _finish(self.results, on_error)
+
+
 class _Timed:
     """``fn(*args, **kwargs)`` as ``(result, (seconds, peak RSS MB of the process that ran it))``,
     with no unit log inside it (picklable: it crosses to joblib and Ray workers)."""
@@ -156,12 +258,13 @@ class _Timed:
         self.fn = fn
 
     def __call__(self, *args: Any, **kwargs: Any) -> tuple[Any, tuple[float, float | None]]:
-        token = _UNIT_LOG.set(None)  # a map inside a unit is part of the unit
+        log, store = _UNIT_LOG.set(None), _UNIT_STORE.set(None)  # a map inside a unit is part of the unit
         t = time.perf_counter()
         try:
             return self.fn(*args, **kwargs), (time.perf_counter() - t, _peak_rss_mb())
         finally:
-            _UNIT_LOG.reset(token)
+            _UNIT_STORE.reset(store)
+            _UNIT_LOG.reset(log)
 
 
 class _Catching(_Timed):
@@ -217,18 +320,14 @@ class Executor:
         _check_on_error(on_error)
         units = list(units)
         shared = dict(shared or {})
-        from tqdm.auto import tqdm
-
-        t0 = time.perf_counter()
-        bar = tqdm(units, desc=desc, disable=not progress)
-        if self._fails_fast(on_error):
-            timed = _Timed(fn)
-            results, costs = _split([timed(u, **shared) for u in bar])
-        else:
-            call = _Catching(fn)
-            results, costs = _split([call(i, u, shared) for i, u in enumerate(bar)])
-        _log_map(self.name, fn, desc, resources, t0, costs, workers=1)
-        return _finish(results, on_error)
+        run = _MapRun(self.name, fn, units, desc, resources, workers=1)
+        fast = self._fails_fast(on_error)  # the first failed unit's own exception, the rest not run
+        timed, call = _Timed(fn), _Catching(fn)
+        with run.bar(progress) as bar:
+            for i in run.todo:
+                run.done(i, *(timed(units[i], **shared) if fast else call(i, units[i], shared)))
+                bar.update(1)
+        return run.finish(on_error)
 
     def _fails_fast(self, on_error: str) -> bool:
         return self.fail_fast and on_error == "raise"
@@ -274,19 +373,20 @@ class LocalExecutor(Executor):
                                progress=progress, desc=desc)
         _check_on_error(on_error)
         from joblib import Parallel, delayed
-        from tqdm.auto import tqdm
 
         units, shared = list(units), dict(shared or {})
-        t0 = time.perf_counter()
+        run = _MapRun(self.name, fn, units, desc, resources, workers=self.n_jobs)
         parallel = Parallel(n_jobs=self.n_jobs, return_as="generator")  # results in unit order, as they come
         if self._fails_fast(on_error):  # joblib raises the first failed unit's own exception
-            jobs = (delayed(_Timed(fn))(u, **shared) for u in units)
+            jobs = (delayed(_Timed(fn))(units[i], **shared) for i in run.todo)
         else:
             call = _Catching(fn)
-            jobs = (delayed(call)(i, u, shared) for i, u in enumerate(units))
-        results, costs = _split(list(tqdm(parallel(jobs), total=len(units), desc=desc, disable=not progress)))
-        _log_map(self.name, fn, desc, resources, t0, costs, workers=self.n_jobs)
-        return results if self._fails_fast(on_error) else _finish(results, on_error)
+            jobs = (delayed(call)(i, units[i], shared) for i in run.todo)
+        with run.bar(progress) as bar:
+            for i, (result, cost) in zip(run.todo, parallel(jobs) if run.todo else ()):
+                run.done(i, result, cost)
+                bar.update(1)
+        return run.finish(on_error)
 
     def describe(self) -> dict[str, Any]:
         return {"executor": self.name, "n_jobs": self.n_jobs}
@@ -385,38 +485,32 @@ class RayExecutor(Executor):
         units = list(units)
         if not units:
             return []
-        t0 = time.perf_counter()
         opts = {"num_cpus": self.num_cpus_per_unit, **dict(resources or {})}
+        run = _MapRun(self.name, fn, units, desc, opts, workers=None)
+        if not run.todo:
+            return run.finish(on_error)
         task = ray.remote(_ray_unit).options(max_retries=self.max_retries, retry_exceptions=False, **opts)
         # every shared object goes to the object store once; the tasks get its reference
         shared_refs = {k: ray.put(v) for k, v in dict(shared or {}).items()}
         call = _Catching(fn)
-        refs = [task.remote(call, i, u, *shared_refs.values(), names=tuple(shared_refs)) for i, u in enumerate(units)]
-        index = {r: i for i, r in enumerate(refs)}
-        results: list[Any] = [None] * len(refs)
-        costs: list[tuple] = [_UNKNOWN] * len(refs)
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=len(refs), desc=desc, disable=not progress)
-        pending = list(refs)
-        try:
-            while pending:
-                done, pending = ray.wait(pending, num_returns=1)
-                for r in done:
-                    i = index[r]
-                    try:
-                        results[i], costs[i] = ray.get(r)
-                    except ray.exceptions.RayError as exc:  # the worker died more than max_retries times
-                        results[i] = UnitFailure(i, units[i], f"{type(exc).__name__}: {exc}", "")
-                    bar.update(1)
-        except KeyboardInterrupt:
-            for r in pending:
-                ray.cancel(r, force=True)
-            raise
-        finally:
-            bar.close()
-        _log_map(self.name, fn, desc, opts, t0, costs)
-        return _finish(results, on_error)
+        index = {task.remote(call, i, units[i], *shared_refs.values(), names=tuple(shared_refs)): i for i in run.todo}
+        pending = list(index)
+        with run.bar(progress) as bar:
+            try:
+                while pending:
+                    done, pending = ray.wait(pending, num_returns=1)
+                    for r in done:
+                        i = index[r]
+                        try:
+                            run.done(i, *ray.get(r))
+                        except ray.exceptions.RayError as exc:  # the worker died more than max_retries times
+                            run.done(i, UnitFailure(i, units[i], f"{type(exc).__name__}: {exc}", ""), _UNKNOWN)
+                        bar.update(1)
+            except KeyboardInterrupt:
+                for r in pending:
+                    ray.cancel(r, force=True)
+                raise
+        return run.finish(on_error)
 
     def describe(self) -> dict[str, Any]:
         out = {"executor": self.name, "address": self.address}

@@ -47,7 +47,10 @@ Resumability and file safety:
   touches ``DIR/<stage>/``; the next run starts it again in an empty ``.partial`` folder,
   except the RL stage (:attr:`Stage.resume_work`), whose ``.partial`` folder is kept when the
   settings are the same: :func:`~sa_gym.training.train` then skips the seeds already trained
-  (it writes every file atomically and marks a seed by its ``model.zip``).
+  (it writes every file atomically and marks a seed by its ``model.zip``). Every stage keeps
+  its finished executor units (assistance cells, novices, fits, ...) in ``DIR/.<stage>.units/``
+  (:func:`~sa_gym.executors.resume_units`) while its settings stay the same, so an interrupted
+  stage resumes with the units it had finished; the folder goes when the stage is done.
 * Beside its results a stage writes ``units.json``: what it ran on its executor, each unit's
   duration and peak memory (:func:`~sa_gym.executors.record_units`); the report's stage table
   counts them and ``scripts/project_scaling.py`` projects the run onto a cluster from them.
@@ -100,7 +103,7 @@ from sa_gym._io import atomic_write as _atomic_write
 from sa_gym._io import dumps_json, to_json
 from sa_gym._lock import lock_directory
 from sa_gym._workers import watched_workers
-from sa_gym.executors import current_executor, record_units, use_executor
+from sa_gym.executors import current_executor, record_units, resume_units, use_executor
 from sa_gym.evaluation.presets import StudyConfig, check_size
 
 #: 2: the markers record every setting of the stage (:meth:`StudyConfig.to_dict`)
@@ -653,18 +656,32 @@ def _record_failure(name: str, out: Path, text: str, duration: float) -> dict:
     return {"status": "failed", "duration_s": duration, "error": first}
 
 
+def _kept_units(out: Path, name: str, cfg: dict) -> Path:
+    """``DIR/.<stage>.units/``: the stage's finished executor units, kept across interrupted
+    runs while the stage's settings and the package version stay the same."""
+    from sa_gym import __version__
+
+    folder, identity = out / f".{name}.units", {"config": cfg, "sa_gym": __version__}
+    if folder.exists() and _read_json(folder / "identity.json") != identity:
+        shutil.rmtree(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    _write_json(folder / "identity.json", identity)
+    return folder
+
+
 def _run_one(name: str, out: Path, cfg: dict, size: str, seed: int, config: StudyConfig, progress: bool) -> dict:
     final, work, old = out / name, out / f".{name}.partial", out / f".{name}.old"
     work_cfg = _read_json(work / ".config.json") if work.exists() else None
     if work.exists() and (work_cfg != cfg or not STAGES[name].resume_work):
         shutil.rmtree(work)
+    kept = _kept_units(out, name, cfg)
     work.mkdir(parents=True, exist_ok=True)
     (work / ERROR).unlink(missing_ok=True)  # a previous attempt's traceback
     _write_json(work / ".config.json", cfg)
     t0 = time.perf_counter()
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")
     try:
-        with record_units() as maps:
+        with record_units() as maps, resume_units(kept):
             result, md = STAGE_FUNCS[name](StageContext(work=work, out_dir=out, size=size, seed=seed,
                                                         config=config, progress=progress))
         duration = time.perf_counter() - t0
@@ -691,6 +708,7 @@ def _run_one(name: str, out: Path, cfg: dict, size: str, seed: int, config: Stud
     marker = {**cfg, "status": "done", "started": started, "duration_s": duration,
               "files": sorted(p.name for p in final.iterdir() if not p.name.startswith("."))}
     _write_json(final / MARKER, marker)  # marks the stage finished
+    shutil.rmtree(kept, ignore_errors=True)
     shutil.rmtree(old, ignore_errors=True)  # LAST: the previous stage folder
     return {"status": "done", "duration_s": duration}
 

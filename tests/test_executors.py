@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from sa_gym.executors import (Executor, LocalExecutor, RayExecutor, UnitFailure, UnitsFailed, current_executor,
-                              default_executor, make_executor, record_units, use_executor)
+                              default_executor, make_executor, record_units, resume_units, use_executor)
 
 #: keys of results.json that hold durations, dates or the machine: they differ between any two runs
 TIMING_KEYS = ("seconds", "fit_seconds", "duration_s", "elapsed_s", "generated", "machine", "timings")
@@ -141,6 +141,66 @@ def test_record_units_gives_each_units_duration(n_jobs, fail_fast):
     assert LocalExecutor(n_jobs).map(square_plus, range(3)) == [0, 1, 4]  # outside a block: nothing to record
 
 
+def counted(unit, folder, stop_at=None):
+    """``unit * 10``, leaving a file per run of a unit; raises at ``stop_at`` while its flag exists."""
+    Path(folder, f"ran_{unit}_{len(list(Path(folder).glob(f'ran_{unit}_*')))}").write_text("x")
+    if unit == stop_at and Path(folder, "stop").exists():
+        raise KeyboardInterrupt if Path(folder, "stop").read_text() == "interrupt" else RuntimeError("stopped")
+    return {"unit": unit, "value": unit * 10}
+
+
+def _runs(folder):
+    return sorted(p.name for p in Path(folder).glob("ran_*"))
+
+
+@pytest.mark.parametrize("n_jobs", [1, 2])
+def test_resume_units_takes_the_finished_units_again(n_jobs, tmp_path):
+    calls, kept = tmp_path / "calls", tmp_path / "kept"
+    calls.mkdir()
+    (calls / "stop").write_text("error")
+    expected = [{"unit": u, "value": u * 10} for u in range(5)]
+    with resume_units(kept):  # the study's default executor stops at unit 3
+        with pytest.raises(RuntimeError, match="stopped"):
+            default_executor(n_jobs).map(counted, range(5), shared={"folder": str(calls), "stop_at": 3})
+    if n_jobs == 1:
+        assert _runs(calls) == ["ran_0_0", "ran_1_0", "ran_2_0", "ran_3_0"]
+    (calls / "stop").unlink()
+    before = set(_runs(calls))
+    with resume_units(kept), record_units() as maps:
+        assert default_executor(n_jobs).map(counted, range(5), shared={"folder": str(calls), "stop_at": 3}) == expected
+    again = sorted(set(_runs(calls)) - before)
+    assert {n.split("_")[1] for n in again} >= {"3", "4"} and not {"0", "1", "2"} & {n.split("_")[1] for n in again}
+    assert maps[0]["resumed"] == 5 - len(again) and all(t is not None for t in maps[0]["unit_s"])
+    with resume_units(kept):  # everything kept: nothing runs
+        assert LocalExecutor(n_jobs).map(counted, range(5), shared={"folder": str(calls)}) == expected
+    assert len(_runs(calls)) == len(before) + len(again)
+    with resume_units(kept):  # other units at the same places run again
+        assert LocalExecutor(n_jobs).map(counted, [7, 0, 2], shared={"folder": str(calls)}) == [
+            {"unit": 7, "value": 70}, {"unit": 0, "value": 0}, {"unit": 2, "value": 20}]
+    assert {"ran_7_0", "ran_0_1"} <= set(_runs(calls)) and "ran_2_1" not in _runs(calls)  # unit 2: same place
+
+
+def test_resume_units_keeps_what_finished_before_ctrl_c_and_not_the_failures(tmp_path):
+    calls, kept = tmp_path / "calls", tmp_path / "kept"
+    calls.mkdir()
+    (calls / "stop").write_text("interrupt")
+    with resume_units(kept), pytest.raises(KeyboardInterrupt):
+        LocalExecutor().map(counted, range(4), shared={"folder": str(calls), "stop_at": 2})
+    (calls / "stop").write_text("error")
+    with resume_units(kept):  # units 0 and 1 kept; 2 fails (not kept), 3 runs
+        out = LocalExecutor().map(counted, range(4), shared={"folder": str(calls), "stop_at": 2}, on_error="collect")
+    assert isinstance(out[2], UnitFailure) and out[3] == {"unit": 3, "value": 30}
+    (calls / "stop").unlink()
+    with resume_units(kept):
+        assert LocalExecutor().map(counted, range(4), shared={"folder": str(calls)})[2] == {"unit": 2, "value": 20}
+    assert _runs(calls) == ["ran_0_0", "ran_1_0", "ran_2_0", "ran_2_1", "ran_2_2", "ran_3_0"]
+    for _ in range(2):  # two maps of a block are kept apart: the second runs its own unit 5, once
+        with resume_units(tmp_path / "two"):
+            for _ in range(2):
+                assert LocalExecutor().map(counted, [5], shared={"folder": str(calls)}) == [{"unit": 5, "value": 50}]
+    assert [n for n in _runs(calls) if n.startswith("ran_5")] == ["ran_5_0", "ran_5_1"]
+
+
 def test_record_units_covers_local_sweeps():
     from sa_gym.executors import tune_grid
 
@@ -228,6 +288,20 @@ def test_ray_records_each_units_duration_on_its_worker(ray_executor):
     with record_units() as maps:
         assert ray_executor.map(sleep_for, durations, desc="units") == durations
     _check_record(maps, durations, "ray", {"num_cpus": 1})
+
+
+def test_ray_resumes_the_finished_units(ray_executor, tmp_path):
+    calls, kept = tmp_path / "calls", tmp_path / "kept"
+    calls.mkdir()
+    (calls / "stop").write_text("error")
+    with resume_units(kept):
+        out = ray_executor.map(counted, range(4), shared={"folder": str(calls), "stop_at": 1}, on_error="collect")
+    assert isinstance(out[1], UnitFailure)
+    (calls / "stop").unlink()
+    with resume_units(kept), record_units() as maps:
+        assert ray_executor.map(counted, range(4), shared={"folder": str(calls)}) == [
+            {"unit": u, "value": u * 10} for u in range(4)]
+    assert _runs(calls) == ["ran_0_0", "ran_1_0", "ran_1_1", "ran_2_0", "ran_3_0"] and maps[0]["resumed"] == 3
 
 
 def test_ray_failure_is_reported_while_the_others_finish(ray_executor, tmp_path):

@@ -237,6 +237,73 @@ def test_every_real_stage_tiny(tmp_path):
     assert (tmp_path / "rl" / "learning_curves.png").exists()
 
 
+def _unit_times_ten(unit, folder):
+    Path(folder, f"ran_{unit}_{len(list(Path(folder).glob(f'ran_{unit}_*')))}").write_text("x")
+    if unit == 2 and Path(folder, "interrupt").exists():
+        raise KeyboardInterrupt
+    return unit * 10
+
+
+def test_an_interrupted_stage_resumes_with_its_finished_units(tmp_path, fakes, monkeypatch):
+    from sa_gym.executors import LocalExecutor
+
+    calls = tmp_path / "calls"
+    calls.mkdir()
+
+    def stage(ctx):
+        return {"values": LocalExecutor().map(_unit_times_ten, range(4), shared={"folder": str(calls)})}, "# a"
+
+    def ran():
+        return sorted(p.name for p in calls.glob("ran_*"))
+
+    monkeypatch.setitem(rp.STAGE_FUNCS, "assistance", stage)
+    out = tmp_path / "out"
+    (calls / "interrupt").write_text("")
+    with pytest.raises(KeyboardInterrupt):
+        rp.reproduce(out, size="tiny", stages=["assistance"], progress=False)
+    assert ran() == ["ran_0_0", "ran_1_0", "ran_2_0"] and (out / ".assistance.units").is_dir()
+    with pytest.raises(KeyboardInterrupt):  # other settings: the kept units are not theirs
+        rp.reproduce(out, size="tiny", stages=["assistance"], progress=False, params={"assistance": {"n_seeds": 3}})
+    assert ran() == ["ran_0_0", "ran_0_1", "ran_1_0", "ran_1_1", "ran_2_0", "ran_2_1"]
+    with pytest.raises(KeyboardInterrupt):
+        rp.reproduce(out, size="tiny", stages=["assistance"], progress=False)
+    (calls / "interrupt").unlink()
+    before = ran()
+    res = rp.reproduce(out, size="tiny", stages=["assistance"], progress=False)
+    assert res["ok"] and res["assistance"] == {"values": [0, 10, 20, 30]}
+    assert sorted(set(ran()) - set(before)) == ["ran_2_3", "ran_3_0"]  # units 0 and 1 were kept
+    units = json.loads((out / "assistance" / "units.json").read_text())
+    assert units["maps"][0]["resumed"] == 2 and not (out / ".assistance.units").exists()
+
+
+def test_a_real_stage_resumed_gives_the_results_of_an_uninterrupted_run(tmp_path, monkeypatch):
+    import functools
+
+    from sa_gym.evaluation import guidance as gd
+
+    whole = rp.reproduce(tmp_path / "whole", "tiny", stages="guidance", progress=False)
+    real, calls = gd._novice_unit, []
+
+    @functools.wraps(real)
+    def interrupted_at_the_third(*args, **kwargs):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(gd, "_novice_unit", interrupted_at_the_third)
+    with pytest.raises(KeyboardInterrupt):
+        rp.reproduce(tmp_path / "resumed", "tiny", stages="guidance", progress=False)
+    monkeypatch.setattr(gd, "_novice_unit", real)
+    resumed = rp.reproduce(tmp_path / "resumed", "tiny", stages="guidance", progress=False)
+    units = json.loads((tmp_path / "resumed" / "guidance" / "units.json").read_text())
+    assert units["maps"][-1]["resumed"] == 2
+    def results(r):  # the study's results, timing aside
+        return {k: v for k, v in r["guidance"].items() if k != "elapsed_s"}
+
+    assert resumed["ok"] and results(resumed) == results(whole) and "elapsed_s" in whole["guidance"]
+
+
 def test_rl_work_folder_is_kept_for_resume(tmp_path, fakes, monkeypatch):
     seen = []
 
