@@ -25,7 +25,7 @@ import json
 import os
 import signal
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -145,43 +145,55 @@ def load_or_collect_demos(path: str | os.PathLike, seed: int = 0, progress: bool
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    """Prints the Markdown tables, writes them to ``--out``."""
+    """Prints the Markdown tables, writes them to ``--out`` (an interrupted run resumes with
+    the units it had finished)."""
+
+    def kept(**inputs):
+        return _kept_units(args.out, f"evaluate-{args.target}", {"size": args.size, "seed": args.seed, **inputs})
+
     if args.target == "segmentation":  # excavator VGP-NBC segmentation (no indoor demos needed)
         from sa_gym.evaluation import segmentation as sg
 
         # tuning seed ``seed``, evaluation seed ``seed + 1``
-        res = sg.evaluate_segmentation(args.out, args.size, eval_seed=args.seed + 1, tuning_seed=args.seed,
-                                       progress=not args.no_progress)
+        with kept():
+            res = sg.evaluate_segmentation(args.out, args.size, eval_seed=args.seed + 1, tuning_seed=args.seed,
+                                           progress=not args.no_progress)
         print(sg.format_markdown(res))
         print(f"written to {Path(args.out) / 'segmentation.json'} and {Path(args.out) / 'segmentation.md'}")
         return 0
     if args.target == "guidance":  # excavator guidance study with scripted novices (Fig. 8)
         from sa_gym.evaluation import guidance as gd
 
-        res = gd.guidance_study(args.out, args.size, seed=args.seed, progress=not args.no_progress)
+        with kept():
+            res = gd.guidance_study(args.out, args.size, seed=args.seed, progress=not args.no_progress)
         print(gd.format_markdown(res))
         print(f"written to {Path(args.out) / 'guidance.json'} and {Path(args.out) / 'guidance.md'}")
         return 0
     if args.target == "introspection":  # unknown-task scores, Table 3 ablation, active-learning loop
         from sa_gym.evaluation import introspection as it
 
-        res = it.run_introspection(args.out, size=args.size, seed=args.seed, progress=not args.no_progress)
+        with kept():
+            res = it.run_introspection(args.out, size=args.size, seed=args.seed, progress=not args.no_progress)
         print(it.format_markdown(res))
         print(f"written to {Path(args.out) / 'introspection.json'} and {Path(args.out) / 'introspection.md'}")
         return 0
+    import hashlib
+
     from sa_gym.evaluation import paper_tables as pt
 
     out = Path(args.out)
     demos = Path(args.demos) if args.demos else out / "demos.npz"
     ds = load_or_collect_demos(demos, seed=args.seed, progress=not args.no_progress)
     cfg = pt.EvalConfig.preset(args.size, progress=not args.no_progress)
+    with kept(demos_sha256=hashlib.sha256(demos.read_bytes()).hexdigest()):  # the units of these demonstrations
+        if args.target == "all":
+            pt.run_all(ds, seed=args.seed, config=cfg, out_dir=out)
+        else:
+            result = getattr(pt, args.target)(ds, seed=args.seed, config=cfg, out_dir=out)
     if args.target == "all":
-        pt.run_all(ds, seed=args.seed, config=cfg, out_dir=out)
         print((out / "report.md").read_text(encoding="utf-8"))
         print(f"results written to {out / 'results.json'} and {out / 'report.md'}")
         return 0
-    func = getattr(pt, args.target)
-    result = func(ds, seed=args.seed, config=cfg, out_dir=out)
     fmt = getattr(pt, f"format_{args.target}")
     print(fmt(result))
     print(f"written to {out / (args.target + '.json')} and {out / (args.target + '.md')}")
@@ -249,11 +261,27 @@ def _cmd_assist_eval(args: argparse.Namespace) -> int:
     if args.jobs is not None:
         changes["n_jobs"] = args.jobs
     cfg = ae.AssistEvalConfig.preset(args.size, **changes)
-    result = ae.evaluate_assistance(cfg, out_dir=args.out, progress=not args.no_progress)
+    with _kept_units(args.out, "assist-eval", cfg.to_dict()):
+        result = ae.evaluate_assistance(cfg, out_dir=args.out, progress=not args.no_progress)
     print(ae.format_assistance(result))
     out = Path(args.out)
     print(f"written to {out / 'assist_eval.md'}, {out / 'assist_eval.json'} and {out / 'assist_eval.png'}")
     return 0
+
+
+@contextlib.contextmanager
+def _kept_units(out: str | os.PathLike, command: str, settings: Mapping[str, Any]):
+    """The command's finished executor units kept in ``OUT/.<command>.units/`` while it runs
+    (:func:`~sa_gym.executors.resume_units`): run again after an interruption with the same
+    settings, it resumes with them; the folder goes once the command's results are written."""
+    import shutil
+
+    from sa_gym import __version__
+    from sa_gym.executors import resume_units
+
+    with resume_units(Path(out) / f".{command}.units", {"settings": settings, "sa_gym": __version__}) as kept:
+        yield kept
+    shutil.rmtree(kept, ignore_errors=True)
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
@@ -831,7 +859,7 @@ def add_study_parser(subparsers) -> argparse.ArgumentParser:
 #: (``train`` and ``reproduce`` lock theirs in the library functions)
 LOCKED_OUTPUT_DIRS = ("evaluate", "assist-eval")
 #: commands that resume when run again after an interruption
-RESUMABLE = ("train", "reproduce", "study")
+RESUMABLE = ("train", "reproduce", "study", "assist-eval", "evaluate")
 #: arguments that name something the command writes
 _OUTPUT_ARGS = ("out", "save_frame", "demos", "record", "screenshot", "video")
 

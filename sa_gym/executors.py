@@ -195,7 +195,7 @@ class _MapStore:
 
 
 @contextlib.contextmanager
-def resume_units(folder: str | os.PathLike) -> Iterator[Path]:
+def resume_units(folder: str | os.PathLike, identity: Mapping[str, Any] | None = None) -> Iterator[Path]:
     """Keep every finished unit of the maps inside the block in ``folder`` (the driver writes
     each one atomically as it arrives), and take the units already there instead of running
     them again: a study interrupted (Ctrl-C, a crash, a lost driver) and run again inside the
@@ -203,8 +203,24 @@ def resume_units(folder: str | os.PathLike) -> Iterator[Path]:
     their order in the block and a unit by its place and its pickle, so the block must run the
     same study with the same settings (``sa-gym reproduce`` keeps one such folder per stage,
     ``DIR/.<stage>.units/``, for as long as the stage's settings stay the same). A failed unit
-    is not kept: it runs again. Maps inside a unit are part of it and are not kept apart."""
+    is not kept: it runs again. Maps inside a unit are part of it and are not kept apart.
+
+    ``identity`` (JSON-able: the study's settings, the package version) is written to
+    ``folder/identity.json``; a folder holding another identity is emptied first. The caller
+    removes the folder once the study's results are written."""
+    import json
+    import shutil
+
     folder = Path(folder)
+    if identity is not None:
+        text = json.dumps(identity, sort_keys=True, default=str)
+        mark = folder / "identity.json"
+        if folder.exists() and (not mark.exists() or mark.read_text() != text):
+            shutil.rmtree(folder)
+        folder.mkdir(parents=True, exist_ok=True)
+        tmp = mark.with_name(f".identity.json.{os.getpid()}.tmp")
+        tmp.write_text(text)
+        os.replace(tmp, mark)
     folder.mkdir(parents=True, exist_ok=True)
     token = _UNIT_STORE.set(_UnitStore(folder))
     try:

@@ -656,32 +656,22 @@ def _record_failure(name: str, out: Path, text: str, duration: float) -> dict:
     return {"status": "failed", "duration_s": duration, "error": first}
 
 
-def _kept_units(out: Path, name: str, cfg: dict) -> Path:
-    """``DIR/.<stage>.units/``: the stage's finished executor units, kept across interrupted
-    runs while the stage's settings and the package version stay the same."""
-    from sa_gym import __version__
-
-    folder, identity = out / f".{name}.units", {"config": cfg, "sa_gym": __version__}
-    if folder.exists() and _read_json(folder / "identity.json") != identity:
-        shutil.rmtree(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    _write_json(folder / "identity.json", identity)
-    return folder
-
-
 def _run_one(name: str, out: Path, cfg: dict, size: str, seed: int, config: StudyConfig, progress: bool) -> dict:
     final, work, old = out / name, out / f".{name}.partial", out / f".{name}.old"
     work_cfg = _read_json(work / ".config.json") if work.exists() else None
     if work.exists() and (work_cfg != cfg or not STAGES[name].resume_work):
         shutil.rmtree(work)
-    kept = _kept_units(out, name, cfg)
+    from sa_gym import __version__
+
+    # the stage's finished executor units, kept across interrupted runs with the same settings
+    kept, identity = out / f".{name}.units", {"config": cfg, "sa_gym": __version__}
     work.mkdir(parents=True, exist_ok=True)
     (work / ERROR).unlink(missing_ok=True)  # a previous attempt's traceback
     _write_json(work / ".config.json", cfg)
     t0 = time.perf_counter()
     started = datetime.now(timezone.utc).isoformat(timespec="seconds")
     try:
-        with record_units() as maps, resume_units(kept):
+        with record_units() as maps, resume_units(kept, identity):
             result, md = STAGE_FUNCS[name](StageContext(work=work, out_dir=out, size=size, seed=seed,
                                                         config=config, progress=progress))
         duration = time.perf_counter() - t0

@@ -458,3 +458,34 @@ def test_version(capsys):
     with pytest.raises(SystemExit) as exc:
         main(["--version"])
     assert exc.value.code == 0 and capsys.readouterr().out.strip() == f"sa-gym {sa_gym.__version__}"
+
+
+def test_interrupted_assist_eval_resumes_with_its_finished_cells(tmp_path, monkeypatch, capsys):
+    import functools
+
+    from sa_gym.evaluation import assistance as ae
+
+    argv = ["assist-eval", "--size", "tiny", "--jobs", "1", "--no-progress"]
+    assert main(argv + ["--out", str(tmp_path / "whole")]) == 0
+    real, calls = ae._cell_unit, []
+
+    @functools.wraps(real)
+    def counted(*args, **kwargs):
+        calls.append(args[0])
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(ae, "_cell_unit", counted)
+    out = tmp_path / "resumed"
+    assert main(argv + ["--out", str(out)]) == 130
+    assert "run the same command again to resume: sa-gym assist-eval --size tiny" in capsys.readouterr().err
+    assert (out / ".assist-eval.units").is_dir() and not (out / "assist_eval.json").exists()
+    assert main(argv + ["--out", str(out)]) == 0
+    first = calls[0]
+    assert calls.count(first) == 1 and len(calls) >= 3  # the finished cell was not run again
+
+    def cells(path):
+        return json.loads((path / "assist_eval.json").read_text())["cells"]
+
+    assert cells(out) == cells(tmp_path / "whole") and not (out / ".assist-eval.units").exists()
