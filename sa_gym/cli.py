@@ -276,10 +276,9 @@ def _kept_units(out: str | os.PathLike, command: str, settings: Mapping[str, Any
     settings, it resumes with them; the folder goes once the command's results are written."""
     import shutil
 
-    from sa_gym import __version__
     from sa_gym.executors import resume_units
 
-    with resume_units(Path(out) / f".{command}.units", {"settings": settings, "sa_gym": __version__}) as kept:
+    with resume_units(Path(out) / f".{command}.units", {"settings": settings}) as kept:
         yield kept
     shutil.rmtree(kept, ignore_errors=True)
 

@@ -40,6 +40,7 @@ import hashlib
 import operator
 import os
 import pickle
+import sys
 import time
 import traceback
 from pathlib import Path
@@ -59,6 +60,7 @@ __all__ = [
     "make_executor",
     "record_units",
     "resume_units",
+    "source_digest",
     "tune_grid",
     "use_executor",
 ]
@@ -144,54 +146,107 @@ def _log_map(executor: str, fn: Callable[..., Any], desc: str | None, resources:
 
 
 def _peak_rss_mb() -> float | None:
-    """The peak resident memory of this process so far, in MB (``None`` where it is unknown)."""
+    """The peak resident memory of this process so far, in MB (``None`` where it is unknown).
+    A worker that runs several units reports its peak over all of them so far."""
     try:
         import resource
     except ImportError:  # pragma: no cover - not POSIX
         return None
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak / 2**20 if sys.platform == "darwin" else peak / 1024.0  # bytes on macOS, KiB on Linux
 
 
 #: the finished units kept by the enclosing :func:`resume_units` block (``None``: none kept)
 _UNIT_STORE: contextvars.ContextVar["_UnitStore | None"] = contextvars.ContextVar("sa_gym_unit_store", default=None)
 
 
-class _UnitStore:
-    """Finished units on disk, one folder per map in the order the maps run."""
+def _digest(*objs: Any) -> str | None:
+    """SHA-256 of the objects' pickles (``None`` when one cannot be pickled)."""
+    h = hashlib.sha256()
+    try:
+        for o in objs:
+            h.update(pickle.dumps(o, protocol=4))
+    except Exception:  # an unpicklable object: nothing is kept for it
+        return None
+    return h.hexdigest()
 
-    def __init__(self, folder: Path):
-        self.folder = folder
+
+def source_digest() -> str:
+    """SHA-256 over the installed ``sa_gym`` package's Python sources: units kept by one version
+    of the code are never taken by another."""
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parent
+    for path in sorted(root.rglob("*.py")):
+        h.update(path.relative_to(root).as_posix().encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+class _UnitStore:
+    """Finished units on disk, one folder per map in the order the maps run; ``identity.json``
+    is written with the first kept unit."""
+
+    def __init__(self, folder: Path, identity_text: str):
+        self.folder, self.identity_text = folder, identity_text
         self.maps = 0
+        self.warned = False
 
     def open(self, fn: Callable[..., Any], units: Sequence[Any]) -> "_MapStore | None":
         k, self.maps = self.maps, self.maps + 1
-        try:  # a unit is known again by its pickle: a changed unit at the same place runs again
-            keys = [hashlib.sha256(pickle.dumps(u, protocol=4)).hexdigest() for u in units]
-        except Exception:  # an unpicklable unit: this map is not kept
+        # a unit is taken again only by the same function at the same place of the block, for a
+        # unit with the same pickle at the same index. The shared objects are not compared: fitted
+        # models carry their fit times, so they differ from one run to the next; the block's
+        # identity stands for what they are computed from.
+        map_key = _digest(k, f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', repr(fn))}")
+        keys = [_digest(u) for u in units]
+        if map_key is None or None in keys:
             return None
-        return _MapStore(self.folder / f"map_{k:03d}_{getattr(fn, '__name__', 'fn')}", keys)
+        return _MapStore(self, self.folder / f"map_{k:03d}_{getattr(fn, '__name__', 'fn')}", map_key, keys)
+
+    def claim(self) -> None:
+        from sa_gym._io import atomic_write
+
+        mark = self.folder / "identity.json"
+        if not mark.exists():
+            atomic_write(mark, self.identity_text)
 
 
 class _MapStore:
-    def __init__(self, folder: Path, keys: Sequence[str]):
-        self.folder, self.keys = folder, list(keys)
+    def __init__(self, store: _UnitStore, folder: Path, map_key: str, keys: Sequence[str]):
+        self.store, self.folder, self.map_key, self.keys = store, folder, map_key, list(keys)
 
     def _path(self, i: int) -> Path:
         return self.folder / f"unit_{i:05d}.pkl"
 
     def get(self, i: int) -> tuple[Any, tuple] | None:
-        try:
-            rec = pickle.loads(self._path(i).read_bytes())
-        except (OSError, EOFError, pickle.UnpicklingError, AttributeError, ImportError, IndexError, ValueError):
+        path = self._path(i)
+        if not path.exists():
             return None
-        return (rec["result"], tuple(rec["cost"])) if rec.get("key") == self.keys[i] else None
+        try:
+            rec = pickle.loads(path.read_bytes())
+            if rec["map"] != self.map_key or rec["unit"] != self.keys[i]:
+                return None
+            return rec["result"], tuple(rec["cost"])
+        except Exception:  # unreadable (another version's classes, a damaged file): run the unit again
+            return None
 
     def put(self, i: int, result: Any, cost: tuple) -> None:
-        self.folder.mkdir(parents=True, exist_ok=True)
-        path = self._path(i)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        tmp.write_bytes(pickle.dumps({"key": self.keys[i], "result": result, "cost": list(cost)}, protocol=4))
-        os.replace(tmp, path)  # a unit is kept whole or not at all
+        from sa_gym._io import atomic_write
+
+        try:
+            data = pickle.dumps({"map": self.map_key, "unit": self.keys[i], "result": result, "cost": list(cost)},
+                                protocol=4)
+        except Exception as exc:  # the result cannot be kept: the study goes on, this unit would run again
+            if not self.store.warned:
+                import warnings
+
+                warnings.warn(f"resume_units: a result of {self.folder.name} cannot be pickled ({exc}); such "
+                              f"units are not kept and run again after an interruption", RuntimeWarning,
+                              stacklevel=2)
+                self.store.warned = True
+            return
+        self.store.claim()
+        atomic_write(self._path(i), data)  # a unit is kept whole or not at all
 
 
 @contextlib.contextmanager
@@ -199,30 +254,33 @@ def resume_units(folder: str | os.PathLike, identity: Mapping[str, Any] | None =
     """Keep every finished unit of the maps inside the block in ``folder`` (the driver writes
     each one atomically as it arrives), and take the units already there instead of running
     them again: a study interrupted (Ctrl-C, a crash, a lost driver) and run again inside the
-    same block resumes where it stopped, with the same results. The maps are told apart by
-    their order in the block and a unit by its place and its pickle, so the block must run the
-    same study with the same settings (``sa-gym reproduce`` keeps one such folder per stage,
-    ``DIR/.<stage>.units/``, for as long as the stage's settings stay the same). A failed unit
-    is not kept: it runs again. Maps inside a unit are part of it and are not kept apart.
+    same block resumes where it stopped, with the same results.
 
-    ``identity`` (JSON-able: the study's settings, the package version) is written to
-    ``folder/identity.json``; a folder holding another identity is emptied first. The caller
-    removes the folder once the study's results are written."""
+    A kept unit is taken only by a map at the same place in the block (the maps run one after
+    the other on the driver thread), with the same unit function and the same unit at the same
+    index (compared by their pickles); anything else runs again. The ``shared`` objects are not
+    compared (fitted models carry their fit times): ``identity`` must name everything they are
+    computed from -- the study's settings and inputs. A failed unit is not kept, nor a result
+    that cannot be pickled (a warning says so). Maps inside a unit are part of it; sweeps
+    (:func:`tune_grid`) are not kept. A run resumed on another machine mixes units computed on
+    both (their BLAS may differ in the last bits).
+
+    ``identity`` (JSON-able) and :func:`source_digest` of the package are written to
+    ``folder/identity.json``; a folder holding another identity or another version's units is
+    emptied first. Nothing is written before the first unit is kept.
+    The caller removes the folder once the study's results are written (``sa-gym reproduce``
+    keeps one per stage, ``DIR/.<stage>.units/``; ``assist-eval`` and ``evaluate`` one per
+    command in ``OUT/``).
+    """
     import json
     import shutil
 
     folder = Path(folder)
-    if identity is not None:
-        text = json.dumps(identity, sort_keys=True, default=str)
-        mark = folder / "identity.json"
-        if folder.exists() and (not mark.exists() or mark.read_text() != text):
-            shutil.rmtree(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        tmp = mark.with_name(f".identity.json.{os.getpid()}.tmp")
-        tmp.write_text(text)
-        os.replace(tmp, mark)
-    folder.mkdir(parents=True, exist_ok=True)
-    token = _UNIT_STORE.set(_UnitStore(folder))
+    text = json.dumps({"identity": identity, "sa_gym_source": source_digest()}, sort_keys=True, default=str)
+    mark = folder / "identity.json"
+    if folder.exists() and (not mark.exists() or mark.read_text() != text):
+        shutil.rmtree(folder)
+    token = _UNIT_STORE.set(_UnitStore(folder, text))
     try:
         yield folder
     finally:
@@ -233,8 +291,8 @@ class _MapRun:
     """One map's bookkeeping: the units still to run (those not kept by :func:`resume_units`),
     the results and costs in unit order, each finished unit kept as it arrives, the record."""
 
-    def __init__(self, executor: str, fn: Callable[..., Any], units: Sequence[Any], desc: str | None,
-                 resources: Mapping[str, Any] | None, workers: int | None):
+    def __init__(self, executor: str, fn: Callable[..., Any], units: Sequence[Any], shared: Mapping[str, Any],
+                 desc: str | None, resources: Mapping[str, Any] | None, workers: int | None):
         self.t0 = time.perf_counter()
         self.executor, self.fn, self.desc, self.resources, self.workers = executor, fn, desc, resources, workers
         self.results: list[Any] = [None] * len(units)
@@ -336,7 +394,7 @@ class Executor:
         _check_on_error(on_error)
         units = list(units)
         shared = dict(shared or {})
-        run = _MapRun(self.name, fn, units, desc, resources, workers=1)
+        run = _MapRun(self.name, fn, units, shared, desc, resources, workers=1)
         fast = self._fails_fast(on_error)  # the first failed unit's own exception, the rest not run
         timed, call = _Timed(fn), _Catching(fn)
         with run.bar(progress) as bar:
@@ -391,7 +449,7 @@ class LocalExecutor(Executor):
         from joblib import Parallel, delayed
 
         units, shared = list(units), dict(shared or {})
-        run = _MapRun(self.name, fn, units, desc, resources, workers=self.n_jobs)
+        run = _MapRun(self.name, fn, units, shared, desc, resources, workers=self.n_jobs)
         parallel = Parallel(n_jobs=self.n_jobs, return_as="generator")  # results in unit order, as they come
         if self._fails_fast(on_error):  # joblib raises the first failed unit's own exception
             jobs = (delayed(_Timed(fn))(units[i], **shared) for i in run.todo)
@@ -498,16 +556,14 @@ class RayExecutor(Executor):
         _check_on_error(on_error)
         self.start()
         ray = _import_ray()
-        units = list(units)
-        if not units:
-            return []
+        units, shared = list(units), dict(shared or {})
         opts = {"num_cpus": self.num_cpus_per_unit, **dict(resources or {})}
-        run = _MapRun(self.name, fn, units, desc, opts, workers=None)
+        run = _MapRun(self.name, fn, units, shared, desc, opts, workers=None)
         if not run.todo:
             return run.finish(on_error)
         task = ray.remote(_ray_unit).options(max_retries=self.max_retries, retry_exceptions=False, **opts)
         # every shared object goes to the object store once; the tasks get its reference
-        shared_refs = {k: ray.put(v) for k, v in dict(shared or {}).items()}
+        shared_refs = {k: ray.put(v) for k, v in shared.items()}
         call = _Catching(fn)
         index = {task.remote(call, i, units[i], *shared_refs.values(), names=tuple(shared_refs)): i for i in run.todo}
         pending = list(index)
@@ -522,7 +578,7 @@ class RayExecutor(Executor):
                         except ray.exceptions.RayError as exc:  # the worker died more than max_retries times
                             run.done(i, UnitFailure(i, units[i], f"{type(exc).__name__}: {exc}", ""), _UNKNOWN)
                         bar.update(1)
-            except KeyboardInterrupt:
+            except BaseException:  # Ctrl-C, or the driver failed to keep a result: stop the outstanding tasks
                 for r in pending:
                     ray.cancel(r, force=True)
                 raise

@@ -656,15 +656,18 @@ def _record_failure(name: str, out: Path, text: str, duration: float) -> dict:
     return {"status": "failed", "duration_s": duration, "error": first}
 
 
-def _run_one(name: str, out: Path, cfg: dict, size: str, seed: int, config: StudyConfig, progress: bool) -> dict:
+def _run_one(name: str, out: Path, cfg: dict, size: str, seed: int, config: StudyConfig, progress: bool,
+             force: bool = False) -> dict:
     final, work, old = out / name, out / f".{name}.partial", out / f".{name}.old"
     work_cfg = _read_json(work / ".config.json") if work.exists() else None
     if work.exists() and (work_cfg != cfg or not STAGES[name].resume_work):
         shutil.rmtree(work)
-    from sa_gym import __version__
-
     # the stage's finished executor units, kept across interrupted runs with the same settings
-    kept, identity = out / f".{name}.units", {"config": cfg, "sa_gym": __version__}
+    # and the same inputs (the markers of the stages it depends on)
+    kept = out / f".{name}.units"
+    if force:  # recompute: nothing from an earlier attempt
+        shutil.rmtree(kept, ignore_errors=True)
+    identity = {"config": cfg, "inputs": {d: _read_json(out / d / MARKER) for d in STAGES[name].depends}}
     work.mkdir(parents=True, exist_ok=True)
     (work / ERROR).unlink(missing_ok=True)  # a previous attempt's traceback
     _write_json(work / ".config.json", cfg)
@@ -695,10 +698,10 @@ def _run_one(name: str, out: Path, cfg: dict, size: str, seed: int, config: Stud
             raise
         return status
     _swap_in(work, final, old)
+    shutil.rmtree(kept, ignore_errors=True)  # before the marker: a finished stage leaves no kept units
     marker = {**cfg, "status": "done", "started": started, "duration_s": duration,
               "files": sorted(p.name for p in final.iterdir() if not p.name.startswith("."))}
     _write_json(final / MARKER, marker)  # marks the stage finished
-    shutil.rmtree(kept, ignore_errors=True)
     shutil.rmtree(old, ignore_errors=True)  # LAST: the previous stage folder
     return {"status": "done", "duration_s": duration}
 
@@ -804,7 +807,7 @@ def _reproduce_locked(out: Path, configs: Mapping[str, dict], settings: Mapping[
                 run_status[n] = {"status": "skipped", "error": f"needs {failed_deps}, which did not finish"}
                 continue
             run_status[n] = {"status": "running"}
-            run_status[n] = _run_one(n, out, configs[n], size, seed, settings[n], progress)
+            run_status[n] = _run_one(n, out, configs[n], size, seed, settings[n], progress, force)
     except KeyboardInterrupt:
         for n, s in run_status.items():
             if s["status"] == "running":

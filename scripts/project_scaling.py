@@ -13,14 +13,16 @@ Model (stated in the output too):
   ``num_cpus=c`` takes ``c`` cores; a node of ``C`` cores holds ``C // c`` such units), and
   each unit lasts what it lasted in the measured run;
 * Ray adds its start once and ``--task-overhead-ms`` per unit (``scripts/bench_executors.py``
-  measures both on this machine);
+  measures both on this machine), the per-task cost paid by the driver for every unit;
 * the RL stage's seeds cost what their own files say (pretraining plus training, so a seed
   reused by a resumed run still counts what it cost), and larger studies repeat the measured
   seeds of each condition (``--rl-seeds``) and scale each assistance cell by the seeds per cell
   (``--assistance-seeds``; a cell is that many episodes of every task).
 
-The column "model as run" schedules the run as it ran (its cores; a local executor's workers):
-beside the measured duration it checks the model. The RL seeds and the assistance cells of a
+The column "model as run" schedules the run as it ran (its cores, ``--measured-cores``, by
+default the driver machine's; a local executor's workers): beside the measured duration it
+checks the model. A stage resumed from an earlier attempt is flagged: its measured duration
+is the last attempt's, its units every attempt's, so the two do not compare. The RL seeds and the assistance cells of a
 larger study are projected onto the measured cores too, in the same column.
 
     python scripts/project_scaling.py RUN_DIR [--cores-per-node 16] [--nodes 1 8 64]
@@ -55,56 +57,75 @@ def makespan(durations, slots: int) -> float:
     return max(loads)
 
 
-def rl_seed_costs(stage_dir: Path) -> dict[str, list[float]]:
-    """Each RL condition's seeds: pretraining plus training seconds, from the seeds' own files."""
-    out = {}
+def rl_seed_costs(stage_dir: Path) -> tuple[dict[str, dict[str, list[float]]], int]:
+    """The RL seeds' costs (pretraining plus training seconds, from the seeds' own files), by
+    recipe family (``excavator``, ``indoor``: one ``train_runs`` map each) and condition; and how
+    many seeds the last attempt reused from an earlier one."""
+    out: dict[str, dict[str, list[float]]] = {}
+    reused = 0
     for cond in sorted(p for p in stage_dir.iterdir() if p.is_dir()):
         costs = []
         for seed in sorted(cond.glob("seed_*"), key=lambda p: int(p.name.split("_")[1])):
             r = read_json(seed / "result.json")
             if r is not None and r.get("wall_seconds") is not None:
                 costs.append(float(r["wall_seconds"]) + float((r.get("pretrain") or {}).get("seconds") or 0.0))
+        summary = read_json(cond / "summary.json") or {}
+        reused += sum(1 for v in (summary.get("seeds") or {}).values() if v.get("skipped"))
         if costs:
-            out[cond.name] = costs
-    return out
+            out.setdefault(cond.name.split("_")[0], {})[cond.name] = costs
+    return out, reused
 
 
 def stage_maps(run: Path, name: str, *, rl_seeds: int | None, assistance_seeds: int | None):
-    """``(driver seconds, [(map desc, cores per unit, [unit seconds])], note)`` of one stage."""
+    """``(driver seconds, [(map desc, cores per unit, [unit seconds], workers)], note, resumed)``
+    of one stage (``None`` when the stage has no finished record)."""
     rec = read_json(run / name / "units.json")
     marker = read_json(run / name / "done.json")
     if rec is None or marker is None:
         return None
-    maps = [(m["desc"] or m["function"], max(1, math.ceil(float(m["resources"].get("num_cpus", 1)))),
-             [t for t in m["unit_s"] if t is not None], m.get("workers")) for m in rec["maps"]]
+
+    def cores(m):
+        return max(1, math.ceil(float(m["resources"].get("num_cpus", 1))))
+
+    maps = [(m["desc"] or m["function"], cores(m), [t for t in m["unit_s"] if t is not None], m.get("workers"))
+            for m in rec["maps"]]
     driver = max(rec["duration_s"] - sum(m["wall_s"] for m in rec["maps"]), 0.0)
+    resumed = sum(int(m.get("resumed", 0)) for m in rec["maps"])
     note = ""
     if name == "rl":
-        seeds = rl_seed_costs(run / name)
-        cores = max((c for _, c, _, _ in maps), default=1)
+        families, resumed = rl_seed_costs(run / name)
+        seed_maps = [m for m in rec["maps"] if m["function"].endswith("._seed_unit")]
+        c = max((cores(m) for m in seed_maps), default=1)
+        workers = {m.get("workers") for m in seed_maps}
+        w = workers.pop() if len(workers) == 1 else None
         if rl_seeds:
-            seeds = {k: list(itertools.islice(itertools.cycle(v), rl_seeds)) for k, v in seeds.items()}
+            families = {f: {k: list(itertools.islice(itertools.cycle(v), rl_seeds)) for k, v in conds.items()}
+                        for f, conds in families.items()}
             note = f"{rl_seeds} seeds per condition (the measured seeds repeated)"
-        workers = {w for *_, w in maps}
-        maps = [("seeds", cores, [t for v in seeds.values() for t in v], workers.pop() if len(workers) == 1 else None)]
-        note = note or ", ".join(f"{k}: {len(v)} seeds" for k, v in seeds.items())
+        others = [entry for entry, m in zip(maps, rec["maps"]) if not m["function"].endswith("._seed_unit")]
+        maps = others + [(f"{f} seeds", c, [t for v in conds.values() for t in v], w) for f, conds in families.items()]
+        note = note or ", ".join(f"{k}: {len(v)} seeds" for conds in families.values() for k, v in conds.items())
     if name == "assistance" and assistance_seeds:
         n = int(marker["params"]["n_seeds"])
-        cells = {m["desc"] for m in rec["maps"] if m["function"].endswith("._cell_unit")}
-        maps = [(d, c, [t * assistance_seeds / n for t in ts] if d in cells else ts, w) for d, c, ts, w in maps]
+        cells = [m["function"].endswith("._cell_unit") for m in rec["maps"]]
+        maps = [(d, c, [t * assistance_seeds / n for t in ts] if cell else ts, w)
+                for (d, c, ts, w), cell in zip(maps, cells)]
         note = f"{assistance_seeds} seeds per cell (measured at {n}, cells scaled linearly)"
-    return driver, maps, note
+    return driver, maps, note, resumed
 
 
 def project(driver: float, maps, nodes: int, cores: int, task_overhead_s: float, as_run: bool = False) -> float:
-    """The stage's projected wall time; ``as_run``: with the measured run's own parallelism
-    (a local executor's workers) where it is known."""
+    """The stage's projected wall time: the driver part, then each map's units longest first
+    onto the slots, plus Ray's cost per task (``task_overhead_s`` each, paid by the driver in
+    turn). ``as_run``: ``cores`` are the measured machine's, and a local executor's maps run as
+    many units at a time as it had workers."""
     total = driver
     for _, c, ts, workers in maps:
         if c > cores:
-            raise SystemExit(f"a unit declares num_cpus={c}, more than --cores-per-node={cores}")
+            what = "the measured run's cores (--measured-cores)" if as_run else "--cores-per-node"
+            raise SystemExit(f"error: a unit declares num_cpus={c}, more than {what} = {cores}")
         slots = workers if as_run and workers else nodes * (cores // c)
-        total += makespan(ts, slots) + task_overhead_s * math.ceil(len(ts) / slots)
+        total += makespan(ts, slots) + task_overhead_s * len(ts)
     return total
 
 
@@ -129,6 +150,14 @@ def main(argv=None) -> int:
     p.add_argument("--task-overhead-ms", type=float, default=3.5, help="Ray's cost per task (bench_executors.py)")
     p.add_argument("--out", type=Path, default=None, help="also write the projection as JSON here")
     a = p.parse_args(argv)
+    for flag, value in (("--cores-per-node", a.cores_per_node), ("--measured-cores", a.measured_cores),
+                        ("--rl-seeds", a.rl_seeds), ("--assistance-seeds", a.assistance_seeds)):
+        if value is not None and value < 1:
+            p.error(f"{flag} {value}: must be at least 1")
+    if any(n < 1 for n in a.nodes):
+        p.error(f"--nodes {' '.join(map(str, a.nodes))}: every node count must be at least 1")
+    if a.ray_start_s < 0 or a.task_overhead_ms < 0:
+        p.error("--ray-start-s and --task-overhead-ms must be >= 0")
 
     results = read_json(a.run / "results.json") or {}
     measured_cores = a.measured_cores or (results.get("machine") or {}).get("usable_cores")
@@ -142,10 +171,12 @@ def main(argv=None) -> int:
         if st is None:
             missing.append(name)
             continue
-        driver, maps, note = st
+        driver, maps, note, resumed = st
         measured = read_json(a.run / name / "done.json")["duration_s"]
         units = [t for _, _, ts, _ in maps for t in ts]
-        row = {"stage": name, "measured_s": measured, "driver_s": driver, "units": len(units),
+        if resumed:  # the measured duration is the last attempt's; the units count every attempt's
+            note = f"{note + '; ' if note else ''}resumed with {resumed} units of an earlier attempt"
+        row = {"stage": name, "measured_s": measured, "driver_s": driver, "units": len(units), "resumed": resumed,
                "unit_seconds": sum(units), "longest_unit_s": max(units, default=0.0), "note": note,
                "cores_per_unit": sorted({c for _, c, _, _ in maps}),
                "model_measured_cores_s": project(driver, maps, 1, measured_cores, 0.0, as_run=True),

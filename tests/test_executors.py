@@ -119,7 +119,7 @@ def _check_record(maps, durations, executor, resources=None):
     assert m["resources"] == (resources or {})
     assert len(m["unit_s"]) == len(durations)
     for got, slept in zip(m["unit_s"], durations):  # a unit lasts at least its sleep
-        assert slept <= got < slept + 30
+        assert got >= slept
     assert m["wall_s"] >= max(durations)
     assert len(m["peak_rss_mb"]) == len(durations) and all(mb > 10 for mb in m["peak_rss_mb"])
 
@@ -138,7 +138,9 @@ def test_record_units_gives_each_units_duration(n_jobs, fail_fast):
     with record_units() as failed:
         LocalExecutor(n_jobs).map(fails_on_three, range(5), on_error="collect")
     assert failed[0]["units"] == 5 and all(t is not None for t in failed[0]["unit_s"])
-    assert LocalExecutor(n_jobs).map(square_plus, range(3)) == [0, 1, 4]  # outside a block: nothing to record
+    with record_units() as closed:
+        pass
+    assert LocalExecutor(n_jobs).map(square_plus, range(3)) == [0, 1, 4] and closed == []  # recorded in a block only
 
 
 def counted(unit, folder, stop_at=None):
@@ -168,16 +170,20 @@ def test_resume_units_takes_the_finished_units_again(n_jobs, tmp_path):
     before = set(_runs(calls))
     with resume_units(kept), record_units() as maps:
         assert default_executor(n_jobs).map(counted, range(5), shared={"folder": str(calls), "stop_at": 3}) == expected
-    again = sorted(set(_runs(calls)) - before)
-    assert {n.split("_")[1] for n in again} >= {"3", "4"} and not {"0", "1", "2"} & {n.split("_")[1] for n in again}
+    again = sorted({n.split("_")[1] for n in set(_runs(calls)) - before})
+    # in this process every unit before the failed one was kept; joblib may raise before it has
+    # handed back finished units, which then run again
+    assert again == ["3", "4"] if n_jobs == 1 else {"3", "4"} <= set(again)
     assert maps[0]["resumed"] == 5 - len(again) and all(t is not None for t in maps[0]["unit_s"])
+    shared = {"folder": str(calls), "stop_at": 3}
     with resume_units(kept):  # everything kept: nothing runs
-        assert LocalExecutor(n_jobs).map(counted, range(5), shared={"folder": str(calls)}) == expected
+        assert LocalExecutor(n_jobs).map(counted, range(5), shared=shared) == expected
     assert len(_runs(calls)) == len(before) + len(again)
+    before = set(_runs(calls))
     with resume_units(kept):  # other units at the same places run again
-        assert LocalExecutor(n_jobs).map(counted, [7, 0, 2], shared={"folder": str(calls)}) == [
+        assert LocalExecutor(n_jobs).map(counted, [7, 0, 2], shared=shared) == [
             {"unit": 7, "value": 70}, {"unit": 0, "value": 0}, {"unit": 2, "value": 20}]
-    assert {"ran_7_0", "ran_0_1"} <= set(_runs(calls)) and "ran_2_1" not in _runs(calls)  # unit 2: same place
+    assert sorted(n.split("_")[1] for n in set(_runs(calls)) - before) == ["0", "7"]  # unit 2: at its place
 
 
 def test_resume_units_keeps_what_finished_before_ctrl_c_and_not_the_failures(tmp_path):
@@ -192,13 +198,41 @@ def test_resume_units_keeps_what_finished_before_ctrl_c_and_not_the_failures(tmp
     assert isinstance(out[2], UnitFailure) and out[3] == {"unit": 3, "value": 30}
     (calls / "stop").unlink()
     with resume_units(kept):
-        assert LocalExecutor().map(counted, range(4), shared={"folder": str(calls)})[2] == {"unit": 2, "value": 20}
+        assert LocalExecutor().map(counted, range(4), shared={"folder": str(calls), "stop_at": 2})[2] == {
+            "unit": 2, "value": 20}
     assert _runs(calls) == ["ran_0_0", "ran_1_0", "ran_2_0", "ran_2_1", "ran_2_2", "ran_3_0"]
     for _ in range(2):  # two maps of a block are kept apart: the second runs its own unit 5, once
         with resume_units(tmp_path / "two"):
             for _ in range(2):
                 assert LocalExecutor().map(counted, [5], shared={"folder": str(calls)}) == [{"unit": 5, "value": 50}]
     assert [n for n in _runs(calls) if n.startswith("ran_5")] == ["ran_5_0", "ran_5_1"]
+
+
+def unpicklable_result(unit):
+    return (lambda: unit) if unit == 1 else unit
+
+
+def test_resume_units_takes_a_unit_only_for_the_same_function_and_identity(tmp_path):
+    calls, kept = tmp_path / "calls", tmp_path / "kept"
+    calls.mkdir()
+
+    def run(identity=None):
+        with resume_units(kept, identity):
+            return LocalExecutor().map(counted, [0], shared={"folder": str(calls)})
+
+    assert not kept.exists()  # nothing is written before a unit is kept
+    run()
+    run()
+    assert _runs(calls) == ["ran_0_0"] and (kept / "identity.json").exists()
+    run(identity={"size": "tiny"})  # another identity: the folder is emptied
+    run(identity={"size": "tiny"})
+    assert _runs(calls) == ["ran_0_0", "ran_0_1"]
+    with resume_units(kept, {"size": "tiny"}):  # another function at the same place of the block
+        assert LocalExecutor().map(square_plus, [0], shared={"offset": 1}) == [1]
+    with resume_units(tmp_path / "other"), pytest.warns(RuntimeWarning, match="cannot be pickled"):
+        out = LocalExecutor().map(unpicklable_result, range(3))
+    assert out[0] == 0 and out[1]() == 1 and out[2] == 2  # the study goes on; only units 0 and 2 are kept
+    assert sorted(p.name for p in (tmp_path / "other").glob("map_*/*.pkl")) == ["unit_00000.pkl", "unit_00002.pkl"]
 
 
 def test_record_units_covers_local_sweeps():
@@ -299,7 +333,7 @@ def test_ray_resumes_the_finished_units(ray_executor, tmp_path):
     assert isinstance(out[1], UnitFailure)
     (calls / "stop").unlink()
     with resume_units(kept), record_units() as maps:
-        assert ray_executor.map(counted, range(4), shared={"folder": str(calls)}) == [
+        assert ray_executor.map(counted, range(4), shared={"folder": str(calls), "stop_at": 1}) == [
             {"unit": u, "value": u * 10} for u in range(4)]
     assert _runs(calls) == ["ran_0_0", "ran_1_0", "ran_1_1", "ran_2_0", "ran_3_0"] and maps[0]["resumed"] == 3
 

@@ -99,5 +99,26 @@ def test_errors_name_the_problem(ps, run, tmp_path, capsys):
     (tmp_path / "empty").mkdir()
     assert ps.main([str(tmp_path / "empty"), "--measured-cores", "2"]) == 2
     assert "holds no finished stage with a units.json" in capsys.readouterr().err
-    with pytest.raises(SystemExit, match="num_cpus=2, more than --cores-per-node=1"):
+    with pytest.raises(SystemExit, match="num_cpus=2, more than --cores-per-node = 1"):
         ps.main([str(run), "--cores-per-node", "1"])
+    with pytest.raises(SystemExit, match=r"num_cpus=2, more than the measured run's cores \(--measured-cores\) = 1"):
+        ps.main([str(run), "--measured-cores", "1"])
+    for bad, said in ((["--nodes", "0"], "--nodes 0: every node count must be at least 1"),
+                      (["--rl-seeds", "0"], "--rl-seeds 0: must be at least 1"),
+                      (["--task-overhead-ms", "-1"], "must be >= 0")):
+        with pytest.raises(SystemExit):
+            ps.main([str(run), *bad])
+        assert said in capsys.readouterr().err
+
+
+def test_each_training_map_is_scheduled_in_turn_and_a_resumed_stage_is_flagged(ps, run, tmp_path):
+    _stage(run, "rl", 5.0, [_map("m._seed_unit", [0.01] * 3, wall=0.03), _map("m._seed_unit", [0.01] * 2, wall=0.02)])
+    for cond, costs in {"indoor_none": (100.0,), "indoor_blend": (200.0,)}.items():
+        _write(run / "rl" / cond / "seed_0" / "result.json", {"wall_seconds": costs[0], "pretrain": {}})
+    _write(run / "rl" / "indoor_none" / "summary.json", {"seeds": {"0": {"skipped": True}}})
+    out = tmp_path / "projection.json"
+    assert ps.main([str(run), "--nodes", "64", "--task-overhead-ms", "0", "--out", str(out)]) == 0
+    rl = {r["stage"]: r for r in json.loads(out.read_text())["stages"]}["rl"]
+    # the excavator seeds (longest 310 s), then the indoor ones (longest 200 s): not side by side
+    assert rl["nodes"]["64"] == pytest.approx(5.0 - 0.05 + 310.0 + 200.0)
+    assert rl["units"] == 5 and rl["resumed"] == 1 and "resumed with 1 units of an earlier attempt" in rl["note"]

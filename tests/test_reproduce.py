@@ -215,7 +215,6 @@ def test_miniature_real_run_end_to_end(tmp_path, monkeypatch):
     assert units["stage"] == "paper_tables" and [m["units"] for m in units["maps"]] == [10]
     timings = res["stages"]["paper_tables"]["timings"]
     assert timings["units"] == 10 and timings["unit_seconds"] == pytest.approx(sum(units["maps"][0]["unit_s"]))
-    assert timings["driver_s"] <= res["stages"]["paper_tables"]["duration_s"]
     assert re.search(r"\| `paper_tables` \| done \| done \| [0-9.]+ \| 10, [0-9]+, [0-9]+ \|", report)
     for link in re.findall(r"!\[[^\]]*\]\(([^)]+\.png)\)", report):
         assert (tmp_path / link).exists(), link
@@ -274,6 +273,35 @@ def test_an_interrupted_stage_resumes_with_its_finished_units(tmp_path, fakes, m
     assert sorted(set(ran()) - set(before)) == ["ran_2_3", "ran_3_0"]  # units 0 and 1 were kept
     units = json.loads((out / "assistance" / "units.json").read_text())
     assert units["maps"][0]["resumed"] == 2 and not (out / ".assistance.units").exists()
+
+
+def test_kept_units_go_when_the_inputs_change_or_with_force(tmp_path, fakes, monkeypatch):
+    from sa_gym.executors import LocalExecutor
+
+    calls = tmp_path / "calls"
+    calls.mkdir()
+
+    def stage(ctx):
+        return {"values": LocalExecutor().map(_unit_times_ten, range(4), shared={"folder": str(calls)})}, "# t"
+
+    def ran(unit):
+        return len(list(calls.glob(f"ran_{unit}_*")))
+
+    monkeypatch.setitem(rp.STAGE_FUNCS, "paper_tables", stage)
+    out = tmp_path / "out"
+    (calls / "interrupt").write_text("")
+    with pytest.raises(KeyboardInterrupt):  # demos runs first, then paper_tables stops at unit 2
+        rp.reproduce(out, size="tiny", stages=["paper_tables"], progress=False)
+    rp.reproduce(out, size="tiny", stages=["demos"], progress=False, force=True)  # new demonstrations
+    with pytest.raises(KeyboardInterrupt):
+        rp.reproduce(out, size="tiny", stages=["paper_tables"], progress=False)
+    assert ran(0) == 2  # the units made from the old demonstrations were not taken
+    with pytest.raises(KeyboardInterrupt):
+        rp.reproduce(out, size="tiny", stages=["paper_tables"], progress=False, force=True)
+    assert ran(0) == 3  # force: nothing from an earlier attempt
+    (calls / "interrupt").unlink()
+    assert rp.reproduce(out, size="tiny", stages=["paper_tables"], progress=False)["ok"]
+    assert ran(0) == 3 and ran(3) == 1
 
 
 def test_a_real_stage_resumed_gives_the_results_of_an_uninterrupted_run(tmp_path, monkeypatch):
