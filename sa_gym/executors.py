@@ -124,8 +124,8 @@ def record_units() -> Iterator[list[dict[str, Any]]]:
     ``resources`` (what one unit declared), ``wall_s`` (the map, start to last result),
     ``unit_s`` (each unit's own duration where it ran, in unit order) and ``peak_rss_mb`` (the
     peak resident memory of the process that ran it, when the unit ended: the driver's own
-    for units run in this process); ``None`` for a unit whose worker died. Maps inside a unit are part of that unit's duration and are not recorded
-    again. ``sa-gym reproduce`` writes each stage's record to ``<stage>/units.json``; the scaling
+    for units run in this process); ``None`` for a unit whose worker died. Maps inside a unit
+    are part of that unit's duration and are not recorded again. ``sa-gym reproduce`` writes each stage's record to ``<stage>/units.json``; the scaling
     projection (``scripts/project_scaling.py``) reads it."""
     log: list[dict[str, Any]] = []
     token = _UNIT_LOG.set(log)
@@ -140,7 +140,8 @@ def _log_map(executor: str, fn: Callable[..., Any], desc: str | None, resources:
     log = _UNIT_LOG.get()
     if log is not None:
         log.append({"desc": desc, "function": f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', fn)}",
-                    "executor": executor, "workers": workers, "units": len(costs), "resumed": resumed, "resources": dict(resources or {}),
+                    "executor": executor, "workers": workers, "units": len(costs), "resumed": resumed,
+                    "resources": dict(resources or {}),
                     "wall_s": time.perf_counter() - t0, "unit_s": [c[0] for c in costs],
                     "peak_rss_mb": [c[1] for c in costs]})
 
@@ -291,8 +292,8 @@ class _MapRun:
     """One map's bookkeeping: the units still to run (those not kept by :func:`resume_units`),
     the results and costs in unit order, each finished unit kept as it arrives, the record."""
 
-    def __init__(self, executor: str, fn: Callable[..., Any], units: Sequence[Any], shared: Mapping[str, Any],
-                 desc: str | None, resources: Mapping[str, Any] | None, workers: int | None):
+    def __init__(self, executor: str, fn: Callable[..., Any], units: Sequence[Any], desc: str | None,
+                 resources: Mapping[str, Any] | None, workers: int | None):
         self.t0 = time.perf_counter()
         self.executor, self.fn, self.desc, self.resources, self.workers = executor, fn, desc, resources, workers
         self.results: list[Any] = [None] * len(units)
@@ -394,7 +395,7 @@ class Executor:
         _check_on_error(on_error)
         units = list(units)
         shared = dict(shared or {})
-        run = _MapRun(self.name, fn, units, shared, desc, resources, workers=1)
+        run = _MapRun(self.name, fn, units, desc, resources, workers=1)
         fast = self._fails_fast(on_error)  # the first failed unit's own exception, the rest not run
         timed, call = _Timed(fn), _Catching(fn)
         with run.bar(progress) as bar:
@@ -449,7 +450,7 @@ class LocalExecutor(Executor):
         from joblib import Parallel, delayed
 
         units, shared = list(units), dict(shared or {})
-        run = _MapRun(self.name, fn, units, shared, desc, resources, workers=self.n_jobs)
+        run = _MapRun(self.name, fn, units, desc, resources, workers=self.n_jobs)
         parallel = Parallel(n_jobs=self.n_jobs, return_as="generator")  # results in unit order, as they come
         if self._fails_fast(on_error):  # joblib raises the first failed unit's own exception
             jobs = (delayed(_Timed(fn))(units[i], **shared) for i in run.todo)
@@ -558,7 +559,7 @@ class RayExecutor(Executor):
         ray = _import_ray()
         units, shared = list(units), dict(shared or {})
         opts = {"num_cpus": self.num_cpus_per_unit, **dict(resources or {})}
-        run = _MapRun(self.name, fn, units, shared, desc, opts, workers=None)
+        run = _MapRun(self.name, fn, units, desc, opts, workers=None)
         if not run.todo:
             return run.finish(on_error)
         task = ray.remote(_ray_unit).options(max_retries=self.max_retries, retry_exceptions=False, **opts)
