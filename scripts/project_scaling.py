@@ -13,7 +13,9 @@ Model (stated in the output too):
   ``num_cpus=c`` takes ``c`` cores; a node of ``C`` cores holds ``C // c`` such units), and
   each unit lasts what it lasted in the measured run;
 * Ray adds its start once and ``--task-overhead-ms`` per unit (``scripts/bench_executors.py``
-  measures both on this machine), the per-task cost paid by the driver for every unit;
+  measures both on this machine), the per-task cost paid by the driver for every unit; a
+  Ray Tune trial (the sweeps) holds its slot ``--tune-trial-s`` longer than its own work (it
+  starts a worker of its own: 8.0-8.6 s per trial in the segmentation sweeps measured here);
 * the RL stage's seeds cost what their own files say (pretraining plus training, so a seed
   reused by a resumed run still counts what it cost), and larger studies repeat the measured
   seeds of each condition (``--rl-seeds``) and scale each assistance cell by the seeds per cell
@@ -76,7 +78,8 @@ def rl_seed_costs(stage_dir: Path) -> tuple[dict[str, dict[str, list[float]]], i
     return out, reused
 
 
-def stage_maps(run: Path, name: str, *, rl_seeds: int | None, assistance_seeds: int | None):
+def stage_maps(run: Path, name: str, *, rl_seeds: int | None, assistance_seeds: int | None,
+               tune_trial_s: float = 0.0):
     """``(driver seconds, [(map desc, cores per unit, [unit seconds], workers)], note, resumed)``
     of one stage (``None`` when the stage has no finished record)."""
     rec = read_json(run / name / "units.json")
@@ -87,8 +90,11 @@ def stage_maps(run: Path, name: str, *, rl_seeds: int | None, assistance_seeds: 
     def cores(m):
         return max(1, math.ceil(float(m["resources"].get("num_cpus", 1))))
 
-    maps = [(m["desc"] or m["function"], cores(m), [t for t in m["unit_s"] if t is not None], m.get("workers"))
-            for m in rec["maps"]]
+    def costs(m):  # a Ray Tune trial also starts its own worker: its slot is held longer than the unit runs
+        extra = tune_trial_s if m["executor"] == "ray tune" else 0.0
+        return [t + extra for t in m["unit_s"] if t is not None]
+
+    maps = [(m["desc"] or m["function"], cores(m), costs(m), m.get("workers")) for m in rec["maps"]]
     driver = max(rec["duration_s"] - sum(m["wall_s"] for m in rec["maps"]), 0.0)
     resumed = sum(int(m.get("resumed", 0)) for m in rec["maps"])
     note = ""
@@ -148,6 +154,8 @@ def main(argv=None) -> int:
     p.add_argument("--assistance-seeds", type=int, default=None, help="project the assistance at this many seeds per cell")
     p.add_argument("--ray-start-s", type=float, default=8.1, help="Ray's start (scripts/bench_executors.py)")
     p.add_argument("--task-overhead-ms", type=float, default=3.5, help="Ray's cost per task (bench_executors.py)")
+    p.add_argument("--tune-trial-s", type=float, default=8.3,
+                   help="the slot time a Ray Tune trial holds beyond its own work (measured here: 8.0-8.6 s)")
     p.add_argument("--out", type=Path, default=None, help="also write the projection as JSON here")
     a = p.parse_args(argv)
     for flag, value in (("--cores-per-node", a.cores_per_node), ("--measured-cores", a.measured_cores),
@@ -156,8 +164,8 @@ def main(argv=None) -> int:
             p.error(f"{flag} {value}: must be at least 1")
     if any(n < 1 for n in a.nodes):
         p.error(f"--nodes {' '.join(map(str, a.nodes))}: every node count must be at least 1")
-    if a.ray_start_s < 0 or a.task_overhead_ms < 0:
-        p.error("--ray-start-s and --task-overhead-ms must be >= 0")
+    if a.ray_start_s < 0 or a.task_overhead_ms < 0 or a.tune_trial_s < 0:
+        p.error("--ray-start-s, --task-overhead-ms and --tune-trial-s must be >= 0")
 
     results = read_json(a.run / "results.json") or {}
     measured_cores = a.measured_cores or (results.get("machine") or {}).get("usable_cores")
@@ -167,7 +175,8 @@ def main(argv=None) -> int:
     overhead = a.task_overhead_ms / 1e3
     rows, missing = [], []
     for name in STAGE_ORDER:
-        st = stage_maps(a.run, name, rl_seeds=a.rl_seeds, assistance_seeds=a.assistance_seeds)
+        st = stage_maps(a.run, name, rl_seeds=a.rl_seeds, assistance_seeds=a.assistance_seeds,
+                        tune_trial_s=a.tune_trial_s)
         if st is None:
             missing.append(name)
             continue
@@ -204,7 +213,8 @@ def main(argv=None) -> int:
     if missing:
         print(f"\nNot in this run (no finished stage with units.json): {', '.join(missing)}.")
     print(f"\nModel: stages in turn; each stage's driver part serial, its maps in turn, each map's units "
-          f"longest first onto the slots; Ray start {a.ray_start_s} s once, {a.task_overhead_ms} ms per task. "
+          f"longest first onto the slots; Ray start {a.ray_start_s} s once, {a.task_overhead_ms} ms per task, "
+          f"{a.tune_trial_s} s more per Ray Tune trial. "
           f"The units' durations were measured with {measured_cores} cores shared by the units running side "
           f"by side, so they may be longer than on an idle node.")
     if a.out:

@@ -122,3 +122,14 @@ def test_each_training_map_is_scheduled_in_turn_and_a_resumed_stage_is_flagged(p
     # the excavator seeds (longest 310 s), then the indoor ones (longest 200 s): not side by side
     assert rl["nodes"]["64"] == pytest.approx(5.0 - 0.05 + 310.0 + 200.0)
     assert rl["units"] == 5 and rl["resumed"] == 1 and "resumed with 1 units of an earlier attempt" in rl["note"]
+
+
+def test_ray_tune_trials_hold_their_slot_longer(ps, run, tmp_path):
+    tune = {**_map("m.candidate", [1.0, 1.0, 1.0, 1.0], wall=6.0), "executor": "ray tune", "workers": None}
+    _stage(run, "segmentation", 6.0, [tune])
+    out = tmp_path / "projection.json"
+    assert ps.main([str(run), "--nodes", "1", "--tune-trial-s", "2", "--task-overhead-ms", "0",
+                    "--out", str(out)]) == 0
+    seg = {r["stage"]: r for r in json.loads(out.read_text())["stages"]}["segmentation"]
+    assert seg["model_measured_cores_s"] == 6.0  # 4 trials of 1 + 2 s on 2 cores, as measured
+    assert seg["nodes"]["1"] == 3.0  # 16 slots: one trial
