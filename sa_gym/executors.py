@@ -571,7 +571,9 @@ class RayExecutor(Executor):
         with run.bar(progress) as bar:
             try:
                 while pending:
-                    done, pending = ray.wait(pending, num_returns=1)
+                    # a timeout, so that Ctrl-C (a Python signal handler) is seen within a second,
+                    # not only when the next unit finishes
+                    done, pending = ray.wait(pending, num_returns=1, timeout=1.0)
                     for r in done:
                         i = index[r]
                         try:
