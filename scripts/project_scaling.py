@@ -2,8 +2,10 @@
 
 Every stage of ``sa-gym reproduce`` writes ``<stage>/units.json``: what it ran on its executor
 (one record per ``Executor.map``, each unit's own duration and peak memory) and its whole
-duration; the rest of the stage ran on the driver. This script schedules those units onto
-``nodes x cores`` and prints the projected wall time of every stage and of the whole run.
+duration; the rest of the stage ran on the driver. This script prints what each kind of unit
+cost (count, median and range of the durations, peak memory of a worker), then schedules the
+units onto ``nodes x cores`` and prints the projected wall time of every stage and of the
+whole run.
 
 Model (stated in the output too):
 
@@ -40,6 +42,8 @@ import json
 import math
 import sys
 from pathlib import Path
+
+from sa_gym._io import atomic_write
 
 STAGE_ORDER = ("demos", "paper_tables", "segmentation", "assistance", "guidance", "introspection", "rl")
 
@@ -120,6 +124,42 @@ def stage_maps(run: Path, name: str, *, rl_seeds: int | None, assistance_seeds: 
     return driver, maps, note, resumed
 
 
+def unit_costs(run: Path) -> list[dict]:
+    """What each kind of unit of a finished run cost: per stage and unit function (maps of the
+    same function and description pooled, the RL seeds per condition from their own files),
+    the count, the median and range of the durations and the largest peak resident memory
+    of a process that ran one."""
+    rows = []
+    for name in STAGE_ORDER:
+        rec = read_json(run / name / "units.json")
+        if rec is None or read_json(run / name / "done.json") is None:
+            continue
+        groups: dict[tuple, dict] = {}
+        for m in rec["maps"]:
+            key = (m["function"].rsplit(".", 1)[-1], m["desc"] or "", m["executor"])
+            g = groups.setdefault(key, {"stage": name, "unit": key[0], "desc": key[1], "executor": key[2],
+                                        "num_cpus": m["resources"].get("num_cpus", m["resources"].get("cpu", 1)),
+                                        "seconds": [], "peak_rss_mb": []})
+            g["seconds"] += [t for t in m["unit_s"] if t is not None]
+            g["peak_rss_mb"] += [r for r in (m.get("peak_rss_mb") or []) if r]
+        if name == "rl":  # a reused seed's unit lasted nothing: its files hold what it cost
+            seed_groups = [k for k in groups if k[0] == "_seed_unit"]
+            rss = [r for k in seed_groups for r in groups.pop(k)["peak_rss_mb"]]
+            for conds in rl_seed_costs(run / name)[0].values():
+                for cond, costs in conds.items():
+                    groups[(cond,)] = {"stage": name, "unit": "_seed_unit", "desc": f"{cond} seeds",
+                                       "executor": "", "num_cpus": 1, "seconds": costs, "peak_rss_mb": rss}
+        for g in groups.values():
+            ts = sorted(g.pop("seconds"))
+            rss = g.pop("peak_rss_mb")
+            if not ts:
+                continue
+            rows.append({**g, "count": len(ts), "median_s": ts[len(ts) // 2] if len(ts) % 2
+                         else (ts[len(ts) // 2 - 1] + ts[len(ts) // 2]) / 2, "min_s": ts[0], "max_s": ts[-1],
+                         "peak_rss_mb": max(rss) if rss else None})
+    return rows
+
+
 def project(driver: float, maps, nodes: int, cores: int, task_overhead_s: float, as_run: bool = False) -> float:
     """The stage's projected wall time: the driver part, then each map's units longest first
     onto the slots, plus Ray's cost per task (``task_overhead_s`` each, paid by the driver in
@@ -135,7 +175,10 @@ def project(driver: float, maps, nodes: int, cores: int, task_overhead_s: float,
     return total
 
 
-def fmt(seconds: float) -> str:
+def fmt(seconds: float, short: float = 0.0) -> str:
+    """``seconds`` for a table: one decimal below ``short`` seconds, then s, min or h."""
+    if seconds < short:
+        return f"{seconds:.1f} s"
     if seconds < 120:
         return f"{seconds:.0f} s"
     if seconds < 2 * 3600:
@@ -196,6 +239,14 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return 2
 
+    costs = unit_costs(a.run)
+    print("| stage | unit | count | CPUs each | median | range | peak memory of a worker |\n|---|---|---|---|---|---|---|")
+    for u in costs:
+        rss = f"{u['peak_rss_mb']:.0f} MB" if u["peak_rss_mb"] else "-"
+        what = u["desc"] or ("Ray Tune trials" if u["executor"] == "ray tune" else "units")
+        print(f"| `{u['stage']}` | {what} (`{u['unit']}`) | {u['count']} | {u['num_cpus']:g} | "
+              f"{fmt(u['median_s'], 10)} | {fmt(u['min_s'], 10)} - {fmt(u['max_s'], 10)} | {rss} |")
+    print()
     head = (f"| stage | measured ({measured_cores} cores) | model as run | driver | units | "
             f"unit time | longest unit | " + " | ".join(f"{n} x {a.cores_per_node} cores" for n in a.nodes) + " |")
     print(head)
@@ -218,11 +269,12 @@ def main(argv=None) -> int:
           f"The units' durations were measured with {measured_cores} cores shared by the units running side "
           f"by side, so they may be longer than on an idle node.")
     if a.out:
-        a.out.write_text(json.dumps({"run": str(a.run), "measured_cores": measured_cores,
+        atomic_write(a.out, json.dumps({"run": str(a.run), "measured_cores": measured_cores,
                                      "cores_per_node": a.cores_per_node, "rl_seeds": a.rl_seeds,
                                      "assistance_seeds": a.assistance_seeds, "ray_start_s": a.ray_start_s,
                                      "task_overhead_ms": a.task_overhead_ms, "stages": rows,
-                                     "total_s": total, "missing": missing}, indent=1))
+                                     "total_s": total, "missing": missing,
+                                     "unit_costs": costs}, indent=1))
     return 0
 
 

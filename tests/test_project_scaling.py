@@ -81,6 +81,26 @@ def test_projection_of_a_run(ps, run, tmp_path, capsys):
     assert "Not in this run (no finished stage with units.json): demos, segmentation" in text
 
 
+def test_what_each_unit_cost(ps, run, tmp_path, capsys):
+    _stage(run, "segmentation", 9.0, [_map("m._collect_unit", [1.0, 3.0], desc="demonstrations"),
+                                      {**_map("m.candidate", [2.0], desc=None), "executor": "ray tune"},
+                                      {**_map("m.candidate", [4.0, 6.0], desc=None), "executor": "ray tune"}])
+    costs = {(u["stage"], u["desc"] or u["unit"]): u for u in ps.unit_costs(run)}
+    assert costs[("paper_tables", "units")] == {
+        "stage": "paper_tables", "unit": "_paper_unit", "desc": "units", "executor": "local", "num_cpus": 2,
+        "count": 4, "median_s": 2.5, "min_s": 1.0, "max_s": 4.0, "peak_rss_mb": 300.0}
+    tune = costs[("segmentation", "candidate")]  # the two sweeps' trials pooled
+    assert (tune["count"], tune["median_s"], tune["min_s"], tune["max_s"]) == (3, 4.0, 2.0, 6.0)
+    # the RL seeds per condition from their own files (the resumed units lasted 0.01 s)
+    assert costs[("rl", "excavator_none seeds")]["count"] == 2
+    assert costs[("rl", "excavator_none seeds")]["median_s"] == 160.0
+    assert costs[("rl", "excavator_hint seeds")]["max_s"] == 310.0
+    assert ("rl", "units") not in costs
+    assert ps.main([str(run), "--nodes", "1"]) == 0
+    assert "| `segmentation` | Ray Tune trials (`candidate`) | 3 | 1 | 4.0 s | 2.0 s - 6.0 s | 300 MB |" \
+        in capsys.readouterr().out
+
+
 def test_larger_studies(ps, run, tmp_path):
     out = tmp_path / "projection.json"
     assert ps.main([str(run), "--nodes", "1", "--cores-per-node", "2", "--rl-seeds", "4", "--assistance-seeds", "30",
