@@ -138,3 +138,19 @@ def test_roles_and_bracket_pairs_stay_text():
         "``Episode`` and ``sa_gym.cli``")
     assert ext._escape_link_shapes("reproduce [--quick] [--out DIR], ``x[0][1]``, [e; -1][e; -1]") == (
         "reproduce [--quick] \\[--out DIR], ``x[0][1]``, [e; -1]\\[e; -1]")
+
+
+def test_the_example_ray_cluster_file_is_one_ray_accepts():
+    """docs/ray_cluster.yaml goes through Ray's own cluster-config loader (its defaults, its
+    schema), installs this package with the Ray extra and starts Ray as docs/scaling.md says."""
+    yaml = pytest.importorskip("yaml")
+    ray_util = pytest.importorskip("ray.autoscaler._private.util")
+    root = Path(__file__).resolve().parents[1]
+    cfg = yaml.safe_load((root / "docs" / "ray_cluster.yaml").read_text())
+    full = ray_util.prepare_config(dict(cfg))
+    ray_util.validate_config(full)  # raises on an unknown or misspelled key
+    assert full["provider"]["type"] == "local" and full["max_workers"] == len(cfg["provider"]["worker_ips"])
+    assert any('-e ".[ray' in c for c in cfg["setup_commands"])
+    assert any(c.startswith("ray start --head --port=6379") for c in cfg["head_start_ray_commands"])
+    assert "ray start --address=$RAY_HEAD_IP:6379" in cfg["worker_start_ray_commands"]
+    assert "docs/ray_cluster.yaml" in (root / "docs" / "scaling.md").read_text()
