@@ -8,8 +8,7 @@
 #   ray down docs/ray_cluster.yaml               # stops Ray on every node
 #
 # Every node needs the same Python and the same package versions, and the output folder on a
-# filesystem they all share (the RL seeds write their files where they run). Ray's token
-# authentication: see "On a cluster" in docs/scaling.md.
+# filesystem they all share (the RL seeds write their files where they run).
 cluster_name: sa-gym
 
 provider:
@@ -20,6 +19,12 @@ provider:
 auth:
   ssh_user: researcher                   # replace
   # ssh_private_key: ~/.ssh/id_ed25519
+
+# Ray's authentication token: create it once on this machine (`ray get-auth-token --generate`
+# writes ~/.ray/auth_token); the same file goes to every node, so that the head, the workers
+# and the driver agree (docs/scaling.md, "On a cluster")
+file_mounts:
+  "~/.ray/auth_token": "~/.ray/auth_token"
 
 # sa_gym checked out at the same path on every node, on the shared filesystem
 setup_commands:

@@ -153,4 +153,5 @@ def test_the_example_ray_cluster_file_is_one_ray_accepts():
     assert any('-e ".[ray' in c for c in cfg["setup_commands"])
     assert any(c.startswith("ray start --head --port=6379") for c in cfg["head_start_ray_commands"])
     assert "ray start --address=$RAY_HEAD_IP:6379" in cfg["worker_start_ray_commands"]
+    assert cfg["file_mounts"] == {"~/.ray/auth_token": "~/.ray/auth_token"}  # one token on every node
     assert "docs/ray_cluster.yaml" in (root / "docs" / "scaling.md").read_text()
