@@ -22,6 +22,8 @@ Model (stated in the output too):
   reused by a resumed run still counts what it cost), and larger studies repeat the measured
   seeds of each condition (``--rl-seeds``) and scale each assistance cell by the seeds per cell
   (``--assistance-seeds``; a cell is that many episodes of every task).
+  An RL stage still training (or interrupted) is costed from the seeds it has finished in
+  its ``.rl.partial`` folder, and flagged.
 
 The column "model as run" schedules the run as it ran (its cores, ``--measured-cores``, by
 default the driver machine's; a local executor's workers): beside the measured duration it
@@ -82,12 +84,31 @@ def rl_seed_costs(stage_dir: Path) -> tuple[dict[str, dict[str, list[float]]], i
     return out, reused
 
 
+def _repeat_seeds(families, n: int):
+    """Every condition's measured seed costs repeated (cyclically) to ``n`` seeds."""
+    return {f: {k: list(itertools.islice(itertools.cycle(v), n)) for k, v in conds.items()}
+            for f, conds in families.items()}
+
+
 def stage_maps(run: Path, name: str, *, rl_seeds: int | None, assistance_seeds: int | None,
                tune_trial_s: float = 0.0):
     """``(driver seconds, [(map desc, cores per unit, [unit seconds], workers)], note, resumed)``
-    of one stage (``None`` when the stage has no finished record)."""
+    of one stage (``None`` when the stage has no finished record). An RL stage still training
+    (or interrupted) is costed from the seeds it finished so far, in its ``.rl.partial``
+    folder, with no driver part."""
     rec = read_json(run / name / "units.json")
     marker = read_json(run / name / "done.json")
+    if name == "rl" and (rec is None or marker is None) and (run / ".rl.partial").is_dir():
+        families, _ = rl_seed_costs(run / ".rl.partial")
+        if not families:
+            return None
+        done = ", ".join(f"{k}: {len(v)}" for conds in families.values() for k, v in conds.items())
+        note = f"still training, from the seeds finished so far ({done})"
+        if rl_seeds:
+            families = _repeat_seeds(families, rl_seeds)
+            note += f"; {rl_seeds} seeds per condition (the measured seeds repeated)"
+        return 0.0, [(f"{f} seeds", 1, [t for v in conds.values() for t in v], None)
+                     for f, conds in families.items()], note, 0
     if rec is None or marker is None:
         return None
 
@@ -109,8 +130,7 @@ def stage_maps(run: Path, name: str, *, rl_seeds: int | None, assistance_seeds: 
         workers = {m.get("workers") for m in seed_maps}
         w = workers.pop() if len(workers) == 1 else None
         if rl_seeds:
-            families = {f: {k: list(itertools.islice(itertools.cycle(v), rl_seeds)) for k, v in conds.items()}
-                        for f, conds in families.items()}
+            families = _repeat_seeds(families, rl_seeds)
             note = f"{rl_seeds} seeds per condition (the measured seeds repeated)"
         others = [entry for entry, m in zip(maps, rec["maps"]) if not m["function"].endswith("._seed_unit")]
         maps = others + [(f"{f} seeds", c, [t for v in conds.values() for t in v], w) for f, conds in families.items()]
@@ -133,7 +153,10 @@ def unit_costs(run: Path) -> list[dict]:
     for name in STAGE_ORDER:
         rec = read_json(run / name / "units.json")
         if rec is None or read_json(run / name / "done.json") is None:
-            continue
+            if name == "rl" and (run / ".rl.partial").is_dir():  # still training: the seeds so far
+                rec = {"maps": []}
+            else:
+                continue
         groups: dict[tuple, dict] = {}
         for m in rec["maps"]:
             key = (m["function"].rsplit(".", 1)[-1], m["desc"] or "", m["executor"])
@@ -145,7 +168,8 @@ def unit_costs(run: Path) -> list[dict]:
         if name == "rl":  # a reused seed's unit lasted nothing: its files hold what it cost
             seed_groups = [k for k in groups if k[0] == "_seed_unit"]
             rss = [r for k in seed_groups for r in groups.pop(k)["peak_rss_mb"]]
-            for conds in rl_seed_costs(run / name)[0].values():
+            folder = run / name if (run / name / "done.json").exists() else run / ".rl.partial"
+            for conds in rl_seed_costs(folder)[0].values():
                 for cond, costs in conds.items():
                     groups[(cond,)] = {"stage": name, "unit": "_seed_unit", "desc": f"{cond} seeds",
                                        "executor": "", "num_cpus": 1, "seconds": costs, "peak_rss_mb": rss}
@@ -176,7 +200,10 @@ def project(driver: float, maps, nodes: int, cores: int, task_overhead_s: float,
 
 
 def fmt(seconds: float, short: float = 0.0) -> str:
-    """``seconds`` for a table: one decimal below ``short`` seconds, then s, min or h."""
+    """``seconds`` for a table: one decimal below ``short`` seconds, then s, min or h; ``-``
+    for ``None`` (not measured)."""
+    if seconds is None:
+        return "-"
     if seconds < short:
         return f"{seconds:.1f} s"
     if seconds < 120:
@@ -224,7 +251,7 @@ def main(argv=None) -> int:
             missing.append(name)
             continue
         driver, maps, note, resumed = st
-        measured = read_json(a.run / name / "done.json")["duration_s"]
+        measured = (read_json(a.run / name / "done.json") or {}).get("duration_s")  # None: not finished
         units = [t for _, _, ts, _ in maps for t in ts]
         if resumed:  # the measured duration is the last attempt's; the units count every attempt's
             note = f"{note + '; ' if note else ''}resumed with {resumed} units of an earlier attempt"
@@ -257,7 +284,8 @@ def main(argv=None) -> int:
               f"{fmt(r['driver_s'])} | {r['units']} | {fmt(r['unit_seconds'])} | {fmt(r['longest_unit_s'])} | "
               + " | ".join(fmt(r["nodes"][n]) for n in a.nodes) + " |")
     total = {n: a.ray_start_s + sum(r["nodes"][n] for r in rows) for n in a.nodes}
-    print(f"| **all** | {fmt(sum(r['measured_s'] for r in rows))} | "
+    finished = [r["measured_s"] for r in rows if r["measured_s"] is not None]
+    print(f"| **all** | {fmt(sum(finished))}{' (finished stages)' if len(finished) < len(rows) else ''} | "
           f"{fmt(sum(r['model_measured_cores_s'] for r in rows))} | {fmt(sum(r['driver_s'] for r in rows))} | "
           f"{sum(r['units'] for r in rows)} | {fmt(sum(r['unit_seconds'] for r in rows))} | | "
           + " | ".join(fmt(total[n]) for n in a.nodes) + " |")

@@ -153,3 +153,23 @@ def test_ray_tune_trials_hold_their_slot_longer(ps, run, tmp_path):
     seg = {r["stage"]: r for r in json.loads(out.read_text())["stages"]}["segmentation"]
     assert seg["model_measured_cores_s"] == 6.0  # 4 trials of 1 + 2 s on 2 cores, as measured
     assert seg["nodes"]["1"] == 3.0  # 16 slots: one trial
+
+
+def test_an_rl_stage_still_training_is_costed_from_its_finished_seeds(ps, tmp_path, capsys):
+    _write(tmp_path / "results.json", {"machine": {"usable_cores": 2}})
+    _stage(tmp_path, "guidance", 3.0, [_map("m._novice_unit", [1.0, 1.0])])
+    for cond, costs in {"excavator_none": (40.0, 80.0), "excavator_hint": (60.0,)}.items():
+        for s, wall in enumerate(costs):
+            _write(tmp_path / ".rl.partial" / cond / f"seed_{s}" / "result.json", {"wall_seconds": wall})
+    (tmp_path / ".rl.partial" / "excavator_hint" / "seed_1").mkdir()  # training: no result yet
+    out = tmp_path / "projection.json"
+    assert ps.main([str(tmp_path), "--nodes", "1", "--rl-seeds", "3", "--task-overhead-ms", "0",
+                    "--out", str(out)]) == 0
+    rl = {r["stage"]: r for r in json.loads(out.read_text())["stages"]}["rl"]
+    assert rl["measured_s"] is None and rl["driver_s"] == 0.0
+    assert rl["units"] == 6 and rl["unit_seconds"] == 40 + 80 + 40 + 3 * 60  # 3 seeds each, repeated
+    assert rl["model_measured_cores_s"] == ps.makespan([40, 80, 40, 60, 60, 60], 2)
+    assert "still training, from the seeds finished so far (excavator_hint: 1, excavator_none: 2)" in rl["note"]
+    text = capsys.readouterr().out
+    assert "| `rl` | excavator_none seeds (`_seed_unit`) | 2 | 1 | 60 s | 40 s - 80 s | - |" in text
+    assert "| **all** | 3 s (finished stages) |" in text
