@@ -18,6 +18,8 @@ Model (stated in the output too):
   measures both on this machine), the per-task cost paid by the driver for every unit; a
   Ray Tune trial (the sweeps) holds its slot ``--tune-trial-s`` longer than its own work (it
   starts a worker of its own: 8.0-8.6 s per trial in the segmentation sweeps measured here);
+* a stage's maps are also projected one by one (``--out``: ``stages[].maps``), so a stage's
+  part, such as the indoor RL seeds, can be added to or taken from a projection;
 * the RL stage's seeds cost what their own files say (pretraining plus training, so a seed
   reused by a resumed run still counts what it cost), and larger studies repeat the measured
   seeds of each condition (``--rl-seeds``) and scale each assistance cell by the seeds per cell
@@ -259,7 +261,12 @@ def main(argv=None) -> int:
                "unit_seconds": sum(units), "longest_unit_s": max(units, default=0.0), "note": note,
                "cores_per_unit": sorted({c for _, c, _, _ in maps}),
                "model_measured_cores_s": project(driver, maps, 1, measured_cores, 0.0, as_run=True),
-               "nodes": {n: project(driver, maps, n, a.cores_per_node, overhead) for n in a.nodes}}
+               "nodes": {n: project(driver, maps, n, a.cores_per_node, overhead) for n in a.nodes},
+               "maps": [{"desc": d, "cores_per_unit": c, "units": len(ts), "unit_seconds": sum(ts),
+                         "longest_unit_s": max(ts, default=0.0),
+                         "model_measured_cores_s": project(0.0, [(d, c, ts, w)], 1, measured_cores, 0.0, as_run=True),
+                         "nodes": {n: project(0.0, [(d, c, ts, w)], n, a.cores_per_node, overhead) for n in a.nodes}}
+                        for d, c, ts, w in maps]}
         rows.append(row)
     if not rows:
         print(f"error: {a.run} holds no finished stage with a units.json (run sa-gym reproduce into it)",

@@ -142,6 +142,11 @@ def test_each_training_map_is_scheduled_in_turn_and_a_resumed_stage_is_flagged(p
     # the excavator seeds (longest 310 s), then the indoor ones (longest 200 s): not side by side
     assert rl["nodes"]["64"] == pytest.approx(5.0 - 0.05 + 310.0 + 200.0)
     assert rl["units"] == 5 and rl["resumed"] == 1 and "resumed with 1 units of an earlier attempt" in rl["note"]
+    # each map projected alone: the indoor seeds' part of the stage, without the driver's
+    maps = {m["desc"]: m for m in rl["maps"]}
+    assert maps["indoor seeds"]["units"] == 2 and maps["indoor seeds"]["nodes"]["64"] == pytest.approx(200.0)
+    assert maps["indoor seeds"]["model_measured_cores_s"] == pytest.approx(300.0)  # one at a time, as run
+    assert sum(m["nodes"]["64"] for m in rl["maps"]) + rl["driver_s"] == pytest.approx(rl["nodes"]["64"])
 
 
 def test_ray_tune_trials_hold_their_slot_longer(ps, run, tmp_path):
