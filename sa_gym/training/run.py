@@ -26,7 +26,8 @@ A recipe's ``pretrain`` (:mod:`~sa_gym.training.pretrain`) runs after the model 
 before the first evaluation, on demonstration seeds of its own; its figures go to
 ``result["pretrain"]`` and its environment steps are not counted in the curve's timesteps.
 On CPU with one torch thread the same seed gives the same curve (tested, with and without
-``pretrain``).
+``pretrain``) on one kind of CPU; another CPU's SIMD kernels change the last bits, and PPO
+amplifies them into another curve.
 """
 
 from __future__ import annotations
