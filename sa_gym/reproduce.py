@@ -29,16 +29,15 @@ Sizes (:data:`~sa_gym.evaluation.presets.SIZES`, one preset of every stage's set
 :func:`stage_settings`): ``"full"`` (the documented protocols), ``"quick"`` (``--quick``: every
 stage at a small size, about 10 minutes on 2 cores; the RL budgets are only large enough to
 exercise the pipeline and draw the curves, they cannot show learning) and ``"tiny"`` (tests).
-Duration of the full run on the 2-core development machine with ``--executor ray`` (measured
-per stage from the stages' ``units.json``, ``docs/scaling.md``): demos 23 s, paper tables 9 min,
-segmentation with its tuning search 10 min, assistance 32 min (64 min measured at 10 seeds per
-cell), guidance with pilot selection 2 min, RL 2 x 5 excavator seeds of 4e5 steps, about 11 min
-each at 620-670 training steps/s, two at a time: about 1 h. Not yet measured at full size:
-introspection (about 45 min, estimated from the parts of the quick size, whose 4 trajectories
-per task took 4-5 min: 12 per task, seven ablation settings, 60 loop runs with assisted
-episodes) and the 2 x 5 indoor RL seeds of 2e5 steps (6-8 min unassisted and 24-32 min assisted
-per seed, if they train 3-4x below their documented rates as the excavator seeds do). About
-4 h in all, 1 h 55 min of it measured.
+Duration of the full run on a 2-core machine with ``--executor ray`` (measured per stage from
+the stages' ``units.json``, ``docs/scaling.md``). On a Xeon at 2.0 GHz: demos 23 s, paper tables
+9 min, segmentation with its tuning search 10 min, assistance 32 min (64 min measured at 10 seeds
+per cell), guidance with pilot selection 2 min, RL 2 x 5 excavator seeds of 4e5 steps, about
+11 min each at 620-670 training steps/s, two at a time: about 1 h. On an AMD EPYC, whose PPO
+seeds train 2.4x faster: the 2 x 5 indoor RL seeds of 2e5 steps, 3.2 min unassisted and 8.0 min
+assisted per seed (29 min two at a time), and the introspection stage, about 70 min beside
+other work (projected from the 8 of its 30 loop units it finished; its fits and preparations
+were measured whole). About 4 h in all on the Xeon.
 
 Resumability and file safety:
 
