@@ -15,6 +15,11 @@ the alternations is reported (never asserted: machines are shared). Figures
   (:func:`bench_scripted_novices`, no target: whether a study with per-env Python operators
   gains from it).
 
+Each env figure also gives its *ceiling* (:attr:`RatioRow.ceiling`): the MuJoCo calls of an
+env-step alone (:class:`_FloorRunner`), run in the same alternations, against the same
+reference. It is the ratio a step that did nothing but its MuJoCo calls on one thread would
+reach, so it tells a target that faster Python can reach from one it cannot.
+
 :func:`bench_scaling` gives env-steps/s for N = 1, 4, 16, 64 and 1 or 2 threads, and
 :func:`physics_floor` the machine's limit for this work: microseconds per env-step of the
 physics substeps plus the laser cast alone (the MuJoCo calls, no observation, task or info).
@@ -51,6 +56,10 @@ class RatioRow:
     ratio: float
     target: float | None
     rounds: int
+    #: the ratio the subject would reach if an env-step cost only its MuJoCo calls on one
+    #: thread (:class:`_FloorRunner`, alternated with the contenders): the most any Python
+    #: implementation of this step could give, ``None`` where no floor applies
+    ceiling: float | None = None
 
 
 class _Runner:
@@ -95,6 +104,65 @@ def _single(env_id: str) -> _Runner:
     return _Runner(gym.make(env_id), vector=False)
 
 
+class _FloorRunner:
+    """The MuJoCo calls of an env-step and nothing else, run like :class:`_Runner`: for the
+    indoor env its substeps (``mj_step`` with the command of a random action, held in the world
+    frame) and one ``mj_multiRay`` of the laser; for the excavator its substeps (one
+    ``mj_step(m, d, n_sub)`` with random levers). Every 50 env-steps the start state is
+    restored, so the robot stays in free motion near its start, as the measured envs mostly are."""
+
+    RESTORE_EVERY = 50
+
+    def __init__(self, env_id: str, seed: int = 0):
+        env = gym.make(env_id).unwrapped
+        env.reset(seed=seed)
+        self.env = env
+        m, d = env.model, env.data
+        rng = np.random.default_rng(seed)
+        self._ctrl = rng.uniform(-1.0, 1.0, (64, m.nu))
+        self._start = (d.qpos.copy(), d.qvel.copy(), d.act.copy(), float(d.time))
+        self.k = 0
+        if hasattr(env, "_laser_z"):  # the indoor env: substeps one by one, then the laser
+            self._ctrl[:, :2] *= env.max_linear_speed
+            self._ctrl[:, 2:] *= env.max_angular_speed
+            beams = len(env.beam_angles)
+            env._ray_vec[:, 0], env._ray_vec[:, 1] = env._beam_cos, env._beam_sin
+            pnt = np.array([d.qpos[env._qadr[0]], d.qpos[env._qadr[1]], env._laser_z])
+            n_sub, args = env.n_substeps, (env._ray_flat, env._geomgroup, 1, env._robot_body, env._ray_geom,
+                                            env._ray_dist, None, beams, env.laser_range)
+
+            def once() -> None:
+                for _ in range(n_sub):
+                    mujoco.mj_step(m, d)
+                mujoco.mj_multiRay(m, d, pnt, *args)
+        else:  # the excavator: its substeps in one call
+            n_sub = env._n_sub
+
+            def once() -> None:
+                mujoco.mj_step(m, d, n_sub)
+        self._once = once
+        self.run(0.05)  # warm-up
+
+    def run(self, seconds: float) -> tuple[int, float]:
+        d, ctrl, once, every = self.env.data, self._ctrl, self._once, self.RESTORE_EVERY
+        steps, t0 = 0, time.perf_counter()
+        while True:  # at least one chunk of 5 env-steps
+            for _ in range(5):
+                if self.k % every == 0:
+                    qpos, qvel, act, t = self._start
+                    d.qpos[:], d.qvel[:], d.act[:], d.time = qpos, qvel, act, t
+                d.ctrl[:] = ctrl[self.k % 64]
+                once()
+                self.k += 1
+                steps += 1
+            elapsed = time.perf_counter() - t0
+            if elapsed >= seconds:
+                return steps, elapsed
+
+    def close(self) -> None:
+        self.env.close()
+
+
 def alternate(runners: dict[str, _Runner], seconds: float, rounds: int) -> list[dict[str, float]]:
     """Rates (env-steps/s) of each runner per alternation: every round runs each for ``seconds``."""
     if rounds < 3:
@@ -109,10 +177,12 @@ def alternate(runners: dict[str, _Runner], seconds: float, rounds: int) -> list[
     return out
 
 
-def _row(figure: str, rates: list[dict[str, float]], subject: str, reference: str, target: float | None) -> RatioRow:
+def _row(figure: str, rates: list[dict[str, float]], subject: str, reference: str, target: float | None,
+         floor: str | None = None) -> RatioRow:
+    ceiling = None if floor is None else statistics.median(r[floor] / r[reference] for r in rates)
     return RatioRow(figure, statistics.median(r[subject] for r in rates),
                     statistics.median(r[reference] for r in rates),
-                    statistics.median(r[subject] / r[reference] for r in rates), target, len(rates))
+                    statistics.median(r[subject] / r[reference] for r in rates), target, len(rates), ceiling)
 
 
 def bench_vector(num_envs: int = 16, seconds: float = 0.5, rounds: int = 3, threads: int | None = None,
@@ -124,20 +194,24 @@ def bench_vector(num_envs: int = 16, seconds: float = 0.5, rounds: int = 3, thre
     maze = _reference_available(POINTMAZE)
     say("indoor: native vs sync vector env" + (" vs PointMaze" if maze else ""))
     runners = {"native": _native(INDOOR, num_envs, threads), "sync": _sync(INDOOR, num_envs),
-               "single": _single(INDOOR)}
+               "single": _single(INDOOR), "floor": _FloorRunner(INDOOR)}
     if maze:
         runners["maze"] = _single(POINTMAZE)
     rates = alternate(runners, seconds, rounds)
-    rows.append(_row(f"native IndoorTeleop N={num_envs} / SyncVectorEnv of {num_envs}", rates, "native", "sync", 4.0))
+    rows.append(_row(f"native IndoorTeleop N={num_envs} / SyncVectorEnv of {num_envs}", rates, "native", "sync", 4.0,
+                     "floor"))
     if maze:
-        rows.append(_row(f"native IndoorTeleop N={num_envs} / one {POINTMAZE}", rates, "native", "maze", 1.0))
-        rows.append(_row(f"single IndoorTeleop / one {POINTMAZE}", rates, "single", "maze", 0.5))
+        rows.append(_row(f"native IndoorTeleop N={num_envs} / one {POINTMAZE}", rates, "native", "maze", 1.0,
+                         "floor"))
+        rows.append(_row(f"single IndoorTeleop / one {POINTMAZE}", rates, "single", "maze", 0.5, "floor"))
     for r in runners.values():
         r.close()
     say("excavator: native vs sync vector env")
-    runners = {"native": _native(EXCAVATOR, num_envs, threads), "sync": _sync(EXCAVATOR, num_envs)}
+    runners = {"native": _native(EXCAVATOR, num_envs, threads), "sync": _sync(EXCAVATOR, num_envs),
+               "floor": _FloorRunner(EXCAVATOR)}
     rates = alternate(runners, seconds, rounds)
-    rows.append(_row(f"native excavator N={num_envs} / SyncVectorEnv of {num_envs}", rates, "native", "sync", 3.0))
+    rows.append(_row(f"native excavator N={num_envs} / SyncVectorEnv of {num_envs}", rates, "native", "sync", 3.0,
+                     "floor"))
     for r in runners.values():
         r.close()
     return rows
@@ -287,41 +361,34 @@ def bench_scripted_novices(num_envs: int = 16, episodes: int = 48, rounds: int =
                 f"({len(seeds)} episodes; {idle:.0%} of the vector env-steps idle)", rates, "vector", "single", None)
 
 
-def physics_floor(env_id: str = INDOOR, steps: int = 300, seed: int = 0) -> float:
-    """Microseconds per env-step of the MuJoCo work alone: the substeps (``mj_step`` with a
-    fixed command) and one ``mj_multiRay`` of the laser, on one thread, no observation, task,
-    reward or info. The best of three runs."""
-    env = gym.make(env_id).unwrapped
-    env.reset(seed=seed)
-    m, d = env.model, env.data
-    d.ctrl[:] = 0.2
-    pnt = np.array([d.qpos[0], d.qpos[1], env._laser_z])
-    c, s = 1.0, 0.0
-    env._ray_vec[:, 0] = env._beam_cos * c - env._beam_sin * s
-    env._ray_vec[:, 1] = env._beam_sin * c + env._beam_cos * s
-    n_sub, beams, rng = env.n_substeps, len(env.beam_angles), env.laser_range
-    best = float("inf")
-    for _ in range(3):
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            for _ in range(n_sub):
-                mujoco.mj_step(m, d)
-            mujoco.mj_multiRay(m, d, pnt, env._ray_flat, env._geomgroup, 1, env._robot_body, env._ray_geom,
-                               env._ray_dist, None, beams, rng)
-        best = min(best, (time.perf_counter() - t0) / steps * 1e6)
-    env.close()
-    return best
+def physics_floor(env_id: str = INDOOR, seconds: float = 0.2, seed: int = 0) -> float:
+    """Microseconds per env-step of the MuJoCo work alone (:class:`_FloorRunner`: the substeps
+    and, indoors, one ``mj_multiRay`` of the laser), on one thread, no observation, task,
+    reward or info. The best of three runs of ``seconds``."""
+    runner = _FloorRunner(env_id, seed)
+    try:
+        return min(t / n for n, t in (runner.run(seconds) for _ in range(3))) * 1e6
+    finally:
+        runner.close()
 
 
 def format_ratios(rows: list[RatioRow]) -> str:
     def rate(x: float) -> str:
         return f"{x:,.0f}" if x >= 100 else f"{x:.3g}"
 
+    def reach(r: RatioRow) -> str:
+        if r.ceiling is None:
+            return "-"
+        verdict = "" if r.target is None else (" (reachable)" if r.ceiling >= r.target else " (out of reach)")
+        return f"{r.ceiling:.2f}x{verdict}"
+
     body = [(r.figure, rate(r.subject_rate), rate(r.reference_rate), f"{r.ratio:.2f}x",
              f">= {r.target:g}x" if r.target is not None else "-",
-             "met" if r.target is not None and r.ratio >= r.target else ("missed" if r.target is not None else "-"))
+             "met" if r.target is not None and r.ratio >= r.target else ("missed" if r.target is not None else "-"),
+             reach(r))
             for r in rows]
-    return format_table(("figure", "subject/s", "reference/s", "ratio (median)", "target", ""), body)
+    return format_table(("figure", "subject/s", "reference/s", "ratio (median)", "target", "",
+                         "at the MuJoCo floor, 1 thread"), body)
 
 
 def format_scaling(rows: list[tuple[int, int, float]], floor_us: float | None = None) -> str:

@@ -37,3 +37,43 @@ def test_vector_driver_runs_the_same_episodes(env_id, make_op, kw, seeds):
 def test_bench_scripted_novices_needs_three_rounds():
     with pytest.raises(ValueError, match="rounds=2"):
         bench_scripted_novices(rounds=2)
+
+
+# ------------------------------------------------------------------ the MuJoCo floor and ceilings
+@pytest.mark.parametrize("env_id", [INDOOR, EXCAVATOR])
+def test_floor_runner_runs_the_substeps_and_restores_the_start(env_id):
+    from sa_gym.bench.vector import _FloorRunner
+
+    runner = _FloorRunner(env_id)
+    env = runner.env
+    n_sub = getattr(env, "n_substeps", None) or env._n_sub
+    dt = env.model.opt.timestep
+    t_start = runner._start[3]
+    if env_id == INDOOR:
+        env._ray_dist[:] = -7.0  # no range the laser can give
+    runner.k = 1  # next restore after 49 env-steps
+    steps, elapsed = 0, 0.0
+    while steps < 60:
+        n, t = runner.run(0.0)
+        steps, elapsed = steps + n, elapsed + t
+    # every env-step is n_sub physics steps; the restore at env-step 50 set the clock back
+    since_restore = (runner.k - 1) % runner.RESTORE_EVERY + 1
+    assert env.data.time == pytest.approx(t_start + since_restore * n_sub * dt, abs=1e-9)
+    if env_id == INDOOR:
+        assert (env._ray_dist != -7.0).all()  # the laser was cast
+    runner.close()
+
+
+def test_ceiling_is_the_floor_against_the_same_reference():
+    from sa_gym.bench.vector import RatioRow, _row, format_ratios
+
+    rates = [{"a": 10.0, "ref": 20.0, "floor": 30.0}, {"a": 12.0, "ref": 20.0, "floor": 50.0},
+             {"a": 9.0, "ref": 10.0, "floor": 5.0}]
+    row = _row("a / ref", rates, "a", "ref", 1.0, "floor")
+    assert row.ratio == pytest.approx(0.6) and row.ceiling == pytest.approx(1.5)
+    assert _row("a / ref", rates, "a", "ref", 1.0).ceiling is None
+    table = format_ratios([row, RatioRow("b", 1.0, 2.0, 0.5, 2.0, 3, 1.5), RatioRow("c", 1.0, 2.0, 0.5, None, 3)])
+    lines = table.splitlines()
+    assert "1.50x (reachable)" in lines[2] and "missed" in lines[2]
+    assert "1.50x (out of reach)" in lines[3]
+    assert lines[4].rstrip(" |").endswith("-")
