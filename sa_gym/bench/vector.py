@@ -15,10 +15,12 @@ the alternations is reported (never asserted: machines are shared). Figures
   (:func:`bench_scripted_novices`, no target: whether a study with per-env Python operators
   gains from it).
 
-Each env figure also gives its *ceiling* (:attr:`RatioRow.ceiling`): the MuJoCo calls of an
-env-step alone (:class:`_FloorRunner`), run in the same alternations, against the same
-reference. It is the ratio a step that did nothing but its MuJoCo calls on one thread would
-reach, so it tells a target that faster Python can reach from one it cannot.
+Each figure also gives its *ceiling* (:attr:`RatioRow.ceiling`), run in the same alternations
+against the same reference: for an env figure the MuJoCo calls of an env-step alone on one
+thread (:class:`_FloorRunner`), for an assistance figure the bare env plus the one batched
+recognition call per step (:class:`_RecognitionFloor`). It is the ratio an implementation with
+no Python around those calls would reach, so it tells a target that faster Python can reach
+from one it cannot.
 
 :func:`bench_scaling` gives env-steps/s for N = 1, 4, 16, 64 and 1 or 2 threads, and
 :func:`physics_floor` the machine's limit for this work: microseconds per env-step of the
@@ -56,9 +58,10 @@ class RatioRow:
     ratio: float
     target: float | None
     rounds: int
-    #: the ratio the subject would reach if an env-step cost only its MuJoCo calls on one
-    #: thread (:class:`_FloorRunner`, alternated with the contenders): the most any Python
-    #: implementation of this step could give, ``None`` where no floor applies
+    #: the ratio the subject would reach with no Python around its numerical core (an env-step's
+    #: MuJoCo calls on one thread, :class:`_FloorRunner`; for assistance the bare env plus the
+    #: batched recognition call, :class:`_RecognitionFloor`), alternated with the contenders;
+    #: ``None`` where no floor applies
     ceiling: float | None = None
 
 
@@ -224,16 +227,51 @@ def bench_vector_assistance(recognizer, num_envs: int = 16, seconds: float = 0.5
     wrapper ``kwargs``) over one native env, the bare native env beside it."""
     from sa_gym.wrappers.vector_assistance import VectorAssistance
 
-    bare = gym.make_vec(INDOOR, num_envs=num_envs, vectorization_mode="vector_entry_point", num_threads=threads)
-    assisted = VectorAssistance(gym.make_vec(INDOOR, num_envs=num_envs, vectorization_mode="vector_entry_point",
-                                             num_threads=threads), recognizer, **kwargs)
-    runners = {"assisted": _Runner(assisted, vector=True), "bare": _Runner(bare, vector=True)}
+    def native():
+        return gym.make_vec(INDOOR, num_envs=num_envs, vectorization_mode="vector_entry_point", num_threads=threads)
+
+    assisted = VectorAssistance(native(), recognizer, **kwargs)
+    runners = {"assisted": _Runner(assisted, vector=True), "bare": _Runner(native(), vector=True),
+               "floor": _RecognitionFloor(native(), recognizer, kwargs.get("recognize_every", 1),
+                                          kwargs.get("max_candidates"))}
     rates = alternate(runners, seconds, rounds)
     for r in runners.values():
         r.close()
     label = ", ".join(f"{k}={v}" for k, v in kwargs.items())
     return _row(f"VectorAssistance / bare native IndoorTeleop N={num_envs}" + (f" ({label})" if label else ""),
-                rates, "assisted", "bare", 0.5)
+                rates, "assisted", "bare", 0.5, "floor")
+
+
+class _RecognitionFloor(_Runner):
+    """The bare native env plus the one batched recognition call of every recognising step
+    (:meth:`~sa_gym.assist.TaskRecognizer.recognize_batch` on all envs' candidates, the
+    ``max_candidates`` nearest if given, every ``recognize_every`` steps) and nothing else of
+    the wrapper: the most :class:`~sa_gym.wrappers.vector_assistance.VectorAssistance` could
+    give with the classifier as it is (its kernel and matrix products)."""
+
+    def __init__(self, env, recognizer, recognize_every: int = 1, max_candidates: int | None = None):
+        self.recognizer, self.every, self.max_candidates = recognizer, int(recognize_every), max_candidates
+        self._info = None
+        super().__init__(env, vector=True)
+
+    def run(self, seconds: float) -> tuple[int, float]:
+        env, actions, steps, t0 = self.env, self.actions, 0, time.perf_counter()
+        while True:  # at least one chunk of 5 steps
+            for _ in range(5):
+                u = actions[self.k % 64]
+                if self._info is not None and self.k % self.every == 0:
+                    cand = self._info["candidates"]
+                    pts = cand["points"]
+                    if self.max_candidates is not None and pts.shape[1] > self.max_candidates:
+                        near = np.argsort(cand["distances"], axis=1, kind="stable")[:, : self.max_candidates]
+                        pts = np.take_along_axis(pts, near[..., None], axis=1)
+                    self.recognizer.recognize_batch(pts, np.asarray(u, dtype=np.float64))
+                self._info = env.step(u)[4]
+                self.k += 1
+                steps += self.n
+            elapsed = time.perf_counter() - t0
+            if elapsed >= seconds:
+                return steps, elapsed
 
 
 def bench_scaling(sizes: tuple[int, ...] = (1, 4, 16, 64), threads: tuple[int, ...] = (1, 2),
@@ -388,7 +426,7 @@ def format_ratios(rows: list[RatioRow]) -> str:
              reach(r))
             for r in rows]
     return format_table(("figure", "subject/s", "reference/s", "ratio (median)", "target", "",
-                         "at the MuJoCo floor, 1 thread"), body)
+                         "ceiling"), body)
 
 
 def format_scaling(rows: list[tuple[int, int, float]], floor_us: float | None = None) -> str:

@@ -262,10 +262,12 @@ def vector_report(seconds: float = 0.5, rounds: int = 3, num_envs: int = 16, ppo
     floor = min(floor, floor_after)
     return "\n\n".join([
         format_ratios(rows),
-        "The last column is the ceiling of a figure: the same reference against the MuJoCo calls of an "
-        "env-step alone (physics substeps, and the laser indoors) on one thread, measured in the same "
-        "alternations. A target above it is out of reach of any Python around these calls; to reach it, "
-        "the step's MuJoCo work itself has to shrink (or run on more cores than one).",
+        "The last column is the ceiling of a figure, measured in the same alternations against the same "
+        "reference: for the env figures the MuJoCo calls of an env-step alone (physics substeps, and the "
+        "laser indoors) on one thread; for the assistance figures the bare env plus the one batched "
+        "recognition call per recognising step (the classifier's kernel and matrix products). A target "
+        "above its ceiling is out of reach of any Python around these calls: the numerical work itself "
+        "has to shrink, or run on more than one core.",
         "Native IndoorTeleop, env-steps/s by N and threads (medians):\n\n" + format_scaling(table, floor),
         f"Machine limit for this work: {floor:,.0f} us per env-step of physics (substeps) plus the laser "
         f"(one mj_multiRay) alone on one thread, no Python around them = {1e6 / floor:,.0f} env-steps/s per "

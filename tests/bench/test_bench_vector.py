@@ -74,6 +74,6 @@ def test_ceiling_is_the_floor_against_the_same_reference():
     assert _row("a / ref", rates, "a", "ref", 1.0).ceiling is None
     table = format_ratios([row, RatioRow("b", 1.0, 2.0, 0.5, 2.0, 3, 1.5), RatioRow("c", 1.0, 2.0, 0.5, None, 3)])
     lines = table.splitlines()
-    assert "1.50x (reachable)" in lines[2] and "missed" in lines[2]
+    assert "ceiling" in lines[0] and "1.50x (reachable)" in lines[2] and "missed" in lines[2]
     assert "1.50x (out of reach)" in lines[3]
     assert lines[4].rstrip(" |").endswith("-")

@@ -93,3 +93,24 @@ def test_needs_next_step_autoreset(recognizer):
     with pytest.raises(ValueError, match="next-step autoreset"):
         VectorAssistance(same_step, recognizer)
     same_step.close()
+
+
+@pytest.mark.parametrize("every,max_candidates", [(1, None), (3, 4)])
+def test_recognition_floor_makes_the_wrappers_recognition_calls(recognizer, monkeypatch, every, max_candidates):
+    """The benchmark's ceiling for the batched assistance (sa_gym.bench.vector) recognises what
+    the wrapper does: all envs' candidates (the nearest ``max_candidates``) in one call, every
+    ``every`` steps."""
+    from sa_gym.bench.vector import _RecognitionFloor
+
+    calls = []
+    original = type(recognizer).recognize_batch
+    monkeypatch.setattr(type(recognizer), "recognize_batch",
+                        lambda self, p, u: calls.append(np.shape(p)) or original(self, p, u))
+    floor = _RecognitionFloor(gym.make_vec(ID, 4, num_threads=1), recognizer, every, max_candidates)
+    start, calls[:] = floor.k, []
+    steps, _ = floor.run(0.0)  # one chunk of 5 steps
+    n_cand = len(floor._info["candidates"]["ids"][0])
+    assert steps == 4 * 5 and floor.k == start + 5
+    assert len(calls) == sum(1 for k in range(start, floor.k) if k % every == 0) >= 1
+    assert set(calls) <= {(4, n_cand if max_candidates is None else max_candidates, 2)}
+    floor.close()
