@@ -188,8 +188,10 @@ def bench_ppo(env_id: str = "sa_gym/ExcavatorTruckLoading-v0", n_envs: int = 8, 
     """PPO training steps/s on the native backend vs ``DummyVecEnv`` (``n_envs`` envs each),
     alternating one rollout + update (``n_envs * n_steps`` steps, 10 epochs of batches of 256,
     a 64x64 MLP, one torch thread) per backend per round; the median ratio over ``rounds``.
+    A third model trains on a :class:`FreeVecEnv` in the same rounds: PPO's own cost, whose
+    rate over ``DummyVecEnv``'s is the ceiling of any backend (no env, no monitor).
 
-    Returns a :class:`~sa_gym.bench.vector.RatioRow` (target >= 1.5x).
+    Returns a :class:`~sa_gym.bench.vector.RatioRow` (target >= 1.5x, with its ceiling).
     """
     import statistics
     import time
@@ -207,8 +209,13 @@ def bench_ppo(env_id: str = "sa_gym/ExcavatorTruckLoading-v0", n_envs: int = 8, 
     torch.set_num_threads(1)
     try:
         models = {}
-        for backend in ("native", "dummy"):
-            venv = make_vec_env(env_id, n_envs, seed, vec_env=backend, max_episode_steps=max_episode_steps)
+        for backend in ("native", "dummy", "free"):
+            if backend == "free":
+                probe = make_vec_env(env_id, n_envs, seed, vec_env="native", max_episode_steps=max_episode_steps)
+                venv = FreeVecEnv(probe, max_episode_steps or 1000)
+                probe.close()
+            else:
+                venv = make_vec_env(env_id, n_envs, seed, vec_env=backend, max_episode_steps=max_episode_steps)
             models[backend] = PPO("MultiInputPolicy", venv, n_steps=n_steps, batch_size=256, n_epochs=10,
                                   policy_kwargs={"net_arch": [64, 64]}, seed=seed, device="cpu")
             # a logger that writes nothing: SB3's default one makes an SB3-<time> folder in the temp dir
@@ -228,7 +235,59 @@ def bench_ppo(env_id: str = "sa_gym/ExcavatorTruckLoading-v0", n_envs: int = 8, 
         torch.set_num_threads(threads)
     return RatioRow(f"PPO steps/s, native / DummyVecEnv, n_envs={n_envs} ({env_id})",
                     statistics.median(r["native"] for r in rates), statistics.median(r["dummy"] for r in rates),
-                    statistics.median(r["native"] / r["dummy"] for r in rates), 1.5, rounds)
+                    statistics.median(r["native"] / r["dummy"] for r in rates), 1.5, rounds,
+                    statistics.median(r["free"] / r["dummy"] for r in rates))
+
+
+class FreeVecEnv(VecEnv):
+    """An SB3 ``VecEnv`` that costs nothing: the spaces and first observation of ``venv``,
+    returned again at every step with reward 0, and every env done after ``episode_steps``
+    steps. PPO on it measures PPO's own cost, the ceiling of any env backend
+    (:func:`bench_ppo`)."""
+
+    def __init__(self, venv: VecEnv, episode_steps: int):
+        super().__init__(venv.num_envs, venv.observation_space, venv.action_space)
+        first = venv.reset()
+        self._obs = {k: v.copy() for k, v in first.items()} if isinstance(first, dict) else first.copy()
+        self._episode_steps, self._t = int(episode_steps), 0
+        self._rewards = np.zeros(self.num_envs, np.float32)
+
+    def _observation(self):
+        return {k: v.copy() for k, v in self._obs.items()} if isinstance(self._obs, dict) else self._obs.copy()
+
+    def reset(self):
+        self._t = 0
+        return self._observation()
+
+    def step_async(self, actions) -> None:
+        pass
+
+    def step_wait(self):
+        self._t += 1
+        done = self._t % self._episode_steps == 0
+        obs = self._observation()
+        infos = [{} for _ in range(self.num_envs)]
+        if done:  # truncated episodes, with the terminal observation PPO bootstraps from
+            for i, info in enumerate(infos):
+                info["TimeLimit.truncated"] = True
+                info["terminal_observation"] = ({k: v[i] for k, v in obs.items()} if isinstance(obs, dict)
+                                                else obs[i])
+        return obs, self._rewards.copy(), np.full(self.num_envs, done), infos
+
+    def close(self) -> None:
+        pass
+
+    def get_attr(self, attr_name, indices=None):
+        return [None] * len(self._get_indices(indices))
+
+    def set_attr(self, attr_name, value, indices=None) -> None:
+        pass
+
+    def env_method(self, method_name, *method_args, indices=None, **method_kwargs):
+        return [None] * len(self._get_indices(indices))
+
+    def env_is_wrapped(self, wrapper_class, indices=None):
+        return [False] * len(self._get_indices(indices))
 
 
 def vector_report(seconds: float = 0.5, rounds: int = 3, num_envs: int = 16, ppo: bool = True,
@@ -265,7 +324,8 @@ def vector_report(seconds: float = 0.5, rounds: int = 3, num_envs: int = 16, ppo
         "The last column is the ceiling of a figure, measured in the same alternations against the same "
         "reference: for the env figures the MuJoCo calls of an env-step alone (physics substeps, and the "
         "laser indoors) on one thread; for the assistance figures the bare env plus the one batched "
-        "recognition call per recognising step (the classifier's kernel and matrix products). A target "
+        "recognition call per recognising step (the classifier's kernel and matrix products); for PPO, "
+        "PPO on an env that costs nothing (FreeVecEnv) against DummyVecEnv. A target "
         "above its ceiling is out of reach of any Python around these calls: the numerical work itself "
         "has to shrink, or run on more than one core.",
         "Native IndoorTeleop, env-steps/s by N and threads (medians):\n\n" + format_scaling(table, floor),
@@ -276,4 +336,4 @@ def vector_report(seconds: float = 0.5, rounds: int = 3, num_envs: int = 16, ppo
     ])
 
 
-__all__ = ["NativeVecEnv", "NativeVecMonitor", "bench_ppo", "vector_report"]
+__all__ = ["FreeVecEnv", "NativeVecEnv", "NativeVecMonitor", "bench_ppo", "vector_report"]

@@ -230,3 +230,25 @@ def test_make_vec_env_names_settings_that_cannot_apply():
     with pytest.raises(ValueError, match=r"env_kwargs num_threads=2 is a setting of the native vector env, but "
                                          r"vec_env='dummy' builds single envs"):
         make_vec_env("sa_gym/ExcavatorTruckLoading-v0", 2, vec_env="dummy", env_kwargs={"num_threads": 2})
+
+
+def test_free_vec_env_gives_ppo_the_spaces_and_episode_ends_without_an_env():
+    """The PPO benchmark's ceiling (sa_gym.training.vec.bench_ppo): PPO trains on it, episodes
+    end every ``episode_steps`` steps with a terminal observation, and nothing else is stepped."""
+    from stable_baselines3 import PPO
+
+    from sa_gym.training.vec import FreeVecEnv
+
+    probe = make_vec_env("sa_gym/ExcavatorTruckLoading-v0", 2, 0, vec_env="native", max_episode_steps=50)
+    free = FreeVecEnv(probe, 3)
+    probe.close()
+    assert free.observation_space == probe.observation_space and free.num_envs == 2
+    first = free.reset()
+    for t in range(1, 7):
+        obs, rewards, dones, infos = free.step(np.zeros((2, 4), np.float32))
+        assert dones.tolist() == [t % 3 == 0] * 2 and not rewards.any()
+        assert all(("terminal_observation" in info) == (t % 3 == 0) for info in infos)
+        assert all(np.array_equal(obs[k], first[k]) for k in first)
+    model = PPO("MultiInputPolicy", free, n_steps=8, batch_size=8, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=16)
+    assert model.num_timesteps == 16
