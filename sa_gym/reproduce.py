@@ -35,9 +35,8 @@ the stages' ``units.json``, ``docs/scaling.md``). On a Xeon at 2.0 GHz: demos 23
 per cell), guidance with pilot selection 2 min, RL 2 x 5 excavator seeds of 4e5 steps, about
 11 min each at 620-670 training steps/s, two at a time: about 1 h. On an AMD EPYC, whose PPO
 seeds train 2.4x faster: the 2 x 5 indoor RL seeds of 2e5 steps, 3.2 min unassisted and 8.0 min
-assisted per seed (29 min two at a time), and the introspection stage, about 70 min beside
-other work (projected from the 8 of its 30 loop units it finished; its fits and preparations
-were measured whole). About 4 h in all on the Xeon.
+assisted per seed (29 min two at a time), and the introspection stage, 33 min (measured whole,
+the 2 cores to itself). About 4 h in all on the Xeon.
 
 Resumability and file safety:
 
