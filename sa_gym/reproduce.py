@@ -36,7 +36,8 @@ per cell), guidance with pilot selection 2 min, RL 2 x 5 excavator seeds of 4e5 
 11 min each at 620-670 training steps/s, two at a time: about 1 h. On an AMD EPYC, whose PPO
 seeds train 2.4x faster: the 2 x 5 indoor RL seeds of 2e5 steps, 3.2 min unassisted and 8.0 min
 assisted per seed (29 min two at a time), and the introspection stage, 33 min (measured whole,
-the 2 cores to itself). About 4 h in all on the Xeon.
+little else running). In all, on the Xeon, about 3.5-4.5 h, depending on how much slower its
+cores run those two parts (not measured there).
 
 Resumability and file safety:
 

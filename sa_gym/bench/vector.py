@@ -190,7 +190,7 @@ def _row(figure: str, rates: list[dict[str, float]], subject: str, reference: st
 
 def bench_vector(num_envs: int = 16, seconds: float = 0.5, rounds: int = 3, threads: int | None = None,
                  progress: Callable[[str], None] | None = None) -> list[RatioRow]:
-    """The issue's env figures (see the module docstring); PointMaze rows only with the
+    """The env figures (see the module docstring); PointMaze rows only with the
     ``bench`` extra (gymnasium-robotics) installed."""
     say = progress or (lambda _msg: None)
     rows = []
@@ -417,7 +417,7 @@ def format_ratios(rows: list[RatioRow]) -> str:
     def reach(r: RatioRow) -> str:
         if r.ceiling is None:
             return "-"
-        verdict = "" if r.target is None else (" (reachable)" if r.ceiling >= r.target else " (out of reach)")
+        verdict = "" if r.target is None else (" (not ruled out)" if r.ceiling >= r.target else " (out of reach)")
         return f"{r.ceiling:.2f}x{verdict}"
 
     body = [(r.figure, rate(r.subject_rate), rate(r.reference_rate), f"{r.ratio:.2f}x",
@@ -426,7 +426,7 @@ def format_ratios(rows: list[RatioRow]) -> str:
              reach(r))
             for r in rows]
     return format_table(("figure", "subject/s", "reference/s", "ratio (median)", "target", "",
-                         "ceiling"), body)
+                         "ceiling (1 thread)"), body)
 
 
 def format_scaling(rows: list[tuple[int, int, float]], floor_us: float | None = None) -> str:

@@ -212,7 +212,7 @@ def bench_ppo(env_id: str = "sa_gym/ExcavatorTruckLoading-v0", n_envs: int = 8, 
         for backend in ("native", "dummy", "free"):
             if backend == "free":
                 probe = make_vec_env(env_id, n_envs, seed, vec_env="native", max_episode_steps=max_episode_steps)
-                venv = FreeVecEnv(probe, max_episode_steps or 1000)
+                venv = FreeVecEnv(probe, max_episode_steps or gym.spec(env_id).max_episode_steps or 1000)
                 probe.close()
             else:
                 venv = make_vec_env(env_id, n_envs, seed, vec_env=backend, max_episode_steps=max_episode_steps)
@@ -246,6 +246,9 @@ class FreeVecEnv(VecEnv):
     (:func:`bench_ppo`)."""
 
     def __init__(self, venv: VecEnv, episode_steps: int):
+        if isinstance(episode_steps, bool) or not isinstance(episode_steps, (int, np.integer)) or episode_steps < 1:
+            raise ValueError(f"episode_steps={episode_steps!r} must be a positive int: the steps after which "
+                             "every env's episode ends")
         super().__init__(venv.num_envs, venv.observation_space, venv.action_space)
         first = venv.reset()
         self._obs = {k: v.copy() for k, v in first.items()} if isinstance(first, dict) else first.copy()
@@ -321,13 +324,14 @@ def vector_report(seconds: float = 0.5, rounds: int = 3, num_envs: int = 16, ppo
     floor = min(floor, floor_after)
     return "\n\n".join([
         format_ratios(rows),
-        "The last column is the ceiling of a figure, measured in the same alternations against the same "
-        "reference: for the env figures the MuJoCo calls of an env-step alone (physics substeps, and the "
+        "The last column is the ceiling of a figure on one thread, measured in the same alternations "
+        "against the same reference: for the env figures the MuJoCo calls of an env-step alone (physics substeps, and the "
         "laser indoors) on one thread; for the assistance figures the bare env plus the one batched "
         "recognition call per recognising step (the classifier's kernel and matrix products); for PPO, "
         "PPO on an env that costs nothing (FreeVecEnv) against DummyVecEnv. A target "
-        "above its ceiling is out of reach of any Python around these calls: the numerical work itself "
-        "has to shrink, or run on more than one core.",
+        "above its ceiling is out of reach of any Python around these calls on one thread: the numerical "
+        "work itself has to shrink, or run on more than one core (the native env's figures use one thread "
+        "per core). One at or above it is not ruled out; the floor's own loop costs a few per cent.",
         "Native IndoorTeleop, env-steps/s by N and threads (medians):\n\n" + format_scaling(table, floor),
         f"Machine limit for this work: {floor:,.0f} us per env-step of physics (substeps) plus the laser "
         f"(one mj_multiRay) alone on one thread, no Python around them = {1e6 / floor:,.0f} env-steps/s per "

@@ -3,6 +3,7 @@ episode by episode, runs exactly the episodes one env runs after another."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from sa_gym.bench.vector import EXCAVATOR, INDOOR, bench_scripted_novices, single_episodes, vector_episodes
@@ -52,15 +53,26 @@ def test_floor_runner_runs_the_substeps_and_restores_the_start(env_id):
     if env_id == INDOOR:
         env._ray_dist[:] = -7.0  # no range the laser can give
     runner.k = 1  # next restore after 49 env-steps
-    steps, elapsed = 0, 0.0
+    steps = 0
     while steps < 60:
-        n, t = runner.run(0.0)
-        steps, elapsed = steps + n, elapsed + t
+        steps += runner.run(0.0)[0]
     # every env-step is n_sub physics steps; the restore at env-step 50 set the clock back
     since_restore = (runner.k - 1) % runner.RESTORE_EVERY + 1
     assert env.data.time == pytest.approx(t_start + since_restore * n_sub * dt, abs=1e-9)
     if env_id == INDOOR:
         assert (env._ray_dist != -7.0).all()  # the laser was cast
+    # a chunk that starts with a restore: the same state as the start stepped by hand with the
+    # chunk's commands (up to the solver's warm start, which the restore leaves alone)
+    runner.k = 2 * runner.RESTORE_EVERY
+    runner.run(0.0)
+    after = env.data.qpos.copy()
+    d, (qpos, qvel, act, t) = env.data, runner._start
+    d.qpos[:], d.qvel[:], d.act[:], d.time = qpos, qvel, act, t
+    for k in range(2 * runner.RESTORE_EVERY, runner.k):
+        d.ctrl[:] = runner._ctrl[k % 64]
+        runner._once()
+    assert np.allclose(d.qpos, after, rtol=0, atol=1e-6)
+    assert not np.allclose(after, qpos, rtol=0, atol=1e-3)  # and the chunk did move it
     runner.close()
 
 
@@ -74,6 +86,6 @@ def test_ceiling_is_the_floor_against_the_same_reference():
     assert _row("a / ref", rates, "a", "ref", 1.0).ceiling is None
     table = format_ratios([row, RatioRow("b", 1.0, 2.0, 0.5, 2.0, 3, 1.5), RatioRow("c", 1.0, 2.0, 0.5, None, 3)])
     lines = table.splitlines()
-    assert "ceiling" in lines[0] and "1.50x (reachable)" in lines[2] and "missed" in lines[2]
+    assert "ceiling" in lines[0] and "1.50x (not ruled out)" in lines[2] and "missed" in lines[2]
     assert "1.50x (out of reach)" in lines[3]
     assert lines[4].rstrip(" |").endswith("-")

@@ -241,6 +241,9 @@ def test_free_vec_env_gives_ppo_the_spaces_and_episode_ends_without_an_env():
 
     probe = make_vec_env("sa_gym/ExcavatorTruckLoading-v0", 2, 0, vec_env="native", max_episode_steps=50)
     free = FreeVecEnv(probe, 3)
+    for bad in (0, 2.5, True):
+        with pytest.raises(ValueError, match=f"episode_steps={bad!r} must be a positive int"):
+            FreeVecEnv(probe, bad)
     probe.close()
     assert free.observation_space == probe.observation_space and free.num_envs == 2
     first = free.reset()

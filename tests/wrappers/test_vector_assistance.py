@@ -98,19 +98,27 @@ def test_needs_next_step_autoreset(recognizer):
 @pytest.mark.parametrize("every,max_candidates", [(1, None), (3, 4)])
 def test_recognition_floor_makes_the_wrappers_recognition_calls(recognizer, monkeypatch, every, max_candidates):
     """The benchmark's ceiling for the batched assistance (sa_gym.bench.vector) recognises what
-    the wrapper does: all envs' candidates (the nearest ``max_candidates``) in one call, every
-    ``every`` steps."""
+    the wrapper does: all envs' candidates in one call (all in their order, or the nearest
+    ``max_candidates``, nearest first), every ``every`` steps."""
     from sa_gym.bench.vector import _RecognitionFloor
 
     calls = []
     original = type(recognizer).recognize_batch
-    monkeypatch.setattr(type(recognizer), "recognize_batch",
-                        lambda self, p, u: calls.append(np.shape(p)) or original(self, p, u))
+
+    def spy(self, points, u):
+        calls.append((np.array(points), floor._info))
+        return original(self, points, u)
+
     floor = _RecognitionFloor(gym.make_vec(ID, 4, num_threads=1), recognizer, every, max_candidates)
-    start, calls[:] = floor.k, []
+    monkeypatch.setattr(type(recognizer), "recognize_batch", spy)
+    start = floor.k
     steps, _ = floor.run(0.0)  # one chunk of 5 steps
-    n_cand = len(floor._info["candidates"]["ids"][0])
     assert steps == 4 * 5 and floor.k == start + 5
     assert len(calls) == sum(1 for k in range(start, floor.k) if k % every == 0) >= 1
-    assert set(calls) <= {(4, n_cand if max_candidates is None else max_candidates, 2)}
+    for points, info in calls:
+        cand = info["candidates"]
+        for j in range(4):  # the wrapper's choice (AssistanceWrapper / recognize_many), env by env
+            order = sorted(range(len(cand["distances"][j])), key=lambda m: cand["distances"][j][m])
+            keep = list(range(len(order))) if max_candidates is None else order[:max_candidates]
+            assert np.array_equal(points[j], cand["points"][j][keep])
     floor.close()
