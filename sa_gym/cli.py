@@ -9,7 +9,7 @@
     sa-gym train excavator|indoor [--guidance hint|none] ...   stable-baselines3 novices
     sa-gym assist-eval [--size S]            task-aware assistance: operators x latency x policy
     sa-gym reproduce [--size S] [--out DIR]  the whole pipeline: report.md, results.json, figures
-    sa-gym bench [--seconds S]               steps/s of every id against reference envs
+    sa-gym bench [--seconds S] [--out F.json] steps/s of every id against reference envs
     sa-gym study run PROTOCOL --participant ID [--simulated PROFILE]   one participant of a user study
     sa-gym study report DIR                  statistics and box plots over a study's participants
     sa-gym teleop ID [--device ...]          drive an env yourself in a live window, recorded
@@ -111,13 +111,23 @@ def _cmd_map(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     from sa_gym.bench import bench_envs, format_bench
+    from sa_gym.bench.envs import bench_results, check_results_path, write_results
+    from sa_gym.envs._params import real
 
+    seconds = real("--seconds", args.seconds, low=0.0, low_open=True, high=3600.0,
+                   fix="seconds of measuring per env, e.g. --seconds 3")
+    out = None if args.out is None else check_results_path(args.out)
     if args.vector:
-        from sa_gym.training.vec import vector_report
+        from sa_gym.training.vec import format_vector_results, vector_results
 
-        print(vector_report(seconds=args.seconds / 6.0, ppo=not args.no_ppo))
-        return 0
-    print(format_bench(bench_envs(seconds=args.seconds, include_references=not args.no_references)))
+        results, kind = vector_results(seconds=seconds / 6.0, ppo=not args.no_ppo), "vector"
+        print(format_vector_results(results))
+    else:
+        rows = bench_envs(seconds=seconds, include_references=not args.no_references)
+        results, kind = bench_results(rows, seconds, not args.no_references), "envs"
+        print(format_bench(rows))
+    if out is not None:
+        print(f"figures written to {write_results(out, kind, results)}")
     return 0
 
 
@@ -466,6 +476,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the native vector env figures instead: vs SyncVectorEnv and PointMaze, PPO native vs "
                         "DummyVecEnv, scaling by N and threads, the physics + laser floor (--seconds / 6 per chunk)")
     p.add_argument("--no-ppo", action="store_true", help="with --vector: skip the PPO figure (imports torch)")
+    p.add_argument("--out", default=None, metavar="FILE.json",
+                   help="also write the figures to this JSON file, with the machine they were measured on "
+                        "(CPU, cores, SIMD level, package versions); written atomically at the end")
     p.set_defaults(func=_cmd_bench)
     return parser
 

@@ -160,3 +160,35 @@ def test_study_run_and_report_from_the_command_line(tmp_path, capsys):
     assert cli.main(["study", "run", str(proto), "--participant", "P3", "--simulated", "expert",
                      "--out", str(out)]) == 2
     assert "simulated profile 'expert'" in capsys.readouterr().err
+
+
+def test_bench_writes_its_figures_and_the_machine_to_json(capsys, tmp_path):
+    import json
+
+    import sa_gym
+
+    out = tmp_path / "sub" / "bench.json"
+    assert main(["bench", "--seconds", "0.05", "--no-references", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    data = json.loads(out.read_text())
+    assert data["benchmark"] == "envs" and data["settings"] == {"seconds": 0.05, "include_references": False}
+    assert [r["env_id"] for r in data["rows"]] == list(sa_gym.ENV_IDS)
+    assert all(r["steps_per_s"] > 0 and f"{r['steps_per_s']:,.0f}" in printed for r in data["rows"])
+    machine = data["machine"]
+    assert machine["cpu"] and machine["available_cores"] >= 1 and "mujoco" in machine["versions"]
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--seconds", "0"], "--seconds=0.0 must be in (0, 3600]"),
+    (["--seconds", "nan"], "--seconds=nan must be a finite number"),
+    (["--seconds", "-1", "--vector"], "--seconds=-1.0 must be in (0, 3600]"),
+])
+def test_bench_refuses_bad_settings_before_measuring(capsys, tmp_path, args, message):
+    earlier = tmp_path / "bench.json"
+    earlier.write_text("{}")
+    assert main(["bench", "--no-references", *args, "--out", str(earlier)]) == 2
+    assert message in capsys.readouterr().err
+    assert earlier.read_text() == "{}"  # the earlier figures are kept
+    assert main(["bench", "--out", str(tmp_path / "bench.txt")]) == 2
+    assert "must be a .json file name" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bench.json"]

@@ -3,13 +3,20 @@ measured in the same process, reported as ratios (never asserted: machines are s
 
 from __future__ import annotations
 
+import json
+import os
+import platform
+import sys
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 
 import sa_gym
-from sa_gym._io import format_table
+from sa_gym._io import atomic_write, format_table
+from sa_gym.envs._params import integer, real
 
 #: reference envs measured in the same run (targets: indoor ids >= 0.5x PointMaze_UMaze-v3,
 #: the excavator >= 0.5x Reacher-v5; Ant-v5 is printed for scale)
@@ -82,6 +89,8 @@ def bench_envs(ids: tuple[str, ...] | None = None, seconds: float = 3.0, include
     Each id and its reference run in alternating short chunks (``rounds`` each, ``seconds``
     in total per env), so that the ratio compares the two under the same machine load.
     """
+    seconds = real("seconds", seconds, low=0.0, low_open=True, high=3600.0, fix="seconds of measuring per env")
+    rounds = integer("rounds", rounds, low=1, fix="alternations of each env with its reference")
     ids = tuple(ids or sa_gym.ENV_IDS)
     refs = [r for r in REFERENCES if include_references and _reference_available(r)]
     steppers = {env_id: _Stepper(env_id) for env_id in (*refs, *ids)}
@@ -151,3 +160,56 @@ def format_bench(rows: list[BenchRow]) -> str:
     body = [(r.env_id, f"{r.steps_per_s:,.0f}", r.reference or "-", f"{r.ratio:.2f}x" if r.ratio else "-")
             for r in rows]
     return format_table(("env", "steps/s", "reference", "ratio"), body)
+
+
+# ------------------------------------------------------------------------------ saved results
+def machine_info() -> dict[str, Any]:
+    """What a benchmark's figures belong to: the CPU, its cores and SIMD level, the Python and
+    the versions of the packages that do the work."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
+    except OSError:
+        pass
+    try:
+        available = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        available = os.cpu_count()
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__ as features
+    except ImportError:
+        features = {}
+    versions = {}
+    for name in ("numpy", "scipy", "mujoco", "gymnasium", "torch", "stable_baselines3", "sklearn"):
+        module = sys.modules.get(name)
+        if module is not None:
+            versions[name] = getattr(module, "__version__", "?")
+    return {"cpu": cpu, "machine": platform.machine(), "cpu_count": os.cpu_count(), "available_cores": available,
+            "simd": [k for k in ("AVX2", "FMA3", "AVX512F", "AVX512_SKX") if features.get(k)],
+            "python": platform.python_version(), "platform": platform.platform(),
+            "sa_gym": getattr(sa_gym, "__version__", "?"), "versions": versions,
+            "time": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+
+
+def check_results_path(path: str | os.PathLike, name: str = "--out") -> Path:
+    """``path`` if it names a ``.json`` file (not a folder); else ``ValueError`` naming ``name``.
+    Check it before a benchmark runs, so a long run never ends on a path it cannot write."""
+    p = Path(path)
+    if p.suffix.lower() != ".json" or p.is_dir():
+        raise ValueError(f"{name}={str(path)!r} must be a .json file name (e.g. bench.json): the figures "
+                         "are written there as JSON")
+    return p
+
+
+def write_results(path: str | os.PathLike, benchmark: str, results: dict[str, Any]) -> Path:
+    """Write ``results`` of ``benchmark`` to the JSON file ``path`` atomically (an earlier file
+    stays whole if this fails), with :func:`machine_info`; returns the path."""
+    payload = {"benchmark": benchmark, "machine": machine_info(), **results}
+    return atomic_write(check_results_path(path, "path"), json.dumps(payload, indent=2, allow_nan=False) + "\n")
+
+
+def bench_results(rows: list[BenchRow], seconds: float, include_references: bool) -> dict[str, Any]:
+    """:func:`bench_envs` rows as a JSON-ready dict (``rows``: the :class:`BenchRow` fields)."""
+    return {"rows": [asdict(r) for r in rows],
+            "settings": {"seconds": seconds, "include_references": include_references}}

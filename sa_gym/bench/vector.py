@@ -42,6 +42,7 @@ import numpy as np
 import sa_gym  # noqa: F401  (registers the ids)
 from sa_gym._io import format_table
 from sa_gym.bench.envs import _reference_available
+from sa_gym.envs._params import real
 
 INDOOR = "sa_gym/IndoorTeleop-v0"
 EXCAVATOR = "sa_gym/ExcavatorTruckLoading-v0"
@@ -170,6 +171,7 @@ def alternate(runners: dict[str, _Runner], seconds: float, rounds: int) -> list[
     """Rates (env-steps/s) of each runner per alternation: every round runs each for ``seconds``."""
     if rounds < 3:
         raise ValueError(f"rounds={rounds!r}: medians need at least 3 alternations")
+    real("seconds", seconds, low=0.0, low_open=True, high=3600.0, fix="seconds per runner and alternation")
     out = []
     for _ in range(rounds):
         rates = {}

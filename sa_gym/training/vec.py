@@ -293,13 +293,16 @@ class FreeVecEnv(VecEnv):
         return [False] * len(self._get_indices(indices))
 
 
-def vector_report(seconds: float = 0.5, rounds: int = 3, num_envs: int = 16, ppo: bool = True,
-                  scaling: tuple[int, ...] = (1, 4, 16, 64), progress: bool = True, assistance: bool = True) -> str:
-    """The native vector env benchmarks as one Markdown report (``sa-gym bench --vector``,
-    ``scripts/bench_envs.py --vector``): the ratio figures (:func:`sa_gym.bench.vector.bench_vector`,
-    :func:`sa_gym.bench.vector.bench_vector_assistance` with the default recogniser, and
-    :func:`bench_ppo`), the scaling table and the physics + laser floor."""
-    from sa_gym.bench.vector import bench_scaling, bench_vector, format_ratios, format_scaling, physics_floor
+def vector_results(seconds: float = 0.5, rounds: int = 3, num_envs: int = 16, ppo: bool = True,
+                   scaling: tuple[int, ...] = (1, 4, 16, 64), progress: bool = True,
+                   assistance: bool = True) -> dict[str, Any]:
+    """The native vector env benchmarks (``sa-gym bench --vector``): the ratio figures with their
+    ceilings (:func:`sa_gym.bench.vector.bench_vector`, :func:`sa_gym.bench.vector.bench_vector_assistance`
+    with the default recogniser, and :func:`bench_ppo`), the scaling table and the physics +
+    laser floor, as a JSON-ready dict (``figures``: the :class:`~sa_gym.bench.vector.RatioRow`
+    fields; ``scaling``: ``num_envs``, ``threads``, ``env_steps_per_s``; ``floor_us``;
+    ``settings``). :func:`format_vector_results` prints it."""
+    from sa_gym.bench.vector import bench_scaling, bench_vector, physics_floor
 
     def say(msg: str) -> None:
         if progress:
@@ -320,18 +323,32 @@ def vector_report(seconds: float = 0.5, rounds: int = 3, num_envs: int = 16, ppo
     say("scaling")
     floor = physics_floor()
     table = bench_scaling(scaling, seconds=seconds * 0.6, rounds=rounds)
-    floor_after = physics_floor()
-    floor = min(floor, floor_after)
+    floor = min(floor, physics_floor())
+    return {
+        "figures": [dataclasses.asdict(r) for r in rows],
+        "scaling": [{"num_envs": n, "threads": t, "env_steps_per_s": rate} for n, t, rate in table],
+        "floor_us": floor,
+        "settings": {"seconds": seconds, "rounds": rounds, "num_envs": num_envs, "ppo": ppo,
+                     "assistance": assistance, "scaling": list(scaling)},
+    }
+
+
+def format_vector_results(results: dict[str, Any]) -> str:
+    """:func:`vector_results` as one Markdown report."""
+    from sa_gym.bench.vector import RatioRow, format_ratios, format_scaling
+
+    floor = results["floor_us"]
+    table = [(r["num_envs"], r["threads"], r["env_steps_per_s"]) for r in results["scaling"]]
     return "\n\n".join([
-        format_ratios(rows),
+        format_ratios([RatioRow(**r) for r in results["figures"]]),
         "The last column is the ceiling of a figure on one thread, measured in the same alternations "
-        "against the same reference: for the env figures the MuJoCo calls of an env-step alone (physics substeps, and the "
-        "laser indoors) on one thread; for the assistance figures the bare env plus the one batched "
-        "recognition call per recognising step (the classifier's kernel and matrix products); for PPO, "
-        "PPO on an env that costs nothing (FreeVecEnv) against DummyVecEnv. A target "
-        "above its ceiling is out of reach of any Python around these calls on one thread: the numerical "
-        "work itself has to shrink, or run on more than one core (the native env's figures use one thread "
-        "per core). One at or above it is not ruled out; the floor's own loop costs a few per cent.",
+        "against the same reference: for the env figures the MuJoCo calls of an env-step alone (physics "
+        "substeps, and the laser indoors) on one thread; for the assistance figures the bare env plus the "
+        "one batched recognition call per recognising step (the classifier's kernel and matrix products); "
+        "for PPO, PPO on an env that costs nothing (FreeVecEnv) against DummyVecEnv. A target above its "
+        "ceiling is out of reach of any Python around these calls on one thread: the numerical work itself "
+        "has to shrink, or run on more than one core (the native env's figures use one thread per core). "
+        "One at or above it is not ruled out; the floor's own loop costs a few per cent.",
         "Native IndoorTeleop, env-steps/s by N and threads (medians):\n\n" + format_scaling(table, floor),
         f"Machine limit for this work: {floor:,.0f} us per env-step of physics (substeps) plus the laser "
         f"(one mj_multiRay) alone on one thread, no Python around them = {1e6 / floor:,.0f} env-steps/s per "
@@ -340,4 +357,11 @@ def vector_report(seconds: float = 0.5, rounds: int = 3, num_envs: int = 16, ppo
     ])
 
 
-__all__ = ["FreeVecEnv", "NativeVecEnv", "NativeVecMonitor", "bench_ppo", "vector_report"]
+def vector_report(seconds: float = 0.5, rounds: int = 3, num_envs: int = 16, ppo: bool = True,
+                  scaling: tuple[int, ...] = (1, 4, 16, 64), progress: bool = True, assistance: bool = True) -> str:
+    """:func:`vector_results` as one Markdown report (``scripts/bench_envs.py --vector``)."""
+    return format_vector_results(vector_results(seconds, rounds, num_envs, ppo, scaling, progress, assistance))
+
+
+__all__ = ["FreeVecEnv", "NativeVecEnv", "NativeVecMonitor", "bench_ppo", "format_vector_results", "vector_report",
+           "vector_results"]

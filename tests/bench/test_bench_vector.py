@@ -89,3 +89,22 @@ def test_ceiling_is_the_floor_against_the_same_reference():
     assert "ceiling" in lines[0] and "1.50x (not ruled out)" in lines[2] and "missed" in lines[2]
     assert "1.50x (out of reach)" in lines[3]
     assert lines[4].rstrip(" |").endswith("-")
+
+
+def test_vector_results_round_trip_through_json(tmp_path):
+    """``sa-gym bench --vector --out``: the figures, the scaling table and the floor, saved with
+    the machine, print the same report again when read back."""
+    import json
+
+    from sa_gym.bench.envs import write_results
+    from sa_gym.training.vec import format_vector_results, vector_results
+
+    results = vector_results(seconds=0.02, num_envs=2, ppo=False, assistance=False, scaling=(1, 2),
+                             progress=False)
+    assert [(r["num_envs"], r["threads"]) for r in results["scaling"]] == [(1, 1), (1, 2), (2, 1), (2, 2)]
+    assert all(r["ceiling"] is not None and r["ratio"] > 0 for r in results["figures"])
+    path = write_results(tmp_path / "vector.json", "vector", results)
+    data = json.loads(path.read_text())
+    assert data["benchmark"] == "vector" and data["machine"]["available_cores"] >= 1
+    assert format_vector_results(data) == format_vector_results(results)
+    assert "ceiling (1 thread)" in format_vector_results(data)
