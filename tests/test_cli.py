@@ -192,3 +192,22 @@ def test_bench_refuses_bad_settings_before_measuring(capsys, tmp_path, args, mes
     assert main(["bench", "--out", str(tmp_path / "bench.txt")]) == 2
     assert "must be a .json file name" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bench.json"]
+
+
+def test_bench_checks_out_before_measuring(capsys, tmp_path, monkeypatch):
+    import sa_gym.bench
+
+    measured = []
+    monkeypatch.setattr(sa_gym.bench, "bench_envs", lambda **kw: measured.append(kw) or [])
+    blocker = tmp_path / "afile"
+    blocker.write_text("x")
+    (tmp_path / "d.json").mkdir()
+    for out, message in ((blocker / "x.json", "is a file, not a folder"),
+                         (tmp_path / "d.json", "is a folder; pass a .json file inside it"),
+                         (f"{tmp_path}/e.json/", "is a folder"),
+                         (tmp_path / "f.txt", "must be a .json file name")):
+        assert main(["bench", "--no-references", "--out", str(out)]) == 2
+        assert message in capsys.readouterr().err, out
+    assert measured == []  # refused before any measuring
+    assert main(["bench", "--no-references", "--out", str(tmp_path / "new" / "ok.json")]) == 0
+    assert len(measured) == 1 and (tmp_path / "new" / "ok.json").exists()

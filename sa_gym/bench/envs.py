@@ -6,8 +6,8 @@ from __future__ import annotations
 import json
 import os
 import platform
-import sys
 import time
+from importlib import metadata
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -50,7 +50,7 @@ class _Stepper:
     def run_for(self, seconds: float) -> tuple[int, float]:
         n, t0 = 0, time.perf_counter()
         env, actions = self.env, self.actions
-        while time.perf_counter() - t0 < seconds:
+        while n == 0 or time.perf_counter() - t0 < seconds:  # at least one chunk of 50 steps
             for _ in range(50):
                 _, _, term, trunc, _ = env.step(actions[self.k % 256])
                 self.k += 1
@@ -179,26 +179,42 @@ def machine_info() -> dict[str, Any]:
     try:
         from numpy._core._multiarray_umath import __cpu_features__ as features
     except ImportError:
-        features = {}
+        try:  # NumPy 1.x
+            from numpy.core._multiarray_umath import __cpu_features__ as features
+        except ImportError:
+            features = {}
     versions = {}
-    for name in ("numpy", "scipy", "mujoco", "gymnasium", "torch", "stable_baselines3", "sklearn"):
-        module = sys.modules.get(name)
-        if module is not None:
-            versions[name] = getattr(module, "__version__", "?")
+    for dist in ("numpy", "scipy", "mujoco", "gymnasium", "torch", "stable-baselines3", "scikit-learn"):
+        try:
+            versions[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            pass
     return {"cpu": cpu, "machine": platform.machine(), "cpu_count": os.cpu_count(), "available_cores": available,
             "simd": [k for k in ("AVX2", "FMA3", "AVX512F", "AVX512_SKX") if features.get(k)],
             "python": platform.python_version(), "platform": platform.platform(),
             "sa_gym": getattr(sa_gym, "__version__", "?"), "versions": versions,
-            "time": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+            "written_at": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
 
 
 def check_results_path(path: str | os.PathLike, name: str = "--out") -> Path:
-    """``path`` if it names a ``.json`` file (not a folder); else ``ValueError`` naming ``name``.
-    Check it before a benchmark runs, so a long run never ends on a path it cannot write."""
-    p = Path(path)
-    if p.suffix.lower() != ".json" or p.is_dir():
-        raise ValueError(f"{name}={str(path)!r} must be a .json file name (e.g. bench.json): the figures "
+    """``path`` if it names a ``.json`` file that can be written (its nearest existing folder
+    is writable); else ``ValueError`` naming ``name``. Check it before a benchmark runs, so a
+    long run never ends on a path it cannot write."""
+    text = os.fspath(path)
+    p = Path(text)
+    if text.endswith(("/", os.sep)) or p.is_dir():
+        raise ValueError(f"{name}={text!r} is a folder; pass a .json file inside it, e.g. "
+                         f"{str(p / 'bench.json')!r}")
+    if p.suffix.lower() != ".json":
+        raise ValueError(f"{name}={text!r} must be a .json file name (e.g. bench.json): the figures "
                          "are written there as JSON")
+    parent = p.absolute().parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ValueError(f"{name}={text!r}: {str(parent)!r} is a file, not a folder; choose another path")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"{name}={text!r}: the folder {str(parent)!r} is not writable; choose another path")
     return p
 
 

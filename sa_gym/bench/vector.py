@@ -82,7 +82,7 @@ class _Runner:
 
     def run(self, seconds: float) -> tuple[int, float]:
         env, actions, steps, t0 = self.env, self.actions, 0, time.perf_counter()
-        while time.perf_counter() - t0 < seconds:
+        while steps == 0 or time.perf_counter() - t0 < seconds:  # at least one chunk of 5 steps
             for _ in range(5):
                 out = env.step(actions[self.k % 64])
                 self.k += 1
