@@ -111,7 +111,7 @@ def _cmd_map(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     from sa_gym.bench import bench_envs, format_bench
-    from sa_gym.bench.envs import bench_results, check_results_path, write_results
+    from sa_gym.bench.envs import bench_results, check_results_path, missing_references, write_results
     from sa_gym.envs._params import real
 
     seconds = real("--seconds", args.seconds, low=0.0, low_open=True, high=3600.0,
@@ -126,6 +126,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         rows = bench_envs(seconds=seconds, include_references=not args.no_references)
         results, kind = bench_results(rows, seconds, not args.no_references), "envs"
         print(format_bench(rows))
+        missing = [] if args.no_references else missing_references()
+        if missing:
+            print(f"reference envs skipped, not installed here: {', '.join(missing)} "
+                  '(pip install "sa_gym[bench]" adds them)')
     if out is not None:
         print(f"figures written to {write_results(out, kind, results)}")
     return 0

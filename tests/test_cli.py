@@ -211,3 +211,24 @@ def test_bench_checks_out_before_measuring(capsys, tmp_path, monkeypatch):
     assert measured == []  # refused before any measuring
     assert main(["bench", "--no-references", "--out", str(tmp_path / "new" / "ok.json")]) == 0
     assert len(measured) == 1 and (tmp_path / "new" / "ok.json").exists()
+
+
+def test_bench_skips_reference_envs_that_are_not_installed(capsys, monkeypatch):
+    """A base install has no imageio (gymnasium's MuJoCo envs) nor gymnasium-robotics: the
+    benchmark measures ours, names the references it skipped and how to add them."""
+    import importlib
+
+    import sa_gym.bench.envs as bench_envs_module
+
+    real_import = importlib.import_module
+
+    def no_mujoco_envs(name, *args):
+        if name.startswith("gymnasium.envs.mujoco"):
+            raise ModuleNotFoundError("No module named 'imageio'")
+        return real_import(name, *args)
+
+    monkeypatch.setattr(bench_envs_module.importlib, "import_module", no_mujoco_envs)
+    assert main(["bench", "--seconds", "0.05"]) == 0
+    out = capsys.readouterr().out
+    assert "Reacher-v5" in out and "Ant-v5" in out and 'pip install "sa_gym[bench]"' in out
+    assert "| Reacher-v5" not in out and "| sa_gym/IndoorTeleop-v0" in out

@@ -3,6 +3,7 @@ measured in the same process, reported as ratios (never asserted: machines are s
 
 from __future__ import annotations
 
+import importlib
 import json
 import os
 import platform
@@ -72,6 +73,9 @@ def steps_per_second(env_id: str, seconds: float = 3.0, seed: int = 0, make_kwar
 
 
 def _reference_available(env_id: str) -> bool:
+    """Whether the reference env ``env_id`` can be made here: registered, and its entry point's
+    module importable (gymnasium's MuJoCo envs need ``imageio``, PointMaze needs
+    gymnasium-robotics: both come with the ``bench`` extra)."""
     if env_id.startswith("PointMaze"):
         try:
             import gymnasium_robotics
@@ -79,7 +83,20 @@ def _reference_available(env_id: str) -> bool:
             gym.register_envs(gymnasium_robotics)
         except ImportError:
             return False
-    return env_id in gym.registry
+    if env_id not in gym.registry:
+        return False
+    entry = gym.spec(env_id).entry_point
+    if isinstance(entry, str):
+        try:
+            importlib.import_module(entry.split(":")[0])
+        except ImportError:
+            return False
+    return True
+
+
+def missing_references() -> list[str]:
+    """The reference envs that cannot be made here (``pip install "sa_gym[bench]"`` adds them)."""
+    return [r for r in REFERENCES if not _reference_available(r)]
 
 
 def bench_envs(ids: tuple[str, ...] | None = None, seconds: float = 3.0, include_references: bool = True,
@@ -228,4 +245,5 @@ def write_results(path: str | os.PathLike, benchmark: str, results: dict[str, An
 def bench_results(rows: list[BenchRow], seconds: float, include_references: bool) -> dict[str, Any]:
     """:func:`bench_envs` rows as a JSON-ready dict (``rows``: the :class:`BenchRow` fields)."""
     return {"rows": [asdict(r) for r in rows],
-            "settings": {"seconds": seconds, "include_references": include_references}}
+            "settings": {"seconds": seconds, "include_references": include_references},
+            "missing_references": missing_references() if include_references else []}
