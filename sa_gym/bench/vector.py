@@ -81,15 +81,21 @@ class _Runner:
         self.run(0.05)  # warm-up
 
     def run(self, seconds: float) -> tuple[int, float]:
-        env, actions, steps, t0 = self.env, self.actions, 0, time.perf_counter()
-        while steps == 0 or time.perf_counter() - t0 < seconds:  # at least one chunk of 5 steps
+        """Chunks of 5 steps (at least one) until ``seconds`` have passed."""
+        step, steps, t0 = self._step, 0, time.perf_counter()
+        while True:
             for _ in range(5):
-                out = env.step(actions[self.k % 64])
+                step()
                 self.k += 1
-                steps += self.n
-                if not self.vector and (out[2] or out[3]):
-                    env.reset()
-        return steps, time.perf_counter() - t0
+            steps += 5 * self.n
+            elapsed = time.perf_counter() - t0
+            if elapsed >= seconds:
+                return steps, elapsed
+
+    def _step(self) -> None:
+        out = self.env.step(self.actions[self.k % 64])
+        if not self.vector and (out[2] or out[3]):
+            self.env.reset()
 
     def close(self) -> None:
         self.env.close()
@@ -125,7 +131,7 @@ class _FloorRunner:
         rng = np.random.default_rng(seed)
         self._ctrl = rng.uniform(-1.0, 1.0, (64, m.nu))
         self._start = (d.qpos.copy(), d.qvel.copy(), d.act.copy(), float(d.time))
-        self.k = 0
+        self.k, self.n = 0, 1  # env-steps so far; env-steps per step
         if hasattr(env, "_laser_z"):  # the indoor env: substeps one by one, then the laser
             self._ctrl[:, :2] *= env.max_linear_speed
             self._ctrl[:, 2:] *= env.max_angular_speed
@@ -147,24 +153,16 @@ class _FloorRunner:
         self._once = once
         self.run(0.05)  # warm-up
 
-    def run(self, seconds: float) -> tuple[int, float]:
-        d, ctrl, once, every = self.env.data, self._ctrl, self._once, self.RESTORE_EVERY
-        steps, t0 = 0, time.perf_counter()
-        while True:  # at least one chunk of 5 env-steps
-            for _ in range(5):
-                if self.k % every == 0:
-                    qpos, qvel, act, t = self._start
-                    d.qpos[:], d.qvel[:], d.act[:], d.time = qpos, qvel, act, t
-                d.ctrl[:] = ctrl[self.k % 64]
-                once()
-                self.k += 1
-                steps += 1
-            elapsed = time.perf_counter() - t0
-            if elapsed >= seconds:
-                return steps, elapsed
+    run = _Runner.run
+    close = _Runner.close
 
-    def close(self) -> None:
-        self.env.close()
+    def _step(self) -> None:
+        d = self.env.data
+        if self.k % self.RESTORE_EVERY == 0:
+            qpos, qvel, act, t = self._start
+            d.qpos[:], d.qvel[:], d.act[:], d.time = qpos, qvel, act, t
+        d.ctrl[:] = self._ctrl[self.k % 64]
+        self._once()
 
 
 def alternate(runners: dict[str, _Runner], seconds: float, rounds: int) -> list[dict[str, float]]:
@@ -256,24 +254,16 @@ class _RecognitionFloor(_Runner):
         self._info = None
         super().__init__(env, vector=True)
 
-    def run(self, seconds: float) -> tuple[int, float]:
-        env, actions, steps, t0 = self.env, self.actions, 0, time.perf_counter()
-        while True:  # at least one chunk of 5 steps
-            for _ in range(5):
-                u = actions[self.k % 64]
-                if self._info is not None and self.k % self.every == 0:
-                    cand = self._info["candidates"]
-                    pts = cand["points"]
-                    if self.max_candidates is not None and pts.shape[1] > self.max_candidates:
-                        near = np.argsort(cand["distances"], axis=1, kind="stable")[:, : self.max_candidates]
-                        pts = np.take_along_axis(pts, near[..., None], axis=1)
-                    self.recognizer.recognize_batch(pts, np.asarray(u, dtype=np.float64))
-                self._info = env.step(u)[4]
-                self.k += 1
-                steps += self.n
-            elapsed = time.perf_counter() - t0
-            if elapsed >= seconds:
-                return steps, elapsed
+    def _step(self) -> None:
+        u = self.actions[self.k % 64]
+        if self._info is not None and self.k % self.every == 0:
+            cand = self._info["candidates"]
+            pts = cand["points"]
+            if self.max_candidates is not None and pts.shape[1] > self.max_candidates:
+                near = np.argsort(cand["distances"], axis=1, kind="stable")[:, : self.max_candidates]
+                pts = np.take_along_axis(pts, near[..., None], axis=1)
+            self.recognizer.recognize_batch(pts, np.asarray(u, dtype=np.float64))
+        self._info = self.env.step(u)[4]
 
 
 def bench_scaling(sizes: tuple[int, ...] = (1, 4, 16, 64), threads: tuple[int, ...] = (1, 2),
