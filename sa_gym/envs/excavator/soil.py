@@ -4,7 +4,9 @@ State (:class:`SoilState`): the pile -- a half ellipsoid of fixed radius ``R`` w
 ``H`` follows its remaining volume ``V = (2/3) pi R^2 H`` --, the bucket fill (fraction of the
 bucket capacity), the truck load, the spilled and returned volumes (in bucket capacities) and
 the spill-event counter. :func:`soil_step` advances it by one control step, in place, and
-returns the flows of that step (:class:`SoilFlows`). Deterministic, scalar ``math`` only.
+returns the flows of that step (:class:`SoilFlows`). Deterministic, scalar ``math`` only; squares
+are products (``x * x``, exact to the last bit, where ``x ** 2`` goes through the C library's
+``pow``), so the batched copy of this step in the vector env gives the same bits.
 
 Digging. The cutting edge (bucket tip) penetrates the pile by ``p = H_s(x, y) - z_tip`` where
 ``H_s(x, y) = H sqrt(1 - (d/R)^2)`` is the pile surface above the point at horizontal distance
@@ -106,10 +108,10 @@ class SoilState:
     @property
     def pile_volume(self) -> float:
         """Remaining pile volume (m^3)."""
-        return (2.0 / 3.0) * math.pi * self.pile_radius ** 2 * self.pile_height
+        return (2.0 / 3.0) * math.pi * self.pile_radius * self.pile_radius * self.pile_height
 
     def set_pile_volume(self, volume: float) -> None:
-        self.pile_height = max(volume, 0.0) / ((2.0 / 3.0) * math.pi * self.pile_radius ** 2)
+        self.pile_height = max(volume, 0.0) / ((2.0 / 3.0) * math.pi * self.pile_radius * self.pile_radius)
 
 
 class SoilFlows(NamedTuple):
@@ -190,7 +192,9 @@ def soil_step(
             if bed.contains_xy(center[0], center[1]) and center[2] > bed.floor:
                 to_truck = out
                 state.truck_load += out
-            elif (center[0] - state.pile_x) ** 2 + (center[1] - state.pile_y) ** 2 < state.pile_radius ** 2:
+            elif ((center[0] - state.pile_x) * (center[0] - state.pile_x)
+                  + (center[1] - state.pile_y) * (center[1] - state.pile_y)
+                  < state.pile_radius * state.pile_radius):
                 returned = out
                 state.returned += out
                 state.set_pile_volume(state.pile_volume + out * cap)
