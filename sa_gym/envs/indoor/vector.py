@@ -200,7 +200,10 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
         self._phi[ids] = phi
         for j, i in enumerate(ids):
             envs[i]._phi = float(phi[j])
-        self._rewards[ids] = (((0.0 + t_progress) + t_collision) + t_time) + t_success
+        # the single env's sum(terms.values()), per env: Python >= 3.12 sums floats with
+        # compensation, so a chain of + would differ from it there in the last bits
+        self._rewards[ids] = list(map(sum, zip(t_progress.tolist(), t_collision.tolist(), t_time.tolist(),
+                                               t_success.tolist())))
         self._terminations[ids] = success
         self._truncations[ids] = False
 
