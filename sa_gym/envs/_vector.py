@@ -84,6 +84,24 @@ def stack_infos(infos: Sequence[dict[str, Any]], ids: Sequence[int], num_envs: i
     return out
 
 
+def stack_column(values: Sequence[Any], ids: Sequence[int], num_envs: int) -> np.ndarray:
+    """The vector-form array of one info key that every env ``ids`` (ascending) has, typed by
+    the first value as :func:`stack_infos` types it (nested dicts excluded)."""
+    first = values[0]
+    if _is_scalar(first):
+        array = np.zeros(num_envs, dtype=type(first))
+        array[ids] = values
+    elif isinstance(first, np.ndarray):
+        array = np.zeros((num_envs, *first.shape), dtype=first.dtype)
+        for i, v in zip(ids, values):
+            array[i] = v
+    else:
+        array = np.full(num_envs, fill_value=None, dtype=object)
+        for i, v in zip(ids, values):
+            array[i] = v
+    return array
+
+
 def _stack_alike(infos: Sequence[dict[str, Any]], ids: list[int], num_envs: int) -> dict[str, Any]:
     """:func:`stack_infos` when every info has the same keys (every step but rare ones)."""
     mask = np.zeros(num_envs, dtype=np.bool_)
@@ -92,19 +110,10 @@ def _stack_alike(infos: Sequence[dict[str, Any]], ids: list[int], num_envs: int)
     for key, first in infos[0].items():
         values = [info[key] for info in infos]
         if isinstance(first, dict):
-            array = stack_infos(values, ids, num_envs)
-        elif _is_scalar(first):
-            array = np.zeros(num_envs, dtype=type(first))
-            array[ids] = values
-        elif isinstance(first, np.ndarray):
-            array = np.zeros((num_envs, *first.shape), dtype=first.dtype)
-            for i, v in zip(ids, values):
-                array[i] = v
+            out[key] = stack_infos(values, ids, num_envs)
         else:
-            array = np.full(num_envs, fill_value=None, dtype=object)
-            for i, v in zip(ids, values):
-                array[i] = v
-        out[key], out[f"_{key}"] = array, mask.copy()
+            out[key] = stack_column(values, ids, num_envs)
+        out[f"_{key}"] = mask.copy()
     return out
 
 
@@ -318,4 +327,4 @@ class BatchedVectorEnv(VectorEnv):
             env.close()
 
 
-__all__ = ["BatchedVectorEnv", "merge_infos", "stack_infos"]
+__all__ = ["BatchedVectorEnv", "merge_infos", "stack_column", "stack_infos"]
