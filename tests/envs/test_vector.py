@@ -38,7 +38,8 @@ def assert_same(a, b, path="info"):
         if b.dtype == object:
             assert all(x == y for x, y in zip(a.tolist(), b.tolist())), f"{path}: {a} != {b}"
         else:
-            assert np.array_equal(a, b), f"{path}: {a} != {b}"
+            # NaN where gymnasium puts one (a None among floats) counts as equal
+            assert np.array_equal(a, b, equal_nan=b.dtype.kind == "f"), f"{path}: {a} != {b}"
         return
     assert type(a) is type(b) and a == b, f"{path}: {a!r} != {b!r}"
 
@@ -235,3 +236,121 @@ def test_stack_infos_is_gymnasiums_add_info_in_one_pass():
     part = merge_infos(stack_infos(infos[:1], ids[:1], 3), stack_infos(infos[1:], ids[1:], 3))
     assert_same(part, expected)
     ref.close()
+
+
+def test_excavators_through_whole_cycles_equal_single_envs():
+    """Experts and novices load trucks: digging, pouring into the truck, back onto the pile and
+    onto the ground, spill events, completed cycles (new key poses, per-cycle counters), success
+    and the autoreset after it. The batched soil, phase and counter code of the native env gives
+    what the single envs give, every step, bit for bit."""
+    from sa_gym.envs._vector import info_row
+    from sa_gym.operators.excavator import ExcavatorExpert, ExcavatorNovice
+
+    env_id, n = "sa_gym/ExcavatorTruckLoading-v0", 4
+    native = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", num_threads=2)
+    ref = reference(env_id, n)
+    base = native.unwrapped.envs[0]
+    speed, dt = base.hydraulics.max_speed, base.control_dt
+    ops = [ExcavatorExpert(cycle_time=14.0, control_dt=dt, max_speed=speed, lever_noise=0.05, seed=0),
+           ExcavatorNovice("novice", control_dt=dt, max_speed=speed, seed=1),
+           ExcavatorExpert(cycle_time=11.0, control_dt=dt, max_speed=speed, seed=2),
+           ExcavatorNovice("novice", control_dt=dt, max_speed=speed, seed=3)]
+    obs, info = native.reset(seed=40)
+    robs, rinfo = ref.reset(seed=40)
+    assert_same(obs, robs, "reset obs")
+    assert_same(info, rinfo, "reset info")
+    seen = {"cycles": 0, "successes": 0, "spill_events": 0, "returned": 0.0, "dug": 0.0}
+    for t in range(900):
+        actions = np.stack([op.act({k: v[i] for k, v in obs.items()}, info_row(info, i))
+                            for i, op in enumerate(ops)]).astype(np.float64)
+        out, rout = native.step(actions), ref.step(actions)
+        for name, x, y in zip(("obs", "reward", "terminated", "truncated", "info"), out, rout):
+            assert_same(x, y, f"step {t} {name}")
+        obs, info = out[0], out[4]
+        for i, op in enumerate(ops):
+            if out[2][i] or out[3][i]:
+                op.reset(seed=100 + t)
+        terms = info["reward_terms"]
+        seen["successes"] += int(np.sum(out[2]))
+        seen["spill_events"] += int(np.sum(info["spill"] & info["_spill"]))
+        seen["dug"] += float(np.sum(terms["dig"][terms["dig"] > 0]))
+        seen["returned"] += float(np.sum(terms["dig"] < 0))
+        counters = info["counters"]  # a cycle just completed: its clock restarted, past cycle 0
+        seen["cycles"] += int(np.sum((counters["current_cycle_time"] == 0.0) & (info["cycle"] > 0) & info["_cycle"]))
+    native.close()
+    ref.close()
+    # every path of the batched step was taken
+    assert seen["successes"] >= 1 and seen["spill_events"] >= 1 and seen["returned"] >= 1, seen
+    assert seen["cycles"] >= 2 and seen["dug"] > 0, seen
+
+
+def test_excavator_steps_from_perturbed_states_equal_single_envs():
+    """Every few steps the soil, phase, contact and lever state of each env is set to random
+    values, the same in the native env (through ``envs``, which the next step reads back) and in
+    the single envs; the steps after it still agree bit for bit. This reaches the branches a
+    driven run rarely takes (a second spill event in an episode, a phase left by reaching its
+    pose, a full or empty bucket in the soil)."""
+    from sa_gym.envs._vector import info_row
+    from sa_gym.operators.excavator import ExcavatorExpert
+
+    env_id, n = "sa_gym/ExcavatorTruckLoading-v0", 6
+    native = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", num_threads=2)
+    ref = reference(env_id, n)
+    base = native.unwrapped.envs[0]
+    ops = [ExcavatorExpert(cycle_time=12.0 + i, control_dt=base.control_dt, max_speed=base.hydraulics.max_speed,
+                           lever_noise=0.3, seed=i) for i in range(n)]
+    rng = np.random.default_rng(5)
+    obs, info = native.reset(seed=9)
+    ref.reset(seed=9)
+    for t in range(600):
+        if t % 5 == 0:
+            for i in range(n):
+                draw = dict(fill=float(rng.choice([0.0, 0.04, 0.3, 0.99, 1.0, rng.uniform()])),
+                            spill_run=float(rng.choice([0.0, 0.01, 0.05])), spill_counted=bool(rng.integers(2)),
+                            phase=int(rng.integers(6)), contact=[bool(rng.integers(2)), bool(rng.integers(2))],
+                            levers=rng.integers(-1, 2, 4).tolist())
+                for env in (native.unwrapped.envs[i], ref.envs[i].unwrapped):
+                    if env.soil is None:
+                        continue
+                    env.soil.fill, env.soil.spill_run = draw["fill"], draw["spill_run"]
+                    env.soil.spill_counted = draw["spill_counted"]
+                    env._phase, env._contact = draw["phase"], list(draw["contact"])
+                    env._counters._lever_state = list(draw["levers"])
+        actions = np.stack([op.act({k: v[i] for k, v in obs.items()}, info_row(info, i))
+                            for i, op in enumerate(ops)]).astype(np.float64)
+        out, rout = native.step(actions), ref.step(actions)
+        for name, x, y in zip(("obs", "reward", "terminated", "truncated", "info"), out, rout):
+            assert_same(x, y, f"step {t} {name}")
+        obs, info = out[0], out[4]
+        for i, op in enumerate(ops):
+            if out[2][i] or out[3][i]:
+                op.reset(seed=100 + t)
+        if t % 50 == 7:  # what the envs hold between steps is their current state
+            assert native.get_attr("phase") == ref.get_attr("phase")
+            assert [c.as_dict() for c in native.get_attr("_counters")] == [c.as_dict() for c in ref.get_attr("_counters")]
+    native.close()
+    ref.close()
+
+
+def test_the_tabulated_phase_machine_is_next_phase():
+    """The excavator vector env's phase step (``next_phase`` tabulated) gives ``next_phase``'s
+    answer for random inputs, thresholds hit exactly included."""
+    from sa_gym.envs.excavator.phases import PhaseParams, next_phase
+    from sa_gym.envs.excavator.vector import next_phases, phase_table
+
+    rng = np.random.default_rng(0)
+    for params in (PhaseParams(), PhaseParams(loaded_fill=0.6, empty_fill=0.2, swing_tolerance=0.4)):
+        lf, ef, tol = params.loaded_fill, params.empty_fill, params.swing_tolerance
+        k = 4000
+        phase = rng.integers(0, 6, k)
+        in_soil, pouring, reached = (rng.integers(0, 2, k).astype(bool) for _ in range(3))
+        fill = rng.choice([0.0, ef, lf, 1.0, np.nextafter(ef, 0), np.nextafter(lf, 0)], k)
+        fill[: k // 2] = rng.uniform(0, 1, k // 2)
+        offset = rng.choice([0.0, tol, -tol, np.nextafter(tol, 0), -np.nextafter(tol, 0), 3.0, -3.0], k)
+        offset[: k // 2] = rng.uniform(-3, 3, k // 2)
+        got = next_phases(phase_table(params), phase, in_soil, fill, offset, pouring, reached,
+                          (lf, ef, tol, params.pose_tolerance))
+        want = [next_phase(int(p), in_soil=bool(s), fill=float(f), swing_offset=float(o), pouring_to_truck=bool(t),
+                           reached=bool(r), params=params)
+                for p, s, f, o, t, r in zip(phase, in_soil, fill, offset, pouring, reached)]
+        assert got.tolist() == want

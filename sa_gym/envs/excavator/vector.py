@@ -3,21 +3,85 @@
 ``gym.make_vec("sa_gym/ExcavatorTruckLoading-v0", num_envs=16,
 vectorization_mode="vector_entry_point")``. Env ``i`` gives exactly what
 :class:`ExcavatorTruckLoadingEnv` gives with the same seed (``reset(seed=s)`` seeds env ``i``
-with ``s + i``): each env runs its own step after the checks (the levers of the whole batch are
-checked and clipped at once) on one of ``num_threads`` threads -- ``mj_step`` releases the GIL,
-the soil, phase and counter updates are the env's own scalar code -- and the infos are stacked
-into gymnasium's vector form in one pass over their keys (:func:`~sa_gym.envs._vector.stack_infos`)
-instead of one ``_add_info`` merge per env.
+with ``s + i``):
+
+* per env, on ``num_threads`` threads: the physics (``mj_step`` releases the GIL), the
+  physics check and the arm's contacts with ground and truck;
+* for the whole batch in NumPy: the arm's points, the soil step
+  (:func:`~sa_gym.envs.excavator.soil.soil_step`: digging, pouring into the truck, back onto
+  the pile or onto the ground, spill events), the phase machine
+  (:func:`~sa_gym.envs.excavator.phases.next_phase`), the performance counters
+  (:class:`~sa_gym.envs.excavator.counters.PerformanceCounters`), the reward terms, the
+  observations and the info, built once per batch in gymnasium's vector form;
+* per env in Python only what is rare: a completed cycle (new key poses, the per-cycle
+  figures), a physics failure (the single env's own report) and the reset.
+
+Each batched operation is the single env's elementwise arithmetic broadcast over the env axis,
+in the same order; the trigonometry comes from ``math`` per env as in the single env, and each
+env's reward is the single env's ``sum`` of its terms. So the results are equal bit for bit,
+not only close.
+
+Between steps the batch holds the soil, phase, counter and contact state of every env in
+arrays. Reading :attr:`envs` (as ``call``, ``get_attr``, ``render`` and SB3's ``env_method``
+do) first writes that state back into the single envs, and the next step reads it from them
+again, so what one finds in (or changes on) ``envs[i]`` is always the env's current state.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
+import mujoco
 import numpy as np
 
-from sa_gym.envs._vector import BatchedVectorEnv, stack_infos
+from sa_gym.envs._vector import BatchedVectorEnv, merge_infos, stack_column, stack_infos
 from sa_gym.envs.excavator.env import ExcavatorTruckLoadingEnv
+from sa_gym.envs.excavator.phases import (
+    DUMP,
+    KEY_POSE_NAMES,
+    PHASES,
+    SWING_BACK,
+    PhaseParams,
+    next_phase,
+)
+
+_PHASE_NAMES = np.array(PHASES, dtype=object)
+_TWO_PI = 2.0 * math.pi
+
+
+def phase_table(params: PhaseParams) -> np.ndarray:
+    """:func:`~sa_gym.envs.excavator.phases.next_phase` tabulated over what it reads.
+
+    ``next_phase`` depends on its inputs only through ``in_soil``, ``reached``,
+    ``pouring_to_truck``, whether the bucket is empty, loaded or neither (``fill <
+    empty_fill``, ``fill >= loaded_fill``: exclusive) and whether the swing offset is near the
+    pile, toward the truck or neither (``|offset| < swing_tolerance``, ``offset >=
+    swing_tolerance``: exclusive). Entry ``72 phase + 24 f + 8 o + 4 in_soil + 2 reached +
+    pouring`` (``f``: 0 empty, 1 neither, 2 loaded; ``o``: 0 near, 1 toward the truck, 2
+    neither) is the next phase, computed by ``next_phase`` itself on a representative input.
+    """
+    fills = (0.0, 0.5 * (params.empty_fill + params.loaded_fill), params.loaded_fill)
+    offsets = (0.0, params.swing_tolerance, -params.swing_tolerance)
+    table = np.zeros(6 * 72, np.int64)
+    for phase in range(6):
+        for f, fill in enumerate(fills):
+            for o, offset in enumerate(offsets):
+                for code in range(8):
+                    table[72 * phase + 24 * f + 8 * o + code] = next_phase(
+                        phase, in_soil=bool(code & 4), fill=fill, swing_offset=offset,
+                        pouring_to_truck=bool(code & 1), reached=bool(code & 2), params=params)
+    return table
+
+
+def next_phases(table: np.ndarray, phase: np.ndarray, in_soil: np.ndarray, fill: np.ndarray, offset: np.ndarray,
+                pouring_to_truck: np.ndarray, reached: np.ndarray, thresholds: tuple[float, ...]) -> np.ndarray:
+    """:func:`~sa_gym.envs.excavator.phases.next_phase` of every env at once, from
+    :func:`phase_table`; ``thresholds``: ``(loaded_fill, empty_fill, swing_tolerance, ...)``."""
+    loaded_fill, empty_fill, swing_tol = thresholds[:3]
+    return table[72 * phase + 40 + 24 * (fill >= loaded_fill) - 24 * (fill < empty_fill)
+                 - 16 * (np.abs(offset) < swing_tol) - 8 * (offset >= swing_tol)
+                 + 4 * in_soil + 2 * reached + pouring_to_truck]
 
 
 class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
@@ -29,41 +93,513 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
     Args:
         num_envs: the number of excavators.
         max_episode_steps: the ``TimeLimit`` (``gym.make_vec`` passes the registration's 3000).
-        num_threads: threads stepping the envs (``None``: one per core).
+        num_threads: threads stepping the physics (``None``: one per core).
         **env_kwargs: :class:`~sa_gym.envs.excavator.env.ExcavatorTruckLoadingEnv` arguments,
             the same for every env.
     """
 
     env_class = ExcavatorTruckLoadingEnv
+    #: the batch's state is newer than the single envs' (a step since the last write-back)
+    _dirty = False
+    #: the single envs may hold state the batch has not read (they were handed out)
+    _stale = True
 
     def __init__(self, num_envs: int = 1, *, max_episode_steps: int | None = None,
                  num_threads: int | None = None, **env_kwargs: Any):
         super().__init__(num_envs, max_episode_steps=max_episode_steps, num_threads=num_threads, **env_kwargs)
-        self._results: list[Any] = [None] * self.num_envs
+        n, first = self.num_envs, self._env_list[0]
+        g, sp, pp = first.geometry, first.soil_params, first.phase_params
+        self._arm = (g.boom_foot_x, g.boom_foot_z, g.boom_length, g.stick_length, g.bucket_length, g.bucket_depth)
+        self._cyl = first._cyl
+        self._obs_lo, self._obs_hi = first._obs_lo, first._obs_hi
+        self._gk = first._gk
+        self._w = first._w
+        self._dt = first.control_dt
+        self._load_target = first.load_target
+        self._terminate = first.terminate_on_success
+        self._soil = (sp.bucket_capacity, sp.fill_efficiency * sp.bucket_width, sp.max_cut_depth,
+                      math.cos(sp.max_attack_angle), sp.hold_tilt, sp.empty_tilt, sp.pour_rate * first.control_dt,
+                      sp.spill_event_volume)
+        self._phase_thresholds = (pp.loaded_fill, pp.empty_fill, pp.swing_tolerance, pp.pose_tolerance)
+        self._phase_table = phase_table(pp)
+        cc = first._counters.config
+        self._levers_on_off = (cc.on_threshold, cc.off_threshold)
+        self._joint_tol = np.array(cc.joint_tolerance, dtype=np.float64)
 
-    def _work(self, ids: np.ndarray, levers: list[list[float]]) -> None:
-        envs, results = self.envs, self._results
+        def zeros(*shape, dtype=np.float64):
+            return np.zeros((n, *shape), dtype)
+
+        # soil: pile centre, R^2, (2/3) pi R^2, height; bucket fill, truck load, spilled, returned, spill run
+        (self._px, self._py, self._r2, self._vk, self._height, self._fill, self._truck, self._spilled,
+         self._returned, self._spill_run) = (zeros() for _ in range(10))
+        self._spill_events = zeros(dtype=np.int64)
+        self._spill_counted = zeros(dtype=np.bool_)
+        self._bed = zeros(7)  # x, y, cos(yaw), sin(yaw), half length, half width, floor
+        self._tip_prev = zeros(3)
+        self._contact = zeros(2, dtype=np.bool_)
+        self._phase = zeros(dtype=np.int64)
+        self._cycle = zeros(dtype=np.int64)
+        self._success = zeros(dtype=np.bool_)
+        self._key_q = zeros(6, 4)
+        self._key_task = zeros(6, 4)
+        self._truck_sign = zeros()
+        self._pile_angle = zeros()
+        # counters
+        self._time = zeros()
+        (self._actions, self._wrong, self._collisions, self._spills, self._cycle_actions0,
+         self._cycle_err0) = (zeros(dtype=np.int64) for _ in range(6))
+        self._completion = zeros()
+        self._completed = zeros(dtype=np.bool_)
+        self._levers = zeros(4, dtype=np.int64)
+        self._cycle_start = zeros()
+        #: per env, info["counters"]'s cycle_times, cycle_actions, cycle_erroneous tuples
+        self._cycle_columns = [np.full(n, None, dtype=object) for _ in range(3)]
+        self._ready = zeros(dtype=np.bool_)  # reset at least once
+        # one step's physics, per env
+        self._qb, self._q, self._qd = zeros(4), zeros(4), zeros(4)
+        self._touch = zeros(2, dtype=np.bool_)
+        self._errors: list[str | None] = [None] * n  # why env i's physics failed (where _failing)
+        self._failing = zeros(dtype=np.bool_)
+        self._views: list[tuple] = [()] * n  # per env: qpos, qvel, ctrl, substeps, their seconds
+        self._names = np.full(n, None, dtype=object)
+        for i in range(n):
+            self._names[i] = KEY_POSE_NAMES
+
+    # ------------------------------------------------------------------- the single envs
+    @property
+    def envs(self) -> list[ExcavatorTruckLoadingEnv]:
+        """The single envs, holding their current state (written back from the batch)."""
+        if self._dirty:
+            for i in range(self.num_envs):
+                self._write_back(i)
+            self._dirty = False
+        self._stale = True
+        return self._env_list
+
+    @envs.setter
+    def envs(self, value: list[ExcavatorTruckLoadingEnv]) -> None:
+        self._env_list = value
+
+    def _reset_envs(self, ids: np.ndarray, seeds: list, options: dict | None) -> dict[str, Any]:
+        stale = self._stale
+        infos = super()._reset_envs(ids, seeds, options)
+        self._stale = stale  # the reset envs were read by _after_reset, the others written back
+        return infos
+
+    def _after_reset(self, i: int) -> None:
+        self._read(i)
+
+    def _read(self, i: int) -> None:
+        """Env ``i``'s state into the batch."""
+        env = self._env_list[i]
+        s = env.soil
+        self._ready[i] = s is not None
+        if s is None:
+            return
+        r = s.pile_radius
+        self._px[i], self._py[i], self._r2[i], self._vk[i] = s.pile_x, s.pile_y, r * r, (2.0 / 3.0) * math.pi * r * r
+        self._height[i], self._fill[i], self._truck[i] = s.pile_height, s.fill, s.truck_load
+        self._spilled[i], self._returned[i], self._spill_run[i] = s.spilled, s.returned, s.spill_run
+        self._spill_events[i], self._spill_counted[i] = s.spill_events, s.spill_counted
+        b = env._bed
+        self._bed[i] = (b.x, b.y, math.cos(b.yaw), math.sin(b.yaw), b.half_length, b.half_width, b.floor)
+        self._tip_prev[i] = env._tip_prev
+        self._contact[i] = env._contact
+        self._phase[i], self._cycle[i], self._success[i] = env._phase, env._cycle, env._success
+        self._key_q[i], self._key_task[i] = env._key_q, env._key_task
+        self._truck_sign[i], self._pile_angle[i] = env._truck_sign, env.layout.pile_angle
+        c = env._counters
+        self._time[i], self._actions[i], self._wrong[i] = c.time, c.actions, c.wrong_direction
+        self._collisions[i], self._spills[i] = c.collisions, c.spills
+        self._completed[i] = c.completion_time is not None
+        self._completion[i] = c.completion_time if c.completion_time is not None else 0.0
+        self._levers[i] = c._lever_state
+        self._cycle_start[i], self._cycle_actions0[i], self._cycle_err0[i] = (c._cycle_start, c._cycle_actions0,
+                                                                             c._cycle_err0)
+        self._cycle_tuples(i, c)
+        for k, v in env._last_obs.items():
+            self._obs[k][i] = v
+        d = env.data
+        self._views[i] = (d.qpos, d.qvel, d.ctrl, env._n_sub, env._n_sub * env.model.opt.timestep)
+
+    def _cycle_tuples(self, i: int, counters) -> None:
+        for column, values in zip(self._cycle_columns, (counters.cycle_times, counters.cycle_actions,
+                                                        counters.cycle_erroneous)):
+            column[i] = tuple(values)
+
+    def _write_back(self, i: int) -> None:
+        """The batch's state of env ``i`` into the env."""
+        if not self._ready[i]:
+            return
+        env = self._env_list[i]
+        s = env.soil
+        s.pile_height, s.fill, s.truck_load = self._height[i].item(), self._fill[i].item(), self._truck[i].item()
+        s.spilled, s.returned, s.spill_run = self._spilled[i].item(), self._returned[i].item(), self._spill_run[i].item()
+        s.spill_events, s.spill_counted = int(self._spill_events[i]), bool(self._spill_counted[i])
+        env._tip_prev = tuple(self._tip_prev[i].tolist())
+        env._contact = self._contact[i].tolist()
+        env._phase, env._cycle, env._success = int(self._phase[i]), int(self._cycle[i]), bool(self._success[i])
+        c = env._counters
+        c.time, c.actions, c.wrong_direction = self._time[i].item(), int(self._actions[i]), int(self._wrong[i])
+        c.collisions, c.spills = int(self._collisions[i]), int(self._spills[i])
+        c.completion_time = self._completion[i].item() if self._completed[i] else None
+        c._lever_state = self._levers[i].tolist()
+        c._cycle_start, c._cycle_actions0, c._cycle_err0 = (self._cycle_start[i].item(), int(self._cycle_actions0[i]),
+                                                           int(self._cycle_err0[i]))
+        env._last_obs = {k: v[i].copy() for k, v in self._obs.items()}
+
+    # ------------------------------------------------------------------- one step
+    def _physics(self, ids: np.ndarray, u: np.ndarray) -> None:
+        """Per env (one thread per chunk): the single env's physics, its MuJoCo checks, the
+        joint state after it and the arm's contacts (the joint state was checked finite before)."""
+        envs, views, gk = self._env_list, self._views, self._gk
+        q_all, qd_all, touch, errors, failing = self._q, self._qd, self._touch, self._errors, self._failing
         for i in ids:
-            results[i] = envs[i]._step_clipped(levers[i])
+            env = envs[i]
+            d = env.data
+            qpos, qvel, ctrl, n_sub, span = views[i]
+            t_expected = d.time + span
+            ctrl[:] = u[i]
+            mujoco.mj_step(env.model, d, n_sub)
+            w0, w1, w2 = env._warn_structs
+            c0, c1, c2 = env._warn_count
+            if w0.number != c0 or w1.number != c1 or w2.number != c2 or d.time < t_expected - 1e-6:
+                errors[i] = env._physics_warning()
+                failing[i] = True
+                continue
+            q_all[i], qd_all[i] = qpos, qvel
+            if d.ncon:
+                ground = truck = False
+                for g1, g2 in d.contact.geom.tolist():
+                    k1, k2 = gk[g1], gk[g2]
+                    if k1 == 3 or k2 == 3:
+                        other = k2 if k1 == 3 else k1
+                        if other == 1:
+                            ground = True
+                        elif other == 2:
+                            truck = True
+                touch[i] = (ground, truck)
+
+    def _finite(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """The single env's ``math.isfinite(sum(q) + sum(qd))`` per row (sums left to right)."""
+        return np.isfinite((((q[:, 0] + q[:, 1]) + q[:, 2]) + q[:, 3])
+                           + (((qd[:, 0] + qd[:, 1]) + qd[:, 2]) + qd[:, 3]))
 
     def _step_envs(self, ids: np.ndarray, actions: np.ndarray) -> dict[str, Any]:
-        for i in ids:
-            env = self.envs[i]
-            if env._physics_error is not None:
-                raise RuntimeError(f"env {i}: step() after a physics error ({env._physics_error}); "
+        envs = self._env_list
+        if self._stale:
+            for i in range(self.num_envs):
+                self._read(i)
+            self._stale = False
+        if not self._ready[ids].all():
+            raise RuntimeError(f"env {ids[~self._ready[ids]][0]}: call reset() before step()")
+        # the single env's clipping: min(max(u, -1), 1) on the same floats
+        u = np.minimum(np.maximum(actions, -1.0), 1.0)
+        views, qb, qdb, errors, failing = self._views, self._qb, self._qd, self._errors, self._failing
+        for i in ids:  # qd: the velocities before the step, then after it
+            if envs[i]._physics_error is not None:
+                raise RuntimeError(f"env {i}: step() after a physics error ({envs[i]._physics_error}); "
                                    "call reset() first")
-        # the single env's clipping, on the same Python floats
-        levers = [[1.0 if x > 1.0 else (-1.0 if x < -1.0 else x) for x in row] for row in actions.tolist()]
-        self._parallel(lambda chunk: self._work(chunk, levers), ids)
-        obs, infos = self._obs, []
+            view = views[i]
+            qb[i], qdb[i] = view[0], view[1]
+        bad = ~self._finite(qb[ids], qdb[ids])
+        failing[ids] = bad
+        for i in ids[bad]:
+            errors[i] = "non-finite joint state before the step"
+        self._touch[ids] = False
+        self._parallel(lambda chunk: self._physics(chunk, u), ids[~bad] if bad.any() else ids)
+        after = ids[~failing[ids]]
+        for i in after[~self._finite(self._q[after], self._qd[after])]:
+            failing[i] = True
+            errors[i] = "non-finite joint state"
+        failed = ids[failing[ids]].tolist()
+        ok = ids[~failing[ids]] if failed else ids
+        infos: dict[str, Any] = {}
+        self._dirty = True
+        if len(ok):
+            infos = self._conclude(ok, u)
+        if failed:
+            merge_infos(infos, self._fail(failed, u))
+        return infos
+
+    def _fail(self, ids: list[int], u: np.ndarray) -> dict[str, Any]:
+        """Envs whose physics failed: the single env's own report from its last valid step."""
+        infos = []
         for i in ids:
-            o, reward, terminated, truncated, info = self._results[i]
-            self._results[i] = None
-            for key, value in o.items():
-                obs[key][i] = value
+            self._write_back(i)
+            obs, reward, terminated, truncated, info = self._env_list[i]._physics_failure(self._errors[i],
+                                                                                          u[i].tolist())
+            for k, v in obs.items():
+                self._obs[k][i] = v
             self._rewards[i], self._terminations[i], self._truncations[i] = reward, terminated, truncated
             infos.append(info)
         return stack_infos(infos, ids, self.num_envs)
 
+    def _conclude(self, ids: np.ndarray, u_all: np.ndarray) -> dict[str, Any]:
+        """Soil, phases, counters, rewards, observations and info of the envs ``ids`` whose
+        physics went well (:meth:`ExcavatorTruckLoadingEnv._step_clipped` after ``mj_step``)."""
+        n, m = self.num_envs, len(ids)
+        sel = slice(None) if m == n else ids
+        q, qd, qb, u = self._q[sel], self._qd[sel], self._qb[sel], u_all[sel]
 
-__all__ = ["ExcavatorTruckLoadingVectorEnv"]
+        # -- the arm's points (_arm_points) and the cylinder angles (_observe) -----------------
+        th, a1 = q[:, 0], q[:, 1]
+        a2 = a1 + q[:, 2]
+        beta = a2 + q[:, 3]
+        (s1, p1, c1), (s2, p2, c2), (s3, p3, c3) = self._cyl
+        angles = np.concatenate((a1, a2, beta, th, c1 - q[:, 1], c2 - q[:, 2], c3 - q[:, 3])).tolist()
+        ca1, ca2, cb, ct, cy1, cy2, cy3 = np.array(list(map(math.cos, angles))).reshape(7, m)
+        sa1, sa2, sb, st = np.array(list(map(math.sin, angles[:4 * m]))).reshape(4, m)
+        bfx, bfz, bl, sl, L, dd = self._arm
+        r_pin = bfx + bl * ca1 + sl * ca2
+        h_pin = bfz + bl * sa1 + sl * sa2
+        r_tip, h_tip = r_pin + L * cb, h_pin + L * sb
+        r_c = r_pin + 0.5 * L * cb - 0.5 * dd * sb
+        h_c = h_pin + 0.5 * L * sb + 0.5 * dd * cb
+        tx, ty = r_tip * ct, r_tip * st
+        cx, cy = r_c * ct, r_c * st
+
+        # -- soil (soil_step) ------------------------------------------------------------------
+        cap, fe_bw, max_cut, cos_attack, hold_tilt, empty_tilt, pour_max, event_volume = self._soil
+        px, py, r2, vk = self._px[sel], self._py[sel], self._r2[sel], self._vk[sel]
+        height, fill = self._height[sel].copy(), self._fill[sel].copy()
+        ex, ey = tx - px, ty - py
+        rho2 = (ex * ex + ey * ey) / r2
+        inside = rho2 < 1.0
+        surface = np.zeros(m)
+        surface[inside] = height[inside] * np.sqrt(1.0 - rho2[inside])
+        pen = surface - h_tip
+        in_soil = pen > 0.0
+        n0, n1, n2 = sb * ct, sb * st, -cb
+        dug, to_truck, spilled, returned = np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m)
+        digging = in_soil & (fill < 1.0)
+        if digging.any():
+            tp = self._tip_prev[sel]
+            dx, dy, dz = tx - tp[:, 0], ty - tp[:, 1], h_tip - tp[:, 2]
+            adv = dx * n0 + dy * n1 + dz * n2
+            dist = np.sqrt(dx * dx + dy * dy + dz * dz)
+            cut = digging & (adv > 0.0) & (adv >= dist * cos_attack)
+            if cut.any():
+                vol = np.minimum(np.minimum(fe_bw * np.minimum(pen, max_cut) * adv, (1.0 - fill) * cap), vk * height)
+                take = cut & (vol > 0.0)
+                k = np.flatnonzero(take)
+                height[k] = np.maximum(vk[k] * height[k] - vol[k], 0.0) / vk[k]
+                dug[k] = vol[k] / cap
+                fill[k] = np.minimum(1.0, fill[k] + dug[k])
+        pouring = np.flatnonzero(~in_soil & (fill > 0.0))
+        if len(pouring):
+            tilt = np.array(list(map(math.acos, np.minimum(1.0, np.maximum(-1.0, n2[pouring])).tolist())))
+            holds = np.where(tilt <= hold_tilt, 1.0,
+                             np.where(tilt >= empty_tilt, 0.0, (empty_tilt - tilt) / (empty_tilt - hold_tilt)))
+            excess = fill[pouring] - holds
+            k = pouring[excess > 0.0]
+            if len(k):
+                out = np.minimum(excess[excess > 0.0], pour_max)
+                fill[k] = np.maximum(0.0, fill[k] - out)
+                bx, by, bc, bs, hl, hw, floor = self._bed[sel][k].T
+                bdx, bdy = cx[k] - bx, cy[k] - by
+                in_bed = ((np.abs(bc * bdx + bs * bdy) < hl) & (np.abs(-bs * bdx + bc * bdy) < hw)
+                          & (h_c[k] > floor))
+                pdx, pdy = cx[k] - px[k], cy[k] - py[k]
+                on_pile = ~in_bed & (pdx * pdx + pdy * pdy < r2[k])
+                ground = ~in_bed & ~on_pile
+                to_truck[k[in_bed]] = out[in_bed]
+                returned[k[on_pile]] = out[on_pile]
+                spilled[k[ground]] = out[ground]
+                kp = k[on_pile]
+                height[kp] = np.maximum(vk[kp] * height[kp] + out[on_pile] * cap, 0.0) / vk[kp]
+        truck = self._truck[sel] + to_truck
+        self._truck[sel] = truck
+        self._returned[sel] += returned
+        self._spilled[sel] += spilled
+        spilling = spilled > 0.0
+        spill_run = np.where(spilling, self._spill_run[sel] + spilled, 0.0)
+        spill_event = spilling & ~self._spill_counted[sel] & (spill_run > event_volume)
+        self._spill_run[sel] = spill_run
+        self._spill_counted[sel] = spilling & (self._spill_counted[sel] | spill_event)
+        self._spill_events[sel] += spill_event
+        self._height[sel], self._fill[sel] = height, fill
+        tip_prev = self._tip_prev
+        tip_prev[sel, 0], tip_prev[sel, 1], tip_prev[sel, 2] = tx, ty, h_tip
+
+        # -- contacts: onsets per kind ---------------------------------------------------------
+        touch, before = self._touch[sel], self._contact[sel]
+        new_coll = (touch[:, 0] & ~before[:, 0]).astype(np.int64) + (touch[:, 1] & ~before[:, 1])
+        self._contact[sel] = touch
+        touching = touch[:, 0] | touch[:, 1]
+
+        # -- phases (next_phase; the target before the update is the one steered to) ----------
+        pose_tol = self._phase_thresholds[3]
+        rows = np.arange(m)
+        key_q = self._key_q[sel]
+        phase_before = self._phase[sel].copy()  # sel may be a slice: a view
+        target, nxt = key_q[rows, phase_before], key_q[rows, (phase_before + 1) % 6]
+        offset = self._truck_sign[sel] * ((th - self._pile_angle[sel] + math.pi) % _TWO_PI - math.pi)
+        near = np.abs(q - target) <= pose_tol
+        reached = near[:, 0] & near[:, 1] & near[:, 2] & near[:, 3]
+        phase = next_phases(self._phase_table, phase_before, in_soil, fill, offset, to_truck > 0.0, reached,
+                            self._phase_thresholds)
+        self._phase[sel] = phase
+        cycle_done = (phase_before == DUMP) & (phase == SWING_BACK)
+        newly = cycle_done & ~self._success[sel] & (truck >= self._load_target)
+        success = self._success[sel] | newly
+        self._success[sel] = success
+        self._cycle[sel] += cycle_done
+
+        # -- counters (PerformanceCounters.update) ---------------------------------------------
+        on, off = self._levers_on_off
+        time = self._time[sel] + self._dt
+        self._time[sel] = time
+        au = np.abs(u)
+        pressed = au >= on
+        direction = np.where(u > 0, 1, -1)
+        levers = self._levers[sel]
+        onset = np.where(pressed & (direction != levers), direction, 0)
+        self._levers[sel] = np.where(pressed, direction, np.where(au < off, 0, levers))
+        tol = self._joint_tol
+        needed = (onset * (target - qb) > tol) | (onset * (nxt - qb) > tol)
+        started = onset != 0
+        actions = self._actions[sel] + started.sum(axis=1)
+        wrong = self._wrong[sel] + (started & ~needed).sum(axis=1)
+        collisions = self._collisions[sel] + new_coll
+        spills = self._spills[sel] + spill_event
+        self._actions[sel], self._wrong[sel], self._collisions[sel], self._spills[sel] = actions, wrong, collisions, spills
+        erroneous = wrong + collisions + spills
+        for j in np.flatnonzero(cycle_done):  # rare: a cycle completed
+            self._complete_cycle(int(ids[j]), height[j].item())
+        completes = newly & ~self._completed[sel]
+        if completes.any():
+            k = ids[completes]
+            self._completion[k] = time[completes]
+            self._completed[k] = True
+
+        # -- rewards ---------------------------------------------------------------------------
+        w_dig, w_load, w_spill, w_coll, w_ctrl, bonus = self._w
+        terms = {
+            "dig": w_dig * (dug - returned),
+            "load": w_load * to_truck,
+            "spill": -w_spill * spilled,
+            "collision": np.where(touching, -w_coll, 0.0),
+            "control": -w_ctrl * (u[:, 0] * u[:, 0] + u[:, 1] * u[:, 1] + u[:, 2] * u[:, 2] + u[:, 3] * u[:, 3]),
+            "success": np.where(newly, bonus, 0.0),
+        }
+        # the single env's sum(terms.values()), per env (Python >= 3.12 sums with compensation)
+        self._rewards[sel] = list(map(sum, zip(*(t.tolist() for t in terms.values()))))
+        self._terminations[sel] = success & self._terminate
+        self._truncations[sel] = False
+
+        # -- observations (_observe: one float32 buffer, clipped) ------------------------------
+        buf = np.empty((m, 18))
+        buf[:, 0] = th
+        buf[:, 1] = np.sqrt(np.maximum(s1 - p1 * cy1, 0.0))
+        buf[:, 2] = np.sqrt(np.maximum(s2 - p2 * cy2, 0.0))
+        buf[:, 3] = np.sqrt(np.maximum(s3 - p3 * cy3, 0.0))
+        buf[:, 4] = beta
+        buf[:, 5] = fill
+        buf[:, 6] = h_pin
+        buf[:, 7] = r_pin
+        buf[:, 8] = th
+        buf[:, 9:13] = q
+        buf[:, 13:17] = qd
+        buf[:, 17] = truck
+        obs32 = np.minimum(np.maximum(buf.astype(np.float32), self._obs_lo), self._obs_hi)
+        obs = self._obs
+        obs["actuator_pos"][sel] = obs32[:, 0:4]
+        obs["bucket_angle"][sel] = obs32[:, 4:5]
+        obs["bucket_fill"][sel] = obs32[:, 5:6]
+        obs["end_effector"][sel] = obs32[:, 6:9]
+        obs["joint_pos"][sel] = obs32[:, 9:13]
+        obs["joint_vel"][sel] = obs32[:, 13:17]
+        obs["truck_load"][sel] = obs32[:, 17:18]
+
+        # -- info, in the vector form (_info) --------------------------------------------------
+        mask = np.zeros(n, np.bool_)
+        mask[ids] = True
+
+        every = m == n
+
+        def full(values, dtype, shape=()):
+            if every:
+                return np.array(values, dtype=dtype)
+            out = np.zeros((n, *shape), dtype)
+            out[sel] = values
+            return out
+
+        def objects(column: np.ndarray) -> np.ndarray:  # rows of a cached object column
+            if every:
+                return column.copy()
+            out = np.full(n, None, dtype=object)
+            out[sel] = column[sel]
+            return out
+
+        def vector(d: dict) -> dict:
+            out = {}
+            for key, value in d.items():
+                out[key], out[f"_{key}"] = value, mask.copy()
+            return out
+
+        key_q, key_task = self._key_q[sel], self._key_task[sel]
+        phase_names = np.full(n, None, dtype=object)
+        phase_names[sel] = _PHASE_NAMES[phase]
+        completed = self._completed[sel]
+        if completed.any():  # typed by the first env's value, as gymnasium does
+            completion = stack_column([t if done else None for t, done in zip(self._completion[sel].tolist(),
+                                                                              completed.tolist())], ids, n)
+        else:
+            completion = np.full(n, None, dtype=object)
+        cycle_columns = [objects(column) for column in self._cycle_columns]
+        counters = vector({
+            "time": full(time, np.float64),
+            "completion_time": completion,
+            "actions": full(actions, np.int64),
+            "erroneous_actions": full(erroneous, np.int64),
+            "wrong_direction": full(wrong, np.int64),
+            "collisions": full(collisions, np.int64),
+            "spills": full(spills, np.int64),
+            "cycle_times": cycle_columns[0],
+            "cycle_actions": cycle_columns[1],
+            "cycle_erroneous": cycle_columns[2],
+            "current_cycle_time": full(time - self._cycle_start[sel], np.float64),
+            "current_cycle_actions": full(actions - self._cycle_actions0[sel], np.int64),
+            "current_cycle_erroneous": full(erroneous - self._cycle_err0[sel], np.int64),
+        })
+        info = vector({
+            "phase": phase_names,
+            "phase_index": full(phase, np.int64),
+            "cycle": full(self._cycle[sel], np.int64),
+            "target_pose": full(key_task[rows, phase], np.float64, (4,)),
+            "target_joint_pos": full(key_q[rows, phase], np.float64, (4,)),
+            "key_poses": full(key_q, np.float64, (6, 4)),
+            "key_poses_task": full(key_task, np.float64, (6, 4)),
+            "key_pose_names": objects(self._names),
+            "collision": full(touching, np.bool_),
+            "contacts": vector({"ground": full(touch[:, 0], np.bool_), "truck": full(touch[:, 1], np.bool_)}),
+            "spill": full(spill_event, np.bool_),
+            "spilled": full(self._spilled[sel], np.float64),
+            "truck_load": full(truck, np.float64),
+            "load_target": np.where(mask, self._load_target, 0.0),
+            "counters": counters,
+            "reward_terms": vector({k: full(v, np.float64) for k, v in terms.items()}),
+            "success": full(success, np.bool_),
+            "time": full(time, np.float64),
+            "u_exec": full(u, np.float64, (4,)),
+        })
+        return info
+
+    def _complete_cycle(self, i: int, pile_height: float) -> None:
+        """Env ``i`` completed a cycle: its new key poses (from the pile as it is now) and the
+        cycle's figures, as the single env and its counters do."""
+        env = self._env_list[i]
+        env.soil.pile_height = pile_height
+        env._update_key_poses()
+        self._key_q[i], self._key_task[i] = env._key_q, env._key_task
+        c, t = env._counters, self._time[i].item()
+        erroneous = int(self._wrong[i] + self._collisions[i] + self._spills[i])
+        c.cycle_times.append(t - self._cycle_start[i].item())
+        c.cycle_actions.append(int(self._actions[i] - self._cycle_actions0[i]))
+        c.cycle_erroneous.append(erroneous - int(self._cycle_err0[i]))
+        self._cycle_start[i], self._cycle_actions0[i], self._cycle_err0[i] = t, self._actions[i], erroneous
+        self._cycle_tuples(i, c)
+
+
+__all__ = ["ExcavatorTruckLoadingVectorEnv", "next_phases", "phase_table"]
