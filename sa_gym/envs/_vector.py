@@ -19,6 +19,7 @@ likewise, values typed as :meth:`gymnasium.vector.VectorEnv._add_info` types the
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
@@ -32,6 +33,7 @@ from sa_gym.envs._contract import check_action
 from sa_gym.envs._params import integer
 
 MAX_ENVS = 100_000
+_SEQUENTIAL_SUM = sys.version_info < (3, 12)  #: sum() of floats adds left to right
 MAX_THREADS = 256
 
 
@@ -115,6 +117,19 @@ def _stack_alike(infos: Sequence[dict[str, Any]], ids: list[int], num_envs: int)
             out[key] = stack_column(values, ids, num_envs)
         out[f"_{key}"] = mask.copy()
     return out
+
+
+def sum_terms(terms: Iterable[np.ndarray]) -> np.ndarray | list[float]:
+    """Each env's ``sum()`` of its reward terms (arrays over the envs, in the single env's
+    order), bit for bit the single env's ``sum(terms.values())``: before Python 3.12 that is
+    the terms added left to right, done here on whole arrays; from 3.12 on ``sum`` adds floats
+    with compensation, so it is called per env."""
+    if _SEQUENTIAL_SUM:
+        total = np.zeros(0)
+        for k, t in enumerate(terms):
+            total = 0.0 + t if k == 0 else total + t  # sum() starts from 0
+        return total
+    return list(map(sum, zip(*(t.tolist() for t in terms))))
 
 
 def merge_infos(dst: dict[str, Any], src: dict[str, Any]) -> dict[str, Any]:
@@ -204,17 +219,22 @@ class BatchedVectorEnv(VectorEnv):
         self._autoreset = np.zeros(self.num_envs, np.bool_)
         self._elapsed = np.zeros(self.num_envs, np.int64)
         self._was_reset = np.zeros(self.num_envs, np.bool_)
-        self._pool = ThreadPoolExecutor(self.num_threads) if self.num_threads > 1 else None
+        self._pool = ThreadPoolExecutor(self.num_threads - 1) if self.num_threads > 1 else None
 
     # -------------------------------------------------------------------------- threads
     def _parallel(self, fn, ids: np.ndarray) -> None:
-        """``fn(chunk)`` for contiguous chunks of ``ids``, one per thread (inline for one)."""
+        """``fn(chunk)`` for contiguous chunks of ``ids``, one per thread, the first on the
+        calling thread (all inline for one)."""
         if self._pool is None or len(ids) < 2:
             fn(ids)
             return
         chunks = [c for c in np.array_split(ids, min(self.num_threads, len(ids))) if len(c)]
-        for future in [self._pool.submit(fn, c) for c in chunks]:
-            future.result()
+        futures = [self._pool.submit(fn, c) for c in chunks[1:]]
+        try:
+            fn(chunks[0])  # the calling thread takes the first chunk instead of waiting idle
+        finally:
+            for future in futures:
+                future.result()
 
     # -------------------------------------------------------------------------- gym API
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
@@ -327,4 +347,4 @@ class BatchedVectorEnv(VectorEnv):
             env.close()
 
 
-__all__ = ["BatchedVectorEnv", "merge_infos", "stack_column", "stack_infos"]
+__all__ = ["BatchedVectorEnv", "merge_infos", "stack_column", "stack_infos", "sum_terms"]

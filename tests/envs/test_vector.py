@@ -354,3 +354,21 @@ def test_the_tabulated_phase_machine_is_next_phase():
                            reached=bool(r), params=params)
                 for p, s, f, o, t, r in zip(phase, in_soil, fill, offset, pouring, reached)]
         assert got.tolist() == want
+
+
+def test_sum_terms_is_the_single_envs_sum_on_this_python():
+    """Rewards of the vector envs: per env exactly ``sum()`` of the terms, whatever this
+    Python's ``sum`` does with floats (left to right before 3.12, compensated from 3.12)."""
+    from sa_gym.envs import _vector
+
+    rng = np.random.default_rng(1)
+    terms = [rng.normal(0, 10.0 ** e, 500) for e in (8, 0, -8, 3, -3, 0)]
+    terms[1][:50] = -0.0
+    want = [sum(row) for row in zip(*(t.tolist() for t in terms))]
+    for sequential in (_vector._SEQUENTIAL_SUM, False):  # the fast path where it applies, and the general one
+        _vector_flag = _vector._SEQUENTIAL_SUM
+        try:
+            _vector._SEQUENTIAL_SUM = sequential
+            assert np.asarray(_vector.sum_terms(terms)).tolist() == want
+        finally:
+            _vector._SEQUENTIAL_SUM = _vector_flag

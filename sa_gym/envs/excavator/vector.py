@@ -35,7 +35,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from sa_gym.envs._vector import BatchedVectorEnv, merge_infos, stack_column, stack_infos
+from sa_gym.envs._vector import BatchedVectorEnv, merge_infos, stack_column, stack_infos, sum_terms
 from sa_gym.envs.excavator.env import ExcavatorTruckLoadingEnv
 from sa_gym.envs.excavator.phases import (
     DUMP,
@@ -280,8 +280,11 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
                             truck = True
                 touch[i] = (ground, truck)
 
-    def _finite(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    @staticmethod
+    def _finite(q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """The single env's ``math.isfinite(sum(q) + sum(qd))`` per row (sums left to right)."""
+        if np.abs(q).max(initial=0.0) < 1e300 and np.abs(qd).max(initial=0.0) < 1e300:
+            return np.ones(len(q), np.bool_)  # all finite, and eight such numbers cannot sum to inf
         return np.isfinite((((q[:, 0] + q[:, 1]) + q[:, 2]) + q[:, 3])
                            + (((qd[:, 0] + qd[:, 1]) + qd[:, 2]) + qd[:, 3]))
 
@@ -424,7 +427,7 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
 
         # -- contacts: onsets per kind ---------------------------------------------------------
         touch, before = self._touch[sel], self._contact[sel]
-        new_coll = (touch[:, 0] & ~before[:, 0]).astype(np.int64) + (touch[:, 1] & ~before[:, 1])
+        new_coll = (touch & ~before).sum(axis=1)
         self._contact[sel] = touch
         touching = touch[:, 0] | touch[:, 1]
 
@@ -465,13 +468,14 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         spills = self._spills[sel] + spill_event
         self._actions[sel], self._wrong[sel], self._collisions[sel], self._spills[sel] = actions, wrong, collisions, spills
         erroneous = wrong + collisions + spills
-        for j in np.flatnonzero(cycle_done):  # rare: a cycle completed
-            self._complete_cycle(int(ids[j]), height[j].item())
-        completes = newly & ~self._completed[sel]
-        if completes.any():
-            k = ids[completes]
-            self._completion[k] = time[completes]
-            self._completed[k] = True
+        if cycle_done.any():  # rare: a cycle completed
+            for j in np.flatnonzero(cycle_done):
+                self._complete_cycle(int(ids[j]), height[j].item())
+            completes = newly & ~self._completed[sel]
+            if completes.any():
+                k = ids[completes]
+                self._completion[k] = time[completes]
+                self._completed[k] = True
 
         # -- rewards ---------------------------------------------------------------------------
         w_dig, w_load, w_spill, w_coll, w_ctrl, bonus = self._w
@@ -483,8 +487,7 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
             "control": -w_ctrl * (u[:, 0] * u[:, 0] + u[:, 1] * u[:, 1] + u[:, 2] * u[:, 2] + u[:, 3] * u[:, 3]),
             "success": np.where(newly, bonus, 0.0),
         }
-        # the single env's sum(terms.values()), per env (Python >= 3.12 sums with compensation)
-        self._rewards[sel] = list(map(sum, zip(*(t.tolist() for t in terms.values()))))
+        self._rewards[sel] = sum_terms(terms.values())
         self._terminations[sel] = success & self._terminate
         self._truncations[sel] = False
 
@@ -513,9 +516,9 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         obs["truck_load"][sel] = obs32[:, 17:18]
 
         # -- info, in the vector form (_info) --------------------------------------------------
-        mask = np.zeros(n, np.bool_)
-        mask[ids] = True
-
+        masks = np.zeros((40, n), np.bool_)  # a mask per key: separate arrays, one allocation
+        masks[:, ids] = True
+        next_mask = iter(masks).__next__
         every = m == n
 
         def full(values, dtype, shape=()):
@@ -535,7 +538,7 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         def vector(d: dict) -> dict:
             out = {}
             for key, value in d.items():
-                out[key], out[f"_{key}"] = value, mask.copy()
+                out[key], out[f"_{key}"] = value, next_mask()
             return out
 
         key_q, key_task = self._key_q[sel], self._key_task[sel]
@@ -577,7 +580,7 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
             "spill": full(spill_event, np.bool_),
             "spilled": full(self._spilled[sel], np.float64),
             "truck_load": full(truck, np.float64),
-            "load_target": np.where(mask, self._load_target, 0.0),
+            "load_target": np.where(masks[0], self._load_target, 0.0),
             "counters": counters,
             "reward_terms": vector({k: full(v, np.float64) for k, v in terms.items()}),
             "success": full(success, np.bool_),

@@ -28,7 +28,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from sa_gym.envs._vector import BatchedVectorEnv, merge_infos, stack_infos
+from sa_gym.envs._vector import BatchedVectorEnv, merge_infos, stack_infos, sum_terms
 from sa_gym.envs.indoor.env import IndoorTeleopEnv
 from sa_gym.envs.indoor.tasks import update_task
 
@@ -200,10 +200,7 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
         self._phi[ids] = phi
         for j, i in enumerate(ids):
             envs[i]._phi = float(phi[j])
-        # the single env's sum(terms.values()), per env: Python >= 3.12 sums floats with
-        # compensation, so a chain of + would differ from it there in the last bits
-        self._rewards[ids] = list(map(sum, zip(t_progress.tolist(), t_collision.tolist(), t_time.tolist(),
-                                               t_success.tolist())))
+        self._rewards[ids] = sum_terms((t_progress, t_collision, t_time, t_success))
         self._terminations[ids] = success
         self._truncations[ids] = False
 
