@@ -300,6 +300,18 @@ class BatchedVectorEnv(VectorEnv):
         self._elapsed[ids] = 0
         return stack_infos(infos, ids, self.num_envs)
 
+    def _reports(self, ids: Sequence[int], report) -> dict[str, Any]:
+        """Envs ``ids`` stepped by the single env's own code: ``report(i)`` gives env ``i``'s
+        ``(obs, reward, terminated, truncated, info)``; its rows are written, its info stacked."""
+        infos = []
+        for i in ids:
+            obs, reward, terminated, truncated, info = report(i)
+            for k, v in obs.items():
+                self._obs[k][i] = v
+            self._rewards[i], self._terminations[i], self._truncations[i] = reward, terminated, truncated
+            infos.append(info)
+        return stack_infos(infos, ids, self.num_envs)
+
     def _after_reset(self, i: int) -> None:
         """Hook: copy what the batch keeps of env ``i`` after its reset."""
 

@@ -238,12 +238,36 @@ def test_stack_infos_is_gymnasiums_add_info_in_one_pass():
     ref.close()
 
 
+def drive_excavators(native, ref, ops, steps, seed, before_step=None):
+    """Operators drive the native env and gymnasium's SyncVectorEnv ``ref`` with the same
+    actions (from the native env's rows); every step must agree bit for bit. Yields each
+    step's native output; ``before_step(t)`` runs before step ``t``."""
+    from sa_gym.envs._vector import info_row
+
+    obs, info = native.reset(seed=seed)
+    robs, rinfo = ref.reset(seed=seed)
+    assert_same(obs, robs, "reset obs")
+    assert_same(info, rinfo, "reset info")
+    for t in range(steps):
+        if before_step is not None:
+            before_step(t)
+        actions = np.stack([op.act({k: v[i] for k, v in obs.items()}, info_row(info, i))
+                            for i, op in enumerate(ops)]).astype(np.float64)
+        out, rout = native.step(actions), ref.step(actions)
+        for name, x, y in zip(("obs", "reward", "terminated", "truncated", "info"), out, rout):
+            assert_same(x, y, f"step {t} {name}")
+        obs, info = out[0], out[4]
+        for i, op in enumerate(ops):
+            if out[2][i] or out[3][i]:
+                op.reset(seed=100 + t)
+        yield t, out
+
+
 def test_excavators_through_whole_cycles_equal_single_envs():
     """Experts and novices load trucks: digging, pouring into the truck, back onto the pile and
     onto the ground, spill events, completed cycles (new key poses, per-cycle counters), success
     and the autoreset after it. The batched soil, phase and counter code of the native env gives
     what the single envs give, every step, bit for bit."""
-    from sa_gym.envs._vector import info_row
     from sa_gym.operators.excavator import ExcavatorExpert, ExcavatorNovice
 
     env_id, n = "sa_gym/ExcavatorTruckLoading-v0", 4
@@ -255,21 +279,9 @@ def test_excavators_through_whole_cycles_equal_single_envs():
            ExcavatorNovice("novice", control_dt=dt, max_speed=speed, seed=1),
            ExcavatorExpert(cycle_time=11.0, control_dt=dt, max_speed=speed, seed=2),
            ExcavatorNovice("novice", control_dt=dt, max_speed=speed, seed=3)]
-    obs, info = native.reset(seed=40)
-    robs, rinfo = ref.reset(seed=40)
-    assert_same(obs, robs, "reset obs")
-    assert_same(info, rinfo, "reset info")
     seen = {"cycles": 0, "successes": 0, "spill_events": 0, "returned": 0.0, "dug": 0.0}
-    for t in range(900):
-        actions = np.stack([op.act({k: v[i] for k, v in obs.items()}, info_row(info, i))
-                            for i, op in enumerate(ops)]).astype(np.float64)
-        out, rout = native.step(actions), ref.step(actions)
-        for name, x, y in zip(("obs", "reward", "terminated", "truncated", "info"), out, rout):
-            assert_same(x, y, f"step {t} {name}")
-        obs, info = out[0], out[4]
-        for i, op in enumerate(ops):
-            if out[2][i] or out[3][i]:
-                op.reset(seed=100 + t)
+    for _, out in drive_excavators(native, ref, ops, 900, seed=40):
+        info = out[4]
         terms = info["reward_terms"]
         seen["successes"] += int(np.sum(out[2]))
         seen["spill_events"] += int(np.sum(info["spill"] & info["_spill"]))
@@ -290,7 +302,6 @@ def test_excavator_steps_from_perturbed_states_equal_single_envs():
     the single envs; the steps after it still agree bit for bit. This reaches the branches a
     driven run rarely takes (a second spill event in an episode, a phase left by reaching its
     pose, a full or empty bucket in the soil)."""
-    from sa_gym.envs._vector import info_row
     from sa_gym.operators.excavator import ExcavatorExpert
 
     env_id, n = "sa_gym/ExcavatorTruckLoading-v0", 6
@@ -300,31 +311,24 @@ def test_excavator_steps_from_perturbed_states_equal_single_envs():
     ops = [ExcavatorExpert(cycle_time=12.0 + i, control_dt=base.control_dt, max_speed=base.hydraulics.max_speed,
                            lever_noise=0.3, seed=i) for i in range(n)]
     rng = np.random.default_rng(5)
-    obs, info = native.reset(seed=9)
-    ref.reset(seed=9)
-    for t in range(600):
-        if t % 5 == 0:
-            for i in range(n):
-                draw = dict(fill=float(rng.choice([0.0, 0.04, 0.3, 0.99, 1.0, rng.uniform()])),
-                            spill_run=float(rng.choice([0.0, 0.01, 0.05])), spill_counted=bool(rng.integers(2)),
-                            phase=int(rng.integers(6)), contact=[bool(rng.integers(2)), bool(rng.integers(2))],
-                            levers=rng.integers(-1, 2, 4).tolist())
-                for env in (native.unwrapped.envs[i], ref.envs[i].unwrapped):
-                    if env.soil is None:
-                        continue
-                    env.soil.fill, env.soil.spill_run = draw["fill"], draw["spill_run"]
-                    env.soil.spill_counted = draw["spill_counted"]
-                    env._phase, env._contact = draw["phase"], list(draw["contact"])
-                    env._counters._lever_state = list(draw["levers"])
-        actions = np.stack([op.act({k: v[i] for k, v in obs.items()}, info_row(info, i))
-                            for i, op in enumerate(ops)]).astype(np.float64)
-        out, rout = native.step(actions), ref.step(actions)
-        for name, x, y in zip(("obs", "reward", "terminated", "truncated", "info"), out, rout):
-            assert_same(x, y, f"step {t} {name}")
-        obs, info = out[0], out[4]
-        for i, op in enumerate(ops):
-            if out[2][i] or out[3][i]:
-                op.reset(seed=100 + t)
+
+    def perturb(t):
+        if t % 5:
+            return
+        for i in range(n):
+            draw = dict(fill=float(rng.choice([0.0, 0.04, 0.3, 0.99, 1.0, rng.uniform()])),
+                        spill_run=float(rng.choice([0.0, 0.01, 0.05])), spill_counted=bool(rng.integers(2)),
+                        phase=int(rng.integers(6)), contact=[bool(rng.integers(2)), bool(rng.integers(2))],
+                        levers=rng.integers(-1, 2, 4).tolist())
+            for env in (native.unwrapped.envs[i], ref.envs[i].unwrapped):
+                if env.soil is None:
+                    continue
+                env.soil.fill, env.soil.spill_run = draw["fill"], draw["spill_run"]
+                env.soil.spill_counted = draw["spill_counted"]
+                env._phase, env._contact = draw["phase"], list(draw["contact"])
+                env._counters._lever_state = list(draw["levers"])
+
+    for t, _ in drive_excavators(native, ref, ops, 600, seed=9, before_step=perturb):
         if t % 50 == 7:  # what the envs hold between steps is their current state
             assert native.get_attr("phase") == ref.get_attr("phase")
             assert [c.as_dict() for c in native.get_attr("_counters")] == [c.as_dict() for c in ref.get_attr("_counters")]

@@ -414,17 +414,7 @@ class ExcavatorTruckLoadingEnv(gym.Env):
         self._tip_prev = tip
 
         # contacts: arm vs ground / truck, onsets per kind
-        ground = truck = False
-        if d.ncon:
-            gk = self._gk
-            for g1, g2 in d.contact.geom.tolist():
-                k1, k2 = gk[g1], gk[g2]
-                if k1 == 3 or k2 == 3:
-                    other = k2 if k1 == 3 else k1
-                    if other == 1:
-                        ground = True
-                    elif other == 2:
-                        truck = True
+        ground, truck = self._arm_contacts() if d.ncon else (False, False)
         new_coll = int(ground and not self._contact[0]) + int(truck and not self._contact[1])
         self._contact = [ground, truck]
 
@@ -565,6 +555,20 @@ class ExcavatorTruckLoadingEnv(gym.Env):
         joint = key_poses_joint(self.geometry, task)
         self._key_task, self._key_q = task, joint
         self._key_q_list = joint.tolist()
+
+    def _arm_contacts(self) -> tuple[bool, bool]:
+        """Whether the arm touches the ground, and the truck, in the current contacts."""
+        ground = truck = False
+        gk = self._gk
+        for g1, g2 in self.data.contact.geom.tolist():
+            k1, k2 = gk[g1], gk[g2]
+            if k1 == 3 or k2 == 3:
+                other = k2 if k1 == 3 else k1
+                if other == 1:
+                    ground = True
+                elif other == 2:
+                    truck = True
+        return ground, truck
 
     def _arm_points(self, q):
         """Bucket pin, edge and centre (world) and the bucket angle from the joint angles."""

@@ -35,7 +35,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from sa_gym.envs._vector import BatchedVectorEnv, merge_infos, stack_column, stack_infos, sum_terms
+from sa_gym.envs._vector import BatchedVectorEnv, merge_infos, stack_column, sum_terms
 from sa_gym.envs.excavator.env import ExcavatorTruckLoadingEnv
 from sa_gym.envs.excavator.phases import (
     DUMP,
@@ -112,7 +112,6 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         self._arm = (g.boom_foot_x, g.boom_foot_z, g.boom_length, g.stick_length, g.bucket_length, g.bucket_depth)
         self._cyl = first._cyl
         self._obs_lo, self._obs_hi = first._obs_lo, first._obs_hi
-        self._gk = first._gk
         self._w = first._w
         self._dt = first.control_dt
         self._load_target = first.load_target
@@ -252,7 +251,7 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
     def _physics(self, ids: np.ndarray, u: np.ndarray) -> None:
         """Per env (one thread per chunk): the single env's physics, its MuJoCo checks, the
         joint state after it and the arm's contacts (the joint state was checked finite before)."""
-        envs, views, gk = self._env_list, self._views, self._gk
+        envs, views = self._env_list, self._views
         q_all, qd_all, touch, errors, failing = self._q, self._qd, self._touch, self._errors, self._failing
         for i in ids:
             env = envs[i]
@@ -269,16 +268,7 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
                 continue
             q_all[i], qd_all[i] = qpos, qvel
             if d.ncon:
-                ground = truck = False
-                for g1, g2 in d.contact.geom.tolist():
-                    k1, k2 = gk[g1], gk[g2]
-                    if k1 == 3 or k2 == 3:
-                        other = k2 if k1 == 3 else k1
-                        if other == 1:
-                            ground = True
-                        elif other == 2:
-                            truck = True
-                touch[i] = (ground, truck)
+                touch[i] = env._arm_contacts()
 
     @staticmethod
     def _finite(q: np.ndarray, qd: np.ndarray) -> np.ndarray:
@@ -327,16 +317,11 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
 
     def _fail(self, ids: list[int], u: np.ndarray) -> dict[str, Any]:
         """Envs whose physics failed: the single env's own report from its last valid step."""
-        infos = []
-        for i in ids:
+        def report(i: int):
             self._write_back(i)
-            obs, reward, terminated, truncated, info = self._env_list[i]._physics_failure(self._errors[i],
-                                                                                          u[i].tolist())
-            for k, v in obs.items():
-                self._obs[k][i] = v
-            self._rewards[i], self._terminations[i], self._truncations[i] = reward, terminated, truncated
-            infos.append(info)
-        return stack_infos(infos, ids, self.num_envs)
+            return self._env_list[i]._physics_failure(self._errors[i], u[i].tolist())
+
+        return self._reports(ids, report)
 
     def _conclude(self, ids: np.ndarray, u_all: np.ndarray) -> dict[str, Any]:
         """Soil, phases, counters, rewards, observations and info of the envs ``ids`` whose

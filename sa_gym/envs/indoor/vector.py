@@ -28,7 +28,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from sa_gym.envs._vector import BatchedVectorEnv, merge_infos, stack_infos, sum_terms
+from sa_gym.envs._vector import BatchedVectorEnv, merge_infos, sum_terms
 from sa_gym.envs.indoor.env import IndoorTeleopEnv
 from sa_gym.envs.indoor.tasks import update_task
 
@@ -147,18 +147,13 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
 
     def _fail(self, ids: list[int], u: np.ndarray) -> dict[str, Any]:
         """Envs whose physics failed: the single env's own report from its last valid step."""
-        infos = []
-        for i in ids:
+        def report(i: int):
             env = self.envs[i]
             env._last_obs = {k: v[i].copy() for k, v in self._obs.items()}
             env._last_pose = self._last_pose[i].copy()
-            obs, reward, terminated, truncated, info = env._physics_failure(self._errors[i], u[i],
-                                                                            bool(self._collided[i]))
-            for k, v in obs.items():
-                self._obs[k][i] = v
-            self._rewards[i], self._terminations[i], self._truncations[i] = reward, terminated, truncated
-            infos.append(info)
-        return stack_infos(infos, ids, self.num_envs)
+            return env._physics_failure(self._errors[i], u[i], bool(self._collided[i]))
+
+        return self._reports(ids, report)
 
     def _conclude(self, ids: np.ndarray, u: np.ndarray) -> dict[str, Any]:
         """Tasks, rewards, observations and info of the envs ``ids`` whose physics went well."""
