@@ -282,6 +282,7 @@ class BatchedVectorEnv(VectorEnv):
                 self._truncations[step_ids] |= self._elapsed[step_ids] >= self.max_episode_steps
         if len(reset_ids):
             merge_infos(infos, self._reset_envs(reset_ids, [None] * len(reset_ids), None))
+            self._retype_merged(infos)
             self._rewards[reset_ids] = 0.0
         self._autoreset = self._terminations | self._truncations
         return self._obs_copy(), self._rewards.copy(), self._terminations.copy(), self._truncations.copy(), infos
@@ -311,6 +312,11 @@ class BatchedVectorEnv(VectorEnv):
             self._rewards[i], self._terminations[i], self._truncations[i] = reward, terminated, truncated
             infos.append(info)
         return stack_infos(infos, ids, self.num_envs)
+
+    def _retype_merged(self, infos: dict[str, Any]) -> None:
+        """Hook, after the infos of two groups of envs were merged: retype the keys whose values
+        change type between envs. Gymnasium types a key by the lowest env that has it, the merge
+        by the group it came from first; only a subclass knows its envs' raw values."""
 
     def _after_reset(self, i: int) -> None:
         """Hook: copy what the batch keeps of env ``i`` after its reset."""

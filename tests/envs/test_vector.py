@@ -11,6 +11,9 @@ env axis (heading cosines come from ``math.cos`` per env in both).
 
 from __future__ import annotations
 
+import dataclasses
+import math
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -36,10 +39,19 @@ def assert_same(a, b, path="info"):
         assert isinstance(a, np.ndarray), f"{path}: {type(a).__name__} is not an array"
         assert a.dtype == b.dtype and a.shape == b.shape, f"{path}: {a.dtype}{a.shape} != {b.dtype}{b.shape}"
         if b.dtype == object:
-            assert all(x == y for x, y in zip(a.tolist(), b.tolist())), f"{path}: {a} != {b}"
-        else:
-            # NaN where gymnasium puts one (a None among floats) counts as equal
-            assert np.array_equal(a, b, equal_nan=b.dtype.kind == "f"), f"{path}: {a} != {b}"
+            for x, y in zip(a.tolist(), b.tolist()):
+                assert_same(x, y, path)
+        else:  # the bits: -0.0 is not 0.0, and a NaN is the NaN gymnasium writes for a None
+            assert a.tobytes() == b.tobytes(), f"{path}: {a} != {b}"
+        return
+    if isinstance(b, float):
+        assert type(a) is float and (a == b or (a != a and b != b)), f"{path}: {a!r} != {b!r}"
+        assert math.copysign(1.0, a) == math.copysign(1.0, b), f"{path}: {a!r} != {b!r} (sign of zero)"
+        return
+    if isinstance(b, tuple):
+        assert type(a) is tuple and len(a) == len(b), f"{path}: {a!r} != {b!r}"
+        for x, y in zip(a, b):
+            assert_same(x, y, path)
         return
     assert type(a) is type(b) and a == b, f"{path}: {a!r} != {b!r}"
 
@@ -145,10 +157,12 @@ def test_thread_count_changes_nothing():
             assert_same(x[k], y[k], f"step {t} [{k}]")
 
 
+@pytest.mark.parametrize("corrupt", [np.nan, 1e12], ids=["non-finite", "mujoco-warning"])
 @pytest.mark.parametrize("env_id", MAIN_IDS)
-def test_a_physics_failure_is_reported_as_the_single_env_does(env_id):
+def test_a_physics_failure_is_reported_as_the_single_env_does(env_id, corrupt):
     """A failing env is truncated with the single env's own report, autoresets next step; the
-    others go on."""
+    others go on. The excavator catches a NaN before the step; a velocity of 1e12 makes MuJoCo
+    warn (bad qvel) and reset the state during it."""
     native = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", num_threads=2)
     ref = reference(env_id, 3)
     native.reset(seed=1)
@@ -157,13 +171,16 @@ def test_a_physics_failure_is_reported_as_the_single_env_does(env_id):
     for t, a in enumerate(actions):
         if t == 5:  # env 1 meets a non-finite state in this step
             for env in (native.unwrapped.envs[1], ref.envs[1].unwrapped):
-                env.data.qvel[0] = np.nan
+                env.data.qvel[0] = corrupt
         out, rout = native.step(a), ref.step(a)
         for name, x, y in zip(("obs", "reward", "terminated", "truncated", "info"), out, rout):
             assert_same(x, y, f"step {t} {name}")
         if t == 5:
             assert out[3].tolist() == [False, True, False]
             assert out[4]["_physics_error"].tolist() == [False, True, False]
+            if "Excavator" in env_id:  # its check before the step, or MuJoCo's during it
+                want = "before the step" if corrupt != corrupt else "MuJoCo warning: bad qvel"
+                assert want in out[4]["physics_error"][1], out[4]["physics_error"][1]
         if t == 6:
             assert out[4]["_u_exec"].tolist() == [True, False, True]  # env 1 was reset instead
 
@@ -319,7 +336,8 @@ def test_excavator_steps_from_perturbed_states_equal_single_envs():
             draw = dict(fill=float(rng.choice([0.0, 0.04, 0.3, 0.99, 1.0, rng.uniform()])),
                         spill_run=float(rng.choice([0.0, 0.01, 0.05])), spill_counted=bool(rng.integers(2)),
                         phase=int(rng.integers(6)), contact=[bool(rng.integers(2)), bool(rng.integers(2))],
-                        levers=rng.integers(-1, 2, 4).tolist())
+                        levers=rng.integers(-1, 2, 4).tolist(), truck_load=float(rng.uniform(0.0, 1.3)),
+                        pile_height=float(rng.uniform(0.11, 0.15)), success=bool(rng.uniform() < 0.05))
             for env in (native.unwrapped.envs[i], ref.envs[i].unwrapped):
                 if env.soil is None:
                     continue
@@ -327,11 +345,20 @@ def test_excavator_steps_from_perturbed_states_equal_single_envs():
                 env.soil.spill_counted = draw["spill_counted"]
                 env._phase, env._contact = draw["phase"], list(draw["contact"])
                 env._counters._lever_state = list(draw["levers"])
+                env.soil.truck_load, env.soil.pile_height = draw["truck_load"], draw["pile_height"]
+                env._success = draw["success"]
 
     for t, _ in drive_excavators(native, ref, ops, 600, seed=9, before_step=perturb):
         if t % 50 == 7:  # what the envs hold between steps is their current state
             assert native.get_attr("phase") == ref.get_attr("phase")
             assert [c.as_dict() for c in native.get_attr("_counters")] == [c.as_dict() for c in ref.get_attr("_counters")]
+            for i in range(n):
+                a, b = native.unwrapped.envs[i], ref.envs[i].unwrapped
+                assert_same(dataclasses.asdict(a.soil), dataclasses.asdict(b.soil), f"step {t} soil {i}")
+                assert_same((tuple(a._tip_prev), a._contact == b._contact, a._cycle, a._success, a._phase),
+                            (tuple(b._tip_prev), True, b._cycle, b._success, b._phase), f"step {t} state {i}")
+                assert_same(a._last_obs, b._last_obs, f"step {t} last obs {i}")
+                assert_same(a._counters._lever_state == b._counters._lever_state, True, f"step {t} levers {i}")
     native.close()
     ref.close()
 
@@ -363,16 +390,63 @@ def test_the_tabulated_phase_machine_is_next_phase():
 def test_sum_terms_is_the_single_envs_sum_on_this_python():
     """Rewards of the vector envs: per env exactly ``sum()`` of the terms, whatever this
     Python's ``sum`` does with floats (left to right before 3.12, compensated from 3.12)."""
-    from sa_gym.envs import _vector
+    from sa_gym.envs._vector import sum_terms
 
     rng = np.random.default_rng(1)
     terms = [rng.normal(0, 10.0 ** e, 500) for e in (8, 0, -8, 3, -3, 0)]
     terms[1][:50] = -0.0
+    for t in terms:
+        t[50:60] = 0.0
     want = [sum(row) for row in zip(*(t.tolist() for t in terms))]
-    for sequential in (_vector._SEQUENTIAL_SUM, False):  # the fast path where it applies, and the general one
-        _vector_flag = _vector._SEQUENTIAL_SUM
-        try:
-            _vector._SEQUENTIAL_SUM = sequential
-            assert np.asarray(_vector.sum_terms(terms)).tolist() == want
-        finally:
-            _vector._SEQUENTIAL_SUM = _vector_flag
+    assert_same(tuple(np.asarray(sum_terms(terms)).tolist()), tuple(want), "rewards")
+
+
+def test_excavator_completion_time_typed_as_gymnasium_types_it_across_resets():
+    """``counters.completion_time`` is None before success and a float after: when env 0
+    autoresets (None) in the step env 1 succeeds (a float), gymnasium types the key by env 0 (an
+    object array); the native env's merged info must too, and the other way round."""
+    env_id = "sa_gym/ExcavatorTruckLoading-v0"
+    native = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", num_threads=1)
+    ref = reference(env_id, 2)
+    native.reset(seed=0)
+    ref.reset(seed=0)
+
+    def finish_a_cycle_loaded(i):  # the next step completes a cycle with the load target reached
+        for env in (native.unwrapped.envs[i], ref.envs[i].unwrapped):
+            env._phase, env.soil.fill, env.soil.truck_load = 3, 0.0, 2.0
+
+    a = np.zeros((2, 4))
+    kinds = []
+    for t, i in enumerate((0, 1, None, 0)):
+        if i is not None:
+            finish_a_cycle_loaded(i)
+        out, rout = native.step(a), ref.step(a)
+        for name, x, y in zip(("obs", "reward", "terminated", "truncated", "info"), out, rout):
+            assert_same(x, y, f"step {t} {name}")
+        kinds.append(out[4]["counters"]["completion_time"].dtype.kind)
+    assert kinds == ["f", "O", "O", "f"], kinds  # typed by env 0: a float, then None (reset), ...
+    native.close()
+    ref.close()
+
+
+def test_excavator_settings_set_on_every_env_are_taken_over_and_differing_ones_refused():
+    """The batch steps every env with one setting: one set on all envs (``set_attr``) is taken
+    over at the next step; envs that differ are refused, naming the setting."""
+    env_id = "sa_gym/ExcavatorTruckLoading-v0"
+    native = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", num_threads=1)
+    ref = reference(env_id, 2)
+    native.reset(seed=0)
+    ref.reset(seed=0)
+    for v in (native, ref):
+        v.set_attr("terminate_on_success", False)
+    for env in (native.unwrapped.envs[0], ref.envs[0].unwrapped):
+        env._phase, env.soil.fill, env.soil.truck_load = 3, 0.0, 2.0
+    out, rout = native.step(np.zeros((2, 4))), ref.step(np.zeros((2, 4)))
+    assert out[4]["success"].tolist() == [True, False] and not out[2].any()
+    for name, x, y in zip(("obs", "reward", "terminated", "truncated", "info"), out, rout):
+        assert_same(x, y, f"{name}")
+    native.unwrapped.envs[1]._w = (2.0,) + native.unwrapped.envs[1]._w[1:]
+    with pytest.raises(ValueError, match=r"envs\[0\] and envs\[1\] differ in _w"):
+        native.step(np.zeros((2, 4)))
+    native.close()
+    ref.close()

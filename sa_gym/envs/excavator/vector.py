@@ -18,8 +18,11 @@ with ``s + i``):
 
 Each batched operation is the single env's elementwise arithmetic broadcast over the env axis,
 in the same order; the trigonometry comes from ``math`` per env as in the single env, and each
-env's reward is the single env's ``sum`` of its terms. So the results are equal bit for bit,
-not only close.
+env's reward is the single env's ``sum`` of its terms. (``np.minimum``/``np.maximum`` stand for
+Python's ``min``/``max``; they differ only in which zero a tie of ``0.0`` and ``-0.0`` gives,
+and no value clamped here can be ``-0.0``.) So the results are equal bit for bit, not only
+close. The settings (reward weights, soil, phase and counter constants, the time step) are one
+for the whole batch.
 
 Between steps the batch holds the soil, phase, counter and contact state of every env in
 arrays. Reading :attr:`envs` (as ``call``, ``get_attr``, ``render`` and SB3's ``env_method``
@@ -107,23 +110,8 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
     def __init__(self, num_envs: int = 1, *, max_episode_steps: int | None = None,
                  num_threads: int | None = None, **env_kwargs: Any):
         super().__init__(num_envs, max_episode_steps=max_episode_steps, num_threads=num_threads, **env_kwargs)
-        n, first = self.num_envs, self._env_list[0]
-        g, sp, pp = first.geometry, first.soil_params, first.phase_params
-        self._arm = (g.boom_foot_x, g.boom_foot_z, g.boom_length, g.stick_length, g.bucket_length, g.bucket_depth)
-        self._cyl = first._cyl
-        self._obs_lo, self._obs_hi = first._obs_lo, first._obs_hi
-        self._w = first._w
-        self._dt = first.control_dt
-        self._load_target = first.load_target
-        self._terminate = first.terminate_on_success
-        self._soil = (sp.bucket_capacity, sp.fill_efficiency * sp.bucket_width, sp.max_cut_depth,
-                      math.cos(sp.max_attack_angle), sp.hold_tilt, sp.empty_tilt, sp.pour_rate * first.control_dt,
-                      sp.spill_event_volume)
-        self._phase_thresholds = (pp.loaded_fill, pp.empty_fill, pp.swing_tolerance, pp.pose_tolerance)
-        self._phase_table = phase_table(pp)
-        cc = first._counters.config
-        self._levers_on_off = (cc.on_threshold, cc.off_threshold)
-        self._joint_tol = np.array(cc.joint_tolerance, dtype=np.float64)
+        n = self.num_envs
+        self._configure(self._env_list[0])
 
         def zeros(*shape, dtype=np.float64):
             return np.zeros((n, *shape), dtype)
@@ -165,6 +153,33 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
             self._names[i] = KEY_POSE_NAMES
 
     # ------------------------------------------------------------------- the single envs
+    @staticmethod
+    def _settings(env: ExcavatorTruckLoadingEnv) -> tuple:
+        """What the batch reads of an env's settings (one value for the whole batch)."""
+        return (env.geometry, env._cyl, env._obs_lo.tobytes(), env._obs_hi.tobytes(), env._w, env.control_dt,
+                env.load_target, env.terminate_on_success, env.soil_params, env.phase_params,
+                env._counters.config)
+
+    def _configure(self, first: ExcavatorTruckLoadingEnv) -> None:
+        """The batch's constants from the settings of ``first`` (the same in every env)."""
+        self._settings_key = self._settings(first)
+        g, sp, pp = first.geometry, first.soil_params, first.phase_params
+        self._arm = (g.boom_foot_x, g.boom_foot_z, g.boom_length, g.stick_length, g.bucket_length, g.bucket_depth)
+        self._cyl = first._cyl
+        self._obs_lo, self._obs_hi = first._obs_lo, first._obs_hi
+        self._w = first._w
+        self._dt = first.control_dt
+        self._load_target = first.load_target
+        self._terminate = first.terminate_on_success
+        self._soil = (sp.bucket_capacity, sp.fill_efficiency * sp.bucket_width, sp.max_cut_depth,
+                      math.cos(sp.max_attack_angle), sp.hold_tilt, sp.empty_tilt, sp.pour_rate * first.control_dt,
+                      sp.spill_event_volume)
+        self._phase_thresholds = (pp.loaded_fill, pp.empty_fill, pp.swing_tolerance, pp.pose_tolerance)
+        self._phase_table = phase_table(pp)
+        cc = first._counters.config
+        self._levers_on_off = (cc.on_threshold, cc.off_threshold)
+        self._joint_tol = np.array(cc.joint_tolerance, dtype=np.float64)
+
     @property
     def envs(self) -> list[ExcavatorTruckLoadingEnv]:
         """The single envs, holding their current state (written back from the batch)."""
@@ -178,6 +193,21 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
     @envs.setter
     def envs(self, value: list[ExcavatorTruckLoadingEnv]) -> None:
         self._env_list = value
+
+    def _check_settings(self) -> None:
+        """After the envs were handed out: take over settings changed on all of them alike;
+        refuse settings that differ between envs."""
+        names = ("geometry", "_cyl", "_obs_lo", "_obs_hi", "_w", "control_dt", "load_target",
+                 "terminate_on_success", "soil_params", "phase_params", "_counters.config")
+        keys = [self._settings(env) for env in self._env_list]
+        for i, key in enumerate(keys[1:], start=1):
+            if key != keys[0]:
+                name = next(nm for nm, a, b in zip(names, keys[0], key) if a != b)
+                raise ValueError(f"envs[0] and envs[{i}] differ in {name}: the excavator vector env steps all "
+                                 "its envs with one setting; give every env the same value (set_attr with one "
+                                 "value) or build the vector env with it")
+        if keys[0] != self._settings_key:
+            self._configure(self._env_list[0])
 
     def _reset_envs(self, ids: np.ndarray, seeds: list, options: dict | None) -> dict[str, Any]:
         stale = self._stale
@@ -281,6 +311,7 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
     def _step_envs(self, ids: np.ndarray, actions: np.ndarray) -> dict[str, Any]:
         envs = self._env_list
         if self._stale:
+            self._check_settings()
             for i in range(self.num_envs):
                 self._read(i)
             self._stale = False
@@ -313,7 +344,18 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
             infos = self._conclude(ok, u)
         if failed:
             merge_infos(infos, self._fail(failed, u))
+            self._retype_merged(infos)
         return infos
+
+    def _retype_merged(self, infos: dict[str, Any]) -> None:
+        # counters.completion_time is None before success and a float after it: rebuilt from
+        # every env's value, typed by the lowest env as gymnasium types it
+        counters = infos.get("counters")
+        if counters is None or "completion_time" not in counters:
+            return
+        ids = np.flatnonzero(counters["_completion_time"])
+        values = [self._completion[i].item() if self._completed[i] else None for i in ids]
+        counters["completion_time"] = stack_column(values, ids, self.num_envs)
 
     def _fail(self, ids: list[int], u: np.ndarray) -> dict[str, Any]:
         """Envs whose physics failed: the single env's own report from its last valid step."""
@@ -501,9 +543,13 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         obs["truck_load"][sel] = obs32[:, 17:18]
 
         # -- info, in the vector form (_info) --------------------------------------------------
-        masks = np.zeros((40, n), np.bool_)  # a mask per key: separate arrays, one allocation
+        masks = np.zeros((40, n), np.bool_)  # a mask per key (40 keys): separate arrays, one allocation
         masks[:, ids] = True
-        next_mask = iter(masks).__next__
+        spare = iter(masks)
+
+        def next_mask() -> np.ndarray:
+            mask = next(spare, None)
+            return masks[0].copy() if mask is None else mask
         every = m == n
 
         def full(values, dtype, shape=()):
