@@ -203,8 +203,8 @@ class BatchedVectorEnv(VectorEnv):
         self.num_threads = min(integer("num_threads", num_threads, low=1, high=MAX_THREADS,
                                        fix="threads stepping the physics (None: one per core)"), self.num_envs)
         self.env_kwargs = dict(env_kwargs)
-        self.envs: list[gym.Env] = [self.env_class(**env_kwargs) for _ in range(self.num_envs)]
-        first = self.envs[0]
+        self._env_list: list[gym.Env] = [self.env_class(**env_kwargs) for _ in range(self.num_envs)]
+        first = self._env_list[0]
         self.single_observation_space = first.observation_space
         self.single_action_space = first.action_space
         self.observation_space = batch_space(first.observation_space, self.num_envs)
@@ -220,6 +220,12 @@ class BatchedVectorEnv(VectorEnv):
         self._elapsed = np.zeros(self.num_envs, np.int64)
         self._was_reset = np.zeros(self.num_envs, np.bool_)
         self._pool = ThreadPoolExecutor(self.num_threads - 1) if self.num_threads > 1 else None
+
+    @property
+    def envs(self) -> list[gym.Env]:
+        """The single envs (a subclass that keeps their state in arrays between steps writes it
+        back before handing them out)."""
+        return self._env_list
 
     # -------------------------------------------------------------------------- threads
     def _parallel(self, fn, ids: np.ndarray) -> None:
@@ -290,7 +296,7 @@ class BatchedVectorEnv(VectorEnv):
     def _reset_envs(self, ids: np.ndarray, seeds: list, options: dict | None) -> dict[str, Any]:
         infos = []
         for i, s in zip(ids, seeds):
-            obs, info = self.envs[i].reset(seed=s, options=options)
+            obs, info = self._env_list[i].reset(seed=s, options=options)
             for k, v in obs.items():
                 self._obs[k][i] = v
             self._after_reset(int(i))
@@ -361,7 +367,7 @@ class BatchedVectorEnv(VectorEnv):
         if self._pool is not None:
             self._pool.shutdown(wait=True)
             self._pool = None
-        for env in self.envs:
+        for env in self._env_list:
             env.close()
 
 

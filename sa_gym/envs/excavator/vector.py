@@ -190,10 +190,6 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         self._stale = True
         return self._env_list
 
-    @envs.setter
-    def envs(self, value: list[ExcavatorTruckLoadingEnv]) -> None:
-        self._env_list = value
-
     def _check_settings(self) -> None:
         """After the envs were handed out: take over settings changed on all of them alike;
         refuse settings that differ between envs."""
@@ -208,12 +204,6 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
                                  "value) or build the vector env with it")
         if keys[0] != self._settings_key:
             self._configure(self._env_list[0])
-
-    def _reset_envs(self, ids: np.ndarray, seeds: list, options: dict | None) -> dict[str, Any]:
-        stale = self._stale
-        infos = super()._reset_envs(ids, seeds, options)
-        self._stale = stale  # the reset envs were read by _after_reset, the others written back
-        return infos
 
     def _after_reset(self, i: int) -> None:
         self._read(i)
