@@ -271,3 +271,11 @@ def test_dt_is_the_control_period_so_latency_in_seconds_works():
         seen.append(info["command_age"])
     assert seen == [-1, -1, -1, 3, 3]  # 0.3 s = 3 steps of 0.1 s
     rec.close()
+
+
+def test_start_noise_of_negative_zero_is_zero():
+    """``start_noise=-0.0`` passes the ``>= 0`` check; it must act as 0 (numpy's uniform refuses
+    the bounds ``(0.0, -0.0)``)."""
+    a, b = ExcavatorTruckLoadingEnv(start_noise=-0.0), ExcavatorTruckLoadingEnv(start_noise=0.0)
+    assert math.copysign(1.0, a.start_noise) == 1.0
+    assert np.array_equal(a.reset(seed=0)[0]["joint_pos"], b.reset(seed=0)[0]["joint_pos"])

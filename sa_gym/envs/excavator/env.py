@@ -216,7 +216,7 @@ class ExcavatorTruckLoadingEnv(gym.Env):
                 "physics steps per control step); e.g. control_dt=0.1 with timestep=0.02"
             )
         self.render_mode = choice("render_mode", render_mode, (None, *self.metadata["render_modes"]))
-        self.start_noise = real("start_noise", start_noise, low=0.0, fix="rad")
+        self.start_noise = real("start_noise", start_noise, low=0.0, fix="rad") + 0.0  # -0.0 -> 0.0
         self.load_target = self.n_cycles * load_per_cycle
         self.randomize_scene = flag("randomize_scene", randomize_scene)
         self.terminate_on_success = flag("terminate_on_success", terminate_on_success)
