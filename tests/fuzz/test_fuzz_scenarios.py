@@ -266,6 +266,15 @@ def test_scenario_envs_deep(case, fuzz_helpers):
 
 # ---------------------------------------------------------------------------------------
 # random_scenario arguments
+def _whole(v, low: int) -> bool:
+    """The integer rule of ``sa_gym.envs._params.integer``: ints and integral floats (``2.0``)."""
+    if isinstance(v, bool):
+        return False
+    if isinstance(v, (int, np.integer)):
+        return v >= low
+    return isinstance(v, float) and math.isfinite(v) and v.is_integer() and v >= low
+
+
 BAD_COMMON = st.sampled_from([math.nan, math.inf, -math.inf, "3", None, True, False, 1 + 0j, [1.0]])
 
 
@@ -276,7 +285,7 @@ def random_scenario_args(draw):
     if name == "seed":
         v = draw(st.one_of(st.none(), st.integers(0, 2**32), st.integers(0, 99).map(np.int64),
                            st.integers(-5, -1), st.floats(0.5, 9.5), BAD_COMMON))
-        good = v is None or (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 0)
+        good = v is None or _whole(v, 0)
         return {name: v}, "accept" if good else "bad"
     if name == "size":
         v = draw(st.one_of(st.tuples(st.floats(6.0, 30.0), st.floats(5.0, 30.0)),
@@ -288,13 +297,13 @@ def random_scenario_args(draw):
         return {name: v}, "accept" if good else "bad"
     if name == "n_objects":
         v = draw(st.one_of(st.integers(0, 5), st.integers(-5, -1), st.floats(0.5, 4.5), BAD_COMMON))
-        good = isinstance(v, int) and not isinstance(v, bool) and v >= 0
+        good = _whole(v, 0)
         return {name: v}, "accept" if good else "bad"
     if name in ("docking_table", "gap"):
         v = draw(st.one_of(st.booleans(), st.sampled_from([np.True_, "no", "False", 2, None, 1.0])))
         return {name: v}, "accept" if isinstance(v, (bool, np.bool_)) else "bad"
     v = draw(st.one_of(st.integers(1, 100), st.integers(-5, 0), st.floats(0.5, 9.5), BAD_COMMON))
-    good = isinstance(v, int) and not isinstance(v, bool) and v >= 1
+    good = _whole(v, 1)
     return {name: v}, "accept" if good else "bad"
 
 
