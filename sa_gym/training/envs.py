@@ -123,6 +123,16 @@ ASSISTANCE_WRAPPERS: dict[str, WrapperFactory | None] = {
 }
 
 
+#: the factories whose vector versions the native backend uses (a name registered anew, with
+#: ``replace=True``, has none: it trains on single envs)
+_VECTOR_GUIDANCE = {"none": None, "hint": GUIDANCE_WRAPPERS["hint"]}
+_VECTOR_ASSISTANCE = {"none": None, "blend": ASSISTANCE_WRAPPERS["blend"]}
+
+
+def _has_vector_version(registry: dict, built_in: dict, name: str) -> bool:
+    return name in built_in and name in registry and registry[name] is built_in[name]
+
+
 def register_guidance(name: str, factory: WrapperFactory | Callable[..., gym.Env] | None,
                       retention_kwargs: Mapping[str, Any] | None = None, replace: bool = False) -> None:
     """Add a guidance factory (a :class:`WrapperFactory` or a plain callable)."""
@@ -301,7 +311,8 @@ def native_supported(env_id: str, *, guidance: str = "none", assistance: str = "
 
     spec = gym.registry.get(env_id)
     native = spec is not None and str(spec.vector_entry_point or "").startswith("sa_gym.")  # reset_mask support
-    return (native and guidance in ("none", "hint") and assistance in ("none", "blend")
+    return (native and _has_vector_version(GUIDANCE_WRAPPERS, _VECTOR_GUIDANCE, guidance)
+            and _has_vector_version(ASSISTANCE_WRAPPERS, _VECTOR_ASSISTANCE, assistance)
             and (reward_shaping is None or reward_shaping in VECTOR_REWARD_SHAPINGS))
 
 
@@ -314,15 +325,17 @@ def _native_vec_env(env_id: str, n_envs: int, seed: int, *, guidance, assistance
 
     lookup(GUIDANCE_WRAPPERS, "guidance", guidance)
     lookup(ASSISTANCE_WRAPPERS, "assistance", assistance)
-    wrapped = {f"guidance={guidance!r}": guidance not in ("none", "hint"),
-               f"assistance={assistance!r}": assistance not in ("none", "blend"),
+    wrapped = {f"guidance={guidance!r}": not _has_vector_version(GUIDANCE_WRAPPERS, _VECTOR_GUIDANCE, guidance),
+               f"assistance={assistance!r}": not _has_vector_version(ASSISTANCE_WRAPPERS, _VECTOR_ASSISTANCE,
+                                                                     assistance),
                f"reward_shaping={reward_shaping!r}": (reward_shaping is not None
                                                       and reward_shaping not in VECTOR_REWARD_SHAPINGS)}
     if any(wrapped.values()):
         names = [k for k, v in wrapped.items() if v]
-        raise ValueError(f"vec_env='native' has vector versions of guidance='hint', assistance='blend', the intent "
-                         f"observation and reward_shaping in {sorted(VECTOR_REWARD_SHAPINGS)} only, but {names} "
-                         "ask for single-env wrappers; use vec_env='dummy' with them")
+        raise ValueError(f"vec_env='native' has vector versions of the built-in guidance='hint' and "
+                         f"assistance='blend', the intent observation and reward_shaping in "
+                         f"{sorted(VECTOR_REWARD_SHAPINGS)} only, but {names} ask for single-env wrappers (or "
+                         "replaced built-in ones); use vec_env='dummy' with them")
     if assistance_kwargs and assistance == "none":
         raise ValueError(f"assistance_kwargs={dict(assistance_kwargs)!r} were given but assistance='none' "
                          "builds no wrapper; drop them or choose an assistance")

@@ -87,8 +87,8 @@ def test_native_backend_refuses_single_env_wrappers(monkeypatch):
     from sa_gym.training import envs as T
 
     monkeypatch.setitem(T.GUIDANCE_WRAPPERS, "plain", T.WrapperFactory("plain", lambda env: env))
-    with pytest.raises(ValueError, match=r"vec_env='native' has vector versions of guidance='hint', "
-                                         r"assistance='blend', "
+    with pytest.raises(ValueError, match=r"vec_env='native' has vector versions of the built-in guidance='hint' "
+                                         r"and assistance='blend', "
                                          r"the intent observation and reward_shaping in \['phase_progress'\] only, "
                                          r"but \[\"guidance='plain'\"\]"):
         make_vec_env("sa_gym/IndoorTeleop-v0", 2, vec_env="native", guidance="plain")
@@ -100,6 +100,21 @@ def test_native_backend_refuses_single_env_wrappers(monkeypatch):
     assert T.native_supported("sa_gym/ExcavatorTruckLoading-v0", guidance="hint", reward_shaping="phase_progress")
     with pytest.raises(ValueError, match="guidance='none' builds no wrapper"):
         make_vec_env("sa_gym/IndoorTeleop-v0", 2, vec_env="native", wrapper_kwargs={"mode": "pose"})
+
+
+def test_a_replaced_built_in_wrapper_trains_on_single_envs(monkeypatch):
+    """``register_guidance("hint", ..., replace=True)``: the native backend's vector hint is the
+    built-in one's, so the replaced name is a single-env wrapper (training and evaluation
+    envs then get the same wrapper)."""
+    from sa_gym.training import envs as T
+
+    monkeypatch.setitem(T.GUIDANCE_WRAPPERS, "hint", T.WrapperFactory("hint", lambda env, **kw: env))
+    assert not T.native_supported("sa_gym/ExcavatorTruckLoading-v0", guidance="hint")
+    with pytest.raises(ValueError, match=r"\[\"guidance='hint'\"\] ask for single-env wrappers \(or replaced built-in"):
+        make_vec_env("sa_gym/ExcavatorTruckLoading-v0", 2, vec_env="native", guidance="hint")
+    auto = make_vec_env("sa_gym/ExcavatorTruckLoading-v0", 2, guidance="hint")
+    assert type(auto).__name__ == "DummyVecEnv"
+    auto.close()
     with pytest.raises(ValueError, match="must be 'dummy', 'subproc', 'native' or 'auto'"):
         make_vec_env("sa_gym/IndoorTeleop-v0", 2, vec_env="threads")
 
@@ -120,7 +135,7 @@ def test_native_backend_with_batched_assistance_follows_dummy_vec_env():
     assert obs.keys() == robs.keys() and all(np.allclose(obs[k], robs[k], rtol=0, atol=1e-6) for k in obs)
     for t in range(60):
         actions = rng.uniform(-1.0, 1.0, (3, 3)).astype(np.float32)
-        (obs, rew, done, infos), (robs, rrew, rdone, rinfos) = native.step(actions), dummy.step(actions)
+        (obs, rew, done, _), (robs, rrew, rdone, _) = native.step(actions), dummy.step(actions)
         assert all(np.allclose(obs[k], robs[k], rtol=0, atol=1e-6) for k in obs), t
         assert np.allclose(rew, rrew, rtol=0, atol=1e-6) and np.array_equal(done, rdone), t
     native.close()
