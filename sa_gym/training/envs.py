@@ -253,7 +253,8 @@ def make_vec_env(env_id: str, n_envs: int = 4, seed: int = 0, guidance: str = "n
             bit for bit), with the intent observation through
             :class:`~sa_gym.wrappers.VectorIntentObservation` and a reward shaping through
             :data:`~sa_gym.training.shaping.VECTOR_REWARD_SHAPINGS`; not with guidance or
-            assistance names registered without a vector version).
+            assistance names registered without a vector version, nor with ``"hint"`` or
+            ``"blend"`` replaced through ``register_*(..., replace=True)``).
 
     The other arguments are those of :func:`make_env`; all envs share ``wrapper_kwargs`` (one
     task structure).
@@ -304,8 +305,8 @@ def native_supported(env_id: str, *, guidance: str = "none", assistance: str = "
                      intent_observation: bool = False, reward_shaping: str | None = None) -> bool:
     """Whether ``make_vec_env(..., vec_env="native")`` can build this configuration: the id
     has one of sa_gym's native vector envs, and the wrappers asked for have vector versions (guidance
-    ``"none"`` or ``"hint"``, assistance ``"none"`` or ``"blend"``, the intent observation, the
-    reward shapings of :data:`~sa_gym.training.shaping.VECTOR_REWARD_SHAPINGS`)."""
+    ``"none"`` or the built-in ``"hint"``, assistance ``"none"`` or the built-in ``"blend"``, the
+    intent observation, the reward shapings of :data:`~sa_gym.training.shaping.VECTOR_REWARD_SHAPINGS`)."""
     import sa_gym  # noqa: F401  (registers the ids)
     from sa_gym.training.shaping import VECTOR_REWARD_SHAPINGS
 
