@@ -140,10 +140,11 @@ def test_successful_episodes_terminate_and_autoreset_alike():
     native.close()
 
 
-def test_thread_count_changes_nothing():
+@pytest.mark.parametrize("vector_class", [IndoorTeleopVectorEnv, ExcavatorTruckLoadingVectorEnv])
+def test_thread_count_changes_nothing(vector_class):
     runs = []
     for threads in (1, 3):
-        env = IndoorTeleopVectorEnv(4, max_episode_steps=40, num_threads=threads)
+        env = vector_class(4, max_episode_steps=40, num_threads=threads)
         assert env.num_threads == threads
         obs, _ = env.reset(seed=7)
         trace = [obs]
@@ -280,6 +281,18 @@ def drive_excavators(native, ref, ops, steps, seed, before_step=None):
         yield t, out
 
 
+def assert_same_data(a, b, path):
+    """Two MjData alike: the state a step continues from, and the derived fields of the last
+    substep (positions, contacts, warnings) that the single env leaves in its data."""
+    for name in ("time", "qpos", "qvel", "act", "ctrl", "qacc_warmstart", "qacc", "xpos", "xquat", "geom_xpos",
+                 "actuator_force", "qfrc_constraint"):
+        assert_same(np.asarray(getattr(a, name)), np.asarray(getattr(b, name)), f"{path}.{name}")
+    assert a.ncon == b.ncon, f"{path}.ncon {a.ncon} != {b.ncon}"
+    assert_same(a.contact.geom.copy(), b.contact.geom.copy(), f"{path}.contact.geom")
+    assert_same(a.contact.dist.copy(), b.contact.dist.copy(), f"{path}.contact.dist")
+    assert [(w.lastinfo, w.number) for w in a.warning] == [(w.lastinfo, w.number) for w in b.warning], path
+
+
 def test_excavators_through_whole_cycles_equal_single_envs():
     """Experts and novices load trucks: digging, pouring into the truck, back onto the pile and
     onto the ground, spill events, completed cycles (new key poses, per-cycle counters), success
@@ -359,6 +372,7 @@ def test_excavator_steps_from_perturbed_states_equal_single_envs():
                             (tuple(b._tip_prev), True, b._cycle, b._success, b._phase), f"step {t} state {i}")
                 assert_same(a._last_obs, b._last_obs, f"step {t} last obs {i}")
                 assert_same(a._counters._lever_state == b._counters._lever_state, True, f"step {t} levers {i}")
+                assert_same_data(a.data, b.data, f"step {t} data {i}")
     native.close()
     ref.close()
 
@@ -448,5 +462,31 @@ def test_excavator_settings_set_on_every_env_are_taken_over_and_differing_ones_r
     native.unwrapped.envs[1]._w = (2.0,) + native.unwrapped.envs[1]._w[1:]
     with pytest.raises(ValueError, match=r"envs\[0\] and envs\[1\] differ in _w"):
         native.step(np.zeros((2, 4)))
+    native.close()
+    ref.close()
+
+
+def test_excavator_model_edits_through_envs_are_stepped():
+    """Each env's physics runs on that env's own model: a model edited through ``envs`` (here
+    the boom's damping of env 1) is what the next steps simulate, as in a single env."""
+    env_id = "sa_gym/ExcavatorTruckLoading-v0"
+    native = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", num_threads=2)
+    ref = reference(env_id, 2)
+    native.reset(seed=4)
+    ref.reset(seed=4)
+    actions = held_actions(native.action_space, 60, 4, hold=10)
+    for a in actions[:20]:
+        native.step(a)
+        ref.step(a)
+    for env in (native.unwrapped.envs[1], ref.envs[1].unwrapped):
+        env.model.dof_damping[1] *= 5.0
+    before = native.unwrapped.envs[0].data.qpos.copy(), native.unwrapped.envs[1].data.qpos.copy()
+    for t, a in enumerate(actions[20:]):
+        out, rout = native.step(a), ref.step(a)
+        for name, x, y in zip(("obs", "reward", "terminated", "truncated", "info"), out, rout):
+            assert_same(x, y, f"step {t} {name}")
+    for i in range(2):
+        assert_same_data(native.unwrapped.envs[i].data, ref.envs[i].unwrapped.data, f"data {i}")
+    assert not np.array_equal(before[1], native.unwrapped.envs[1].data.qpos)
     native.close()
     ref.close()

@@ -5,8 +5,10 @@ vectorization_mode="vector_entry_point")``. Env ``i`` gives exactly what
 :class:`ExcavatorTruckLoadingEnv` gives with the same seed (``reset(seed=s)`` seeds env ``i``
 with ``s + i``):
 
-* per env, on ``num_threads`` threads: the physics (``mj_step`` releases the GIL), the
-  physics check and the arm's contacts with ground and truck;
+* the physics of all envs in one call of MuJoCo's :class:`mujoco.batch.Batch` (its own
+  pool of ``num_threads`` threads, in C: bit-identical to ``mj_step`` on each env's data), each
+  env on its own model; then, for the whole batch, the physics check; per env only where the
+  arm touches something, its contacts with ground and truck;
 * for the whole batch in NumPy: the arm's points, the soil step
   (:func:`~sa_gym.envs.excavator.soil.soil_step`: digging, pouring into the truck, back onto
   the pile or onto the ground, spill events), the phase machine
@@ -24,10 +26,11 @@ and no value clamped here can be ``-0.0``.) So the results are equal bit for bit
 close. The settings (reward weights, soil, phase and counter constants, the time step) are one
 for the whole batch.
 
-Between steps the batch holds the soil, phase, counter and contact state of every env in
-arrays. Reading :attr:`envs` (as ``call``, ``get_attr``, ``render`` and SB3's ``env_method``
-do) first writes that state back into the single envs, and the next step reads it from them
-again, so what one finds in (or changes on) ``envs[i]`` is always the env's current state.
+Between steps the batch holds the physics (in the ``Batch``, one ``mjData`` per env), soil,
+phase, counter and contact state of every env. Reading :attr:`envs` (as ``call``,
+``get_attr``, ``render`` and SB3's ``env_method`` do) first writes that state back into the
+single envs (their ``data`` whole, derived fields included), and the next step reads it from
+them again, so what one finds in (or changes on) ``envs[i]`` is always the env's current state.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ import math
 from typing import Any
 
 import mujoco
+import mujoco.batch
 import numpy as np
 
 from sa_gym.envs._vector import BatchedVectorEnv, merge_infos, stack_column, sum_terms
@@ -51,6 +55,7 @@ from sa_gym.envs.excavator.phases import (
 
 _PHASE_NAMES = np.array(PHASES, dtype=object)
 _TWO_PI = 2.0 * math.pi
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION  #: everything a step continues from
 
 
 def phase_table(params: PhaseParams) -> np.ndarray:
@@ -96,7 +101,8 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
     Args:
         num_envs: the number of excavators.
         max_episode_steps: the ``TimeLimit`` (``gym.make_vec`` passes the registration's 3000).
-        num_threads: threads stepping the physics (``None``: one per core).
+        num_threads: threads of the ``mujoco.batch.Batch`` stepping the physics (``None``: one
+            per core); results do not depend on it.
         **env_kwargs: :class:`~sa_gym.envs.excavator.env.ExcavatorTruckLoadingEnv` arguments,
             the same for every env.
     """
@@ -143,11 +149,25 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         self._cycle_columns = [np.full(n, None, dtype=object) for _ in range(3)]
         self._ready = zeros(dtype=np.bool_)  # reset at least once
         # one step's physics, per env
-        self._qb, self._q, self._qd = zeros(4), zeros(4), zeros(4)
+        self._qb, self._joints = zeros(4), zeros(8)  # joint positions before; positions, velocities after
+        self._q, self._qd = self._joints[:, :4], self._joints[:, 4:]
         self._touch = zeros(2, dtype=np.bool_)
         self._errors: list[str | None] = [None] * n  # why env i's physics failed (where _failing)
         self._failing = zeros(dtype=np.bool_)
-        self._views: list[tuple] = [()] * n  # per env: qpos, qvel, ctrl, substeps, their seconds
+        # the physics: one MjData per env in the Batch, each env on its own model
+        envs = self._env_list
+        self._batch = mujoco.batch.Batch(envs[0].model, n, nthread=self.num_threads, persistent=True)
+        self._batch.set_models([env.model for env in envs])
+        b = self._batch
+        self._b_qpos, self._b_qvel, self._b_ctrl, self._b_time = (b.bind(f) for f in ("qpos", "qvel", "ctrl", "time"))
+        self._b_ncon = b.bind("ncon").reshape(n)
+        w = [w for _, w in envs[0]._warn_idx]  # the warnings the single env checks: consecutive
+        self._b_warn = b.warning[:, w[0]:w[-1] + 1, 1]  # their counts (a live view)
+        assert self._b_warn.shape[1] == len(w) == w[-1] - w[0] + 1
+        self._warn_base = zeros(len(w), dtype=self._b_warn.dtype)  # their counts after the last check
+        self._span = zeros()  # a step's seconds
+        self._unchecked = zeros(dtype=np.bool_)  # read from the env since the last finiteness check
+        self._halted = zeros(dtype=np.bool_)  # truncated by a physics failure, not yet reset
         self._names = np.full(n, None, dtype=object)
         for i in range(n):
             self._names[i] = KEY_POSE_NAMES
@@ -158,7 +178,7 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         """What the batch reads of an env's settings (one value for the whole batch)."""
         return (env.geometry, env._cyl, env._obs_lo.tobytes(), env._obs_hi.tobytes(), env._w, env.control_dt,
                 env.load_target, env.terminate_on_success, env.soil_params, env.phase_params,
-                env._counters.config)
+                env._counters.config, env._n_sub)
 
     def _configure(self, first: ExcavatorTruckLoadingEnv) -> None:
         """The batch's constants from the settings of ``first`` (the same in every env)."""
@@ -169,6 +189,7 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         self._obs_lo, self._obs_hi = first._obs_lo, first._obs_hi
         self._w = first._w
         self._dt = first.control_dt
+        self._n_sub = first._n_sub
         self._load_target = first.load_target
         self._terminate = first.terminate_on_success
         self._soil = (sp.bucket_capacity, sp.fill_efficiency * sp.bucket_width, sp.max_cut_depth,
@@ -194,7 +215,7 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         """After the envs were handed out: take over settings changed on all of them alike;
         refuse settings that differ between envs."""
         names = ("geometry", "_cyl", "_obs_lo", "_obs_hi", "_w", "control_dt", "load_target",
-                 "terminate_on_success", "soil_params", "phase_params", "_counters.config")
+                 "terminate_on_success", "soil_params", "phase_params", "_counters.config", "the substeps")
         keys = [self._settings(env) for env in self._env_list]
         for i, key in enumerate(keys[1:], start=1):
             if key != keys[0]:
@@ -238,8 +259,14 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         self._cycle_tuples(i, c)
         for k, v in env._last_obs.items():
             self._obs[k][i] = v
-        d = env.data
-        self._views[i] = (d.qpos, d.qvel, d.ctrl, env._n_sub, env._n_sub * env.model.opt.timestep)
+        d, b = env.data, self._batch
+        mujoco.mj_getState(env.model, d, b.state[i], _STATE)
+        for k, w in enumerate(d.warning):
+            b.warning[i, k] = (w.lastinfo, w.number)
+        self._warn_base[i] = env._warn_count
+        self._span[i] = env._n_sub * env.model.opt.timestep
+        self._unchecked[i] = True
+        self._halted[i] = env._physics_error is not None
 
     def _cycle_tuples(self, i: int, counters) -> None:
         for column, values in zip(self._cycle_columns, (counters.cycle_times, counters.cycle_actions,
@@ -251,6 +278,7 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         if not self._ready[i]:
             return
         env = self._env_list[i]
+        self._batch.get_data(i, env.data)
         s = env.soil
         s.pile_height, s.fill, s.truck_load = self._height[i].item(), self._fill[i].item(), self._truck[i].item()
         s.spilled, s.returned, s.spill_run = self._spilled[i].item(), self._returned[i].item(), self._spill_run[i].item()
@@ -269,65 +297,82 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
 
     # ------------------------------------------------------------------- one step
     def _physics(self, ids: np.ndarray, u: np.ndarray) -> None:
-        """Per env (one thread per chunk): the single env's physics, its MuJoCo checks, the
-        joint state after it and the arm's contacts (the joint state was checked finite before)."""
-        envs, views = self._env_list, self._views
-        q_all, qd_all, touch, errors, failing = self._q, self._qd, self._touch, self._errors, self._failing
-        for i in ids:
-            env = envs[i]
-            d = env.data
-            qpos, qvel, ctrl, n_sub, span = views[i]
-            t_expected = d.time + span
-            ctrl[:] = u[i]
-            mujoco.mj_step(env.model, d, n_sub)
-            w0, w1, w2 = env._warn_structs
-            c0, c1, c2 = env._warn_count
-            if w0.number != c0 or w1.number != c1 or w2.number != c2 or d.time < t_expected - 1e-6:
-                errors[i] = env._physics_warning()
-                failing[i] = True
-                continue
-            q_all[i], qd_all[i] = qpos, qvel
-            if d.ncon:
-                touch[i] = env._arm_contacts()
+        """The single env's physics for envs ``ids`` in one ``Batch`` call, then its MuJoCo
+        checks, the joint state after it and, where the arm touches something, the arm's
+        contacts (the joint state was checked finite before)."""
+        b, envs = self._batch, self._env_list
+        if not len(ids):
+            return
+        whole = len(ids) == self.num_envs
+        sel = slice(None) if whole else ids
+        self._b_ctrl[sel] = u[sel]
+        t_expected = self._b_time[sel] + self._span[sel]
+        b.step(None if whole else ids, nstep=self._n_sub)
+        warned = self._b_time[sel] < t_expected - 1e-6
+        if np.count_nonzero(self._b_warn != self._warn_base):  # some env's counts rose (rare)
+            warned |= (self._b_warn[sel] != self._warn_base[sel]).any(axis=1)
+        self._q[sel], self._qd[sel] = self._b_qpos[sel], self._b_qvel[sel]
+        if np.count_nonzero(warned):
+            for i in ids[warned]:
+                b.get_data(i, envs[i].data)
+                self._errors[i] = envs[i]._physics_warning()
+                self._failing[i] = True
+        ncon = self._b_ncon[sel]
+        if np.count_nonzero(ncon):
+            for i in ids[(ncon > 0) & ~warned]:
+                b.get_data(i, envs[i].data)
+                self._touch[i] = envs[i]._arm_contacts()
 
     @staticmethod
-    def _finite(q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """The single env's ``math.isfinite(sum(q) + sum(qd))`` per row (sums left to right)."""
-        if np.abs(q).max(initial=0.0) < 1e300 and np.abs(qd).max(initial=0.0) < 1e300:
-            return np.ones(len(q), np.bool_)  # all finite, and eight such numbers cannot sum to inf
-        return np.isfinite((((q[:, 0] + q[:, 1]) + q[:, 2]) + q[:, 3])
-                           + (((qd[:, 0] + qd[:, 1]) + qd[:, 2]) + qd[:, 3]))
+    def _nonfinite(joints: np.ndarray) -> np.ndarray | None:
+        """Rows ``(q, qd)`` where the single env's ``math.isfinite(sum(q) + sum(qd))`` fails (sums
+        left to right), or ``None`` where it holds for every row."""
+        if np.abs(joints).max(initial=0.0) < 1e300:
+            return None  # all finite, and eight such numbers cannot sum to inf
+        j = joints
+        bad = ~np.isfinite((((j[:, 0] + j[:, 1]) + j[:, 2]) + j[:, 3]) + (((j[:, 4] + j[:, 5]) + j[:, 6]) + j[:, 7]))
+        return bad if bad.any() else None
 
     def _step_envs(self, ids: np.ndarray, actions: np.ndarray) -> dict[str, Any]:
         envs = self._env_list
         if self._stale:
             self._check_settings()
+            self._batch.set_models([env.model for env in envs])  # they may have been edited or replaced
             for i in range(self.num_envs):
                 self._read(i)
             self._stale = False
-        if not self._ready[ids].all():
-            raise RuntimeError(f"env {ids[~self._ready[ids]][0]}: call reset() before step()")
+        sel = slice(None) if len(ids) == self.num_envs else ids
+        if not self._ready[sel].all():
+            raise RuntimeError(f"env {ids[~self._ready[sel]][0]}: call reset() before step()")
+        if np.count_nonzero(self._halted[sel]):
+            i = ids[self._halted[sel]][0]
+            raise RuntimeError(f"env {i}: step() after a physics error ({envs[i]._physics_error}); "
+                               "call reset() first")
         # the single env's clipping: min(max(u, -1), 1) on the same floats
         u = np.minimum(np.maximum(actions, -1.0), 1.0)
-        views, qb, qdb, errors, failing = self._views, self._qb, self._qd, self._errors, self._failing
-        for i in ids:  # qd: the velocities before the step, then after it
-            if envs[i]._physics_error is not None:
-                raise RuntimeError(f"env {i}: step() after a physics error ({envs[i]._physics_error}); "
-                                   "call reset() first")
-            view = views[i]
-            qb[i], qdb[i] = view[0], view[1]
-        bad = ~self._finite(qb[ids], qdb[ids])
-        failing[ids] = bad
-        for i in ids[bad]:
-            errors[i] = "non-finite joint state before the step"
-        self._touch[ids] = False
-        self._parallel(lambda chunk: self._physics(chunk, u), ids[~bad] if bad.any() else ids)
-        after = ids[~failing[ids]]
-        for i in after[~self._finite(self._q[after], self._qd[after])]:
-            failing[i] = True
-            errors[i] = "non-finite joint state"
-        failed = ids[failing[ids]].tolist()
-        ok = ids[~failing[ids]] if failed else ids
+        errors, failing = self._errors, self._failing
+        failing[sel] = False
+        self._qb[sel] = self._b_qpos[sel]
+        # the state before the step: checked after the last step, or read from the env since
+        if np.count_nonzero(self._unchecked[sel]):
+            k = ids[self._unchecked[sel]]
+            self._unchecked[k] = False
+            bad = self._nonfinite(np.concatenate((self._b_qpos[k], self._b_qvel[k]), axis=1))
+            if bad is not None:
+                failing[k[bad]] = True
+                for i in k[bad]:
+                    errors[i] = "non-finite joint state before the step"
+        self._touch[sel] = False
+        going = ids[~failing[sel]] if np.count_nonzero(failing[sel]) else ids
+        self._physics(going, u)
+        after = ids[~failing[sel]] if np.count_nonzero(failing[sel]) else ids
+        bad = self._nonfinite(self._joints if len(after) == self.num_envs else self._joints[after])
+        if bad is not None:
+            failing[after[bad]] = True
+            for i in after[bad]:
+                errors[i] = "non-finite joint state"
+        failed = ids[failing[sel]].tolist() if np.count_nonzero(failing[sel]) else []
+        ok = ids[~failing[sel]] if failed else ids
         infos: dict[str, Any] = {}
         self._dirty = True
         if len(ok):
@@ -351,6 +396,7 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         """Envs whose physics failed: the single env's own report from its last valid step."""
         def report(i: int):
             self._write_back(i)
+            self._halted[i] = True
             return self._env_list[i]._physics_failure(self._errors[i], u[i].tolist())
 
         return self._reports(ids, report)
