@@ -8,9 +8,15 @@ after ``gym.make``, so env ``i`` of a vector env seeded ``seed`` gives exactly w
 ``gym.make(id)`` reset with ``seed + i`` gives (``reset(seed=[...])`` takes one seed per env).
 
 Each copy keeps its own MuJoCo model, data and random generator; a subclass steps them through
-:meth:`BatchedVectorEnv._step_envs`, running the GIL-releasing work (``mj_step``,
-``mj_multiRay``) of all envs on a thread pool of ``num_threads`` threads (each env stays on
-one thread in a step, so the thread count never changes a result). Infos come in gymnasium's
+:meth:`BatchedVectorEnv._step_envs`. The physics of all envs runs in one MuJoCo
+:class:`mujoco.batch.Batch` (:meth:`BatchedVectorEnv._make_batch`): one ``mjData`` per env, each
+env on its own model, stepped on ``num_threads`` threads of MuJoCo's own, in C, bit-identical to
+``mj_step`` on the env's data. Between steps the batch holds the physics state; reading
+:attr:`BatchedVectorEnv.envs` writes it back into the envs' ``data`` (derived fields included), and
+the next step reads it from them again, so what one finds in (or changes on) ``envs[i]`` is
+always env ``i``'s current state. Other GIL-releasing work (the indoor laser's ``mj_multiRay``)
+runs on a Python thread pool of ``num_threads`` threads. No result depends on the thread count.
+Infos come in gymnasium's
 vector form: every key an array over the envs with a boolean ``_key`` mask, nested dicts
 likewise, values typed as :meth:`gymnasium.vector.VectorEnv._add_info` types them
 (:func:`stack_infos`, :func:`merge_infos`).
@@ -25,6 +31,8 @@ from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import gymnasium as gym
+import mujoco
+import mujoco.batch
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -35,6 +43,7 @@ from sa_gym.envs._params import integer
 MAX_ENVS = 100_000
 _SEQUENTIAL_SUM = sys.version_info < (3, 12)  #: sum() of floats adds left to right
 MAX_THREADS = 256
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION  #: everything a MuJoCo step continues from
 
 
 def _available_cores() -> int:
@@ -221,11 +230,50 @@ class BatchedVectorEnv(VectorEnv):
         self._was_reset = np.zeros(self.num_envs, np.bool_)
         self._pool = ThreadPoolExecutor(self.num_threads - 1) if self.num_threads > 1 else None
 
+    #: the batch's state is newer than the single envs' (a step since the last write-back)
+    _dirty = False
+    #: the single envs may hold state the batch has not read (they were handed out)
+    _stale = True
+
     @property
     def envs(self) -> list[gym.Env]:
-        """The single envs (a subclass that keeps their state in arrays between steps writes it
-        back before handing them out)."""
+        """The single envs, holding their current state (written back from the batch)."""
+        if self._dirty:
+            for i in range(self.num_envs):
+                self._write_back(i)
+            self._dirty = False
+        self._stale = True
         return self._env_list
+
+    def _write_back(self, i: int) -> None:
+        """Hook: the batch's state of env ``i`` into the env (see :attr:`envs`)."""
+
+    # -------------------------------------------------------------------------- physics
+    def _make_batch(self) -> None:
+        """The MuJoCo ``Batch`` of every env's physics (one ``mjData`` each, each on its env's
+        model) and live views of its ``qpos``, ``qvel``, ``ctrl``, ``time``, ``ncon`` and warning
+        counts, ``(num_envs, ...)``."""
+        n, envs = self.num_envs, self._env_list
+        self._batch = b = mujoco.batch.Batch(envs[0].model, n, nthread=self.num_threads, persistent=True)
+        b.set_models([env.model for env in envs])
+        self._b_qpos, self._b_qvel, self._b_ctrl, self._b_time = (b.bind(f) for f in ("qpos", "qvel", "ctrl", "time"))
+        self._b_ncon = b.bind("ncon").reshape(n)
+        self._b_warnings = b.warning[:, :, 1]  # the count of each MuJoCo warning
+
+    def _refresh_models(self) -> None:
+        """After the envs were handed out: their models may have been edited or replaced."""
+        self._batch.set_models([env.model for env in self._env_list])
+
+    def _load_physics(self, i: int) -> None:
+        """Env ``i``'s physics state (and warning counts) into the batch."""
+        env, b = self._env_list[i], self._batch
+        mujoco.mj_getState(env.model, env.data, b.state[i], _STATE)
+        for k, w in enumerate(env.data.warning):
+            b.warning[i, k] = (w.lastinfo, w.number)
+
+    def _store_physics(self, i: int) -> None:
+        """The batch's ``mjData`` of env ``i``, whole, into the env's ``data``."""
+        self._batch.get_data(i, self._env_list[i].data)
 
     # -------------------------------------------------------------------------- threads
     def _parallel(self, fn, ids: np.ndarray) -> None:

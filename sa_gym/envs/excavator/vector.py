@@ -38,8 +38,6 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import mujoco
-import mujoco.batch
 import numpy as np
 
 from sa_gym.envs._vector import BatchedVectorEnv, merge_infos, stack_column, sum_terms
@@ -55,7 +53,6 @@ from sa_gym.envs.excavator.phases import (
 
 _PHASE_NAMES = np.array(PHASES, dtype=object)
 _TWO_PI = 2.0 * math.pi
-_STATE = mujoco.mjtState.mjSTATE_INTEGRATION  #: everything a step continues from
 
 
 def phase_table(params: PhaseParams) -> np.ndarray:
@@ -108,10 +105,6 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
     """
 
     env_class = ExcavatorTruckLoadingEnv
-    #: the batch's state is newer than the single envs' (a step since the last write-back)
-    _dirty = False
-    #: the single envs may hold state the batch has not read (they were handed out)
-    _stale = True
 
     def __init__(self, num_envs: int = 1, *, max_episode_steps: int | None = None,
                  num_threads: int | None = None, **env_kwargs: Any):
@@ -154,15 +147,9 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         self._touch = zeros(2, dtype=np.bool_)
         self._errors: list[str | None] = [None] * n  # why env i's physics failed (where _failing)
         self._failing = zeros(dtype=np.bool_)
-        # the physics: one MjData per env in the Batch, each env on its own model
-        envs = self._env_list
-        self._batch = mujoco.batch.Batch(envs[0].model, n, nthread=self.num_threads, persistent=True)
-        self._batch.set_models([env.model for env in envs])
-        b = self._batch
-        self._b_qpos, self._b_qvel, self._b_ctrl, self._b_time = (b.bind(f) for f in ("qpos", "qvel", "ctrl", "time"))
-        self._b_ncon = b.bind("ncon").reshape(n)
-        w = [w for _, w in envs[0]._warn_idx]  # the warnings the single env checks: consecutive
-        self._b_warn = b.warning[:, w[0]:w[-1] + 1, 1]  # their counts (a live view)
+        self._make_batch()
+        w = [w for _, w in self._env_list[0]._warn_idx]  # the warnings the single env checks: consecutive
+        self._b_warn = self._b_warnings[:, w[0]:w[-1] + 1]  # their counts (a live view)
         assert self._b_warn.shape[1] == len(w) == w[-1] - w[0] + 1
         self._warn_base = zeros(len(w), dtype=self._b_warn.dtype)  # their counts after the last check
         self._span = zeros()  # a step's seconds
@@ -200,16 +187,6 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         cc = first._counters.config
         self._levers_on_off = (cc.on_threshold, cc.off_threshold)
         self._joint_tol = np.array(cc.joint_tolerance, dtype=np.float64)
-
-    @property
-    def envs(self) -> list[ExcavatorTruckLoadingEnv]:
-        """The single envs, holding their current state (written back from the batch)."""
-        if self._dirty:
-            for i in range(self.num_envs):
-                self._write_back(i)
-            self._dirty = False
-        self._stale = True
-        return self._env_list
 
     def _check_settings(self) -> None:
         """After the envs were handed out: take over settings changed on all of them alike;
@@ -259,10 +236,7 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         self._cycle_tuples(i, c)
         for k, v in env._last_obs.items():
             self._obs[k][i] = v
-        d, b = env.data, self._batch
-        mujoco.mj_getState(env.model, d, b.state[i], _STATE)
-        for k, w in enumerate(d.warning):
-            b.warning[i, k] = (w.lastinfo, w.number)
+        self._load_physics(i)
         self._warn_base[i] = env._warn_count
         self._span[i] = env._n_sub * env.model.opt.timestep
         self._unchecked[i] = True
@@ -278,7 +252,7 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         if not self._ready[i]:
             return
         env = self._env_list[i]
-        self._batch.get_data(i, env.data)
+        self._store_physics(i)
         s = env.soil
         s.pile_height, s.fill, s.truck_load = self._height[i].item(), self._fill[i].item(), self._truck[i].item()
         s.spilled, s.returned, s.spill_run = self._spilled[i].item(), self._returned[i].item(), self._spill_run[i].item()
@@ -314,13 +288,13 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         self._q[sel], self._qd[sel] = self._b_qpos[sel], self._b_qvel[sel]
         if np.count_nonzero(warned):
             for i in ids[warned]:
-                b.get_data(i, envs[i].data)
+                self._store_physics(i)
                 self._errors[i] = envs[i]._physics_warning()
                 self._failing[i] = True
         ncon = self._b_ncon[sel]
         if np.count_nonzero(ncon):
             for i in ids[(ncon > 0) & ~warned]:
-                b.get_data(i, envs[i].data)
+                self._store_physics(i)
                 self._touch[i] = envs[i]._arm_contacts()
 
     @staticmethod
@@ -337,7 +311,7 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         envs = self._env_list
         if self._stale:
             self._check_settings()
-            self._batch.set_models([env.model for env in envs])  # they may have been edited or replaced
+            self._refresh_models()
             for i in range(self.num_envs):
                 self._read(i)
             self._stale = False

@@ -4,9 +4,11 @@
 (every indoor id registers it). Env ``i`` gives exactly what :class:`IndoorTeleopEnv` gives
 with the same seed (``reset(seed=s)`` seeds env ``i`` with ``s + i``), through the same code:
 
-* per env, on ``num_threads`` threads: the physics substeps (``mj_step`` releases the GIL)
-  and the physics check; then, in a second pass, the laser cast (``mj_multiRay``, also
-  GIL-free);
+* the physics substeps of all envs, one call of MuJoCo's :class:`mujoco.batch.Batch` each
+  (its own ``num_threads`` threads, in C: bit-identical to ``mj_step`` on each env's data),
+  with the joystick command rotated by every env's yaw before each substep; the contacts of an
+  env read only while it touches something, the physics check on whole arrays first;
+* per env, on ``num_threads`` Python threads: the laser cast (``mj_multiRay``, GIL-free);
 * per env in Python: the laser noise, drawn from the env's own generator;
 * for the whole batch in NumPy: the beam directions, clipping, velocity and pose observations, every
   candidate's target point (:meth:`SemanticMap.target_points_map_batch`), the robot-frame
@@ -54,7 +56,7 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
     def __init__(self, num_envs: int = 1, *, max_episode_steps: int | None = None,
                  num_threads: int | None = None, **env_kwargs: Any):
         super().__init__(num_envs, max_episode_steps=max_episode_steps, num_threads=num_threads, **env_kwargs)
-        first = self.envs[0]
+        first = self._env_list[0]
         n, beams = self.num_envs, len(first.beam_angles)
         # every env's laser buffer is a row of one array: the batch reads it without a copy
         self._ranges = np.zeros((n, beams))
@@ -78,29 +80,93 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
         self._vel_bound = first._vel_bound
         self._pose_low, self._pose_high = first._pose_low, first._pose_high
         self._weights = (first.progress_scale, first.collision_penalty, first.time_penalty, first.success_bonus)
+        # the physics
+        self._make_batch()
+        self._speeds = (first.max_linear_speed, first.max_angular_speed)
+        self._n_sub = first.n_substeps
+        (self._qx, self._qy, self._qyaw), self._vadr = first._qadr.tolist(), first._vadr
+        self._warn_base = np.zeros(n, np.int64)  # each env's warning total at its last check
+        self._last_cmd = np.zeros((n, 3))
+        self._ready = np.zeros(n, np.bool_)
 
     def _after_reset(self, i: int) -> None:
-        env = self.envs[i]
+        env = self._env_list[i]
         self._phi[i] = env._phi
         self._last_pose[i] = env._last_pose
+        self._last_cmd[i] = env._last_cmd
+        self._read(i)
+
+    def _read(self, i: int) -> None:
+        """Env ``i``'s physics state into the batch."""
+        env = self._env_list[i]
+        self._ready[i] = env._task_state is not None
+        if self._ready[i]:
+            self._load_physics(i)
+            self._warn_base[i] = env._warnings
+
+    def _write_back(self, i: int) -> None:
+        if not self._ready[i]:
+            return
+        env = self._env_list[i]
+        self._store_physics(i)
+        env._last_cmd = self._last_cmd[i].copy()
+        env._last_obs = {k: v[i].copy() for k, v in self._obs.items()}
+        env._last_pose = self._last_pose[i].copy()
 
     # ------------------------------------------------------------------------------------
     def _physics(self, ids: np.ndarray, u: np.ndarray) -> None:
-        """Per env (one thread per chunk): the substeps, the physics check, the new pose."""
-        envs, poses, qvel, collided, errors = self.envs, self._poses, self._qvel, self._collided, self._errors
+        """The single env's ``_advance`` and ``_check_physics`` for envs ``ids``: each substep
+        rotates every env's command into the world frame with its current yaw, then steps the
+        batch; then the new poses and velocities."""
+        b, envs, n_ids = self._batch, self._env_list, len(ids)
+        whole = n_ids == self.num_envs
+        sel = slice(None) if whole else ids
+        step_ids = None if whole else ids
+        vmax, wmax = self._speeds
+        vx, vy = u[sel, 0] * vmax, u[sel, 1] * vmax
+        ctrl, qpos, ncon = self._b_ctrl, self._b_qpos, self._b_ncon
+        ctrl[sel, 2] = u[sel, 2] * wmax
+        collided = np.zeros(n_ids, np.bool_)
+        for _ in range(self._n_sub):
+            yaw = qpos[sel, self._qyaw].tolist()
+            c = np.array(list(map(math.cos, yaw)))
+            s = np.array(list(map(math.sin, yaw)))
+            ctrl[sel, 0] = c * vx - s * vy
+            ctrl[sel, 1] = s * vx + c * vy
+            b.step(step_ids)
+            touching = ncon[sel]
+            if np.count_nonzero(touching):  # the contacts of the envs touching something
+                for j in np.flatnonzero((touching > 0) & ~collided):
+                    self._store_physics(ids[j])
+                    d = envs[ids[j]].data
+                    collided[j] = bool((d.contact.dist[: d.ncon] < 1e-4).any())
+        self._collided[sel] = collided
+        self._last_cmd[sel] = u[sel]
+        # the physics check (_check_physics): on whole arrays, then per env where it may fail
+        errors = self._errors
         for i in ids:
-            env = envs[i]
-            collided[i] = env._advance(u[i])
-            err = env._check_physics()
-            errors[i] = err
-            if not err:
-                poses[i] = env._pose()
-                qvel[i] = env.data.qvel[env._vadr]
+            errors[i] = ""
+        q, qv = qpos[sel], self._b_qvel[sel]
+        suspect = self._b_warnings[sel].sum(axis=1) > self._warn_base[sel]
+        if not (np.abs(q).max(initial=0.0) < 1e300 and np.abs(qv).max(initial=0.0) < 1e300):
+            # a NaN or inf, or numbers whose sum may overflow (a NaN fails every comparison)
+            suspect |= ~(np.abs(q).max(axis=1) < 1e300) | ~(np.abs(qv).max(axis=1) < 1e300)
+        if np.count_nonzero(suspect):
+            for i in ids[suspect]:
+                self._store_physics(i)
+                errors[i] = envs[i]._check_physics()
+                self._warn_base[i] = envs[i]._warnings
+        poses = self._poses
+        poses[sel, 0], poses[sel, 1] = q[:, self._qx], q[:, self._qy]
+        poses[sel, 2] = [(y + math.pi) % (2.0 * math.pi) - math.pi for y in q[:, self._qyaw]]  # _pose()
+        self._qvel[sel] = qv[:, self._vadr]
 
     def _rays(self, ids: np.ndarray) -> None:
         """Per env (one thread per chunk): one ``mj_multiRay`` from the laser along the batch's
-        beam directions into the env's row of ranges."""
-        envs, poses, vecs, ranges = self.envs, self._poses, self._vecs, self._ranges
+        beam directions into the env's row of ranges. The beams meet only static geoms (the
+        robot's own are excluded), whose poses in the env's ``data`` never change, so that data
+        serves though the batch, not it, holds the robot's state."""
+        envs, poses, vecs, ranges = self._env_list, self._poses, self._vecs, self._ranges
         for i in ids:
             env = envs[i]
             p = poses[i]
@@ -123,18 +189,27 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
         r = self._ranges[ids]
         r[r < 0.0] = self._laser_range
         if self._noise_std > 0:
-            envs, std, shape = self.envs, self._noise_std, (self._beams,)
+            envs, std, shape = self._env_list, self._noise_std, (self._beams,)
             r += np.stack([envs[i].np_random.normal(0.0, std, shape) for i in ids])
         self._ranges[ids] = r
 
     def _step_envs(self, ids: np.ndarray, actions: np.ndarray) -> dict[str, Any]:
+        envs = self._env_list
+        if self._stale:
+            self._refresh_models()
+            for i in range(self.num_envs):
+                self._read(i)
+            self._stale = False
         for i in ids:
-            env = self.envs[i]
+            env = envs[i]
+            if not self._ready[i]:
+                raise RuntimeError(f"env {i}: call reset() before step()")
             if env._physics_error:
                 raise RuntimeError(f"env {i}: step() after a physics error ({env._physics_error}) truncated "
                                    "the episode; call reset() first")
         u = np.minimum(np.maximum(actions, -1.0), 1.0)
-        self._parallel(lambda chunk: self._physics(chunk, u), ids)
+        self._dirty = True
+        self._physics(ids, u)
         failed = [i for i in ids if self._errors[i]]
         ok = np.array([i for i in ids if not self._errors[i]], dtype=np.intp) if failed else ids
         infos = {}
@@ -148,7 +223,7 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
     def _fail(self, ids: list[int], u: np.ndarray) -> dict[str, Any]:
         """Envs whose physics failed: the single env's own report from its last valid step."""
         def report(i: int):
-            env = self.envs[i]
+            env = self._env_list[i]
             env._last_obs = {k: v[i].copy() for k, v in self._obs.items()}
             env._last_pose = self._last_pose[i].copy()
             return env._physics_failure(self._errors[i], u[i], bool(self._collided[i]))
@@ -157,7 +232,7 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
 
     def _conclude(self, ids: np.ndarray, u: np.ndarray) -> dict[str, Any]:
         """Tasks, rewards, observations and info of the envs ``ids`` whose physics went well."""
-        n, envs = self.num_envs, self.envs
+        n, envs = self.num_envs, self._env_list
         pose = self._poses[ids]
         c, s = self._cos[ids], self._sin[ids]
         qv = self._qvel[ids]
