@@ -200,6 +200,7 @@ class IndoorTeleopEnv(gym.Env):
         self._robot_body = self.model.body("robot").id
         self._qadr = np.array([self.model.joint(n).qposadr[0] for n in ("robot_x", "robot_y", "robot_yaw")])
         self._vadr = np.array([self.model.joint(n).dofadr[0] for n in ("robot_x", "robot_y", "robot_yaw")])
+        self._qadr_t, self._vadr_t = tuple(self._qadr.tolist()), tuple(self._vadr.tolist())  # for scalar indexing
         self._laser_site = self.model.site("laser").id
         self._laser_z = float(self.model.site_pos[self._laser_site][2])
         step = laser_fov / n_beams
@@ -207,6 +208,11 @@ class IndoorTeleopEnv(gym.Env):
             -math.pi + step * np.arange(n_beams)
         )
         self._beam_cos, self._beam_sin = np.cos(self.beam_angles), np.sin(self.beam_angles)
+        # the heading rotation of the beams in three array operations (_cast): x = bc c + (-bs) s,
+        # y = bs c + bc s, term for term the products and sums of bc c - bs s and bs c + bc s
+        self._beam_cs = np.stack([self._beam_cos, self._beam_sin])
+        self._beam_sc = np.stack([-self._beam_sin, self._beam_cos])
+        self._rot = np.empty((2, 2, n_beams))
         self._ray_vec = np.zeros((n_beams, 3))
         self._ray_dist = np.zeros(n_beams)
         self._ray_geom = np.zeros(n_beams, dtype=np.int32)
@@ -285,12 +291,14 @@ class IndoorTeleopEnv(gym.Env):
     def _bind_views(self) -> None:
         """Views into MjData and the ray buffer used on the hot path (rebuilt after unpickling,
         where a pickled view would come back as an independent copy)."""
-        self._qpos_view, self._ctrl_view = self.data.qpos, self.data.ctrl
+        self._qpos_view, self._qvel_view, self._ctrl_view = self.data.qpos, self.data.qvel, self.data.ctrl
+        self._warn_counts = self.data.warning.number
         self._ray_flat = self._ray_vec.reshape(-1)
+        self._ray_xy = self._ray_vec[:, :2].T  # (2, beams) view
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
-        for key in ("_renderer", "_qpos_view", "_ctrl_view", "_ray_flat"):
+        for key in ("_renderer", "_qpos_view", "_qvel_view", "_ctrl_view", "_warn_counts", "_ray_flat", "_ray_xy"):
             state.pop(key, None)
         return state
 
@@ -517,9 +525,9 @@ class IndoorTeleopEnv(gym.Env):
         if physics_error:
             return self._physics_failure(physics_error, u, collided)
 
-        d = self.data
         pose = self._pose()
-        speed = float(np.hypot(d.qvel[self._vadr[0]], d.qvel[self._vadr[1]]))
+        qv, (ix, iy, _) = self._qvel_view, self._vadr_t
+        speed = float(np.hypot(qv[ix], qv[iy]))
         self._task_state, phi, success = update_task(self._task_state, self._target, pose, speed, self.task_params)
         newly = success and not self._success
         self._success = success
@@ -544,7 +552,7 @@ class IndoorTeleopEnv(gym.Env):
         vx, vy = u[0] * self.max_linear_speed, u[1] * self.max_linear_speed
         wz = u[2] * self.max_angular_speed
         m, d = self.model, self.data
-        qpos, ctrl, qyaw = self._qpos_view, self._ctrl_view, int(self._qadr[2])
+        qpos, ctrl, qyaw = self._qpos_view, self._ctrl_view, self._qadr_t[2]
         collided = False
         for _ in range(self.n_substeps):
             yaw = qpos[qyaw]
@@ -569,10 +577,9 @@ class IndoorTeleopEnv(gym.Env):
         return obs, 0.0, False, True, info
 
     def _check_physics(self) -> str:
-        d = self.data
-        if not math.isfinite(float(d.qpos.sum()) + float(d.qvel.sum())):  # any NaN or inf
+        if not math.isfinite(float(self._qpos_view.sum()) + float(self._qvel_view.sum())):  # any NaN or inf
             return "non-finite state"
-        counts = d.warning.number
+        counts = self._warn_counts
         n = int(counts.sum())
         if n > self._warnings:
             self._warnings = n
@@ -582,8 +589,8 @@ class IndoorTeleopEnv(gym.Env):
 
     # ------------------------------------------------------------------------------------
     def _pose(self) -> np.ndarray:
-        q = self.data.qpos
-        qx, qy, qyaw = self._qadr
+        q = self._qpos_view
+        qx, qy, qyaw = self._qadr_t
         return np.array([q[qx], q[qy], (q[qyaw] + math.pi) % (2.0 * math.pi) - math.pi])
 
     def _observe(self, pose: np.ndarray) -> dict[str, np.ndarray]:
@@ -591,7 +598,7 @@ class IndoorTeleopEnv(gym.Env):
         # body), so the lagging xpos after mj_step does not matter: no mj_kinematics needed.
         c, s = math.cos(pose[2]), math.sin(pose[2])
         laser = self._cast(pose, c, s).clip(0.0, self.laser_range).astype(np.float32)
-        qv, (ix, iy, iw) = self.data.qvel, self._vadr
+        qv, (ix, iy, iw) = self._qvel_view, self._vadr_t
         vx, vy = c * qv[ix] + s * qv[iy], c * qv[iy] - s * qv[ix]
         vb = self._vel_bound
         obs = {
@@ -610,11 +617,13 @@ class IndoorTeleopEnv(gym.Env):
         """The laser ranges (noisy, before clipping) at ``pose`` with heading cos/sin ``c, s``:
         one ``mj_multiRay`` (it releases the GIL), then this env's noise stream."""
         pnt = np.array([pose[0], pose[1], self._laser_z])
-        bc, bs = self._beam_cos, self._beam_sin
-        self._ray_vec[:, 0] = bc * c - bs * s  # beam directions rotated by the heading
-        self._ray_vec[:, 1] = bs * c + bc * s
+        rot = self._rot  # the beam directions rotated by the heading (see __init__)
+        np.multiply(self._beam_cs, c, out=rot[0])
+        np.multiply(self._beam_sc, s, out=rot[1])
+        np.add(rot[0], rot[1], out=self._ray_xy)
         mujoco.mj_multiRay(self.model, self.data, pnt, self._ray_flat, self._geomgroup, 1,
-                           self._robot_body, self._ray_geom, self._ray_dist, None, len(bc), self.laser_range)
+                           self._robot_body, self._ray_geom, self._ray_dist, None, len(self._ray_dist),
+                           self.laser_range)
         ranges = self._ray_dist
         ranges[ranges < 0.0] = self.laser_range  # no return within range
         if self.laser_noise_std > 0:

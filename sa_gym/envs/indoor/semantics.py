@@ -102,6 +102,14 @@ class SemanticMap:
         g = np.array(geo, dtype=float).reshape(-1, 7)
         self._cx, self._cy, self._cos, self._sin, self._hx, self._hy, self._r = (g[:, k].copy() for k in range(7))
         self._boxlike = self._r == 0.0
+        # the same quantities stacked (x row, y row) for target_points_map's few operations
+        c, s = self._cos, self._sin
+        self._c_xy = np.stack([self._cx, self._cy])
+        self._h_xy = np.stack([self._hx, self._hy])
+        self._neg_h_xy = -self._h_xy
+        self._s_pm = np.stack([s, -s])  # local frame: (dx c + dy s, dy c + dx (-s))
+        self._cs = np.stack([c, s])  # map frame: (cx + qx c + qy (-s), cy + qx s + qy c)
+        self._ms_c = np.stack([-s, c])
 
     def __len__(self) -> int:
         return len(self.components)
@@ -109,30 +117,35 @@ class SemanticMap:
     def target_points_map(self, p: np.ndarray) -> np.ndarray:
         """Map-frame target point of every component for robot position ``p``, shape (M, 2).
 
-        Runs every control step, so it is written for few numpy calls on small arrays.
+        Runs every control step, so it is written for few numpy calls on small arrays: the x
+        and y rows of each quantity stacked, every element the arithmetic of
+        :meth:`target_points_map_batch` (the same products and sums in the same order, ``a -
+        b`` as ``a + (-b)``, which IEEE arithmetic makes the same number).
         """
         out = self._fixed.copy()
         if len(self._rows):
-            c, s, hx, hy, r = self._cos, self._sin, self._hx, self._hy, self._r
-            dx = float(p[0]) - self._cx
-            dy = float(p[1]) - self._cy
-            lx = dx * c + dy * s
-            ly = dy * c - dx * s
-            qx = np.minimum(np.maximum(lx, -hx), hx)
-            qy = np.minimum(np.maximum(ly, -hy), hy)
-            ex, ey = lx - qx, ly - qy
-            n = np.sqrt(ex * ex + ey * ey)
-            scale = r / np.maximum(n, 1e-9)
-            qx = qx + np.where(n > 1e-9, ex * scale, r)  # push out by the rounding radius
-            qy = qy + ey * scale
-            inside = (n == 0.0) & self._boxlike
-            if inside.any():  # robot centre inside a footprint: project onto the nearest face
-                face_x = inside & (hx - np.abs(lx) <= hy - np.abs(ly))
-                face_y = inside & ~face_x
-                qx = np.where(face_x, np.where(lx < 0, -hx, hx), qx)
-                qy = np.where(face_y, np.where(ly < 0, -hy, hy), qy)
-            out[self._rows, 0] = self._cx + qx * c - qy * s
-            out[self._rows, 1] = self._cy + qx * s + qy * c
+            d = np.asarray(p, dtype=float)[:2, None] - self._c_xy  # (dx, dy)
+            local = d * self._cos + d[::-1] * self._s_pm  # (lx, ly)
+            q = np.minimum(np.maximum(local, self._neg_h_xy), self._h_xy)
+            e = local - q
+            e2 = e * e
+            n = np.sqrt(e2[0] + e2[1])
+            scale = self._r / np.maximum(n, 1e-9)
+            push = e * scale  # push out by the rounding radius
+            far = n > 1e-9
+            if np.count_nonzero(far) != len(n):  # (almost) on a surface, or inside a footprint
+                push[0] = np.where(far, push[0], self._r)
+                inside = (n == 0.0) & self._boxlike
+                q = q + push
+                if inside.any():  # robot centre inside a footprint: project onto the nearest face
+                    lx, ly, hx, hy = local[0], local[1], self._hx, self._hy
+                    face_x = inside & (hx - np.abs(lx) <= hy - np.abs(ly))
+                    face_y = inside & ~face_x
+                    q[0] = np.where(face_x, np.where(lx < 0, -hx, hx), q[0])
+                    q[1] = np.where(face_y, np.where(ly < 0, -hy, hy), q[1])
+            else:
+                q = q + push
+            out[self._rows] = ((self._c_xy + q[0] * self._cs) + q[1] * self._ms_c).T
         return out
 
     def target_points_map_batch(self, p: np.ndarray) -> np.ndarray:
@@ -176,11 +189,8 @@ class SemanticMap:
 
 
 def to_robot_frame(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
-    """Map-frame points (n, 2) -> robot frame of ``pose = (x, y, yaw)``."""
+    """Map-frame points (n, 2) -> robot frame of ``pose = (x, y, yaw)``: ``(dx c + dy s, dy c -
+    dx s)``, computed as ``(dx c + dy s, dy c + dx (-s))`` (the same numbers) in few operations."""
     c, s = math.cos(pose[2]), math.sin(pose[2])
-    dx = points[..., 0] - pose[0]
-    dy = points[..., 1] - pose[1]
-    out = np.empty(np.shape(points))
-    out[..., 0] = dx * c + dy * s
-    out[..., 1] = dy * c - dx * s
-    return out
+    d = np.asarray(points, dtype=float) - np.asarray(pose, dtype=float)[:2]
+    return d * c + d[..., ::-1] * np.array([s, -s])
