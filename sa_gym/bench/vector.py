@@ -20,7 +20,10 @@ against the same reference: for an env figure the MuJoCo calls of an env-step al
 thread (:class:`_FloorRunner`), for an assistance figure the bare env plus the one batched
 recognition call per step (:class:`_RecognitionFloor`). It is the ratio an implementation with
 no Python around those calls would reach, so it tells a target that faster Python can reach
-from one it cannot.
+from one it cannot. The native env figures also give the ceiling on the native env's threads
+(:attr:`RatioRow.ceiling_threads`, :class:`_BatchFloorRunner`): the MuJoCo calls of its
+env-steps made as it makes them, in one ``mujoco.batch.Batch`` call per substep and indoors one
+``mj_multiRay`` per env on a thread pool, with nothing between them.
 
 :func:`bench_scaling` gives env-steps/s for N = 1, 4, 16, 64 and 1 or 2 threads, and
 :func:`physics_floor` the machine's limit for this work: microseconds per env-step of the
@@ -64,6 +67,9 @@ class RatioRow:
     #: batched recognition call, :class:`_RecognitionFloor`), alternated with the contenders;
     #: ``None`` where no floor applies
     ceiling: float | None = None
+    #: the same on the native env's threads (:class:`_BatchFloorRunner`): its MuJoCo calls as it
+    #: makes them, nothing between them; ``None`` for figures that do not run a native env
+    ceiling_threads: float | None = None
 
 
 class _Runner:
@@ -165,6 +171,65 @@ class _FloorRunner:
         self._once()
 
 
+class _BatchFloorRunner:
+    """The MuJoCo calls of ``n`` env-steps as the native vector env makes them, on its
+    ``threads`` threads, with nothing between them: the substeps of every env in one
+    ``mujoco.batch.Batch`` call each (the excavator: one call of all its substeps), with the
+    commands of random actions held in the world frame, and indoors one ``mj_multiRay`` of the
+    laser per env on the env's thread pool. Every 50 env-steps the start states are restored,
+    as in :class:`_FloorRunner`."""
+
+    RESTORE_EVERY = 50
+
+    def __init__(self, env_id: str, n: int, threads: int | None = None, seed: int = 0):
+        self.env = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", num_threads=threads)
+        self.env.reset(seed=seed)
+        vec = self.env.unwrapped  # its batch holds the reset states
+        first, b = vec._env_list[0], vec._batch
+        self._start = b.state.copy()
+        self._ctrl = np.random.default_rng(seed).uniform(-1.0, 1.0, (64, n, first.model.nu))
+        self.k, self.n, self._vec = 0, n, vec
+        if hasattr(first, "_laser_z"):  # indoors: the substeps one by one, then the laser
+            self._ctrl[..., :2] *= first.max_linear_speed
+            self._ctrl[..., 2:] *= first.max_angular_speed
+            n_sub, beams, envs = first.n_substeps, len(first.beam_angles), vec._env_list
+            vecs = np.zeros((beams, 3))
+            vecs[:, 0], vecs[:, 1] = first._beam_cos, first._beam_sin
+            vecs = vecs.reshape(-1)
+            qadr = first._qadr_t
+            pnts = [np.array([env.data.qpos[qadr[0]], env.data.qpos[qadr[1]], env._laser_z]) for env in envs]
+
+            def rays(chunk: np.ndarray) -> None:
+                for i in chunk:
+                    env = envs[i]
+                    mujoco.mj_multiRay(env.model, env.data, pnts[i], vecs, env._geomgroup, 1, env._robot_body,
+                                       env._ray_geom, env._ray_dist, None, beams, env.laser_range)
+
+            ids = np.arange(n)
+
+            def once() -> None:
+                for _ in range(n_sub):
+                    b.step()
+                vec._parallel(rays, ids)
+        else:  # the excavator: its substeps in one call
+            n_sub = first._n_sub
+
+            def once() -> None:
+                b.step(nstep=n_sub)
+        self._once = once
+        self.run(0.05)  # warm-up
+
+    run = _Runner.run
+    close = _Runner.close
+
+    def _step(self) -> None:
+        vec = self._vec
+        if self.k % self.RESTORE_EVERY == 0:
+            vec._batch.state[:] = self._start
+        vec._b_ctrl[:] = self._ctrl[self.k % 64]
+        self._once()
+
+
 def alternate(runners: dict[str, _Runner], seconds: float, rounds: int) -> list[dict[str, float]]:
     """Rates (env-steps/s) of each runner per alternation: every round runs each for ``seconds``."""
     if rounds < 3:
@@ -181,11 +246,14 @@ def alternate(runners: dict[str, _Runner], seconds: float, rounds: int) -> list[
 
 
 def _row(figure: str, rates: list[dict[str, float]], subject: str, reference: str, target: float | None,
-         floor: str | None = None) -> RatioRow:
-    ceiling = None if floor is None else statistics.median(r[floor] / r[reference] for r in rates)
+         floor: str | None = None, floor_threads: str | None = None) -> RatioRow:
+    def ceiling(name: str | None) -> float | None:
+        return None if name is None else statistics.median(r[name] / r[reference] for r in rates)
+
     return RatioRow(figure, statistics.median(r[subject] for r in rates),
                     statistics.median(r[reference] for r in rates),
-                    statistics.median(r[subject] / r[reference] for r in rates), target, len(rates), ceiling)
+                    statistics.median(r[subject] / r[reference] for r in rates), target, len(rates), ceiling(floor),
+                    ceiling(floor_threads))
 
 
 def bench_vector(num_envs: int = 16, seconds: float = 0.5, rounds: int = 3, threads: int | None = None,
@@ -197,24 +265,25 @@ def bench_vector(num_envs: int = 16, seconds: float = 0.5, rounds: int = 3, thre
     maze = _reference_available(POINTMAZE)
     say("indoor: native vs sync vector env" + (" vs PointMaze" if maze else ""))
     runners = {"native": _native(INDOOR, num_envs, threads), "sync": _sync(INDOOR, num_envs),
-               "single": _single(INDOOR), "floor": _FloorRunner(INDOOR)}
+               "single": _single(INDOOR), "floor": _FloorRunner(INDOOR),
+               "floor_threads": _BatchFloorRunner(INDOOR, num_envs, threads)}
     if maze:
         runners["maze"] = _single(POINTMAZE)
     rates = alternate(runners, seconds, rounds)
     rows.append(_row(f"native IndoorTeleop N={num_envs} / SyncVectorEnv of {num_envs}", rates, "native", "sync", 4.0,
-                     "floor"))
+                     "floor", "floor_threads"))
     if maze:
         rows.append(_row(f"native IndoorTeleop N={num_envs} / one {POINTMAZE}", rates, "native", "maze", 1.0,
-                         "floor"))
+                         "floor", "floor_threads"))
         rows.append(_row(f"single IndoorTeleop / one {POINTMAZE}", rates, "single", "maze", 0.5, "floor"))
     for r in runners.values():
         r.close()
     say("excavator: native vs sync vector env")
     runners = {"native": _native(EXCAVATOR, num_envs, threads), "sync": _sync(EXCAVATOR, num_envs),
-               "floor": _FloorRunner(EXCAVATOR)}
+               "floor": _FloorRunner(EXCAVATOR), "floor_threads": _BatchFloorRunner(EXCAVATOR, num_envs, threads)}
     rates = alternate(runners, seconds, rounds)
     rows.append(_row(f"native excavator N={num_envs} / SyncVectorEnv of {num_envs}", rates, "native", "sync", 3.0,
-                     "floor"))
+                     "floor", "floor_threads"))
     for r in runners.values():
         r.close()
     return rows
@@ -391,11 +460,14 @@ def bench_scripted_novices(num_envs: int = 16, episodes: int = 48, rounds: int =
                 f"({len(seeds)} episodes; {idle:.0%} of the vector env-steps idle)", rates, "vector", "single", None)
 
 
-def physics_floor(env_id: str = INDOOR, seconds: float = 0.2, seed: int = 0) -> float:
-    """Microseconds per env-step of the MuJoCo work alone (:class:`_FloorRunner`: the substeps
-    and, indoors, one ``mj_multiRay`` of the laser), on one thread, no observation, task,
-    reward or info. The best of three runs of ``seconds``."""
-    runner = _FloorRunner(env_id, seed)
+def physics_floor(env_id: str = INDOOR, seconds: float = 0.2, seed: int = 0, num_envs: int | None = None,
+                  threads: int | None = None) -> float:
+    """Microseconds per env-step of the MuJoCo work alone (the substeps and, indoors, one
+    ``mj_multiRay`` of the laser), no observation, task, reward or info: on one thread
+    (:class:`_FloorRunner`), or with ``num_envs`` as the native vector env of that size makes
+    the calls on ``threads`` threads (:class:`_BatchFloorRunner`; ``None``: one per core). The
+    best of three runs of ``seconds``."""
+    runner = _FloorRunner(env_id, seed) if num_envs is None else _BatchFloorRunner(env_id, num_envs, threads, seed)
     try:
         return min(t / n for n, t in (runner.run(seconds) for _ in range(3))) * 1e6
     finally:
@@ -406,19 +478,19 @@ def format_ratios(rows: list[RatioRow]) -> str:
     def rate(x: float) -> str:
         return f"{x:,.0f}" if x >= 100 else f"{x:.3g}"
 
-    def reach(r: RatioRow) -> str:
-        if r.ceiling is None:
+    def reach(r: RatioRow, ceiling: float | None) -> str:
+        if ceiling is None:
             return "-"
-        verdict = "" if r.target is None else (" (not ruled out)" if r.ceiling >= r.target else " (out of reach)")
-        return f"{r.ceiling:.2f}x{verdict}"
+        verdict = "" if r.target is None else (" (not ruled out)" if ceiling >= r.target else " (out of reach)")
+        return f"{ceiling:.2f}x{verdict}"
 
     body = [(r.figure, rate(r.subject_rate), rate(r.reference_rate), f"{r.ratio:.2f}x",
              f">= {r.target:g}x" if r.target is not None else "-",
              "met" if r.target is not None and r.ratio >= r.target else ("missed" if r.target is not None else "-"),
-             reach(r))
+             reach(r, r.ceiling), reach(r, r.ceiling_threads))
             for r in rows]
     return format_table(("figure", "subject/s", "reference/s", "ratio (median)", "target", "",
-                         "ceiling (1 thread)"), body)
+                         "ceiling (1 thread)", "ceiling (its threads)"), body)
 
 
 def format_scaling(rows: list[tuple[int, int, float]], floor_us: float | None = None) -> str:

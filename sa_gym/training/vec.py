@@ -30,7 +30,7 @@ import numpy as np
 from stable_baselines3.common.vec_env import VecMonitor
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
-from sa_gym.envs._vector import info_row
+from sa_gym.envs._vector import _available_cores, info_row
 
 
 class NativeVecEnv(VecEnv):
@@ -301,7 +301,8 @@ def vector_results(seconds: float = 0.5, rounds: int = 3, num_envs: int = 16, pp
     with the default recogniser, and :func:`bench_ppo`), the scaling table and the physics +
     laser floor, as a JSON-ready dict (``figures``: the :class:`~sa_gym.bench.vector.RatioRow`
     fields; ``scaling``: ``num_envs``, ``threads``, ``env_steps_per_s``; ``floor_us``;
-    ``settings``). :func:`format_vector_results` prints it."""
+    ``floor_threads_us``: the same for ``num_envs`` envs made as the native env makes them on its
+    ``threads``; ``settings``). :func:`format_vector_results` prints it."""
     from sa_gym.bench.vector import bench_scaling, bench_vector, physics_floor
 
     def say(msg: str) -> None:
@@ -322,12 +323,16 @@ def vector_results(seconds: float = 0.5, rounds: int = 3, num_envs: int = 16, pp
         rows.append(bench_ppo(rounds=rounds))
     say("scaling")
     floor = physics_floor()
+    floor_threads = physics_floor(num_envs=num_envs)
     table = bench_scaling(scaling, seconds=seconds * 0.6, rounds=rounds)
     floor = min(floor, physics_floor())
+    floor_threads = min(floor_threads, physics_floor(num_envs=num_envs))
     return {
         "figures": [dataclasses.asdict(r) for r in rows],
         "scaling": [{"num_envs": n, "threads": t, "env_steps_per_s": rate} for n, t, rate in table],
         "floor_us": floor,
+        "floor_threads_us": floor_threads,
+        "threads": min(_available_cores(), num_envs),
         "settings": {"seconds": seconds, "rounds": rounds, "num_envs": num_envs, "ppo": ppo,
                      "assistance": assistance, "scaling": list(scaling)},
     }
@@ -341,19 +346,24 @@ def format_vector_results(results: dict[str, Any]) -> str:
     table = [(r["num_envs"], r["threads"], r["env_steps_per_s"]) for r in results["scaling"]]
     return "\n\n".join([
         format_ratios([RatioRow(**r) for r in results["figures"]]),
-        "The last column is the ceiling of a figure on one thread, measured in the same alternations "
-        "against the same reference: for the env figures the MuJoCo calls of an env-step alone (physics "
-        "substeps, and the laser indoors) on one thread; for the assistance figures the bare env plus the "
-        "one batched recognition call per recognising step (the classifier's kernel and matrix products); "
-        "for PPO, PPO on an env that costs nothing (FreeVecEnv) against DummyVecEnv. A target above its "
-        "ceiling is out of reach of any Python around these calls on one thread: the numerical work itself "
-        "has to shrink, or run on more than one core (the native env's figures use one thread per core). "
-        "One at or above it is not ruled out; the floor's own loop costs a few per cent.",
+        "The last two columns are the ceilings of a figure, measured in the same alternations against the "
+        "same reference. On one thread: for the env figures the MuJoCo calls of an env-step alone (physics "
+        "substeps, and the laser indoors); for the assistance figures the bare env plus the one batched "
+        "recognition call per recognising step (the classifier's kernel and matrix products); for PPO, PPO "
+        "on an env that costs nothing (FreeVecEnv) against DummyVecEnv. On its threads (the native env "
+        "figures, one thread per core): the same MuJoCo calls made as the native env makes them (one "
+        "mujoco.batch call per substep for all envs, the laser casts on a thread pool), nothing between "
+        "them. A target above a ceiling is out of reach of any Python around these calls: the numerical "
+        "work itself has to shrink, or run on more cores. One at or above it is not ruled out; the floor's "
+        "own loop costs a few per cent.",
         "Native IndoorTeleop, env-steps/s by N and threads (medians):\n\n" + format_scaling(table, floor),
         f"Machine limit for this work: {floor:,.0f} us per env-step of physics (substeps) plus the laser "
         f"(one mj_multiRay) alone on one thread, no Python around them = {1e6 / floor:,.0f} env-steps/s per "
         "thread; the last column is the implementation's us/env-step over it (measured before and after the "
-        "table, the smaller kept; a shared machine's load moves all of them).",
+        "table, the smaller kept; a shared machine's load moves all of them)."
+        + (f" Made as the native env makes them for {results['settings']['num_envs']} envs on its "
+           f"{results['threads']} threads: {results['floor_threads_us']:,.1f} us per env-step = "
+           f"{1e6 / results['floor_threads_us']:,.0f} env-steps/s." if "floor_threads_us" in results else ""),
     ])
 
 

@@ -76,13 +76,41 @@ def test_floor_runner_runs_the_substeps_and_restores_the_start(env_id):
     runner.close()
 
 
+@pytest.mark.parametrize("env_id", [INDOOR, EXCAVATOR])
+def test_batch_floor_runner_steps_every_env_and_restores_the_starts(env_id):
+    from sa_gym.bench.vector import _BatchFloorRunner
+
+    runner = _BatchFloorRunner(env_id, 3, threads=2)
+    vec = runner._vec
+    first = vec._env_list[0]
+    n_sub = getattr(first, "n_substeps", None) or first._n_sub
+    saved = vec._batch.state.copy()
+    vec._batch.state[:] = runner._start
+    t_start = vec._b_time.copy()  # the clocks of the start states
+    vec._batch.state[:] = saved
+    if env_id == INDOOR:
+        for env in vec._env_list:
+            env._ray_dist[:] = -7.0
+    runner.k = 1
+    steps = 0
+    while steps < 60 * 3:
+        steps += runner.run(0.0)[0]
+    since_restore = (runner.k - 1) % runner.RESTORE_EVERY + 1
+    assert np.allclose(vec._b_time, t_start + since_restore * n_sub * first.model.opt.timestep, atol=1e-9)
+    assert len({tuple(q) for q in vec._b_qpos.round(6).tolist()}) == 3  # three envs, three states
+    if env_id == INDOOR:
+        assert all((env._ray_dist != -7.0).all() for env in vec._env_list)  # every env's laser was cast
+    runner.close()
+
+
 def test_ceiling_is_the_floor_against_the_same_reference():
     from sa_gym.bench.vector import RatioRow, _row, format_ratios
 
     rates = [{"a": 10.0, "ref": 20.0, "floor": 30.0}, {"a": 12.0, "ref": 20.0, "floor": 50.0},
              {"a": 9.0, "ref": 10.0, "floor": 5.0}]
     row = _row("a / ref", rates, "a", "ref", 1.0, "floor")
-    assert row.ratio == pytest.approx(0.6) and row.ceiling == pytest.approx(1.5)
+    assert row.ratio == pytest.approx(0.6) and row.ceiling == pytest.approx(1.5) and row.ceiling_threads is None
+    assert _row("a / ref", rates, "a", "ref", 1.0, "floor", "a").ceiling_threads == pytest.approx(0.6)
     assert _row("a / ref", rates, "a", "ref", 1.0).ceiling is None
     table = format_ratios([row, RatioRow("b", 1.0, 2.0, 0.5, 2.0, 3, 1.5), RatioRow("c", 1.0, 2.0, 0.5, None, 3)])
     lines = table.splitlines()
@@ -108,3 +136,6 @@ def test_vector_results_round_trip_through_json(tmp_path):
     assert data["benchmark"] == "vector" and data["machine"]["available_cores"] >= 1
     assert format_vector_results(data) == format_vector_results(results)
     assert "ceiling (1 thread)" in format_vector_results(data)
+    for r in results["figures"]:  # the native env figures have a ceiling on their threads, the single env not
+        assert (r["ceiling_threads"] is not None) == r["figure"].startswith("native"), r
+    assert data["floor_threads_us"] > 0 and "on its" in format_vector_results(data)
