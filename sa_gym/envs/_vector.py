@@ -259,6 +259,7 @@ class BatchedVectorEnv(VectorEnv):
         self._b_qpos, self._b_qvel, self._b_ctrl, self._b_time = (b.bind(f) for f in ("qpos", "qvel", "ctrl", "time"))
         self._b_ncon = b.bind("ncon").reshape(n)
         self._b_warnings = b.warning[:, :, 1]  # the count of each MuJoCo warning
+        self._b_newer = np.zeros(n, np.bool_)  # env i stepped in the batch since its data was synced
 
     def _refresh_models(self) -> None:
         """After the envs were handed out: their models may have been edited or replaced."""
@@ -270,10 +271,15 @@ class BatchedVectorEnv(VectorEnv):
         mujoco.mj_getState(env.model, env.data, b.state[i], _STATE)
         for k, w in enumerate(env.data.warning):
             b.warning[i, k] = (w.lastinfo, w.number)
+        self._b_newer[i] = False
 
     def _store_physics(self, i: int) -> None:
-        """The batch's ``mjData`` of env ``i``, whole, into the env's ``data``."""
-        self._batch.get_data(i, self._env_list[i].data)
+        """The batch's ``mjData`` of env ``i``, whole, into the env's ``data`` (where it was
+        stepped since they were synced: after a reset the env's data is the newer, derived
+        fields included)."""
+        if self._b_newer[i]:
+            self._batch.get_data(i, self._env_list[i].data)
+            self._b_newer[i] = False
 
     # -------------------------------------------------------------------------- threads
     def _parallel(self, fn, ids: np.ndarray) -> None:

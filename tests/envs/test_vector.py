@@ -490,3 +490,33 @@ def test_excavator_model_edits_through_envs_are_stepped():
     assert not np.array_equal(before[1], native.unwrapped.envs[1].data.qpos)
     native.close()
     ref.close()
+
+
+@pytest.mark.parametrize("env_id", MAIN_IDS)
+def test_the_envs_data_is_the_single_envs_after_steps_and_resets(env_id):
+    """What ``envs[i].data`` holds is what the single env's data holds: after steps (the
+    batch's data written back whole, derived fields included) and after a reset of some envs
+    (their own data, from the reset, is the newer)."""
+    native = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", num_threads=2)
+    ref = reference(env_id, 3)
+    native.reset(seed=2)
+    ref.reset(seed=2)
+    actions = held_actions(native.action_space, 40, 2, hold=8)
+
+    def same(when):
+        for i in range(3):
+            assert_same_data(native.unwrapped.envs[i].data, ref.envs[i].unwrapped.data, f"{when}: data {i}")
+
+    for a in actions[:30]:
+        native.step(a)
+        ref.step(a)
+    mask = np.array([False, True, False])
+    for v in (native, ref):
+        v.reset(seed=[None, 9, None], options={"reset_mask": mask})
+    same("after 30 steps and resetting env 1")
+    for a in actions[30:]:
+        native.step(a)
+        ref.step(a)
+    same("after 10 more steps")
+    native.close()
+    ref.close()

@@ -282,6 +282,7 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         self._b_ctrl[sel] = u[sel]
         t_expected = self._b_time[sel] + self._span[sel]
         b.step(None if whole else ids, nstep=self._n_sub)
+        self._b_newer[sel] = True
         warned = self._b_time[sel] < t_expected - 1e-6
         if np.count_nonzero(self._b_warn != self._warn_base):  # some env's counts rose (rare)
             warned |= (self._b_warn[sel] != self._warn_base[sel]).any(axis=1)

@@ -134,6 +134,7 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
             ctrl[sel, 0] = c * vx - s * vy
             ctrl[sel, 1] = s * vx + c * vy
             b.step(step_ids)
+            self._b_newer[sel] = True
             touching = ncon[sel]
             if np.count_nonzero(touching):  # the contacts of the envs touching something
                 for j in np.flatnonzero((touching > 0) & ~collided):
