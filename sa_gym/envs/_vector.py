@@ -263,7 +263,12 @@ class BatchedVectorEnv(VectorEnv):
 
     def _refresh_models(self) -> None:
         """After the envs were handed out: their models may have been edited or replaced."""
-        self._batch.set_models([env.model for env in self._env_list])
+        try:
+            self._batch.set_models([env.model for env in self._env_list])
+        except mujoco.FatalError as exc:
+            raise ValueError(f"{exc}: an env's model was replaced by one of another layout (other bodies, joints "
+                             f"or geoms than envs[0].model); {type(self).__name__} steps models of one layout, so "
+                             "edit the models' parameters in place or build a vector env per layout") from None
 
     def _load_physics(self, i: int) -> None:
         """Env ``i``'s physics state (and warning counts) into the batch."""

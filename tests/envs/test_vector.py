@@ -520,3 +520,13 @@ def test_the_envs_data_is_the_single_envs_after_steps_and_resets(env_id):
     same("after 10 more steps")
     native.close()
     ref.close()
+
+
+def test_a_model_of_another_layout_is_refused_by_name():
+    native = gym.make_vec("sa_gym/IndoorTeleop-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                          num_threads=1)
+    native.reset(seed=0)
+    native.unwrapped.envs[1].model = gym.make("sa_gym/IndoorTeleop-v0", scenario="cluttered").unwrapped.model
+    with pytest.raises(ValueError, match="model 1 .*another layout.*edit the models' parameters in place"):
+        native.step(np.zeros((2, 3)))
+    native.close()
