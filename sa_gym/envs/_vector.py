@@ -248,6 +248,30 @@ class BatchedVectorEnv(VectorEnv):
     def _write_back(self, i: int) -> None:
         """Hook: the batch's state of env ``i`` into the env (see :attr:`envs`)."""
 
+    # -------------------------------------------------------------------------- settings
+    @staticmethod
+    def _settings(env: gym.Env) -> tuple[tuple[str, Any], ...]:
+        """Hook: the ``(name, value)`` settings of ``env`` the batch reads once for all envs."""
+        return ()
+
+    def _configure(self, first: gym.Env) -> None:
+        """Hook: the batch's constants from the settings of ``first`` (the same in every env);
+        it keeps ``_settings(first)`` in ``_settings_key``."""
+        self._settings_key = self._settings(first)
+
+    def _check_settings(self) -> None:
+        """After the envs were handed out: take over settings changed on all of them alike;
+        refuse settings that differ between envs."""
+        keys = [self._settings(env) for env in self._env_list]
+        for i, key in enumerate(keys[1:], start=1):
+            if key != keys[0]:
+                name = next(na for (na, a), (_, b) in zip(keys[0], key) if a != b)
+                raise ValueError(f"envs[0] and envs[{i}] differ in {name}: {type(self).__name__} steps all its "
+                                 "envs with one setting; give every env the same value (set_attr with one value) "
+                                 "or build the vector env with it")
+        if keys[0] != self._settings_key:
+            self._configure(self._env_list[0])
+
     # -------------------------------------------------------------------------- physics
     def _make_batch(self) -> None:
         """The MuJoCo ``Batch`` of every env's physics (one ``mjData`` each, each on its env's
@@ -270,9 +294,12 @@ class BatchedVectorEnv(VectorEnv):
                              f"or geoms than envs[0].model); {type(self).__name__} steps models of one layout, so "
                              "edit the models' parameters in place or build a vector env per layout") from None
 
-    def _load_physics(self, i: int) -> None:
-        """Env ``i``'s physics state (and warning counts) into the batch."""
+    def _load_physics(self, i: int, reset: bool = False) -> None:
+        """Env ``i``'s physics state (and warning counts) into the batch; after a ``reset`` of
+        the env, the batch's ``mjData`` of it reset first (as the env's own was)."""
         env, b = self._env_list[i], self._batch
+        if reset:
+            b.reset([i], stage=mujoco.mjtStage.mjSTAGE_NONE)
         mujoco.mj_getState(env.model, env.data, b.state[i], _STATE)
         for k, w in enumerate(env.data.warning):
             b.warning[i, k] = (w.lastinfo, w.number)

@@ -179,6 +179,8 @@ def test_a_physics_failure_is_reported_as_the_single_env_does(env_id, corrupt):
         if t == 5:
             assert out[3].tolist() == [False, True, False]
             assert out[4]["_physics_error"].tolist() == [False, True, False]
+            for i in range(3):  # the failed env's data too: MuJoCo's reset of it mid-step included
+                assert_same_data(native.unwrapped.envs[i].data, ref.envs[i].unwrapped.data, f"step {t} data {i}")
             if "Excavator" in env_id:  # its check before the step, or MuJoCo's during it
                 want = "before the step" if corrupt != corrupt else "MuJoCo warning: bad qvel"
                 assert want in out[4]["physics_error"][1], out[4]["physics_error"][1]
@@ -283,7 +285,9 @@ def drive_excavators(native, ref, ops, steps, seed, before_step=None):
 
 def assert_same_data(a, b, path):
     """Two MjData alike: the state a step continues from, and the derived fields of the last
-    substep (positions, contacts, warnings) that the single env leaves in its data."""
+    substep (positions, contacts, warnings) that the single env leaves in its data. (Not the
+    memory high-water marks, ``maxuse_*``: the vector env's data comes from the batch's, on
+    which the laser does not cast.)"""
     for name in ("time", "qpos", "qvel", "act", "ctrl", "qacc_warmstart", "qacc", "xpos", "xquat", "geom_xpos",
                  "actuator_force", "qfrc_constraint"):
         assert_same(np.asarray(getattr(a, name)), np.asarray(getattr(b, name)), f"{path}.{name}")
@@ -530,3 +534,38 @@ def test_a_model_of_another_layout_is_refused_by_name():
     with pytest.raises(ValueError, match="model 1 .*another layout.*edit the models' parameters in place"):
         native.step(np.zeros((2, 3)))
     native.close()
+
+
+def test_indoor_settings_and_models_changed_through_envs_are_stepped():
+    """Speeds set per env, a static geom moved in one env's model and a laser setting changed on
+    every env, all through ``envs``: the next steps are what the single envs give. A setting the
+    batch reads once for all envs that differs between them is refused, naming it."""
+    env_id = "sa_gym/IndoorTeleop-v0"
+    native = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", num_threads=2)
+    ref = reference(env_id, 3)
+    native.reset(seed=6)
+    ref.reset(seed=6)
+    actions = held_actions(native.action_space, 60, 6, hold=6)
+
+    def run(steps):
+        for t, a in enumerate(steps):
+            out, rout = native.step(a), ref.step(a)
+            for name, x, y in zip(("obs", "reward", "terminated", "truncated", "info"), out, rout):
+                assert_same(x, y, f"step {t} {name}")
+
+    run(actions[:10])
+    singles = [ref.envs[i].unwrapped for i in range(3)]
+    for envs in (native.unwrapped.envs, singles):
+        envs[0].max_linear_speed = 0.25
+        envs[1].max_angular_speed = 0.5
+        m = envs[2].model
+        m.geom_pos[m.geom_bodyid == 0, 0] += 0.3  # every static geom 0.3 m east: the laser sees it
+    run(actions[10:30])
+    for v in (native, ref):
+        v.set_attr("laser_noise_std", 0.05)
+    run(actions[30:45])
+    native.unwrapped.envs[1].laser_noise_std = 0.0
+    with pytest.raises(ValueError, match=r"envs\[0\] and envs\[1\] differ in laser_noise_std"):
+        native.step(actions[45])
+    native.close()
+    ref.close()

@@ -161,11 +161,13 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
 
     # ------------------------------------------------------------------- the single envs
     @staticmethod
-    def _settings(env: ExcavatorTruckLoadingEnv) -> tuple:
+    def _settings(env: ExcavatorTruckLoadingEnv) -> tuple[tuple[str, Any], ...]:
         """What the batch reads of an env's settings (one value for the whole batch)."""
-        return (env.geometry, env._cyl, env._obs_lo.tobytes(), env._obs_hi.tobytes(), env._w, env.control_dt,
-                env.load_target, env.terminate_on_success, env.soil_params, env.phase_params,
-                env._counters.config, env._n_sub)
+        return (("geometry", env.geometry), ("_cyl", env._cyl), ("_obs_lo", env._obs_lo.tobytes()),
+                ("_obs_hi", env._obs_hi.tobytes()), ("_w", env._w), ("control_dt", env.control_dt),
+                ("load_target", env.load_target), ("terminate_on_success", env.terminate_on_success),
+                ("soil_params", env.soil_params), ("phase_params", env.phase_params),
+                ("_counters.config", env._counters.config), ("the substeps", env._n_sub))
 
     def _configure(self, first: ExcavatorTruckLoadingEnv) -> None:
         """The batch's constants from the settings of ``first`` (the same in every env)."""
@@ -188,26 +190,11 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         self._levers_on_off = (cc.on_threshold, cc.off_threshold)
         self._joint_tol = np.array(cc.joint_tolerance, dtype=np.float64)
 
-    def _check_settings(self) -> None:
-        """After the envs were handed out: take over settings changed on all of them alike;
-        refuse settings that differ between envs."""
-        names = ("geometry", "_cyl", "_obs_lo", "_obs_hi", "_w", "control_dt", "load_target",
-                 "terminate_on_success", "soil_params", "phase_params", "_counters.config", "the substeps")
-        keys = [self._settings(env) for env in self._env_list]
-        for i, key in enumerate(keys[1:], start=1):
-            if key != keys[0]:
-                name = next(nm for nm, a, b in zip(names, keys[0], key) if a != b)
-                raise ValueError(f"envs[0] and envs[{i}] differ in {name}: the excavator vector env steps all "
-                                 "its envs with one setting; give every env the same value (set_attr with one "
-                                 "value) or build the vector env with it")
-        if keys[0] != self._settings_key:
-            self._configure(self._env_list[0])
-
     def _after_reset(self, i: int) -> None:
-        self._read(i)
+        self._read(i, reset=True)
 
-    def _read(self, i: int) -> None:
-        """Env ``i``'s state into the batch."""
+    def _read(self, i: int, reset: bool = False) -> None:
+        """Env ``i``'s state into the batch (``reset``: the env was just reset)."""
         env = self._env_list[i]
         s = env.soil
         self._ready[i] = s is not None
@@ -236,7 +223,7 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         self._cycle_tuples(i, c)
         for k, v in env._last_obs.items():
             self._obs[k][i] = v
-        self._load_physics(i)
+        self._load_physics(i, reset)
         self._warn_base[i] = env._warn_count
         self._span[i] = env._n_sub * env.model.opt.timestep
         self._unchecked[i] = True
@@ -339,6 +326,7 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
                     errors[i] = "non-finite joint state before the step"
         self._touch[sel] = False
         going = ids[~failing[sel]] if np.count_nonzero(failing[sel]) else ids
+        self._dirty = True  # from here on the batch holds newer state (also if MuJoCo raises)
         self._physics(going, u)
         after = ids[~failing[sel]] if np.count_nonzero(failing[sel]) else ids
         bad = self._nonfinite(self._joints if len(after) == self.num_envs else self._joints[after])
@@ -349,7 +337,6 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         failed = ids[failing[sel]].tolist() if np.count_nonzero(failing[sel]) else []
         ok = ids[~failing[sel]] if failed else ids
         infos: dict[str, Any] = {}
-        self._dirty = True
         if len(ok):
             infos = self._conclude(ok, u)
         if failed:

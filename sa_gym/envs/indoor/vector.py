@@ -62,8 +62,6 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
         self._ranges = np.zeros((n, beams))
         self._vecs = np.zeros((n, 3 * beams))  # beam directions, (x, y, z) per beam, z = 0
         self._beams = beams
-        self._beam_cos, self._beam_sin = first._beam_cos, first._beam_sin
-        self._noise_std = first.laser_noise_std
         self._poses = np.zeros((n, 3))
         self._cos = np.zeros(n)
         self._sin = np.zeros(n)
@@ -76,33 +74,53 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
         self._smap = smap
         self._index = smap.index
         self._cand_ids, self._cand_types = first._cand_ids, first._cand_types
-        self._laser_range = first.laser_range
-        self._vel_bound = first._vel_bound
-        self._pose_low, self._pose_high = first._pose_low, first._pose_high
-        self._weights = (first.progress_scale, first.collision_penalty, first.time_penalty, first.success_bonus)
+        self._configure(first)
         # the physics
         self._make_batch()
-        self._speeds = (first.max_linear_speed, first.max_angular_speed)
-        self._n_sub = first.n_substeps
+        self._vmax, self._wmax = np.zeros(n), np.zeros(n)  # each env's speeds (read per env)
         (self._qx, self._qy, self._qyaw), self._vadr = first._qadr.tolist(), first._vadr
         self._warn_base = np.zeros(n, np.int64)  # each env's warning total at its last check
         self._last_cmd = np.zeros((n, 3))
         self._ready = np.zeros(n, np.bool_)
+
+    @staticmethod
+    def _settings(env: IndoorTeleopEnv) -> tuple[tuple[str, Any], ...]:
+        """What the batch reads of an env's settings once for all envs (the speeds it reads per
+        env)."""
+        return (("n_substeps", env.n_substeps), ("beam_angles", env.beam_angles.tobytes()),
+                ("laser_noise_std", env.laser_noise_std), ("laser_range", env.laser_range),
+                ("_vel_bound", env._vel_bound.tobytes()), ("_pose_low", env._pose_low.tobytes()),
+                ("_pose_high", env._pose_high.tobytes()), ("progress_scale", env.progress_scale),
+                ("collision_penalty", env.collision_penalty), ("time_penalty", env.time_penalty),
+                ("success_bonus", env.success_bonus))
+
+    def _configure(self, first: IndoorTeleopEnv) -> None:
+        super()._configure(first)
+        if len(first.beam_angles) != self._beams:
+            raise ValueError(f"envs[0] has {len(first.beam_angles)} laser beams, built with {self._beams}: the "
+                             "beams are fixed at construction; build the vector env with laser_beams")
+        self._n_sub = first.n_substeps
+        self._beam_cos, self._beam_sin = first._beam_cos, first._beam_sin
+        self._noise_std, self._laser_range = first.laser_noise_std, first.laser_range
+        self._vel_bound = first._vel_bound
+        self._pose_low, self._pose_high = first._pose_low, first._pose_high
+        self._weights = (first.progress_scale, first.collision_penalty, first.time_penalty, first.success_bonus)
 
     def _after_reset(self, i: int) -> None:
         env = self._env_list[i]
         self._phi[i] = env._phi
         self._last_pose[i] = env._last_pose
         self._last_cmd[i] = env._last_cmd
-        self._read(i)
+        self._read(i, reset=True)
 
-    def _read(self, i: int) -> None:
-        """Env ``i``'s physics state into the batch."""
+    def _read(self, i: int, reset: bool = False) -> None:
+        """Env ``i``'s physics state and speeds into the batch (``reset``: it was just reset)."""
         env = self._env_list[i]
         self._ready[i] = env._task_state is not None
         if self._ready[i]:
-            self._load_physics(i)
+            self._load_physics(i, reset)
             self._warn_base[i] = env._warnings
+            self._vmax[i], self._wmax[i] = env.max_linear_speed, env.max_angular_speed
 
     def _write_back(self, i: int) -> None:
         if not self._ready[i]:
@@ -122,10 +140,9 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
         whole = n_ids == self.num_envs
         sel = slice(None) if whole else ids
         step_ids = None if whole else ids
-        vmax, wmax = self._speeds
-        vx, vy = u[sel, 0] * vmax, u[sel, 1] * vmax
+        vmax = self._vmax[sel]
+        vx, vy, wz = u[sel, 0] * vmax, u[sel, 1] * vmax, u[sel, 2] * self._wmax[sel]
         ctrl, qpos, ncon = self._b_ctrl, self._b_qpos, self._b_ncon
-        ctrl[sel, 2] = u[sel, 2] * wmax
         collided = np.zeros(n_ids, np.bool_)
         for _ in range(self._n_sub):
             yaw = qpos[sel, self._qyaw].tolist()
@@ -133,6 +150,7 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
             s = np.array(list(map(math.sin, yaw)))
             ctrl[sel, 0] = c * vx - s * vy
             ctrl[sel, 1] = s * vx + c * vy
+            ctrl[sel, 2] = wz  # every substep: MuJoCo's reset after a bad state clears the controls
             b.step(step_ids)
             self._b_newer[sel] = True
             touching = ncon[sel]
@@ -197,9 +215,13 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
     def _step_envs(self, ids: np.ndarray, actions: np.ndarray) -> dict[str, Any]:
         envs = self._env_list
         if self._stale:
+            self._check_settings()
             self._refresh_models()
             for i in range(self.num_envs):
                 self._read(i)
+                # the laser casts on the env's own data: its static geoms where its model has them now
+                env = envs[i]
+                mujoco.mj_kinematics(env.model, env.data)
             self._stale = False
         for i in ids:
             env = envs[i]
