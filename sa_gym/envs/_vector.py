@@ -248,6 +248,19 @@ class BatchedVectorEnv(VectorEnv):
     def _write_back(self, i: int) -> None:
         """Hook: the batch's state of env ``i`` into the env (see :attr:`envs`)."""
 
+    def _read(self, i: int, reset: bool = False) -> None:
+        """Hook: env ``i``'s state into the batch (``reset``: the env was just reset)."""
+
+    def _take_back(self) -> None:
+        """At the first step after the envs were handed out (:attr:`envs`): their settings,
+        models and state, which may have been changed through them."""
+        if self._stale:
+            self._check_settings()
+            self._refresh_models()
+            for i in range(self.num_envs):
+                self._read(i)
+            self._stale = False
+
     # -------------------------------------------------------------------------- settings
     @staticmethod
     def _settings(env: gym.Env) -> tuple[tuple[str, Any], ...]:

@@ -61,6 +61,15 @@ def reference(env_id, n, **kwargs):
                          autoreset_mode=AutoresetMode.NEXT_STEP)
 
 
+def reset_pair(env_id, n, seed, num_threads=2):
+    """A native vector env of ``n`` envs and its reference, both reset with ``seed``."""
+    native = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", num_threads=num_threads)
+    ref = reference(env_id, n)
+    native.reset(seed=seed)
+    ref.reset(seed=seed)
+    return native, ref
+
+
 def held_actions(space, steps, seed, hold=15):
     """Random batched actions, each held for ``hold`` steps (the robots travel, so episodes
     also end by success, not only by the time limit)."""
@@ -473,11 +482,7 @@ def test_excavator_settings_set_on_every_env_are_taken_over_and_differing_ones_r
 def test_excavator_model_edits_through_envs_are_stepped():
     """Each env's physics runs on that env's own model: a model edited through ``envs`` (here
     the boom's damping of env 1) is what the next steps simulate, as in a single env."""
-    env_id = "sa_gym/ExcavatorTruckLoading-v0"
-    native = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", num_threads=2)
-    ref = reference(env_id, 2)
-    native.reset(seed=4)
-    ref.reset(seed=4)
+    native, ref = reset_pair("sa_gym/ExcavatorTruckLoading-v0", 2, seed=4)
     actions = held_actions(native.action_space, 60, 4, hold=10)
     for a in actions[:20]:
         native.step(a)
@@ -501,10 +506,7 @@ def test_the_envs_data_is_the_single_envs_after_steps_and_resets(env_id):
     """What ``envs[i].data`` holds is what the single env's data holds: after steps (the
     batch's data written back whole, derived fields included) and after a reset of some envs
     (their own data, from the reset, is the newer)."""
-    native = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", num_threads=2)
-    ref = reference(env_id, 3)
-    native.reset(seed=2)
-    ref.reset(seed=2)
+    native, ref = reset_pair(env_id, 3, seed=2)
     actions = held_actions(native.action_space, 40, 2, hold=8)
 
     def same(when):
@@ -540,11 +542,7 @@ def test_indoor_settings_and_models_changed_through_envs_are_stepped():
     """Speeds set per env, a static geom moved in one env's model and a laser setting changed on
     every env, all through ``envs``: the next steps are what the single envs give. A setting the
     batch reads once for all envs that differs between them is refused, naming it."""
-    env_id = "sa_gym/IndoorTeleop-v0"
-    native = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", num_threads=2)
-    ref = reference(env_id, 3)
-    native.reset(seed=6)
-    ref.reset(seed=6)
+    native, ref = reset_pair("sa_gym/IndoorTeleop-v0", 3, seed=6)
     actions = held_actions(native.action_space, 60, 6, hold=6)
 
     def run(steps):

@@ -297,12 +297,7 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
 
     def _step_envs(self, ids: np.ndarray, actions: np.ndarray) -> dict[str, Any]:
         envs = self._env_list
-        if self._stale:
-            self._check_settings()
-            self._refresh_models()
-            for i in range(self.num_envs):
-                self._read(i)
-            self._stale = False
+        self._take_back()
         sel = slice(None) if len(ids) == self.num_envs else ids
         if not self._ready[sel].all():
             raise RuntimeError(f"env {ids[~self._ready[sel]][0]}: call reset() before step()")

@@ -121,6 +121,8 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
             self._load_physics(i, reset)
             self._warn_base[i] = env._warnings
             self._vmax[i], self._wmax[i] = env.max_linear_speed, env.max_angular_speed
+        if not reset:  # the laser casts on the env's own data: its static geoms where its model has them now
+            mujoco.mj_kinematics(env.model, env.data)
 
     def _write_back(self, i: int) -> None:
         if not self._ready[i]:
@@ -214,15 +216,7 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
 
     def _step_envs(self, ids: np.ndarray, actions: np.ndarray) -> dict[str, Any]:
         envs = self._env_list
-        if self._stale:
-            self._check_settings()
-            self._refresh_models()
-            for i in range(self.num_envs):
-                self._read(i)
-                # the laser casts on the env's own data: its static geoms where its model has them now
-                env = envs[i]
-                mujoco.mj_kinematics(env.model, env.data)
-            self._stale = False
+        self._take_back()
         for i in ids:
             env = envs[i]
             if not self._ready[i]:
