@@ -185,8 +185,9 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
     def _rays(self, ids: np.ndarray) -> None:
         """Per env (one thread per chunk): one ``mj_multiRay`` from the laser along the batch's
         beam directions into the env's row of ranges. The beams meet only static geoms (the
-        robot's own are excluded), whose poses in the env's ``data`` never change, so that data
-        serves though the batch, not it, holds the robot's state."""
+        robot's own are excluded), whose poses in the env's ``data`` are those of its model (put
+        there again when the envs are taken back, :meth:`_read`), so that data serves though the
+        batch, not it, holds the robot's state."""
         envs, poses, vecs, ranges = self._env_list, self._poses, self._vecs, self._ranges
         for i in ids:
             env = envs[i]
