@@ -175,8 +175,8 @@ class _BatchFloorRunner:
     """The MuJoCo calls of ``n`` env-steps as the native vector env makes them, on its
     ``threads`` threads, with nothing between them: the substeps of every env in one
     ``mujoco.batch.Batch`` call each (the excavator: one call of all its substeps), with the
-    commands of random actions held in the world frame, and indoors one ``mj_multiRay`` of the
-    laser per env on the env's thread pool. Every 50 env-steps the start states are restored,
+    commands of random actions held in the world frame, and indoors the laser of every env in one
+    call of the env's ray batch. Every 50 env-steps the start states are restored,
     as in :class:`_FloorRunner`."""
 
     RESTORE_EVERY = 50
@@ -192,25 +192,19 @@ class _BatchFloorRunner:
         if hasattr(first, "_laser_z"):  # indoors: the substeps one by one, then the laser
             self._ctrl[..., :2] *= first.max_linear_speed
             self._ctrl[..., 2:] *= first.max_angular_speed
-            n_sub, beams, envs = first.n_substeps, len(first.beam_angles), vec._env_list
+            n_sub, beams = first.n_substeps, len(first.beam_angles)
             vecs = np.zeros((beams, 3))
             vecs[:, 0], vecs[:, 1] = first._beam_cos, first._beam_sin
-            vecs = vecs.reshape(-1)
             qadr = first._qadr_t
-            pnts = [np.array([env.data.qpos[qadr[0]], env.data.qpos[qadr[1]], env._laser_z]) for env in envs]
-
-            def rays(chunk: np.ndarray) -> None:
-                for i in chunk:
-                    env = envs[i]
-                    mujoco.mj_multiRay(env.model, env.data, pnts[i], vecs, env._geomgroup, 1, env._robot_body,
-                                       env._ray_geom, env._ray_dist, None, beams, env.laser_range)
-
-            ids = np.arange(n)
+            pnts = np.array([[[env.data.qpos[qadr[0]], env.data.qpos[qadr[1]], env._laser_z]]
+                             for env in vec._env_list])
+            rb, group, body = vec._ray_batch, first._geomgroup, first._robot_body
+            self.ranges = np.full((n, beams), np.nan)  # the last cast, (n, beams)
 
             def once() -> None:
                 for _ in range(n_sub):
                     b.step()
-                vec._parallel(rays, ids)
+                self.ranges = rb.ray(pnts, vecs, geomgroup=group, flg_static=True, bodyexclude=body)[0]
         else:  # the excavator: its substeps in one call
             n_sub = first._n_sub
 

@@ -89,8 +89,7 @@ def test_batch_floor_runner_steps_every_env_and_restores_the_starts(env_id):
     t_start = vec._b_time.copy()  # the clocks of the start states
     vec._batch.state[:] = saved
     if env_id == INDOOR:
-        for env in vec._env_list:
-            env._ray_dist[:] = -7.0
+        runner.ranges = None
     runner.k = 1
     steps = 0
     while steps < 60 * 3:
@@ -99,7 +98,8 @@ def test_batch_floor_runner_steps_every_env_and_restores_the_starts(env_id):
     assert np.allclose(vec._b_time, t_start + since_restore * n_sub * first.model.opt.timestep, atol=1e-9)
     assert len({tuple(q) for q in vec._b_qpos.round(6).tolist()}) == 3  # three envs, three states
     if env_id == INDOOR:
-        assert all((env._ray_dist != -7.0).all() for env in vec._env_list)  # every env's laser was cast
+        beams = len(first.beam_angles)  # every env's laser was cast, and hit the walls
+        assert runner.ranges.shape == (3, beams) and ((runner.ranges > 0.0).sum(axis=1) > beams // 2).all()
     runner.close()
 
 

@@ -101,6 +101,34 @@ def test_laser_measures_distance_to_wall():
     np.testing.assert_allclose(obs["laser"][2], 0.9 - 0.075, atol=1e-5)  # forward now faces the mid wall
 
 
+def test_a_beam_without_a_return_within_range_reads_the_range_plus_its_noise():
+    """Each beam against ``mj_ray`` cast by hand: a hit within ``laser_range`` reads its
+    distance plus the noise, no hit and a hit farther both read the range plus the noise, then
+    clipped. (``mj_multiRay`` reports some hits beyond its range and drops others, so without
+    the rule a far wall would read exactly the range or up to the noise below it by MuJoCo's
+    culling.)"""
+    import copy
+
+    import mujoco
+
+    env = IndoorTeleopEnv(laser_range=2.0, laser_noise_std=0.05)
+    env.reset(seed=3)
+    far = 0
+    for t in range(12):
+        rng = copy.deepcopy(env.np_random)  # the laser noise is the step's only draw
+        obs, *_ = env.step(np.array([0.6, 0.3 * (t % 3 - 1), 0.4], np.float32))
+        noise = rng.normal(0.0, env.laser_noise_std, len(env.beam_angles))
+        x, y, yaw = env._pose()
+        pnt, gid = np.array([x, y, env._laser_z]), np.zeros(1, np.int32)
+        true = np.array([mujoco.mj_ray(env.model, env.data, pnt, np.array([math.cos(yaw + a), math.sin(yaw + a), 0.0]),
+                                       env._geomgroup, 1, env._robot_body, gid) for a in env.beam_angles])
+        none = (true < 0.0) | (true > env.laser_range)
+        far += int(np.count_nonzero(true > env.laser_range))
+        expected = np.clip(np.where(none, env.laser_range, true) + noise, 0.0, env.laser_range)
+        np.testing.assert_allclose(obs["laser"], expected.astype(np.float32), rtol=0, atol=1e-5)
+    assert far > 100  # walls beyond the range were in view
+
+
 def test_joystick_is_in_robot_frame_and_scaled():
     env = IndoorTeleopEnv(scenario=_corridor(), task="WF", laser_noise_std=0.0)
     obs, _ = env.reset(seed=0, options={"start_pose": (1.0, 0.75, math.pi / 2)})

@@ -66,13 +66,15 @@ class IndoorTeleopEnv(gym.Env):
 
     | key            | shape          | meaning                                                |
     |----------------|----------------|--------------------------------------------------------|
-    | ``laser``        | (laser_beams,) | ranges in m, ``[0, laser_range]``; no return = range   |
+    | ``laser``        | (laser_beams,) | ranges in m, ``[0, laser_range]``; no return = range*  |
     | ``last_command`` | (3,)           | the (clipped) joystick command of the previous step    |
     | ``pose``         | (3,)           | (x, y, yaw) in the map frame (the paper's SLAM pose)   |
     | ``velocity``     | (3,)           | (v_x, v_y, v_omega) in the robot frame, clipped to 2x max |
 
     Beam ``k`` points at angle ``-fov/2 + k * fov / laser_beams`` from the robot's heading
-    (counter-clockwise positive); Gaussian range noise of std ``laser_noise_std``.
+    (counter-clockwise positive); Gaussian range noise of std ``laser_noise_std``, added before
+    the clip to ``[0, laser_range]``. (*) A beam with no return within ``laser_range`` (no hit,
+    or the nearest hit farther) reads ``laser_range`` plus its noise, then clipped.
 
     ## Info
     ``intent`` (task code, target id, target type, target point in robot and map frame),
@@ -215,6 +217,7 @@ class IndoorTeleopEnv(gym.Env):
         self._rot = np.empty((2, 2, n_beams))
         self._ray_vec = np.zeros((n_beams, 3))
         self._ray_dist = np.zeros(n_beams)
+        self._noise = np.zeros(n_beams)
         self._ray_geom = np.zeros(n_beams, dtype=np.int32)
         self._geomgroup = laser_geomgroup()
 
@@ -625,9 +628,14 @@ class IndoorTeleopEnv(gym.Env):
                            self._robot_body, self._ray_geom, self._ray_dist, None, len(self._ray_dist),
                            self.laser_range)
         ranges = self._ray_dist
-        ranges[ranges < 0.0] = self.laser_range  # no return within range
+        # no return within range: no hit (-1), or a hit beyond it, which mj_multiRay reports for
+        # some geoms and not for others (those its range cut leaves out)
+        ranges[(ranges < 0.0) | (ranges > self.laser_range)] = self.laser_range
         if self.laser_noise_std > 0:
-            ranges += self.np_random.normal(0.0, self.laser_noise_std, ranges.shape)
+            noise = self._noise
+            self.np_random.standard_normal(out=noise)  # the draws of normal(0, std), without the + 0.0
+            noise *= self.laser_noise_std
+            ranges += noise
         return ranges
 
     def candidates(self, pose: np.ndarray | None = None, points_map: np.ndarray | None = None) -> dict[str, Any]:

@@ -75,8 +75,14 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
         self._index = smap.index
         self._cand_ids, self._cand_types = first._cand_ids, first._cand_types
         self._configure(first)
-        # the physics
+        # the physics, and a second batch on the same models for the laser: its rays would leave
+        # the physics batch's data with kinematics the single env's data does not have
         self._make_batch()
+        self._ray_batch = mujoco.batch.Batch(first.model, n, nthread=self.num_threads, persistent=True)
+        self._ray_batch.set_models([env.model for env in self._env_list])
+        self._ray_pnt = np.zeros((n, 1, 3))  # the laser origins, broadcast along the beams
+        self._noise = np.zeros((n, beams))
+        self._geomgroup, self._robot_body = first._geomgroup, first._robot_body
         self._vmax, self._wmax = np.zeros(n), np.zeros(n)  # each env's speeds (read per env)
         (self._qx, self._qy, self._qyaw), self._vadr = first._qadr.tolist(), first._vadr
         self._warn_base = np.zeros(n, np.int64)  # each env's warning total at its last check
@@ -121,8 +127,11 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
             self._load_physics(i, reset)
             self._warn_base[i] = env._warnings
             self._vmax[i], self._wmax[i] = env.max_linear_speed, env.max_angular_speed
-        if not reset:  # the laser casts on the env's own data: its static geoms where its model has them now
-            mujoco.mj_kinematics(env.model, env.data)
+            self._ray_pnt[i, 0, 2] = env._laser_z
+
+    def _refresh_models(self) -> None:
+        super()._refresh_models()
+        self._ray_batch.set_models([env.model for env in self._env_list])
 
     def _write_back(self, i: int) -> None:
         if not self._ready[i]:
@@ -182,38 +191,33 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
         poses[sel, 2] = [(y + math.pi) % (2.0 * math.pi) - math.pi for y in q[:, self._qyaw]]  # _pose()
         self._qvel[sel] = qv[:, self._vadr]
 
-    def _rays(self, ids: np.ndarray) -> None:
-        """Per env (one thread per chunk): one ``mj_multiRay`` from the laser along the batch's
-        beam directions into the env's row of ranges. The beams meet only static geoms (the
-        robot's own are excluded), whose poses in the env's ``data`` are those of its model (put
-        there again when the envs are taken back, :meth:`_read`), so that data serves though the
-        batch, not it, holds the robot's state."""
-        envs, poses, vecs, ranges = self._env_list, self._poses, self._vecs, self._ranges
-        for i in ids:
-            env = envs[i]
-            p = poses[i]
-            mujoco.mj_multiRay(env.model, env.data, np.array([p[0], p[1], env._laser_z]), vecs[i],
-                               env._geomgroup, 1, env._robot_body, env._ray_geom, ranges[i], None,
-                               self._beams, self._laser_range)
-
     def _laser(self, ids: np.ndarray) -> None:
-        """The single env's ``_cast`` for the envs ``ids``: directions for the whole batch, rays
-        on the threads, then the no-return value and each env's own noise draw."""
-        yaw = self._poses[ids, 2].tolist()
-        c = np.array([math.cos(y) for y in yaw])
-        s = np.array([math.sin(y) for y in yaw])
-        self._cos[ids], self._sin[ids] = c, s
+        """The single env's ``_cast`` for the envs ``ids``: the beam directions of the whole
+        batch, all rays in one call of the ray batch (``mj_ray`` per beam on MuJoCo's threads,
+        the same ranges as ``mj_multiRay`` within the laser's range: beyond it both read as no
+        return), then each env's own noise draw."""
+        whole = len(ids) == self.num_envs
+        sel = slice(None) if whole else ids
+        yaw = self._poses[sel, 2].tolist()
+        c = np.array(list(map(math.cos, yaw)))
+        s = np.array(list(map(math.sin, yaw)))
+        self._cos[sel], self._sin[sel] = c, s
         bc, bs = self._beam_cos, self._beam_sin
         vec = self._vecs.reshape(self.num_envs, self._beams, 3)
-        vec[ids, :, 0] = bc * c[:, None] - bs * s[:, None]
-        vec[ids, :, 1] = bs * c[:, None] + bc * s[:, None]
-        self._parallel(self._rays, ids)
-        r = self._ranges[ids]
-        r[r < 0.0] = self._laser_range
+        vec[sel, :, 0] = bc * c[:, None] - bs * s[:, None]
+        vec[sel, :, 1] = bs * c[:, None] + bc * s[:, None]
+        pnt = self._ray_pnt
+        pnt[sel, 0, :2] = self._poses[sel, :2]
+        r, _ = self._ray_batch.ray(pnt[sel], vec[sel], geomgroup=self._geomgroup, flg_static=True,
+                                   bodyexclude=self._robot_body, ids=None if whole else ids)
+        rng = self._laser_range
+        r[(r < 0.0) | (r > rng)] = rng
         if self._noise_std > 0:
-            envs, std, shape = self._env_list, self._noise_std, (self._beams,)
-            r += np.stack([envs[i].np_random.normal(0.0, std, shape) for i in ids])
-        self._ranges[ids] = r
+            envs, noise = self._env_list, self._noise
+            for i in ids:
+                envs[i].np_random.standard_normal(out=noise[i])
+            r += noise[sel] * self._noise_std
+        self._ranges[sel] = r
 
     def _step_envs(self, ids: np.ndarray, actions: np.ndarray) -> dict[str, Any]:
         envs = self._env_list
