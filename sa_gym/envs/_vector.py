@@ -14,10 +14,8 @@ env on its own model, stepped on ``num_threads`` threads of MuJoCo's own, in C, 
 ``mj_step`` on the env's data. Between steps the batch holds the physics state; reading
 :attr:`BatchedVectorEnv.envs` writes it back into the envs' ``data`` (derived fields included), and
 the next step reads it from them again, so what one finds in (or changes on) ``envs[i]`` is
-always env ``i``'s current state. Other GIL-releasing work (the indoor laser's ``mj_multiRay``)
-runs on a Python thread pool of ``num_threads`` threads. No result depends on the thread count.
-Infos come in gymnasium's
-vector form: every key an array over the envs with a boolean ``_key`` mask, nested dicts
+always env ``i``'s current state. The indoor laser is cast by a second batch on the same models,
+on the same threads. No result depends on the thread count. Infos come in gymnasium's vector form: every key an array over the envs with a boolean ``_key`` mask, nested dicts
 likewise, values typed as :meth:`gymnasium.vector.VectorEnv._add_info` types them
 (:func:`stack_infos`, :func:`merge_infos`).
 """
@@ -27,7 +25,6 @@ from __future__ import annotations
 import os
 import sys
 from collections.abc import Iterable, Sequence
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import gymnasium as gym
@@ -228,7 +225,6 @@ class BatchedVectorEnv(VectorEnv):
         self._autoreset = np.zeros(self.num_envs, np.bool_)
         self._elapsed = np.zeros(self.num_envs, np.int64)
         self._was_reset = np.zeros(self.num_envs, np.bool_)
-        self._pool = ThreadPoolExecutor(self.num_threads - 1) if self.num_threads > 1 else None
 
     #: the batch's state is newer than the single envs' (a step since the last write-back)
     _dirty = False
@@ -325,21 +321,6 @@ class BatchedVectorEnv(VectorEnv):
         if self._b_newer[i]:
             self._batch.get_data(i, self._env_list[i].data)
             self._b_newer[i] = False
-
-    # -------------------------------------------------------------------------- threads
-    def _parallel(self, fn, ids: np.ndarray) -> None:
-        """``fn(chunk)`` for contiguous chunks of ``ids``, one per thread, the first on the
-        calling thread (all inline for one)."""
-        if self._pool is None or len(ids) < 2:
-            fn(ids)
-            return
-        chunks = [c for c in np.array_split(ids, min(self.num_threads, len(ids))) if len(c)]
-        futures = [self._pool.submit(fn, c) for c in chunks[1:]]
-        try:
-            fn(chunks[0])  # the calling thread takes the first chunk instead of waiting idle
-        finally:
-            for future in futures:
-                future.result()
 
     # -------------------------------------------------------------------------- gym API
     def reset(self, *, seed: int | Sequence[int | None] | None = None, options: dict[str, Any] | None = None):
@@ -463,9 +444,6 @@ class BatchedVectorEnv(VectorEnv):
             setattr(env, name, v)
 
     def close_extras(self, **kwargs: Any) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True)
-            self._pool = None
         for env in self._env_list:
             env.close()
 

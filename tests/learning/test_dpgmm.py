@@ -1,6 +1,5 @@
 """Tests for the DP-GMM motion clusterer and its full ELBO (sa_gym.learning.dpgmm)."""
 
-import math
 import pickle
 import warnings
 

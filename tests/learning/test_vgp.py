@@ -25,7 +25,7 @@ def _data(m=9, n=6, D=3, seed=0):
 
 def _dense(X, Y, Xs, B, noise_cov, mean):
     """Dense GP on vec(Y) (column stacking: output-major) with kron(B, K) + kron(Sn, I)."""
-    m, n, D = len(X), len(Xs), Y.shape[1]
+    m, n = len(X), len(Xs)
     Ktt, Kst, Kss = KERN(X), KERN(Xs, X), KERN(Xs)
     Ctt = np.kron(B, Ktt) + np.kron(noise_cov, np.eye(m))
     Cst = np.kron(B, Kst)

@@ -8,8 +8,10 @@ with the same seed (``reset(seed=s)`` seeds env ``i`` with ``s + i``), through t
   (its own ``num_threads`` threads, in C: bit-identical to ``mj_step`` on each env's data),
   with the joystick command rotated by every env's yaw before each substep; the contacts of an
   env read only while it touches something, the physics check on whole arrays first;
-* per env, on ``num_threads`` Python threads: the laser cast (``mj_multiRay``, GIL-free);
-* per env in Python: the laser noise, drawn from the env's own generator;
+* the laser of all envs in one call of a second batch on the same models (``mj_ray`` per beam,
+  on the same threads: within the laser's range the ranges of the single env's
+  ``mj_multiRay``, and beyond it both read as no return);
+* per env in Python: the laser noise, drawn from the env's own generator into one array;
 * for the whole batch in NumPy: the beam directions, clipping, velocity and pose observations, every
   candidate's target point (:meth:`SemanticMap.target_points_map_batch`), the robot-frame
   candidates and their distances, the reward terms and the info arrays (built once per batch
@@ -74,6 +76,9 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
         self._smap = smap
         self._index = smap.index
         self._cand_ids, self._cand_types = first._cand_ids, first._cand_types
+        self._cand_names = np.empty((2, n), dtype=object)  # info["candidates"]["ids"] and ["types"] per env
+        for i in range(n):
+            self._cand_names[0, i], self._cand_names[1, i] = self._cand_ids, self._cand_types
         self._configure(first)
         # the physics, and a second batch on the same models for the laser: its rays would leave
         # the physics batch's data with kinematics the single env's data does not have
@@ -254,65 +259,59 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
 
     def _conclude(self, ids: np.ndarray, u: np.ndarray) -> dict[str, Any]:
         """Tasks, rewards, observations and info of the envs ``ids`` whose physics went well."""
-        n, envs = self.num_envs, self._env_list
-        pose = self._poses[ids]
-        c, s = self._cos[ids], self._sin[ids]
-        qv = self._qvel[ids]
-        speed = np.hypot(qv[:, 0], qv[:, 1])
+        n, envs, m = self.num_envs, self._env_list, len(ids)
+        whole = m == n
+        sel = slice(None) if whole else ids  # views for the whole batch, the usual case
+        pose = self._poses[sel]
+        c, s = self._cos[sel], self._sin[sel]
+        qv = self._qvel[sel]
+        speed = np.hypot(qv[:, 0], qv[:, 1]).tolist()
 
         # -- tasks (per env: pure scalar functions) ----------------------------------------
-        m = len(ids)
-        phi = np.empty(m)
-        success = np.empty(m, np.bool_)
-        newly = np.empty(m, np.bool_)
-        progress = np.empty(m)
-        tasks, targets, target_types = [], [], []
-        k = np.empty(m, np.intp)
-        for j, i in enumerate(ids):
+        phi, success, newly, progress = [0.0] * m, [False] * m, [False] * m, [0.0] * m
+        tasks, targets, target_types, k = [None] * m, [None] * m, [None] * m, [0] * m
+        index = self._index
+        for j, i in enumerate(ids.tolist()):
             env = envs[i]
-            env._task_state, phi[j], ok = update_task(env._task_state, env._target, pose[j], float(speed[j]),
-                                                      env.task_params)
+            comp = env._target
+            st, phi[j], ok = update_task(env._task_state, comp, pose[j], speed[j], env.task_params)
+            env._task_state = st
             newly[j] = ok and not env._success
             success[j] = env._success = ok
-            st = env._task_state
-            progress[j] = st.progress
-            tasks.append(st.task)
-            comp = env._target
-            targets.append(comp.id)
-            target_types.append(comp.type)
-            k[j] = self._index[comp.id]
+            env._phi = phi[j]
+            progress[j], tasks[j], targets[j], target_types[j], k[j] = st.progress, st.task, comp.id, comp.type, \
+                index[comp.id]
+        phi, success, newly = np.array(phi), np.array(success), np.array(newly)
 
         # -- rewards -------------------------------------------------------------------------
         scale, coll_pen, time_pen, bonus = self._weights
-        collided = self._collided[ids]
-        t_progress = np.minimum(np.maximum(scale * (phi - self._phi[ids]), -1.0), 1.0)
+        collided = self._collided[sel]
+        t_progress = np.minimum(np.maximum(scale * (phi - self._phi[sel]), -1.0), 1.0)
         t_collision = np.where(collided, -coll_pen, 0.0)
         t_time = np.full(m, -time_pen)
         t_success = np.where(newly, bonus, 0.0)
-        self._phi[ids] = phi
-        for j, i in enumerate(ids):
-            envs[i]._phi = float(phi[j])
-        self._rewards[ids] = sum_terms((t_progress, t_collision, t_time, t_success))
-        self._terminations[ids] = success
-        self._truncations[ids] = False
+        self._phi[sel] = phi
+        self._rewards[sel] = sum_terms((t_progress, t_collision, t_time, t_success))
+        self._terminations[sel] = success
+        self._truncations[sel] = False
 
         # -- observations --------------------------------------------------------------------
         obs = self._obs
-        obs["laser"][ids] = self._ranges[ids].clip(0.0, self._laser_range)
+        obs["laser"][sel] = self._ranges[sel].clip(0.0, self._laser_range)
         vb = self._vel_bound
         vx = c * qv[:, 0] + s * qv[:, 1]
         vy = c * qv[:, 1] - s * qv[:, 0]
         vel = obs["velocity"]
-        vel[ids, 0] = np.minimum(np.maximum(vx, -vb[0]), vb[0])
-        vel[ids, 1] = np.minimum(np.maximum(vy, -vb[1]), vb[1])
-        vel[ids, 2] = np.minimum(np.maximum(qv[:, 2], -vb[2]), vb[2])
+        vel[sel, 0] = np.minimum(np.maximum(vx, -vb[0]), vb[0])
+        vel[sel, 1] = np.minimum(np.maximum(vy, -vb[1]), vb[1])
+        vel[sel, 2] = np.minimum(np.maximum(qv[:, 2], -vb[2]), vb[2])
         lo, hi = self._pose_low, self._pose_high
         op = obs["pose"]
-        op[ids, 0] = np.minimum(np.maximum(pose[:, 0], lo[0]), hi[0])
-        op[ids, 1] = np.minimum(np.maximum(pose[:, 1], lo[1]), hi[1])
-        op[ids, 2] = pose[:, 2]
-        obs["last_command"][ids] = u[ids]
-        self._last_pose[ids] = pose
+        op[sel, 0] = np.minimum(np.maximum(pose[:, 0], lo[0]), hi[0])
+        op[sel, 1] = np.minimum(np.maximum(pose[:, 1], lo[1]), hi[1])
+        op[sel, 2] = pose[:, 2]
+        obs["last_command"][sel] = u[sel]
+        self._last_pose[sel] = pose
 
         # -- info, in the vector form ----------------------------------------------------------
         points_map = self._smap.target_points_map_batch(pose[:, :2])
@@ -322,19 +321,29 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
         pts[..., 0] = dx * c[:, None] + dy * s[:, None]
         pts[..., 1] = dy * c[:, None] - dx * s[:, None]
         rows = np.arange(m)
-        mask = np.zeros(n, np.bool_)
-        mask[ids] = True
+        if whole:
+            mask = np.ones(n, np.bool_)
 
-        def full(values, dtype, shape=()):
-            out = np.zeros((n, *shape), dtype)
-            out[ids] = values
-            return out
+            def full(values, dtype, shape=()):
+                return np.array(values, dtype)  # a copy: the info owns its arrays
 
-        def objects(values):
-            out = np.full(n, None, dtype=object)
-            for i, v in zip(ids, values):
-                out[i] = v
-            return out
+            def objects(values):
+                out = np.empty(n, dtype=object)
+                out[:] = values
+                return out
+        else:
+            mask = np.zeros(n, np.bool_)
+            mask[ids] = True
+
+            def full(values, dtype, shape=()):
+                out = np.zeros((n, *shape), dtype)
+                out[ids] = values
+                return out
+
+            def objects(values):
+                out = np.full(n, None, dtype=object)
+                out[ids] = values
+                return out
 
         def vector(d: dict) -> dict:
             out = {}
@@ -342,6 +351,9 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
                 out[key], out[f"_{key}"] = value, mask.copy()
             return out
 
+        names = self._cand_names.copy()  # each env's (ids, types): the same tuples, not sequences to unpack
+        if not whole:
+            names[:, ~mask] = None
         intent = vector({
             "task": objects(tasks),
             "target": objects(targets),
@@ -350,8 +362,8 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
             "target_point_map": full(points_map[rows, k], np.float64, (2,)),
         })
         candidates = vector({
-            "ids": objects([self._cand_ids] * m),
-            "types": objects([self._cand_types] * m),
+            "ids": names[0],
+            "types": names[1],
             "points": full(pts, np.float64, pts.shape[1:]),
             "distances": full(np.hypot(pts[..., 0], pts[..., 1]), np.float64, pts.shape[1:2]),
         })
@@ -368,8 +380,7 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
             "success": full(success, np.bool_),
             "reward_terms": terms,
             "task_progress": full(progress, np.float64),
-            "u_exec": full(u[ids], np.float64, (3,)),
+            "u_exec": full(u[sel], np.float64, (3,)),
         })
-
 
 __all__ = ["IndoorTeleopVectorEnv"]
