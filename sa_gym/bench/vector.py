@@ -23,7 +23,7 @@ no Python around those calls would reach, so it tells a target that faster Pytho
 from one it cannot. The native env figures also give the ceiling on the native env's threads
 (:attr:`RatioRow.ceiling_threads`, :class:`_BatchFloorRunner`): the MuJoCo calls of its
 env-steps made as it makes them, in one ``mujoco.batch.Batch`` call per substep and indoors one
-``mj_multiRay`` per env on a thread pool, with nothing between them.
+``Batch.ray`` call for the laser of all envs, with nothing between them.
 
 :func:`bench_scaling` gives env-steps/s for N = 1, 4, 16, 64 and 1 or 2 threads, and
 :func:`physics_floor` the machine's limit for this work: microseconds per env-step of the

@@ -352,7 +352,7 @@ def format_vector_results(results: dict[str, Any]) -> str:
         "recognition call per recognising step (the classifier's kernel and matrix products); for PPO, PPO "
         "on an env that costs nothing (FreeVecEnv) against DummyVecEnv. On its threads (the native env "
         "figures, one thread per core): the same MuJoCo calls made as the native env makes them (one "
-        "mujoco.batch call per substep for all envs, the laser casts on a thread pool), nothing between "
+        "mujoco.batch call per substep for all envs, indoors the laser of all envs in one more), nothing between "
         "them. A target above a ceiling is out of reach of any Python around these calls: the numerical "
         "work itself has to shrink, or run on more cores. One at or above it is not ruled out; the floor's "
         "own loop costs a few per cent.",
