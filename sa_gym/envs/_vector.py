@@ -15,7 +15,8 @@ env on its own model, stepped on ``num_threads`` threads of MuJoCo's own, in C, 
 :attr:`BatchedVectorEnv.envs` writes it back into the envs' ``data`` (derived fields included), and
 the next step reads it from them again, so what one finds in (or changes on) ``envs[i]`` is
 always env ``i``'s current state. The indoor laser is cast by a second batch on the same models,
-on the same threads. No result depends on the thread count. Infos come in gymnasium's vector form: every key an array over the envs with a boolean ``_key`` mask, nested dicts
+on the same threads. No result depends on the thread count. Infos come in gymnasium's vector
+form: every key an array over the envs with a boolean ``_key`` mask, nested dicts
 likewise, values typed as :meth:`gymnasium.vector.VectorEnv._add_info` types them
 (:func:`stack_infos`, :func:`merge_infos`).
 """
