@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from sa_gym.envs.indoor.geometry import Box2D, Disc2D
-from sa_gym.envs.indoor.scenario import load_scenario
+from sa_gym.envs.indoor.scenario import load_scenario, random_scenario
 from sa_gym.envs.indoor.semantics import SemanticMap, to_robot_frame
 from sa_gym.envs.indoor.tasks import TaskParams, init_task, task_code, update_task
 
@@ -60,6 +60,43 @@ def test_vectorised_target_points_equal_scalar_geometry(name):
                 sd, qx, qy = c.shape.query(*p)
                 np.testing.assert_allclose((qx, qy), ref, atol=1e-12)
                 np.testing.assert_allclose(sd, c.shape.signed_distance(p), atol=1e-12)
+
+
+@pytest.mark.parametrize("scenario", ["office", "cluttered", 3, 17])
+def test_one_target_point_is_its_row_of_all_target_points_exactly(scenario):
+    """The step computes only its target's point; it must be the very number the candidates'
+    row gives, from everywhere: open floor, inside footprints (the nearest-face branch) and on
+    surfaces (the branch for a zero distance)."""
+    sc = load_scenario(scenario) if isinstance(scenario, str) else random_scenario(seed=scenario)
+    sm = SemanticMap(sc)
+    rng = np.random.default_rng(7)
+    xmin, ymin, xmax, ymax = sc.bounds
+    pts = list(rng.uniform((xmin - 1.0, ymin - 1.0), (xmax + 1.0, ymax + 1.0), size=(400, 2)))
+    for c in sm.components:
+        if c.shape is not None:
+            centre = np.asarray(c.shape.center)
+            pts += [centre, *(centre + rng.normal(0.0, 0.05, size=(20, 2)))]
+            pts += list(c.shape.nearest_point(rng.uniform((xmin, ymin), (xmax, ymax), size=(20, 2))))
+    on_surface = inside = 0
+    for p in pts:
+        rows = sm.target_points_map(p)
+        for k, c in enumerate(sm.components):
+            got = sm.target_point_xy(k, float(p[0]), float(p[1]))
+            assert type(got[0]) is float and got == tuple(rows[k].tolist()), (scenario, c.id, p)
+            if c.shape is not None:
+                sd = float(c.shape.signed_distance(p))
+                on_surface += abs(sd) < 1e-9
+                inside += sd < -1e-9
+    assert on_surface > 20 and inside > 20  # both branches were taken
+
+
+def test_task_state_fields_are_the_ones_update_task_builds():
+    """update_task builds its TaskState positionally (the per-step fast path): a field added,
+    removed or moved must be added, removed or moved there too."""
+    from sa_gym.envs.indoor.tasks import TaskState
+
+    assert TaskState._fields == ("task", "target", "start_side", "goal", "ref", "progress", "through_opening",
+                                 "success")
 
 
 def test_robot_frame_transform():

@@ -110,6 +110,10 @@ class SemanticMap:
         self._s_pm = np.stack([s, -s])  # local frame: (dx c + dy s, dy c + dx (-s))
         self._cs = np.stack([c, s])  # map frame: (cx + qx c + qy (-s), cy + qx s + qy c)
         self._ms_c = np.stack([-s, c])
+        # per component, Python floats for target_point_xy: the fixed point, or the geometry
+        self._scalar: list[tuple[float, ...]] = [tuple(self._fixed[i].tolist()) for i in range(n)]
+        for j, i in enumerate(self._rows.tolist()):
+            self._scalar[i] = tuple(g[j].tolist())
 
     def __len__(self) -> int:
         return len(self.components)
@@ -147,6 +151,31 @@ class SemanticMap:
                 q = q + push
             out[self._rows] = ((self._c_xy + q[0] * self._cs) + q[1] * self._ms_c).T
         return out
+
+    def target_point_xy(self, k: int, x: float, y: float) -> tuple[float, float]:
+        """Map-frame target point of component ``k`` for robot position ``(x, y)``: the numbers
+        of row ``k`` of :meth:`target_points_map`, by the same operations on Python floats (a
+        step needs its target's point every time, the others' only when asked)."""
+        g = self._scalar[k]
+        if len(g) == 2:
+            return g  # type: ignore[return-value]
+        cx, cy, c, s, hx, hy, r = g
+        dx, dy = x - cx, y - cy
+        lx, ly = dx * c + dy * s, dy * c + dx * -s
+        qx, qy = min(max(lx, -hx), hx), min(max(ly, -hy), hy)
+        ex, ey = lx - qx, ly - qy
+        n = math.sqrt(ex * ex + ey * ey)
+        scale = r / max(n, 1e-9)
+        if n > 1e-9:
+            qx, qy = qx + ex * scale, qy + ey * scale
+        else:  # (almost) on a surface, or inside a footprint
+            qx, qy = qx + r, qy + ey * scale
+            if n == 0.0 and r == 0.0:  # inside: onto the nearest face
+                if hx - abs(lx) <= hy - abs(ly):
+                    qx = -hx if lx < 0 else hx
+                else:
+                    qy = -hy if ly < 0 else hy
+        return (cx + qx * c) + qy * -s, (cy + qx * s) + qy * c
 
     def target_points_map_batch(self, p: np.ndarray) -> np.ndarray:
         """:meth:`target_points_map` for ``n`` robot positions ``p`` (n, 2) at once, (n, M, 2).

@@ -182,7 +182,9 @@ def update_task(
             through = side != state.start_side and abs(lateral) <= comp.width / 2.0
         success = state.success or (through and side != state.start_side and abs(s) >= params.cross_margin)
         phi = -math.hypot(x - state.goal[0], y - state.goal[1])
-        return state._replace(ref=side, through_opening=through, success=success), phi, success
+        # the positional constructor (NamedTuple._replace costs twice as much, every step)
+        return (TaskState(task, state.target, state.start_side, state.goal, side, state.progress, through, success),
+                phi, success)
     if task == "OI":
         cx, cy = comp.shape.center
         ang = math.atan2(y - cy, x - cx)
@@ -192,7 +194,8 @@ def update_task(
         success = state.success or abs(progress) >= params.inspect_angle - 1e-9
         ring = comp.shape.radius + sum(params.inspect_band) / 2.0
         phi = -_band_violation(dist, params.inspect_band) + ring * abs(progress)
-        return state._replace(ref=ang, progress=progress, success=success), phi, success
+        return (TaskState(task, state.target, state.start_side, state.goal, ang, progress, state.through_opening,
+                          success), phi, success)
     if task in ("WF", "WI"):
         s = comp.axis[0] * (x - comp.shape.center[0]) + comp.axis[1] * (y - comp.shape.center[1])
         dist, qx, qy = comp.shape.query(x, y)
@@ -202,16 +205,17 @@ def update_task(
         progress = state.progress + ((s - state.ref) if engaged else 0.0)
         success = state.success or abs(progress) >= params.follow_distance - 1e-9
         phi = -_band_violation(dist, params.follow_band) + abs(progress)
-        return state._replace(ref=s, progress=progress, success=success), phi, success
+        return (TaskState(task, state.target, state.start_side, state.goal, s, progress, state.through_opening,
+                          success), phi, success)
     if task == "OB":
         dist = math.hypot(x - state.goal[0], y - state.goal[1])
         success = state.success or dist <= params.bypass_radius
-        return state._replace(success=success), -dist, success
+        return (state if success == state.success else state._replace(success=success)), -dist, success
     if task == "RD":
         err = math.hypot(x - comp.point[0], y - comp.point[1])
         yaw_err = abs(_angle_diff(2.0 * float(pose[2]), 2.0 * comp.yaw)) / 2.0  # heading mod pi
         success = state.success or (
             err <= params.dock_position_tol and yaw_err <= params.dock_yaw_tol and speed <= params.dock_speed_tol
         )
-        return state._replace(success=success), -err - 0.3 * yaw_err, success
+        return (state if success == state.success else state._replace(success=success)), -err - 0.3 * yaw_err, success
     raise ValueError(f"unknown task code {task!r}")
