@@ -162,6 +162,26 @@ def test_bad_actions_raise_and_out_of_range_is_clipped():
     np.testing.assert_array_equal(obs["last_command"], np.array([1.0, -1.0, 0.5], np.float32))
 
 
+@pytest.mark.parametrize("dtype", [np.float16, np.float32, np.float64, np.longdouble, np.int64, np.uint8])
+def test_every_action_dtype_gives_the_step_of_its_float64_values(dtype):
+    """Float actions of shape (3,) are checked and clipped on Python floats, everything else by
+    check_action: both give the same step for the same numbers."""
+    raw = np.array([1.5, -0.25, -3.0]) if np.dtype(dtype).kind == "f" else np.array([2, 0, 1])
+    action = raw.astype(dtype)
+    u = np.minimum(np.maximum(action.astype(np.float64), -1.0), 1.0)
+    ref, env = (gym.make("sa_gym/IndoorTeleop-v0").unwrapped for _ in range(2))
+    ref.reset(seed=4)
+    env.reset(seed=4)
+    expected = ref.step(u.tolist())  # a list: check_action's path
+    got = env.step(action)
+    assert got[4]["u_exec"].dtype == np.float64 and got[4]["u_exec"].tolist() == u.tolist()
+    for key in got[0]:
+        np.testing.assert_array_equal(got[0][key], expected[0][key], strict=True)
+    assert got[1:4] == expected[1:4]
+    with pytest.raises(ValueError, match="NaN or inf"):
+        env.step(np.array([0.0, 0.0, -np.inf], dtype) if np.dtype(dtype).kind == "f" else [0.0, np.nan, 0.0])
+
+
 def test_step_before_reset_raises():
     env = IndoorTeleopEnv()
     with pytest.raises(RuntimeError, match="reset"):
@@ -202,6 +222,35 @@ def test_reset_options_choose_task_and_target():
     assert info["intent"]["target"] == "gap_crates" and info["intent"]["target_type"] == "gap"
     k = info["candidates"]["ids"].index("gap_crates")
     np.testing.assert_allclose(info["candidates"]["points"][k], info["intent"]["target_point"])
+
+
+@pytest.mark.parametrize("env_id", INDOOR_IDS)
+def test_candidates_are_computed_when_read_and_equal_the_eager_ones(env_id, monkeypatch):
+    """A step computes its target's point only; info["candidates"] computes the others when it
+    is first read, however late: the same numbers as computing them at that step."""
+    env = gym.make(env_id).unwrapped
+    calls = []
+    every = env.semantic_map.target_points_map
+    monkeypatch.setattr(env.semantic_map, "target_points_map", lambda p: calls.append(1) or every(p))
+    obs, info = env.reset(seed=3)
+    kept = [(info, env._pose(), env.candidates())]
+    rng = np.random.default_rng(3)
+    for _ in range(120):
+        obs, r, term, trunc, info = env.step(rng.uniform(-1.0, 1.0, 3).astype(np.float32))
+        kept.append((info, env._pose(), env.candidates()))
+        if term or trunc:
+            break
+    n_eager = len(calls)
+    assert n_eager == len(kept)  # the env.candidates() calls above, none of the steps'
+    for info, pose, eager in kept:  # read after the episode
+        cand = info["candidates"]
+        assert list(cand) == ["ids", "types", "points", "distances"]
+        for key in cand:
+            np.testing.assert_array_equal(cand[key], eager[key], strict=True)
+        k = cand["ids"].index(info["intent"]["target"])
+        np.testing.assert_array_equal(info["intent"]["target_point"], cand["points"][k], strict=True)
+        np.testing.assert_array_equal(info["intent"]["target_point_map"], every(pose[:2])[k], strict=True)
+    assert len(calls) == n_eager + len(kept)
 
 
 def test_random_task_draw_covers_available_tasks():

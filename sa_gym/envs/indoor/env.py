@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from functools import partial
 from typing import Any
 
 import gymnasium as gym
@@ -12,6 +13,7 @@ import numpy as np
 from gymnasium import spaces
 
 from sa_gym.envs._contract import check_action
+from sa_gym.envs._lazy import LazyDict
 from sa_gym.envs._params import choice, integer, params, real, reals
 from sa_gym.envs.indoor.geometry import clearance, segment_clearance
 from sa_gym.envs.indoor.model import build_model, laser_geomgroup
@@ -79,7 +81,8 @@ class IndoorTeleopEnv(gym.Env):
     ## Info
     ``intent`` (task code, target id, target type, target point in robot and map frame),
     ``candidates`` (every semantic component: ``ids``, ``types``, ``points`` (M, 2) in the
-    robot frame, ``distances`` (M,)), ``collision``, ``success``, ``reward_terms``,
+    robot frame, ``distances`` (M,); a :class:`~sa_gym.envs._lazy.LazyDict` that computes the
+    points and distances when it is first read, the numbers of that step), ``collision``, ``success``, ``reward_terms``,
     ``task_progress``, ``physics_error`` (only when the physics failed); after ``step`` also
     ``u_exec``, the command applied (float64, clipped to ``[-1, 1]``).
 
@@ -217,6 +220,7 @@ class IndoorTeleopEnv(gym.Env):
         self._rot = np.empty((2, 2, n_beams))
         self._ray_vec = np.zeros((n_beams, 3))
         self._ray_dist = np.zeros(n_beams)
+        self._ray_pnt = np.array([0.0, 0.0, self._laser_z])  # the laser's origin
         self._noise = np.zeros(n_beams)
         self._ray_geom = np.zeros(n_beams, dtype=np.int32)
         self._geomgroup = laser_geomgroup()
@@ -521,8 +525,15 @@ class IndoorTeleopEnv(gym.Env):
         if self._physics_error:
             raise RuntimeError(f"step() after a physics error ({self._physics_error}) truncated the episode; "
                                "call reset() first")
-        u = check_action(action, self.action_space, "IndoorTeleopEnv")
-        u = np.minimum(np.maximum(u, -1.0), 1.0)
+        fast = type(action) is np.ndarray and action.shape == (3,) and action.dtype.char in "efd"
+        if fast:  # the hot path: what check_action checks and the clip, on Python floats
+            a0, a1, a2 = action.tolist()
+            fast = math.isfinite(a0) and math.isfinite(a1) and math.isfinite(a2)
+        if fast:
+            u = np.array([min(max(a0, -1.0), 1.0), min(max(a1, -1.0), 1.0), min(max(a2, -1.0), 1.0)])
+        else:  # anything else, or NaN / inf: check_action raises the contract's errors
+            u = check_action(action, self.action_space, "IndoorTeleopEnv")
+            u = np.minimum(np.maximum(u, -1.0), 1.0)
         collided = self._advance(u)
         physics_error = self._check_physics()
         if physics_error:
@@ -580,10 +591,10 @@ class IndoorTeleopEnv(gym.Env):
         return obs, 0.0, False, True, info
 
     def _check_physics(self) -> str:
-        if not math.isfinite(float(self._qpos_view.sum()) + float(self._qvel_view.sum())):  # any NaN or inf
+        if not math.isfinite(sum(self._qpos_view.tolist()) + sum(self._qvel_view.tolist())):  # any NaN or inf
             return "non-finite state"
         counts = self._warn_counts
-        n = int(counts.sum())
+        n = sum(counts.tolist())
         if n > self._warnings:
             self._warnings = n
             bad = [mujoco.mjtWarning(i).name for i in np.flatnonzero(counts)]
@@ -592,7 +603,7 @@ class IndoorTeleopEnv(gym.Env):
 
     # ------------------------------------------------------------------------------------
     def _pose(self) -> np.ndarray:
-        q = self._qpos_view
+        q = self._qpos_view.tolist()
         qx, qy, qyaw = self._qadr_t
         return np.array([q[qx], q[qy], (q[qyaw] + math.pi) % (2.0 * math.pi) - math.pi])
 
@@ -600,7 +611,9 @@ class IndoorTeleopEnv(gym.Env):
         # The laser origin follows from the joint positions (the robot is the only moving
         # body), so the lagging xpos after mj_step does not matter: no mj_kinematics needed.
         c, s = math.cos(pose[2]), math.sin(pose[2])
-        laser = self._cast(pose, c, s).clip(0.0, self.laser_range).astype(np.float32)
+        ranges = self._cast(pose, c, s)
+        np.maximum(ranges, 0.0, out=ranges)  # the clip to [0, laser_range] in two ufunc calls
+        laser = np.minimum(ranges, self.laser_range, out=ranges).astype(np.float32)
         qv, (ix, iy, iw) = self._qvel_view, self._vadr_t
         vx, vy = c * qv[ix] + s * qv[iy], c * qv[iy] - s * qv[ix]
         vb = self._vel_bound
@@ -619,7 +632,8 @@ class IndoorTeleopEnv(gym.Env):
     def _cast(self, pose: np.ndarray, c: float, s: float) -> np.ndarray:
         """The laser ranges (noisy, before clipping) at ``pose`` with heading cos/sin ``c, s``:
         one ``mj_multiRay`` (it releases the GIL), then this env's noise stream."""
-        pnt = np.array([pose[0], pose[1], self._laser_z])
+        pnt = self._ray_pnt
+        pnt[0], pnt[1] = pose[0], pose[1]
         rot = self._rot  # the beam directions rotated by the heading (see __init__)
         np.multiply(self._beam_cs, c, out=rot[0])
         np.multiply(self._beam_sc, s, out=rot[1])
@@ -641,29 +655,26 @@ class IndoorTeleopEnv(gym.Env):
     def candidates(self, pose: np.ndarray | None = None, points_map: np.ndarray | None = None) -> dict[str, Any]:
         """Every semantic component's target point in the robot frame and its distance."""
         pose = self._pose() if pose is None else pose
-        if points_map is None:
-            points_map = self.semantic_map.target_points_map(pose[:2])
-        pts = to_robot_frame(points_map, pose)
-        return {
-            "ids": self._cand_ids,
-            "types": self._cand_types,
-            "points": pts,
-            "distances": np.hypot(pts[:, 0], pts[:, 1]),
-        }
+        return {"ids": self._cand_ids, "types": self._cand_types,
+                **_candidate_arrays(self.semantic_map, pose, points_map)}
 
     def _info(self, pose: np.ndarray, *, collision: bool, success: bool, terms: dict) -> dict[str, Any]:
         comp = self._target
-        points_map = self.semantic_map.target_points_map(pose[:2])
-        candidates = self.candidates(pose, points_map)
-        k = self.semantic_map.index[comp.id]
         st = self._task_state
+        # the target's point now; every candidate's (a fifth of a step) when the info is read
+        x, y, yaw = pose.tolist()
+        px, py = self.semantic_map.target_point_xy(self.semantic_map.index[comp.id], x, y)
+        c, s = math.cos(yaw), math.sin(yaw)
+        dx, dy = px - x, py - y  # to_robot_frame's arithmetic
+        candidates = LazyDict((("ids", self._cand_ids), ("types", self._cand_types)),
+                              partial(_candidate_arrays, self.semantic_map, pose))
         return {
             "intent": {
                 "task": st.task,
                 "target": comp.id,
                 "target_type": comp.type,
-                "target_point": candidates["points"][k].copy(),
-                "target_point_map": points_map[k].copy(),
+                "target_point": np.array([dx * c + dy * s, dy * c + dx * -s]),
+                "target_point_map": np.array([px, py]),
             },
             "candidates": candidates,
             "collision": bool(collision),
@@ -714,6 +725,14 @@ class IndoorTeleopEnv(gym.Env):
             self._renderer.close()
             self._renderer = None
         super().close()
+
+
+def _candidate_arrays(smap: SemanticMap, pose: np.ndarray, points_map: np.ndarray | None = None) -> dict[str, Any]:
+    """``points`` (M, 2) and ``distances`` (M,) of ``info["candidates"]`` at ``pose``."""
+    if points_map is None:
+        points_map = smap.target_points_map(pose[:2])
+    pts = to_robot_frame(points_map, pose)
+    return {"points": pts, "distances": np.hypot(pts[:, 0], pts[:, 1])}
 
 
 def _longest_run(mask: np.ndarray) -> int:
