@@ -114,6 +114,38 @@ def test_every_other_id_equals_single_envs(env_id):
     assert ends >= 2 * 2
 
 
+def test_indoor_candidates_are_computed_when_read_and_equal_the_eager_ones(monkeypatch):
+    """A batch step computes each env's target point only; info["candidates"] computes every
+    candidate's when first read, however late, from that step's poses: read after 60 more
+    steps (with resets, so that some steps have only part of the batch), they equal the
+    reference's, taken at their step."""
+    env_id, n = "sa_gym/IndoorTeleop-v0", 4
+    native = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", max_episode_steps=9)
+    ref = reference(env_id, n, max_episode_steps=9)
+    smap = native.unwrapped._smap
+    calls = []
+    every = smap.target_points_map_batch
+    monkeypatch.setattr(smap, "target_points_map_batch", lambda p: calls.append(1) or every(p))
+    native.reset(seed=5)
+    ref.reset(seed=5)
+    kept, partial, resetting = [], 0, np.zeros(n, bool)
+    for t, a in enumerate(held_actions(native.action_space, 60, 5)):
+        if t in (2, 5):  # stagger the episodes: later, some envs autoreset while the others step
+            mask = np.arange(n) == t % n
+            assert_same(native.reset(options={"reset_mask": mask}), ref.reset(options={"reset_mask": mask}))
+        out, rout = native.step(a), ref.step(a)
+        kept.append((out[4], rout[4]))
+        partial += int(resetting.any() and not resetting.all())
+        resetting = out[2] | out[3]
+    assert partial > 5 and len(calls) == partial  # the stepping envs' candidates merged with the reset ones'
+    calls.clear()
+    for t, (info, rinfo) in enumerate(kept):
+        assert_same(info, rinfo, f"step {t} info")
+    assert len(calls) == len(kept) - partial
+    native.close()
+    ref.close()
+
+
 def test_successful_episodes_terminate_and_autoreset_alike():
     """Expert operators drive single envs to success (terminated); the native env given the
     same actions gives the same rows, through the same autoresets."""

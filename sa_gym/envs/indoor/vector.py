@@ -12,12 +12,15 @@ with the same seed (``reset(seed=s)`` seeds env ``i`` with ``s + i``), through t
   on the same threads: within the laser's range the ranges of the single env's
   ``mj_multiRay``, and beyond it both read as no return);
 * per env in Python: the laser noise, drawn from the env's own generator into one array;
-* for the whole batch in NumPy: the beam directions, clipping, velocity and pose observations, every
-  candidate's target point (:meth:`SemanticMap.target_points_map_batch`), the robot-frame
-  candidates and their distances, the reward terms and the info arrays (built once per batch
-  in gymnasium's vector form, ``_key`` masks included);
+* for the whole batch in NumPy: the beam directions, clipping, velocity and pose observations,
+  the reward terms and the info arrays (built once per batch in gymnasium's vector form,
+  ``_key`` masks included); ``info["candidates"]`` is a :class:`~sa_gym.envs._lazy.LazyDict`
+  whose points and distances (every candidate's target point,
+  :meth:`SemanticMap.target_points_map_batch`, in each robot's frame) are computed for the
+  whole batch when it is first read, from that step's poses, as the single env's are;
 * per env in Python: the task update (:func:`~sa_gym.envs.indoor.tasks.update_task`, a pure
-  function of a few scalars), and the reset (rare: it samples a start pose).
+  function of a few scalars), the target's point (:meth:`SemanticMap.target_point_xy`, as the
+  single env computes it), and the reset (rare: it samples a start pose).
 
 Each batched operation is the single env's elementwise arithmetic broadcast over the env axis
 (heading cosines come from ``math.cos`` per env, as in the single env), so the results are
@@ -32,6 +35,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from sa_gym.envs._lazy import LazyDict
 from sa_gym.envs._vector import BatchedVectorEnv, merge_infos, sum_terms
 from sa_gym.envs.indoor.env import IndoorTeleopEnv
 from sa_gym.envs.indoor.tasks import update_task
@@ -314,13 +318,14 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
         self._last_pose[sel] = pose
 
         # -- info, in the vector form ----------------------------------------------------------
-        points_map = self._smap.target_points_map_batch(pose[:, :2])
-        dx = points_map[..., 0] - pose[:, 0:1]
-        dy = points_map[..., 1] - pose[:, 1:2]
-        pts = np.empty(points_map.shape)
-        pts[..., 0] = dx * c[:, None] + dy * s[:, None]
-        pts[..., 1] = dy * c[:, None] - dx * s[:, None]
-        rows = np.arange(m)
+        # each env's target point now (the single env's _info: target_point_xy, then the robot
+        # frame); every candidate's when info["candidates"] is first read
+        smap = self._smap
+        target_map, target = [None] * m, [None] * m
+        for j, ((x, y, _), cj, sj, kj) in enumerate(zip(pose.tolist(), c.tolist(), s.tolist(), k)):
+            px, py = target_map[j] = smap.target_point_xy(kj, x, y)
+            dx, dy = px - x, py - y
+            target[j] = (dx * cj + dy * sj, dy * cj + dx * -sj)
         if whole:
             mask = np.ones(n, np.bool_)
 
@@ -358,15 +363,21 @@ class IndoorTeleopVectorEnv(BatchedVectorEnv):
             "task": objects(tasks),
             "target": objects(targets),
             "target_type": objects(target_types),
-            "target_point": full(pts[rows, k], np.float64, (2,)),
-            "target_point_map": full(points_map[rows, k], np.float64, (2,)),
+            "target_point": full(target, np.float64, (2,)),
+            "target_point_map": full(target_map, np.float64, (2,)),
         })
-        candidates = vector({
-            "ids": names[0],
-            "types": names[1],
-            "points": full(pts, np.float64, pts.shape[1:]),
-            "distances": full(np.hypot(pts[..., 0], pts[..., 1]), np.float64, pts.shape[1:2]),
-        })
+
+        def candidate_arrays(pose=pose.copy(), c=c.copy(), s=s.copy()) -> dict:  # this step's, when read
+            points_map = smap.target_points_map_batch(pose[:, :2])
+            dx = points_map[..., 0] - pose[:, 0:1]
+            dy = points_map[..., 1] - pose[:, 1:2]
+            pts = np.empty(points_map.shape)
+            pts[..., 0] = dx * c[:, None] + dy * s[:, None]
+            pts[..., 1] = dy * c[:, None] - dx * s[:, None]
+            return vector({"points": full(pts, np.float64, pts.shape[1:]),
+                           "distances": full(np.hypot(pts[..., 0], pts[..., 1]), np.float64, pts.shape[1:2])})
+
+        candidates = LazyDict(vector({"ids": names[0], "types": names[1]}), candidate_arrays)
         terms = vector({
             "progress": full(t_progress, np.float64),
             "collision": full(t_collision, np.float64),
