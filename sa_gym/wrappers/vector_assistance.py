@@ -145,7 +145,8 @@ class VectorAssistance(VectorWrapper):
         held: dict[int, tuple] = {}
         if need:
             space = trackers[0].action_space
-            u_c = np.stack([np.clip(check_action(actions[i], space, "VectorAssistance"), -1.0, 1.0) for i in need])
+            u_c = np.minimum(np.maximum(np.stack([check_action(actions[i], space, "VectorAssistance") for i in need]),
+                                         -1.0), 1.0)
             held = dict(zip(need, recognize_many([trackers[i] for i in need], u_c)))
         plans = {}
         if live:  # every live env's autonomous command in one GMR call
