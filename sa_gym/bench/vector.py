@@ -68,7 +68,8 @@ class RatioRow:
     #: ``None`` where no floor applies
     ceiling: float | None = None
     #: the same on the native env's threads (:class:`_BatchFloorRunner`): its MuJoCo calls as it
-    #: makes them, nothing between them; ``None`` for figures that do not run a native env
+    #: makes them, nothing between them (for PPO: PPO on those calls alone,
+    #: :class:`~sa_gym.training.vec.FloorVecEnv`); ``None`` for figures that do not run a native env
     ceiling_threads: float | None = None
 
 

@@ -189,9 +189,12 @@ def bench_ppo(env_id: str = "sa_gym/ExcavatorTruckLoading-v0", n_envs: int = 8, 
     alternating one rollout + update (``n_envs * n_steps`` steps, 10 epochs of batches of 256,
     a 64x64 MLP, one torch thread) per backend per round; the median ratio over ``rounds``.
     A third model trains on a :class:`FreeVecEnv` in the same rounds: PPO's own cost, whose
-    rate over ``DummyVecEnv``'s is the ceiling of any backend (no env, no monitor).
+    rate over ``DummyVecEnv``'s is the ceiling of any backend (no env, no monitor). A fourth
+    trains on a :class:`FloorVecEnv`: PPO plus the native env's MuJoCo calls and nothing else,
+    the ceiling of the native backend with its physics as it is.
 
-    Returns a :class:`~sa_gym.bench.vector.RatioRow` (target >= 1.5x, with its ceiling).
+    Returns a :class:`~sa_gym.bench.vector.RatioRow` (target >= 1.5x; ``ceiling``: the
+    :class:`FreeVecEnv`'s, ``ceiling_threads``: the :class:`FloorVecEnv`'s).
     """
     import statistics
     import time
@@ -209,10 +212,12 @@ def bench_ppo(env_id: str = "sa_gym/ExcavatorTruckLoading-v0", n_envs: int = 8, 
     torch.set_num_threads(1)
     try:
         models = {}
-        for backend in ("native", "dummy", "free"):
-            if backend == "free":
+        episode_steps = max_episode_steps or gym.spec(env_id).max_episode_steps or 1000
+        for backend in ("native", "dummy", "free", "floor"):
+            if backend in ("free", "floor"):
                 probe = make_vec_env(env_id, n_envs, seed, vec_env="native", max_episode_steps=max_episode_steps)
-                venv = FreeVecEnv(probe, max_episode_steps or gym.spec(env_id).max_episode_steps or 1000)
+                venv = (FreeVecEnv(probe, episode_steps) if backend == "free"
+                        else FloorVecEnv(probe, episode_steps, env_id, seed=seed))
                 probe.close()
             else:
                 venv = make_vec_env(env_id, n_envs, seed, vec_env=backend, max_episode_steps=max_episode_steps)
@@ -236,7 +241,8 @@ def bench_ppo(env_id: str = "sa_gym/ExcavatorTruckLoading-v0", n_envs: int = 8, 
     return RatioRow(f"PPO steps/s, native / DummyVecEnv, n_envs={n_envs} ({env_id})",
                     statistics.median(r["native"] for r in rates), statistics.median(r["dummy"] for r in rates),
                     statistics.median(r["native"] / r["dummy"] for r in rates), 1.5, rounds,
-                    statistics.median(r["free"] / r["dummy"] for r in rates))
+                    statistics.median(r["free"] / r["dummy"] for r in rates),
+                    statistics.median(r["floor"] / r["dummy"] for r in rates))
 
 
 class FreeVecEnv(VecEnv):
@@ -291,6 +297,29 @@ class FreeVecEnv(VecEnv):
 
     def env_is_wrapped(self, wrapper_class, indices=None):
         return [False] * len(self._get_indices(indices))
+
+
+class FloorVecEnv(FreeVecEnv):
+    """:class:`FreeVecEnv` plus the MuJoCo calls of a native vector env of ``env_id`` (as many
+    envs, on ``num_threads`` threads) at every step, made as the native env makes them and
+    nothing else (:class:`sa_gym.bench.vector._BatchFloorRunner`: random commands, the start
+    states restored every 50 steps). PPO on it measures PPO plus the native env's physics: the
+    ceiling of the native backend with no Python in the env (:func:`bench_ppo`)."""
+
+    def __init__(self, venv: VecEnv, episode_steps: int, env_id: str, num_threads: int | None = None,
+                 seed: int = 0):
+        from sa_gym.bench.vector import _BatchFloorRunner
+
+        super().__init__(venv, episode_steps)
+        self.floor = _BatchFloorRunner(env_id, self.num_envs, num_threads, seed)
+
+    def step_wait(self):
+        self.floor._step()
+        self.floor.k += 1
+        return super().step_wait()
+
+    def close(self) -> None:
+        self.floor.close()
 
 
 def vector_results(seconds: float = 0.5, rounds: int = 3, num_envs: int = 16, ppo: bool = True,
@@ -353,7 +382,7 @@ def format_vector_results(results: dict[str, Any]) -> str:
         "on an env that costs nothing (FreeVecEnv) against DummyVecEnv. On its threads (the native env "
         "figures, one thread per core): the same MuJoCo calls made as the native env makes them (one "
         "mujoco.batch call per substep for all envs, indoors the laser of all envs in one more), nothing between "
-        "them. A target above a ceiling is out of reach of any Python around these calls: the numerical "
+        "them; for PPO, PPO on an env of those calls alone (FloorVecEnv). A target above a ceiling is out of reach of any Python around these calls: the numerical "
         "work itself has to shrink, or run on more cores. One at or above it is not ruled out; the floor's "
         "own loop costs a few per cent.",
         "Native IndoorTeleop, env-steps/s by N and threads (medians):\n\n" + format_scaling(table, floor),
@@ -373,5 +402,5 @@ def vector_report(seconds: float = 0.5, rounds: int = 3, num_envs: int = 16, ppo
     return format_vector_results(vector_results(seconds, rounds, num_envs, ppo, scaling, progress, assistance))
 
 
-__all__ = ["FreeVecEnv", "NativeVecEnv", "NativeVecMonitor", "bench_ppo", "format_vector_results", "vector_report",
-           "vector_results"]
+__all__ = ["FloorVecEnv", "FreeVecEnv", "NativeVecEnv", "NativeVecMonitor", "bench_ppo", "format_vector_results",
+           "vector_report", "vector_results"]

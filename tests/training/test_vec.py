@@ -270,3 +270,27 @@ def test_free_vec_env_gives_ppo_the_spaces_and_episode_ends_without_an_env():
     model = PPO("MultiInputPolicy", free, n_steps=8, batch_size=8, n_epochs=1, seed=0, device="cpu")
     model.learn(total_timesteps=16)
     assert model.num_timesteps == 16
+
+
+def test_floor_vec_env_steps_the_native_physics_and_nothing_else():
+    """The PPO benchmark's ceiling with the physics: FreeVecEnv's observations and episode ends,
+    and at every step the MuJoCo calls of a native vector env of the id."""
+    from stable_baselines3 import PPO
+
+    from sa_gym.training.vec import FloorVecEnv
+
+    probe = make_vec_env("sa_gym/ExcavatorTruckLoading-v0", 2, 0, vec_env="native", max_episode_steps=50)
+    floor = FloorVecEnv(probe, 3, "sa_gym/ExcavatorTruckLoading-v0", num_threads=1)
+    probe.close()
+    first = floor.reset()
+    batch = floor.floor._vec._batch
+    before, k0 = batch.state.copy(), floor.floor.k
+    for t in range(1, 4):
+        obs, rewards, dones, infos = floor.step(np.zeros((2, 4), np.float32))
+        assert dones.tolist() == [t == 3] * 2 and not rewards.any()
+        assert all(np.array_equal(obs[k], first[k]) for k in first)
+    assert floor.floor.k == k0 + 3 and not np.array_equal(batch.state, before)  # the physics moved
+    model = PPO("MultiInputPolicy", floor, n_steps=8, batch_size=8, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=16)
+    assert model.num_timesteps == 16
+    floor.close()
