@@ -9,8 +9,12 @@ same plain dict the eager version was.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any
+
+#: one lock for every LazyDict's first computation (held only while a fill runs)
+_RESOLVING = threading.RLock()
 
 
 class LazyDict(dict):
@@ -18,11 +22,15 @@ class LazyDict(dict):
     first time anything reads or changes it (they follow ``items`` in the key order).
 
     Every Python access resolves it first: indexing, ``get``, ``in``, ``len``, iteration,
-    ``keys`` / ``values`` / ``items``, ``==``, ``repr``, ``|``, updates and deletions;
-    ``dict(d)``, ``{**d}`` and ``json.dumps`` go through them too. ``copy()``, ``copy.copy``,
-    ``copy.deepcopy`` and pickling give plain dicts. Only C code that reads a dict's storage
-    directly (``PyDict_Next``, as some third-party serialisers do) sees just the eager items
-    before the first access: hand such code ``dict(d)``.
+    ``keys`` / ``values`` / ``items``, ``==`` (with a plain dict or another LazyDict on either
+    side), ``repr``, ``|``, updates and deletions; ``dict(d)``, ``{**d}`` and ``json.dumps`` go
+    through them too. ``copy()``, ``copy.copy``, ``copy.deepcopy`` and pickling give plain
+    dicts. What sees only the eager items before the first access: C code that reads a dict's
+    storage directly (``PyDict_Next``, as some third-party serialisers do; ``dict.__eq__(x,
+    d)`` and ``==`` with another dict subclass such as ``OrderedDict`` or ``defaultdict`` on the
+    left). Comparisons by type (gymnasium's ``data_equivalence`` checks ``type(a) is
+    type(b)``) tell it from a plain dict, and ``pprint`` prints it on one line with its keys
+    unsorted. Hand such code ``dict(d)``.
 
     ``fill`` must be a pure function of what it was given (it may run long after the step that
     made it) and must not return a key of ``items``. If it raises, nothing is changed and the
@@ -46,12 +54,14 @@ class LazyDict(dict):
         return self._fill is None
 
     def resolve(self) -> LazyDict:
-        """Compute the missing items now (once); returns ``self``."""
-        fill = self._fill
-        if fill is not None:
-            extra = fill()
-            self._fill = None
-            dict.update(self, extra)
+        """Compute the missing items now (once, also when several threads ask at the same time);
+        returns ``self``."""
+        if self._fill is not None:
+            with _RESOLVING:
+                fill = self._fill
+                if fill is not None:
+                    dict.update(self, fill())
+                    self._fill = None  # only once the items are there
         return self
 
     def __eq__(self, other):

@@ -191,7 +191,7 @@ def bench_ppo(env_id: str = "sa_gym/ExcavatorTruckLoading-v0", n_envs: int = 8, 
     A third model trains on a :class:`FreeVecEnv` in the same rounds: PPO's own cost, whose
     rate over ``DummyVecEnv``'s is the ceiling of any backend (no env, no monitor). A fourth
     trains on a :class:`FloorVecEnv`: PPO plus the native env's MuJoCo calls and nothing else,
-    the ceiling of the native backend with its physics as it is.
+    on the native backend's threads, the ceiling of the native backend with its physics as it is.
 
     Returns a :class:`~sa_gym.bench.vector.RatioRow` (target >= 1.5x; ``ceiling``: the
     :class:`FreeVecEnv`'s, ``ceiling_threads``: the :class:`FloorVecEnv`'s).
@@ -216,8 +216,9 @@ def bench_ppo(env_id: str = "sa_gym/ExcavatorTruckLoading-v0", n_envs: int = 8, 
         for backend in ("native", "dummy", "free", "floor"):
             if backend in ("free", "floor"):
                 probe = make_vec_env(env_id, n_envs, seed, vec_env="native", max_episode_steps=max_episode_steps)
+                threads = probe.venv.venv.unwrapped.num_threads  # the native backend's (make_vec_env: 1)
                 venv = (FreeVecEnv(probe, episode_steps) if backend == "free"
-                        else FloorVecEnv(probe, episode_steps, env_id, seed=seed))
+                        else FloorVecEnv(probe, episode_steps, env_id, num_threads=threads, seed=seed))
                 probe.close()
             else:
                 venv = make_vec_env(env_id, n_envs, seed, vec_env=backend, max_episode_steps=max_episode_steps)

@@ -347,7 +347,7 @@ class AssistanceWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         if self._points is None:
             raise RuntimeError("call reset() before step()")
         u_h = check_action(action, self.action_space, "AssistanceWrapper")
-        u_c = np.minimum(np.maximum(u_h, -1.0), 1.0)  # np.clip's values, without its Python overhead
+        u_c = np.minimum(np.maximum(u_h, -1.0), 1.0)  # np.clip's values (no bound at zero), less overhead
         self._sync_recognizer()
         if held is None:
             held = self._held
@@ -388,7 +388,7 @@ class AssistanceWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self._perceive(obs, info)
         vec = self._assist
         s = self.assist_slices
-        vec[s["proba"]] = np.minimum(np.maximum(proba, 0.0), 1.0)
+        vec[s["proba"]] = np.clip(proba, 0.0, 1.0)  # keeps a -0.0 (np.maximum(-0.0, 0.0) may give 0.0)
         vec[s["target"]] = np.minimum(np.maximum(target, -self.target_range), self.target_range)
         vec[s["confidence"]] = min(max(conf, 0.0), 1.0)
         vec[s["entropy"]] = min(max(ent, 0.0), 1.0)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import copy
 import json
 import pickle
+import threading
+import time
 
 import gymnasium as gym
 import numpy as np
@@ -153,3 +155,28 @@ def test_gymnasium_merges_it_as_the_plain_dict():
     assert infos[0].keys() == infos[1].keys() and infos[0]["cand"].keys() == infos[1]["cand"].keys()
     for key in ("n", "_n", "points", "_points"):
         np.testing.assert_array_equal(infos[0]["cand"][key], infos[1]["cand"][key])
+
+
+def test_threads_reading_at_once_compute_it_once_and_see_every_item():
+    calls = []
+
+    def fill():
+        calls.append(1)
+        time.sleep(0.01)  # long enough for the other threads to arrive while it runs
+        return {"points": [1.0, 2.0], "n": 2}
+
+    for _ in range(5):
+        d, seen = LazyDict({"ids": ("a", "b")}, fill), []
+        start = threading.Barrier(4)
+
+        def read(d=d, seen=seen, start=start):
+            start.wait()
+            seen.append((d["points"], len(d)))
+
+        threads = [threading.Thread(target=read) for _ in range(4)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        assert seen == [([1.0, 2.0], 3)] * 4 and all(x[0] is seen[0][0] for x in seen)
+    assert len(calls) == 5

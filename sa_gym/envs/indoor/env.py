@@ -611,9 +611,7 @@ class IndoorTeleopEnv(gym.Env):
         # The laser origin follows from the joint positions (the robot is the only moving
         # body), so the lagging xpos after mj_step does not matter: no mj_kinematics needed.
         c, s = math.cos(pose[2]), math.sin(pose[2])
-        ranges = self._cast(pose, c, s)
-        np.maximum(ranges, 0.0, out=ranges)  # the clip to [0, laser_range] in two ufunc calls
-        laser = np.minimum(ranges, self.laser_range, out=ranges).astype(np.float32)
+        laser = self._cast(pose, c, s).clip(0.0, self.laser_range).astype(np.float32)
         qv, (ix, iy, iw) = self._qvel_view, self._vadr_t
         vx, vy = c * qv[ix] + s * qv[iy], c * qv[iy] - s * qv[ix]
         vb = self._vel_bound
