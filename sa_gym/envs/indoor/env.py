@@ -82,9 +82,10 @@ class IndoorTeleopEnv(gym.Env):
     ``intent`` (task code, target id, target type, target point in robot and map frame),
     ``candidates`` (every semantic component: ``ids``, ``types``, ``points`` (M, 2) in the
     robot frame, ``distances`` (M,); a :class:`~sa_gym.envs._lazy.LazyDict` that computes the
-    points and distances when it is first read, the numbers of that step), ``collision``, ``success``, ``reward_terms``,
-    ``task_progress``, ``physics_error`` (only when the physics failed); after ``step`` also
-    ``u_exec``, the command applied (float64, clipped to ``[-1, 1]``).
+    points and distances when it is first read, the numbers of that step), ``collision``,
+    ``success``, ``reward_terms``, ``task_progress``, ``physics_error`` (only when the physics
+    failed); after ``step`` also ``u_exec``, the command applied (float64, clipped to
+    ``[-1, 1]``).
 
     ## Rewards
     ``reward == sum(info["reward_terms"].values())`` with terms
