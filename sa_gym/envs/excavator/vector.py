@@ -536,14 +536,13 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         obs["truck_load"][sel] = obs32[:, 17:18]
 
         # -- info, in the vector form (_info) --------------------------------------------------
-        masks = np.zeros((40, n), np.bool_)  # a mask per key (40 keys): separate arrays, one allocation
-        masks[:, ids] = True
-        spare = iter(masks)
-
-        def next_mask() -> np.ndarray:
-            mask = next(spare, None)
-            return masks[0].copy() if mask is None else mask
         every = m == n
+        if every:  # a mask per key (40 keys): separate arrays, one allocation
+            masks = np.ones((40, n), np.bool_)
+        else:
+            masks = np.zeros((40, n), np.bool_)
+            masks[:, ids] = True
+        spare = iter(masks)
 
         def full(values, dtype, shape=()):
             if every:
@@ -562,12 +561,16 @@ class ExcavatorTruckLoadingVectorEnv(BatchedVectorEnv):
         def vector(d: dict) -> dict:
             out = {}
             for key, value in d.items():
-                out[key], out[f"_{key}"] = value, next_mask()
+                mask = next(spare, None)
+                out[key], out[f"_{key}"] = value, masks[0].copy() if mask is None else mask
             return out
 
         key_q, key_task = self._key_q[sel], self._key_task[sel]
-        phase_names = np.full(n, None, dtype=object)
-        phase_names[sel] = _PHASE_NAMES[phase]
+        if every:
+            phase_names = _PHASE_NAMES[phase]  # a new object array
+        else:
+            phase_names = np.full(n, None, dtype=object)
+            phase_names[sel] = _PHASE_NAMES[phase]
         completed = self._completed[sel]
         if completed.any():  # typed by the first env's value, as gymnasium does
             completion = stack_column([t if done else None for t, done in zip(self._completion[sel].tolist(),
