@@ -217,6 +217,11 @@ class _BatchFloorRunner:
     run = _Runner.run
     close = _Runner.close
 
+    def step(self) -> None:
+        """One step of the calls, counted (as ``run`` counts them)."""
+        self._step()
+        self.k += 1
+
     def _step(self) -> None:
         vec = self._vec
         if self.k % self.RESTORE_EVERY == 0:

@@ -315,8 +315,7 @@ class FloorVecEnv(FreeVecEnv):
         self.floor = _BatchFloorRunner(env_id, self.num_envs, num_threads, seed)
 
     def step_wait(self):
-        self.floor._step()
-        self.floor.k += 1
+        self.floor.step()
         return super().step_wait()
 
     def close(self) -> None:
